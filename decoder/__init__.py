@@ -1,0 +1,1 @@
+"""cuecast decoder: marked media in, cuer out (files, and the set-top daemon)."""

@@ -1,0 +1,1 @@
+"""cuecast encoder: subtitles and programme in, marked programme out."""
