@@ -1,0 +1,380 @@
+"""Subtitle files in: SubRip (through pysrt) and WebVTT, whatever their encoding.
+
+input: a path to an .srt or .vtt file as broadcasters really deliver them;
+output: ``(cues, warnings)``: the cues sorted by time, with integer
+        millisecond times, their raw text (markup kept; ``textclean`` removes
+        it) and the line of the file they start on; one warning per defect
+        met and repaired or skipped, each naming the file and the cue number
+        or line.
+
+Defects and what happens to them (never a traceback, never text dropped
+without a word):
+
+=========================  ===============================================
+file too large             SubtitleError (limit ``max_bytes``, 20 MB)
+binary garbage, no cues    SubtitleError
+encoding                   BOM, UTF-16 without BOM, UTF-8, else detected by
+                           charset-normalizer among the Western encodings
+                           and checked (French letters, no control bytes);
+                           a warning names the encoding used
+text with no timing line   warning with the text; not cued
+timing line unreadable     warning with the text; not cued
+end missing, end <= start  warning; end repaired from the text's length
+                           (never past the next cue)
+overlapping cues           warning; the earlier cue ends where the next
+                           starts (same start: the two are merged)
+cues out of order          warning; sorted by start time
+empty cue                  warning; skipped
+=========================  ===============================================
+"""
+
+from __future__ import annotations
+
+import codecs
+import os
+import re
+import unicodedata
+from dataclasses import dataclass
+
+from codec.errors import InputError, SubtitleError
+
+#: a subtitle file larger than this is refused (a feature film's is ~100 kB)
+MAX_BYTES = 20_000_000
+#: reading rate used to give a cue with no usable end a duration: ms per character
+MS_PER_CHAR = 60
+MIN_REPAIRED_MS = 800
+MAX_REPAIRED_MS = 6000
+#: encodings charset-normalizer may choose between for a non-UTF file
+WESTERN = ["cp1252", "latin_1", "iso8859_15", "mac_roman", "cp850"]
+FRENCH_LETTERS = set("éèêëàâäùûüîïôöçœæÉÈÊËÀÂÙÛÎÏÔÇŒÆ«»’€")
+
+
+@dataclass(frozen=True)
+class Cue:
+    """One subtitle: index as numbered in the file, times in ms, raw text, first line."""
+    index: int
+    start_ms: int
+    end_ms: int
+    text: str
+    line: int
+
+    @property
+    def duration_ms(self) -> int:
+        return self.end_ms - self.start_ms
+
+
+def fmt_ms(ms: int) -> str:
+    """00:01:02,345"""
+    sign = "-" if ms < 0 else ""
+    ms = abs(ms)
+    h, r = divmod(ms, 3_600_000)
+    m, r = divmod(r, 60_000)
+    s, r = divmod(r, 1000)
+    return f"{sign}{h:02d}:{m:02d}:{s:02d},{r:03d}"
+
+
+# --------------------------------------------------------------------------
+# bytes -> text
+
+def decode_bytes(data: bytes, name: str, encoding: str | None = None) -> tuple[str, str, list[str]]:
+    """Decode a subtitle file's bytes; return (text, encoding used, warnings)."""
+    warnings: list[str] = []
+    if encoding:
+        try:
+            return data.decode(encoding).lstrip("\ufeff"), encoding, warnings
+        except (UnicodeDecodeError, LookupError) as e:
+            raise SubtitleError(f"{name}: cannot be read as {encoding} ({e}); "
+                                f"leave out the encoding to detect it") from None
+    for bom, enc in ((codecs.BOM_UTF32_LE, "utf-32"), (codecs.BOM_UTF32_BE, "utf-32"),
+                     (codecs.BOM_UTF8, "utf-8-sig"), (codecs.BOM_UTF16_LE, "utf-16"),
+                     (codecs.BOM_UTF16_BE, "utf-16")):
+        if data.startswith(bom):
+            try:
+                return data.decode(enc).lstrip("\ufeff"), enc, warnings
+            except UnicodeDecodeError as e:
+                raise SubtitleError(f"{name}: starts with a {enc} byte-order mark but byte {e.start} "
+                                    f"is not {enc}; the file is damaged — re-export it") from None
+    head = data[:4000]
+    if len(head) >= 4 and head.count(0) > len(head) // 4:
+        # UTF-16 without BOM: one zero byte in two, on the same side
+        even, odd = head[0::2].count(0), head[1::2].count(0)
+        enc = "utf-16-le" if odd > even * 4 else "utf-16-be" if even > odd * 4 else None
+        if enc:
+            try:
+                text = data.decode(enc)
+                warnings.append(f"{name}: UTF-16 without a byte-order mark; read as {enc.upper()}")
+                return text, enc, warnings
+            except UnicodeDecodeError:
+                pass
+        raise SubtitleError(f"{name}: binary data (zero bytes from byte {head.index(0)}): "
+                            f"not a subtitle file; give an .srt or .vtt file")
+    try:
+        return data.decode("utf-8"), "utf-8", warnings
+    except UnicodeDecodeError as e:
+        bad = e.start
+    from charset_normalizer import from_bytes
+    best = from_bytes(data, cp_isolation=WESTERN).best()
+    candidates = [best.encoding] if best is not None else []
+    candidates += [c for c in WESTERN if c not in candidates]
+    scored = []
+    for enc in candidates:
+        try:
+            text = data.decode(enc)
+        except UnicodeDecodeError:
+            continue
+        scored.append((_french_score(text), enc, text))
+    if not scored:
+        raise SubtitleError(f"{name}: not UTF-8 (bad byte at {bad}) and no Western encoding fits; "
+                            f"convert it to UTF-8")
+    scored.sort(key=lambda s: -s[0])
+    score, enc, text = scored[0]
+    # cp1252 and latin-1 agree except on 0x80-0x9F: prefer cp1252 where it reads them as letters
+    if enc == "latin_1" and any(t[1] == "cp1252" and t[0] >= score for t in scored):
+        enc, text = "cp1252", data.decode("cp1252")
+    controls = sum(1 for ch in text if unicodedata.category(ch) == "Cc" and ch not in "\r\n\t\f")
+    if controls > max(2, len(text) // 200):
+        raise SubtitleError(f"{name}: binary data ({controls} control bytes): not a subtitle file; "
+                            f"give an .srt or .vtt file")
+    label = {"cp1252": "Windows-1252", "latin_1": "Latin-1", "iso8859_15": "Latin-9",
+             "mac_roman": "Mac Roman", "cp850": "DOS 850"}.get(enc, enc)
+    letters = sum(1 for ch in text if ch in FRENCH_LETTERS)
+    warnings.append(f"{name}: not UTF-8 (byte {bad}); read as {label} "
+                    f"({letters} accented letters found, checked); convert the file to UTF-8 "
+                    f"or pass --encoding if the accents look wrong")
+    return text, enc, warnings
+
+
+def _french_score(text: str) -> float:
+    """How much a decoding looks like French: accented letters up, odd symbols and controls down."""
+    good = sum(1 for ch in text if ch in FRENCH_LETTERS)
+    bad = 0
+    for ch in text:
+        if ord(ch) < 128 or ch in FRENCH_LETTERS:
+            continue
+        cat = unicodedata.category(ch)
+        bad += 3 if cat == "Cc" else 1 if not cat.startswith("L") else 0
+    return good - 2 * bad
+
+
+def _fix_double_utf8(text: str, name: str, warnings: list[str]) -> str:
+    """UTF-8 read as Windows-1252 then saved again as UTF-8 ("Ã©" for "é"): undo it."""
+    if text.count("Ã") < 3:
+        return text
+    try:
+        fixed = text.encode("cp1252").decode("utf-8")
+    except (UnicodeEncodeError, UnicodeDecodeError):
+        warnings.append(f"{name}: the text looks double-encoded (\"Ã©\" for \"é\") and cannot be "
+                        f"repaired; accents will be wrong — re-export the file as UTF-8")
+        return text
+    warnings.append(f"{name}: the text was double-encoded UTF-8 (\"Ã©\" for \"é\"); repaired")
+    return fixed
+
+
+# --------------------------------------------------------------------------
+# text -> cues
+
+_ARROW = re.compile(r"-+>|—>|–>")
+_VTT_TIME = re.compile(r"^\s*(?:(\d+):)?(\d{1,2}):(\d{1,2})[.,](\d{1,3})\s*$")
+_SRT_TIME = re.compile(r"^\s*(\d+)\s*:\s*(\d{1,2})\s*:\s*(\d{1,2})\s*[,.:]\s*(\d{1,3})\s*$")
+
+
+def _parse_time(s: str, vtt: bool) -> int | None:
+    """A cue time in ms, or None. SRT goes through pysrt; hours are optional in WebVTT."""
+    s = s.strip().split(" ")[0] if vtt else s.strip()
+    if vtt:
+        m = _VTT_TIME.match(s)
+        if not m:
+            return None
+        h, mi, se, ms = (int(g) if g else 0 for g in m.groups())
+        return ((h * 60 + mi) * 60 + se) * 1000 + int(m.group(4).ljust(3, "0"))
+    m = _SRT_TIME.match(s)  # strict shape first: pysrt alone accepts "xx:00:07,000"
+    if not m:
+        return None
+    import pysrt
+    try:
+        t = pysrt.SubRipTime.from_string(s.replace(" ", "").replace(".", ","))
+    except (pysrt.InvalidTimeString, ValueError):
+        h, mi, se, ms = m.groups()
+        return ((int(h) * 60 + int(mi)) * 60 + int(se)) * 1000 + int(ms.ljust(3, "0"))
+    return int(t.ordinal)
+
+
+def read_subtitles(path: str, *, encoding: str | None = None,
+                   max_bytes: int = MAX_BYTES) -> tuple[list[Cue], list[str]]:
+    """Read an SRT or WebVTT file; return (cues sorted by time, warnings)."""
+    name = os.fspath(path)
+    try:
+        size = os.path.getsize(name)
+    except OSError as e:
+        raise InputError(f"{name}: cannot open the subtitle file ({e.strerror})") from None
+    if os.path.isdir(name):
+        raise InputError(f"{name}: is a folder; give a subtitle file (.srt or .vtt)")
+    if size > max_bytes:
+        raise SubtitleError(f"{name}: {size / 1e6:.1f} MB is too large for a subtitle file "
+                            f"(limit {max_bytes / 1e6:.0f} MB; a feature film's subtitles are about "
+                            f"100 kB): check that this is the subtitle track")
+    try:
+        with open(name, "rb") as f:
+            data = f.read()
+    except OSError as e:
+        raise InputError(f"{name}: cannot read the subtitle file ({e.strerror})") from None
+    if not data.strip():
+        raise SubtitleError(f"{name}: the file is empty: no cues to read")
+    text, _enc, warnings = decode_bytes(data, name, encoding)
+    text = _fix_double_utf8(text, name, warnings)
+    cues = parse_subtitles(text, name, warnings)
+    return cues, warnings
+
+
+def parse_subtitles(text: str, name: str, warnings: list[str]) -> list[Cue]:
+    """Parse SRT or WebVTT text (detected by the WEBVTT header) into checked cues."""
+    text = text.replace("\r\n", "\n").replace("\r", "\n").lstrip("\ufeff")
+    lines = text.split("\n")
+    vtt = lines[0].strip().startswith("WEBVTT")
+    if not any("-->" in ln for ln in lines):
+        bad = sum(1 for ch in text[:20000] if unicodedata.category(ch) in ("Cc", "Co", "Cn")
+                  and ch not in "\n\t\f")
+        what = "binary data" if bad else "no cue timing line (\"00:00:01,000 --> 00:00:02,000\")"
+        raise SubtitleError(f"{name}: {what}: not an SRT or WebVTT file")
+    raw = _split_cues(lines, name, vtt, warnings)
+    return _check(raw, name, warnings)
+
+
+@dataclass
+class _Raw:
+    index: int
+    start: int | None
+    end: int | None
+    text: str
+    line: int  # 1-based line of the timing line
+
+
+def _is_timing(line: str) -> bool:
+    return "-->" in line or bool(_ARROW.search(line) and re.search(r"\d:\d", line))
+
+
+def _split_cues(lines: list[str], name: str, vtt: bool, warnings: list[str]) -> list[_Raw]:
+    out: list[_Raw] = []
+    n = len(lines)
+    i = 0
+    if vtt:
+        i = 1
+        while i < n and lines[i].strip():
+            i += 1  # the header's other lines
+    pending: list[tuple[int, str]] = []  # lines of text with no timing line above them
+
+    def orphan_flush():
+        if pending:
+            txt = " / ".join(t for _, t in pending)
+            warnings.append(f"{name}: line {pending[0][0]}: text without a timing line, not cued: "
+                            f"\"{_short(txt)}\"; add the cue's timing (00:00:01,000 --> 00:00:02,000)")
+            pending.clear()
+
+    count = 0
+    while i < n:
+        ln = lines[i].strip()
+        if not ln:
+            orphan_flush()
+            i += 1
+            continue
+        if vtt and re.match(r"^(NOTE|STYLE|REGION)\b", ln):
+            while i < n and lines[i].strip():
+                i += 1
+            continue
+        if _is_timing(ln):
+            count += 1
+            # the cue number is the line above (SRT), or the cue identifier (WebVTT)
+            index = count
+            if pending and re.fullmatch(r"\d+", pending[-1][1]):
+                index = int(pending[-1][1])
+                pending.pop()
+            elif pending and vtt and len(pending) == 1:
+                pending.pop()  # a WebVTT cue identifier
+            orphan_flush()
+            parts = _ARROW.split(ln, maxsplit=1)
+            left, right = parts[0], (parts[1] if len(parts) > 1 else "")
+            start = _parse_time(left, vtt)
+            end = _parse_time(right.strip().split()[0], vtt) if right.strip() else None
+            if start is None and not vtt:
+                start = _parse_time(left, True)
+            if end is None and not vtt and right.strip():
+                end = _parse_time(right.strip().split()[0], True)
+            body: list[str] = []
+            j = i + 1
+            while j < n and lines[j].strip():
+                # a next cue glued on without a blank line: "12" then a timing line
+                if _is_timing(lines[j].strip()) or (
+                        re.fullmatch(r"\d+", lines[j].strip()) and j + 1 < n and _is_timing(lines[j + 1].strip())):
+                    break
+                body.append(lines[j].rstrip())
+                j += 1
+            if j < n and lines[j].strip():
+                warnings.append(f"{name}: cue {index} (line {i + 1}): no blank line before the next cue "
+                                f"(line {j + 1}); read as two cues")
+            out.append(_Raw(index, start, end, "\n".join(body), i + 1))
+            i = j
+            continue
+        pending.append((i + 1, ln))
+        i += 1
+    orphan_flush()
+    return out
+
+
+def _short(s: str, n: int = 60) -> str:
+    s = " ".join(s.split())
+    return s if len(s) <= n else s[: n - 1] + "…"
+
+
+def _estimate_ms(text: str) -> int:
+    return max(MIN_REPAIRED_MS, min(MAX_REPAIRED_MS, MS_PER_CHAR * len(text.strip())))
+
+
+def _check(raw: list[_Raw], name: str, warnings: list[str]) -> list[Cue]:
+    kept: list[_Raw] = []
+    for r in raw:
+        where = f"{name}: cue {r.index} (line {r.line})"
+        if r.start is None:
+            if r.text.strip():
+                warnings.append(f"{where}: the timing line cannot be read, not cued: \"{_short(r.text)}\"; "
+                                f"write it as 00:00:01,000 --> 00:00:02,000")
+            else:
+                warnings.append(f"{where}: the timing line cannot be read and the cue is empty; skipped")
+            continue
+        if not r.text.strip():
+            warnings.append(f"{where}: empty cue at {fmt_ms(r.start)}; skipped")
+            continue
+        kept.append(r)
+    if not kept:
+        raise SubtitleError(f"{name}: no usable cue ({len(raw)} timing lines, none with text and "
+                            f"a readable time)")
+    if any(b.start < a.start for a, b in zip(kept, kept[1:])):
+        warnings.append(f"{name}: cues are not in time order; sorted by start time")
+        kept.sort(key=lambda r: (r.start, r.line))
+    out: list[Cue] = []
+    for k, r in enumerate(kept):
+        where = f"{name}: cue {r.index} (line {r.line})"
+        nxt = kept[k + 1].start if k + 1 < len(kept) else None
+        end = r.end
+        if end is None or end <= r.start:
+            est = r.start + _estimate_ms(r.text)
+            if nxt is not None and nxt > r.start:
+                est = min(est, nxt)
+            what = ("has no end time" if end is None else
+                    "has zero duration" if end == r.start else
+                    f"ends before it starts ({fmt_ms(r.start)} --> {fmt_ms(end)})")
+            warnings.append(f"{where}: {what}; given {est - r.start} ms from its text length "
+                            f"({fmt_ms(r.start)} --> {fmt_ms(est)})")
+            end = est
+        if out and out[-1].end_ms > r.start:
+            prev = out[-1]
+            if prev.start_ms >= r.start:
+                warnings.append(f"{where}: starts with cue {prev.index} ({fmt_ms(r.start)}); "
+                                f"the two are merged into one cue")
+                out[-1] = Cue(prev.index, prev.start_ms, max(prev.end_ms, end),
+                              f"{prev.text}\n{r.text}", prev.line)
+                continue
+            warnings.append(f"{name}: cue {prev.index} (line {prev.line}) overlaps cue {r.index} by "
+                            f"{prev.end_ms - r.start} ms; it now ends at {fmt_ms(r.start)}")
+            out[-1] = Cue(prev.index, prev.start_ms, r.start, prev.text, prev.line)
+        out.append(Cue(r.index, r.start, end, r.text, r.line))
+    return out
