@@ -1,0 +1,208 @@
+"""The renderer's own preview path: a gestural score straight to poses.
+
+input: a ``codec.score.Score`` (keys with shape/placement onset, target and
+       offset times; phonemes with times) and a frame time in ms;
+output: per frame the 63 face markers and the hand's joint centres (codec
+       frame, mm) that ``Renderer.render`` draws.
+
+This is NOT the paper's synthesizer (dikey concatenation with anticipatory
+smoothing, issue 7): it interpolates between key targets with minimum-jerk
+transitions, the hand shape from ``shape_onset_ms`` to ``shape_target_ms``
+and the hand's position from ``placement_onset_ms`` to
+``placement_target_ms``; the lips go from viseme to viseme
+(``faceskel.viseme``) through the phonemes' middles. It uses the reference
+performer's shape targets (``codec.cuer.shapes``) and placement points
+(``codec.cuer.faceskel.PLACEMENT_POINTS``). Use it to preview a score before
+the models exist, and for the renderer's own checks (contact sheet,
+legibility). Hand orientation at each placement (back of the hand toward the
+viewer, fingers toward the face) is this module's choice.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from codec import chart
+from codec.cuer import faceskel, handskel, shapes
+from codec.cuer.geometry import minimum_jerk, pose
+
+#: fingertip used to point at the placement: handskel point name per shape
+REF_TIP = {s: ("index_tip" if chart.REFERENCE_FINGER[s] == 1 else "middle_tip") for s in range(0, 9)}
+PT = {n: i for i, n in enumerate(handskel.POINTS)}
+
+#: hand orientation per placement, codec head frame (x forward, y cuer's left, z up):
+#: (direction the fingers point, direction the back of the hand faces)
+ORIENT = {
+    0: ((0.25, 0.35, 0.90), (0.95, 0.0, -0.25)),
+    1: ((0.20, 0.45, 0.87), (0.92, -0.30, -0.10)),
+    2: ((-0.05, 0.85, 0.52), (0.95, 0.10, 0.10)),
+    3: ((-0.05, 0.90, 0.42), (0.95, 0.10, 0.10)),
+    4: ((-0.10, 0.55, 0.83), (0.90, 0.35, -0.05)),
+    5: ((-0.05, 0.95, 0.30), (0.95, 0.05, 0.15)),
+}
+#: where the fingertip sits relative to the placement point (mm, codec frame): resting on the skin
+TOUCH = {0: (0, 0, 0), 1: (0, 0, 0), 2: (4.0, -2.0, 0.0), 3: (5.0, 0, 0), 4: (5.0, -1.0, 0), 5: (6.0, 0, 0)}
+
+
+def _frame(fingers, dorsal) -> np.ndarray:
+    x = np.asarray(fingers, float)
+    x /= np.linalg.norm(x)
+    z = np.asarray(dorsal, float)
+    z = z - (z @ x) * x
+    z /= np.linalg.norm(z)
+    y = np.cross(z, x)
+    return np.stack([x, y, z], -1)
+
+
+@dataclass(frozen=True)
+class HandTarget:
+    angles: np.ndarray     # (23,)
+    rot: np.ndarray        # (3,3) palm frame in the head frame
+    tip: np.ndarray        # (3,) where the reference fingertip goes
+
+
+def hand_target(shape: int, placement: int, angles=None, head_pose=None) -> HandTarget:
+    a = shapes.target(shape) if angles is None else np.asarray(angles, float)
+    rot = _frame(*ORIENT[placement])
+    tip = faceskel.placement_point(placement) + np.asarray(TOUCH[placement], float)
+    if head_pose is not None:
+        hp = np.asarray(head_pose, float)
+        rot = hp[:3, :3] @ rot
+        tip = hp[:3, :3] @ tip + hp[:3, 3]
+    return HandTarget(a, rot, tip)
+
+
+def hand_points(shape: int, placement: int, angles=None, head_pose=None, ref_shape: int | None = None) -> np.ndarray:
+    """Joint centres of the hand holding `shape` at `placement` (codec frame, mm)."""
+    t = hand_target(shape, placement, angles, head_pose)
+    return place(t.angles, t.rot, t.tip, REF_TIP[shape if ref_shape is None else ref_shape])
+
+
+def place(angles, rot, tip, tip_name: str) -> np.ndarray:
+    """Pose the hand so that the point `tip_name` lands on `tip`, palm frame `rot`."""
+    local = handskel.forward(angles)["points"]
+    trans = tip - rot @ local[PT[tip_name]]
+    return local @ rot.T + trans
+
+
+# --------------------------------------------------------------------------
+# the face
+
+_JAW_SIGN = None
+
+
+def _jaw_sign() -> float:
+    """+1 if faceskel's jaw_open lowers the chin as documented, -1 if it raises it.
+
+    Work-around for a sign slip in the early faceskel (opening turned the chin
+    up); remove once faceskel is fixed (the check then always gives +1).
+    """
+    global _JAW_SIGN
+    if _JAW_SIGN is None:
+        i = faceskel.MARKERS.index("chin_c")
+        a0, a1 = faceskel.NEUTRAL.copy(), faceskel.NEUTRAL.copy()
+        a0[0], a1[0] = 0.0, 0.2
+        dz = faceskel.articulate(a1)[i, 2] - faceskel.articulate(a0)[i, 2]
+        _JAW_SIGN = 1.0 if dz < 0 else -1.0
+    return _JAW_SIGN
+
+
+def face_markers(articulation, head_pose=None) -> np.ndarray:
+    a = np.array(articulation, float)
+    a[..., 0] *= _jaw_sign()
+    return faceskel.forward(a, head_pose)
+
+
+def viseme_articulation(symbol: str, prev: np.ndarray | None = None) -> np.ndarray:
+    v = faceskel.viseme(chart.normalize(symbol))
+    base = faceskel.NEUTRAL if prev is None else prev
+    return np.array([base[i] if x is None else x for i, x in enumerate(v)], float)
+
+
+def mouth_markers(symbol: str) -> np.ndarray:
+    """Face markers holding the viseme of one phoneme (for the mouth picture)."""
+    return face_markers(viseme_articulation(symbol))
+
+
+# --------------------------------------------------------------------------
+# a score -> tracks
+
+
+class ScoreDriver:
+    """Poses at any time of a score: ``frame(t_ms) -> (face_markers, hand_points)``."""
+
+    def __init__(self, score, rest_ms: int = 400):
+        self.score = score
+        keys = [k for k in score.keys]
+        self.keys = keys
+        # face keyframes: one per phoneme at its middle, closed lips at the ends
+        times, arts = [], []
+        prev = faceskel.NEUTRAL.copy()
+        for p in score.phonemes:
+            a = viseme_articulation(p.symbol, prev)
+            times.append((p.start_ms + p.end_ms) // 2)
+            arts.append(a)
+            prev = a
+        if not times:
+            times, arts = [0], [faceskel.NEUTRAL.copy()]
+        self.f_times = np.array(times, np.int64)
+        self.f_arts = np.array(arts)
+        # hand keyframes: rest, then each key's target held from target to offset
+        self.rest = hand_target(0, 0)
+
+    def _face(self, t: int) -> np.ndarray:
+        ft, fa = self.f_times, self.f_arts
+        if t <= ft[0]:
+            w = minimum_jerk((t - (ft[0] - 200)) / 200.0)
+            return face_markers(faceskel.NEUTRAL + w * (fa[0] - faceskel.NEUTRAL))
+        if t >= ft[-1]:
+            w = minimum_jerk((t - ft[-1]) / 200.0)
+            return face_markers(fa[-1] + w * (faceskel.NEUTRAL - fa[-1]))
+        i = int(np.searchsorted(ft, t, side="right")) - 1
+        s = (t - ft[i]) / max(1, ft[i + 1] - ft[i])
+        s = 0.5 - 0.5 * np.cos(np.pi * s)
+        return face_markers(fa[i] + s * (fa[i + 1] - fa[i]))
+
+    def _hand_state(self, t: int):
+        """(angles, rot, tip, ref tip name) at t by interpolating between key targets."""
+        prev = (self.rest.angles, self.rest.rot, self.rest.tip, REF_TIP[0], 0)
+        cur_a, cur_r, cur_p, name = prev[0], prev[1], prev[2], prev[3]
+        for k in self.keys:
+            tgt = hand_target(k.shape, k.placement)
+            if t < k.shape_onset_ms and t < k.placement_onset_ms:
+                break
+            ws = minimum_jerk((t - k.shape_onset_ms) / max(1, k.shape_target_ms - k.shape_onset_ms))
+            wp = minimum_jerk((t - k.placement_onset_ms) / max(1, k.placement_target_ms - k.placement_onset_ms))
+            cur_a = cur_a + ws * (tgt.angles - cur_a)
+            # the position moves the reference fingertip; its name switches halfway through the shape change
+            cur_p = cur_p + wp * (tgt.tip - cur_p)
+            cur_r = _slerp(cur_r, tgt.rot, wp)
+            if ws >= 0.5:
+                name = REF_TIP[k.shape]
+        # back to rest after the last key
+        if self.keys:
+            end = max(k.placement_offset_ms for k in self.keys)
+            w = minimum_jerk((t - end) / 400.0)
+            if w > 0:
+                cur_a = cur_a + w * (self.rest.angles - cur_a)
+                cur_p = cur_p + w * (self.rest.tip - cur_p)
+                cur_r = _slerp(cur_r, self.rest.rot, w)
+        return cur_a, cur_r, cur_p, name
+
+    def frame(self, t_ms: int) -> tuple[np.ndarray, np.ndarray]:
+        a, r, p, name = self._hand_state(int(t_ms))
+        return self._face(int(t_ms)), place(a, r, p, name)
+
+    @property
+    def duration_ms(self) -> int:
+        ends = [self.score.duration_ms] + [k.placement_offset_ms + 600 for k in self.keys] + \
+               [p.end_ms + 300 for p in self.score.phonemes]
+        return int(max(ends))
+
+
+def _slerp(r0: np.ndarray, r1: np.ndarray, w: float) -> np.ndarray:
+    from codec.cuer.geometry import matrix_to_rotvec, rotvec_to_matrix
+    d = matrix_to_rotvec(r0.T @ r1)
+    return r0 @ rotvec_to_matrix(w * d)

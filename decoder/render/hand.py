@@ -1,0 +1,96 @@
+"""The hand rig: joint centres in, capsules and a palm slab out.
+
+input: the joint centres of ``codec.cuer.handskel`` (``POINTS`` order, mm,
+       codec frame), as ``handskel.forward(...)["points"]`` gives them;
+output: ``HandFrame``: one row per capsule (start, end, radii, the back-of-hand
+       direction, material) and the palm's 4x4 affine, in the renderer's frame,
+       plus the arm (forearm, sleeve, upper arm) up to the right shoulder.
+
+Radii are an adult woman's (middle finger ~16 mm wide at the knuckle). The
+distal capsule is shortened so that its rounded end is the fingertip.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from codec.cuer import handskel
+
+from .face import to_render
+
+P = {n: i for i, n in enumerate(handskel.POINTS)}
+FINGERS = handskel.FINGERS
+#: finger radii at MCP, PIP, DIP, tip (mm)
+_R = {"index": (9.0, 8.2, 7.3, 6.4), "middle": (9.2, 8.4, 7.5, 6.6),
+      "ring": (8.6, 7.9, 7.0, 6.2), "little": (7.6, 6.9, 6.2, 5.5)}
+_R_THUMB = (12.5, 10.8, 9.6, 8.2)
+#: the right shoulder (renderer frame)
+SHOULDER = np.array([-172.0, -236.0, -30.0])
+FOREARM_MM = 245.0
+
+MAT_SKIN, MAT_SHIRT, MAT_NAIL, MAT_BROW = 0.0, 1.0, 2.0, 3.0
+
+
+@dataclass
+class HandFrame:
+    capsules: np.ndarray   # (N, 12) float32: p0(3) p1(3) r0 r1 up(3) material
+    palm: np.ndarray       # (4,4) float32: palm template -> renderer frame
+    palm_normal: np.ndarray  # (3,3) float32: inverse-transpose for normals
+
+
+def _row(p0, p1, r0, r1, up, mat):
+    return np.concatenate([p0, p1, [r0, r1], up, [mat]])
+
+
+def hand_frame(points) -> HandFrame:
+    p = to_render(np.asarray(points, float))
+    g = lambda n: p[P[n]]
+    wrist = g("wrist")
+    x = g("middle_mcp") - wrist
+    x /= np.linalg.norm(x)
+    yv = g("index_mcp") - g("little_mcp")
+    yv -= (yv @ x) * x
+    yv /= np.linalg.norm(yv)
+    z = np.cross(x, yv)            # out of the back of the hand (the codec's hand frame is right-handed)
+    rows = []
+    for f in FINGERS:
+        r = _R[f]
+        j = [g(f"{f}_{k}") for k in ("cmc", "mcp", "pip", "dip", "tip")]
+        rows.append(_row(j[0], j[1], 8.5 if f != "little" else 7.5, r[0], z, MAT_SKIN))
+        rows.append(_row(j[1], j[2], r[0], r[1], z, MAT_SKIN))
+        rows.append(_row(j[2], j[3], r[1], r[2], z, MAT_SKIN))
+        d = j[4] - j[3]
+        L = np.linalg.norm(d)
+        end = j[3] + d * max(0.2, (L - 0.75 * r[3]) / max(L, 1e-6))
+        rows.append(_row(j[3], end, r[2], r[3], z, MAT_NAIL))
+    t = [g(f"thumb_{k}") for k in ("cmc", "mcp", "ip", "tip")]
+    rows.append(_row(t[0], t[1], _R_THUMB[0], _R_THUMB[1], z, MAT_SKIN))
+    rows.append(_row(t[1], t[2], _R_THUMB[1], _R_THUMB[2], z, MAT_SKIN))
+    d = t[3] - t[2]
+    L = np.linalg.norm(d)
+    rows.append(_row(t[2], t[2] + d * max(0.2, (L - 0.7 * _R_THUMB[3]) / max(L, 1e-6)),
+                     _R_THUMB[2], _R_THUMB[3], z, MAT_NAIL))
+    # the thenar eminence: from the palm's base to the thumb's metacarpal head
+    base = wrist + 14 * x + 14 * yv - 8 * z
+    rows.append(_row(base, 0.6 * t[1] + 0.4 * t[0], 15.0, 12.0, z, MAT_SKIN))
+    # the arm: forearm (wrist -> elbow along the forearm's axis), sleeve, upper arm
+    fa = g("forearm") - wrist
+    fa /= np.linalg.norm(fa)
+    elbow = wrist + FOREARM_MM * fa
+    rows.append(_row(wrist + 4 * x, elbow, 25.0, 33.0, z, MAT_SKIN))
+    rows.append(_row(wrist + 0.45 * FOREARM_MM * fa, elbow, 34.0, 40.0, z, MAT_SHIRT))
+    rows.append(_row(elbow, SHOULDER, 42.0, 52.0, z, MAT_SHIRT))
+    caps = np.array(rows, np.float32)
+    # palm slab: template x toward the thumb, y from the wrist to the knuckles, z dorsal
+    width = float(np.linalg.norm(g("index_mcp") - g("little_mcp"))) + 19.0
+    length = float(np.linalg.norm(g("middle_mcp") - wrist)) + 2.0
+    centre_y = 0.5 * ((g("index_mcp") + g("little_mcp")) / 2 - wrist) @ yv
+    m = np.eye(4)
+    m[:3, 0] = -yv * width      # template x toward the little finger: keeps the frame right-handed
+    m[:3, 1] = x * length
+    m[:3, 2] = z * 24.0
+    m[:3, 3] = wrist + yv * centre_y - 2.0 * z - 6.0 * x
+    nm = np.linalg.inv(m[:3, :3]).T
+    return HandFrame(caps, m.astype(np.float32), nm.astype(np.float32))
