@@ -1,0 +1,217 @@
+"""French material for the stream: generated sentences, their phonemes, synthetic scores.
+
+input: a seed, a split ("train" for the shipped tables, "test" for tests and
+benchmarks: disjoint vocabularies and templates, so no figure is measured on
+the text the tables were trained on); output: French sentences, their breath
+groups of ``codec.keys.Word`` (espeak-ng through phonemizer, corrected as in
+``shared/notes/espeak-fr.md``), and gestural scores with realistic, noisy
+timing: 4-7 syllables a second, phoneme durations with log-normal spread and
+phrase-final lengthening, pauses, subtitle gaps with non-speech events, gesture
+times by ``codec.phasing``.
+
+Used by ``codec.stream.train_tables`` (run by hand; its output ships in
+``codec/data``), by the tests and by ``bench/bench_stream.py``.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from functools import lru_cache
+from typing import Sequence
+
+import numpy as np
+
+from .. import chart, phasing
+from ..keys import Word, keys_for_groups
+from ..score import CueInfo, Event, PhonemeTime, Score
+
+_VOC = {
+    "train": dict(
+        subj=["le président", "la ministre", "mon voisin", "les enfants", "notre équipe", "le maire de la ville",
+              "une jeune femme", "les agriculteurs", "le médecin", "ma grand-mère", "les habitants du quartier",
+              "un chercheur", "la police", "le gouvernement", "les supporters", "ce chanteur", "les élèves",
+              "le capitaine", "une association", "les pompiers"],
+        verb=["a annoncé", "veut changer", "regarde", "prépare", "a découvert", "refuse", "cherche", "défend",
+              "a visité", "attend", "raconte", "critique", "a gagné", "organise", "présente", "répare"],
+        obj=["un nouveau projet", "la réforme des retraites", "le match de ce soir", "une maison ancienne",
+             "les résultats de l'enquête", "un livre sur la guerre", "le budget de l'année prochaine",
+             "la route nationale", "des légumes frais", "le prix du pain", "une solution simple",
+             "les horaires du train", "un voyage en Bretagne", "la fin de la grève", "son premier album"],
+        tail=["depuis lundi", "dans le centre-ville", "avec beaucoup d'émotion", "malgré la pluie",
+              "avant la fin du mois", "pour la troisième fois", "sans prévenir personne", "au bord de la mer",
+              "devant les caméras", "à la surprise générale", "chaque matin", "sous un soleil radieux"],
+        extra=["Bonjour à tous et bienvenue.", "Il fait très froid ce matin dans le nord du pays.",
+               "Merci beaucoup, à demain.", "Qu'est-ce que tu en penses ?", "On se retrouve après la pause.",
+               "Les températures vont baisser ce week-end.", "Je ne sais pas, peut-être demain.",
+               "Attention, le pont est fermé jusqu'à jeudi.", "C'est une belle victoire pour l'équipe de France."],
+    ),
+    "test": dict(
+        subj=["la directrice", "mon frère", "les voyageurs", "un journaliste", "le boulanger", "les étudiants",
+              "la championne", "le juge", "les infirmières", "un vieil homme", "le syndicat", "la chorale",
+              "les touristes", "mon oncle", "la commission"],
+        verb=["a réclamé", "doit réparer", "observe", "a vendu", "imagine", "a quitté", "surveille", "dessine",
+              "a rejoint", "conduit", "écoute", "a expliqué", "nettoie"],
+        obj=["le vieux château", "une lettre importante", "la piscine municipale", "les comptes de l'entreprise",
+             "un tableau célèbre", "la fusée", "un gâteau au chocolat", "le chemin de fer", "l'hôpital du village",
+             "une chanson triste", "les montagnes enneigées", "le contrat signé hier"],
+        tail=["cette semaine", "en plein hiver", "sans aucune hésitation", "près de la gare",
+              "jusqu'à minuit", "pour la première fois", "sous les applaudissements", "dans un silence total",
+              "tout au long de l'été", "avec ses amis"],
+        extra=["Bonsoir, voici les informations.", "Tu viens avec nous au cinéma ?",
+               "Il pleuvra demain sur toute la côte atlantique.", "Ne t'inquiète pas, tout ira bien.",
+               "La séance est levée.", "Quelle surprise de vous voir ici !", "Oui, je crois que c'est vrai.",
+               "Huit cents personnes ont signé la pétition.", "Le signal est revenu vers vingt heures."],
+    ),
+}
+
+_CONNECT = ["et", "mais", "puis", "alors", "parce que", "pourtant", "ensuite"]
+
+
+def sentences(n: int, seed: int = 0, split: str = "test") -> list[str]:
+    """n French sentences (subtitle-like: short, punctuated, varied)."""
+    v = _VOC[split]
+    rng = np.random.default_rng([seed, 1 if split == "train" else 2])
+    pick = lambda k: v[k][int(rng.integers(len(v[k])))]
+    out = []
+    for _ in range(n):
+        r = rng.random()
+        if r < 0.2:
+            s = pick("extra")
+        elif r < 0.55:
+            s = f"{pick('subj')} {pick('verb')} {pick('obj')} {pick('tail')}."
+        elif r < 0.8:
+            s = f"{pick('subj')} {pick('verb')} {pick('obj')}, {_CONNECT[int(rng.integers(len(_CONNECT)))]} " \
+                f"{pick('subj')} {pick('verb')} {pick('obj')}."
+        else:
+            s = f"{pick('tail')}, {pick('subj')} {pick('verb')} {pick('obj')} ?"
+        out.append(s[0].upper() + s[1:])
+    return out
+
+
+@lru_cache(maxsize=1)
+def _backend():
+    import espeakng_loader
+    os.environ.setdefault("PHONEMIZER_ESPEAK_LIBRARY", espeakng_loader.get_library_path())
+    os.environ.setdefault("ESPEAK_DATA_PATH", espeakng_loader.get_data_path())
+    from phonemizer.backend import EspeakBackend
+    return EspeakBackend("fr-fr", language_switch="remove-flags", preserve_punctuation=False, with_stress=False)
+
+
+_VOWELS = {p for p in chart.inventory() if chart.is_vowel(p)}
+
+
+def _fix(word: str, syms: list[str]) -> list[str]:
+    """espeak-ng's French -> the chart's phoneme set (``shared/notes/espeak-fr.md``)."""
+    out: list[str] = []
+    for i, s in enumerate(syms):
+        if s == "y" and i + 1 < len(syms) and syms[i + 1] in _VOWELS:
+            s = "ɥ"
+        if s == "j" and out and out[-1] == "n" and "gn" in word:
+            out[-1] = "ɲ"
+            continue
+        out.append(s)
+    return out
+
+
+def phonetize(text: str) -> list[list[Word]]:
+    """Breath groups (split at punctuation) of pronounced words."""
+    from phonemizer.separator import Separator
+    parts = [p.strip() for p in re.split(r"[,;:.!?…]+", text) if p.strip()]
+    if not parts:
+        return []
+    phon = _backend().phonemize(parts, separator=Separator(phone=" ", word="|", syllable=""), strip=True)
+    groups = []
+    for part, ph in zip(parts, phon):
+        texts = part.replace("'", "' ").split()
+        words = []
+        for wi, wph in enumerate(w for w in ph.split("|") if w.strip()):
+            try:
+                syms = [chart.normalize(s) for s in chart.split_phonemes(wph.replace(" ", ""))]
+            except Exception:
+                continue
+            wt = texts[wi] if wi < len(texts) else ""
+            words.append(Word(wt, tuple(_fix(wt, syms))))
+        if words:
+            groups.append(words)
+    return groups
+
+
+#: intrinsic durations (ms) for the synthetic timing: a model of our own, not encoder.durations
+_INTRINSIC = {"V": 85, "N": 100, "P": 75, "F": 90, "M": 65, "L": 55, "G": 50, "ə": 55}
+_CLASS = {**{p: "V" for p in "a o œ i ɛ u ɔ ø y e".split()}, **{p: "N" for p in ["ɔ̃", "ɑ̃", "ɛ̃", "œ̃"]},
+          **{p: "P" for p in "p t k b d ɡ".split()}, **{p: "F" for p in "f s ʃ v z ʒ".split()},
+          **{p: "M" for p in "m n ɲ ŋ".split()}, **{p: "L" for p in "l ʁ".split()},
+          **{p: "G" for p in "j w ɥ".split()}, "ə": "ə"}
+
+
+def synthetic_score(text_groups: Sequence[Sequence[Sequence[Word]]], seed: int = 0,
+                    timing: str = "gibert2005", syl_rate: tuple[float, float] = (4.0, 7.0),
+                    jitter: float = 0.25, gap_prob: float = 0.08) -> Score:
+    """A score for subtitle texts (each a list of breath groups), timed with noise.
+
+    Each subtitle gets its own speaking rate in ``syl_rate`` (syllables a
+    second); durations spread log-normally (``jitter``); groups are
+    separated by 150-700 ms pauses, subtitles by 300-1500 ms, and with
+    ``gap_prob`` by a 2-12 s gap holding a non-speech event.
+    """
+    rng = np.random.default_rng(seed)
+    t = int(rng.integers(200, 1500))
+    phon: list[PhonemeTime] = []
+    groups_words: list[list[Word]] = []
+    events: list[Event] = []
+    cues: list[CueInfo] = []
+    g = 0
+    for ci, groups in enumerate(text_groups):
+        if rng.random() < gap_prob:
+            d = int(rng.integers(2000, 12000))
+            events.append(Event("non-speech", t, t + d, "[Musique]"))
+            t += d + int(rng.integers(200, 800))
+        rate = float(rng.uniform(*syl_rate))
+        cue_start = t
+        for gi, words in enumerate(groups):
+            syms = [p for w in words for p in w.phonemes]
+            n_syl = max(1, sum(1 for p in syms if chart.is_vowel(p)))
+            base = np.array([_INTRINSIC[_CLASS[p]] for p in syms], float)
+            # last syllable of the group lengthened
+            vow = [i for i, p in enumerate(syms) if chart.is_vowel(p)]
+            if vow:
+                base[vow[-1]:] *= 1.5
+            base *= np.exp(rng.normal(0.0, jitter, len(syms)))
+            # scale to the subtitle's syllable rate
+            base *= (n_syl / rate * 1000.0) / base.sum()
+            for p, d in zip(syms, base):
+                d = max(25, int(round(d)))
+                phon.append(PhonemeTime(p, t, t + d, g))
+                t += d
+            groups_words.append(list(words))
+            g += 1
+            t += int(rng.integers(150, 700)) if gi + 1 < len(groups) else int(rng.integers(300, 1500))
+        cues.append(CueInfo(ci + 1, cue_start, t, "", "duration"))
+    keys = keys_for_groups(groups_words)
+    gestures = phasing.phase(keys, phon, timing)
+    return Score(timing=timing, duration_ms=t + 500, phonemes=phon, keys=gestures, events=events, cues=cues)
+
+
+def french_score(seconds: float, seed: int = 0, split: str = "test", timing: str = "gibert2005",
+                 **kw) -> Score:
+    """About ``seconds`` of generated French subtitles, as a score."""
+    texts: list[list[list[Word]]] = []
+    n = max(1, int(seconds / 2.6))
+    for s in sentences(n, seed, split):
+        gs = phonetize(s)
+        if gs:
+            texts.append(gs)
+    return synthetic_score(texts, seed, timing, **kw)
+
+
+def syllables_per_second(score: Score) -> float:
+    """Syllables (vowels) per second of speech (phoneme time, pauses inside breath groups included)."""
+    n = sum(1 for p in score.phonemes if chart.is_vowel(p.symbol))
+    speech = 0
+    by_group: dict[int, list[PhonemeTime]] = {}
+    for p in score.phonemes:
+        by_group.setdefault(p.group, []).append(p)
+    for ps in by_group.values():
+        speech += ps[-1].end_ms - ps[0].start_ms
+    return 1000.0 * n / speech if speech else 0.0

@@ -1,0 +1,697 @@
+"""K layer: the gestural score of one time window <-> an arithmetic-coded payload.
+
+input (encoder): a ``KWindow`` -- the phonemes, keys and events of a stretch of
+programme (about a second), with window-relative phoneme indices and groups;
+output: payload bytes (one K packet's). The decoder inverts it exactly, times
+on a 10 ms grid (every time within 5 ms of the original).
+
+What is coded, in this order (``docs/stream.md`` has every bit):
+
+1. the phasing model (``score.timing``);
+2. the phonemes: symbols by a bigram table trained on French, with NEWGROUP
+   (a new breath group: group step, pause before it) and END symbols; for each
+   phoneme its gap to the previous one (0 inside a group) and its duration
+   (10 ms units) by a per-phoneme table;
+3. the non-speech events (kind, start, duration; not their text);
+4. the keys, as an edit of the keys the chart predicts from the phonemes
+   (``codec.keys.keys_for_group`` per breath group, rest keys where
+   ``codec.phasing`` puts them): a predicted key costs a fraction of a bit;
+5. the six gesture times of every key, as residuals (10 ms) against
+   ``codec.phasing.phase`` run on the decoded keys and phonemes, or, for keys
+   it cannot phase, against the previous key; optionally differenced from the
+   previous residual of the same field (one flag per window, the encoder picks
+   the cheaper).
+
+Not carried: the written words, subtitle texts and cue list, event texts, the
+score's total duration.
+"""
+
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass, field
+from functools import lru_cache
+from importlib import resources
+from typing import Callable, Sequence
+
+from .. import chart, phasing
+from ..errors import StreamError
+from ..keys import Key, Word, keys_for_group
+from ..score import EVENT_KINDS, TIMINGS, Event, KeyGesture, PhonemeTime
+from .arith import BitContext, Decoder, Encoder, FreqTable
+
+TICK_MS = 10                      #: time resolution of the K layer
+PHONEMES: tuple[str, ...] = tuple(chart.inventory())
+NEWGROUP = len(PHONEMES)          #: symbol 36
+END = NEWGROUP + 1                #: symbol 37
+CTX_START = END                   #: bigram context at the start of a window
+N_SYMBOLS = END + 1
+DUR_DIRECT = 40                   #: durations 0..39 ticks coded directly, then an escape
+MAX_PHONEMES = 255
+MAX_KEYS = 255
+MAX_EVENTS = 16
+MAX_KEY_PHONEMES = 8
+TIMING_CODES = TIMINGS            #: index = code (2 values of uniform(4); 2, 3 reserved)
+N_TIMING_CODES = 4
+FIELDS = ("shape_onset_ms", "shape_target_ms", "shape_offset_ms",
+          "placement_onset_ms", "placement_target_ms", "placement_offset_ms")
+KINDS = ("CV", "C", "V", "rest")
+
+#: adaptive binary contexts: name -> number of contexts (their trained initial P(1) ship in
+#: codec/data/stream_k_contexts.tsv); the order is the specification's
+CONTEXTS: dict[str, int] = {
+    "first_z": 1, "first_s": 1, "first_m": 4,
+    "gap_z": 1, "gap_s": 1, "gap_m": 4,
+    "pause_z": 1, "pause_s": 1, "pause_m": 8,
+    "group_m": 3,
+    "dur_m": 4,
+    "ev_more": 1, "ev_start_z": 1, "ev_start_s": 1, "ev_start_m": 8, "ev_dur_m": 12,
+    "op_match": 3, "op_end": 1, "op_ins": 1, "op_del": 1,
+    "k_nph_m": 3, "k_first_has": 1, "k_first_z": 1, "k_first_s": 1, "k_first_m": 4,
+    "k_grp_z": 1, "k_grp_s": 1, "k_grp_m": 3,
+    "t_diff": 1, "t_z": 12, "t_s": 12, "t_m": 6,
+}
+
+
+def tick(ms: int) -> int:
+    """Milliseconds -> the nearest 10 ms tick (halves up): every time on air."""
+    return (int(ms) + TICK_MS // 2) // TICK_MS
+
+
+@dataclass
+class KWindow:
+    """One K packet's content. Times in ms of programme time (on the 10 ms grid once decoded).
+
+    ``phonemes[i].group`` and ``keys[j].group`` are relative to the group the
+    window opens in (0 = the group of the last phoneme before the window);
+    ``keys[j].first_phoneme`` indexes ``phonemes`` (-1: none).
+    """
+    t_ms: int
+    timing: str = "gibert2005"
+    phonemes: list[PhonemeTime] = field(default_factory=list)
+    keys: list[KeyGesture] = field(default_factory=list)
+    events: list[Event] = field(default_factory=list)
+
+
+# --- tables --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Tables:
+    bigram: tuple[FreqTable, ...]      # per context symbol (0..37)
+    durations: tuple[FreqTable, ...]   # per phoneme
+    contexts: dict[str, tuple[int, ...]]
+
+    def fresh_contexts(self) -> dict[str, list[BitContext]]:
+        return {k: [BitContext(p) for p in v] for k, v in self.contexts.items()}
+
+
+def _read(name: str) -> list[list[str]]:
+    text = resources.files("codec").joinpath(f"data/{name}").read_text("utf-8")
+    return [ln.split("\t") for ln in text.splitlines() if ln.strip() and not ln.startswith("#")]
+
+
+@lru_cache(maxsize=1)
+def tables() -> Tables:
+    """The trained tables shipped in codec/data (see ``codec.stream.train_tables``)."""
+    try:
+        big = {r[0]: [int(x) for x in r[1:]] for r in _read("stream_k_bigram.tsv")}
+        dur = {r[0]: [int(x) for x in r[1:]] for r in _read("stream_k_durations.tsv")}
+        ctx: dict[str, list[int]] = {k: [2048] * n for k, n in CONTEXTS.items()}
+        for r in _read("stream_k_contexts.tsv"):
+            ctx[r[0]][int(r[1])] = int(r[2])
+        ctx_names = [*PHONEMES, "NEWGROUP", "START"]
+        return Tables(tuple(FreqTable(big[c]) for c in ctx_names),
+                      tuple(FreqTable(dur[p]) for p in PHONEMES),
+                      {k: tuple(v) for k, v in ctx.items()})
+    except (OSError, KeyError, IndexError, ValueError) as e:
+        from ..errors import ModelError
+        raise ModelError(f"codec/data/stream_k_*.tsv: the K-layer tables are missing or corrupt ({e}); "
+                         f"reinstall cuecast or run `python -m codec.stream.train_tables`") from None
+
+
+def default_tables() -> Tables:
+    """Flat tables (the trainer's starting point)."""
+    return Tables(tuple(FreqTable([1] * N_SYMBOLS) for _ in range(N_SYMBOLS)),
+                  tuple(FreqTable([1] * (DUR_DIRECT + 1)) for _ in PHONEMES),
+                  {k: (2048,) * n for k, n in CONTEXTS.items()})
+
+
+# --- predictions shared by both sides ------------------------------------------------
+
+def _ident(k: KeyGesture) -> tuple:
+    return (k.shape, k.placement, k.kind, tuple(k.phonemes), k.first_phoneme, k.group)
+
+
+def predicted_keys(phonemes: Sequence[PhonemeTime], timing: str) -> list[KeyGesture]:
+    """The keys the chart and the phasing model give for a window's phonemes."""
+    keys: list[Key] = []
+    i, n = 0, len(phonemes)
+    while i < n:
+        j = i
+        while j < n and phonemes[j].group == phonemes[i].group:
+            j += 1
+        g = phonemes[i].group
+        base = len(keys)
+        for k in keys_for_group([Word("", tuple(p.symbol for p in phonemes[i:j]))], g):
+            keys.append(Key(k.shape, k.placement, k.phonemes, "", k.kind, base + k.position, g, 0))
+        i = j
+    if not keys:
+        return []
+    return phasing.phase(keys, list(phonemes), timing)
+
+
+def _phase_predictions(keys: Sequence[KeyGesture], phonemes: Sequence[PhonemeTime],
+                       timing: str) -> list[tuple[int, ...] | None]:
+    """Per key, the six times ``codec.phasing`` gives (None where it cannot say)."""
+    out: list[tuple[int, ...] | None] = [None] * len(keys)
+    speech = [(i, k) for i, k in enumerate(keys) if k.kind != "rest"]
+    if not speech or timing not in phasing.MODELS:
+        return out
+    phs: list[PhonemeTime] = []
+    ks: list[Key] = []
+    for _, k in speech:
+        f, m = k.first_phoneme, len(k.phonemes)
+        if m == 0 or f < 0 or f + m > len(phonemes) or k.kind not in ("CV", "C", "V"):
+            return out
+        for s, p in zip(k.phonemes, phonemes[f:f + m]):
+            if s != p.symbol:
+                return out
+        phs.extend(phonemes[f:f + m])
+        ks.append(Key(k.shape, k.placement, tuple(k.phonemes), "", k.kind, 0, k.group, 0))
+    try:
+        g = phasing.phase(ks, phs, timing)
+    except (ValueError, KeyError, IndexError):
+        return out
+    # walk both lists: speech keys match one to one, a rest follows the same speech key
+    gi = 0
+    si = -1
+    rest_after: dict[int, KeyGesture] = {}
+    sp: list[KeyGesture] = []
+    for kg in g:
+        if kg.kind == "rest":
+            rest_after[si] = kg
+        else:
+            sp.append(kg)
+            si += 1
+    si = -1
+    for i, k in enumerate(keys):
+        if k.kind == "rest":
+            r = rest_after.get(si)
+            if r is not None:
+                out[i] = tuple(getattr(r, f) for f in FIELDS)
+        else:
+            si += 1
+            out[i] = tuple(getattr(sp[si], f) for f in FIELDS)
+        gi += 1
+    return out
+
+
+def _fallback(prev: tuple[int, ...] | None, t_ms: int) -> tuple[int, ...]:
+    if prev is None:
+        return (t_ms,) * 6
+    return (prev[2], prev[2] + 200, prev[2] + 200, prev[5], prev[5] + 200, prev[5] + 200)
+
+
+def _order(v: list[int]) -> tuple[int, ...]:
+    """Decoded times keep onset <= target <= offset (a tie broken by a 10 ms grid)."""
+    for a in (0, 3):
+        if v[a] > v[a + 1]:
+            v[a] = v[a + 1]
+        if v[a + 2] < v[a + 1]:
+            v[a + 2] = v[a + 1]
+    return tuple(v)
+
+
+# --- the coder -------------------------------------------------------------------------
+
+class _Enc:
+    """Encoder side of the symmetric routines below (same call pattern as _Dec)."""
+
+    def __init__(self, tabs: Tables, counter: Callable | None = None):
+        self.e = Encoder()
+        self.t = tabs
+        self.c = tabs.fresh_contexts()
+        self.count = counter
+
+    def bit(self, name: str, i: int, b: int) -> int:
+        if self.count:
+            self.count(name, i, b)
+        self.e.bit(self.c[name][i], b)
+        return b
+
+    def uint(self, name: str, v: int) -> int:
+        ctx = self.c[name]
+        if self.count:
+            x = v + 1
+            n = x.bit_length() - 1
+            for k in range(n):
+                self.count(name, min(k, len(ctx) - 1), 1)
+            self.count(name, min(n, len(ctx) - 1), 0)
+        self.e.uint(v, ctx)
+        return v
+
+    def sint(self, pre: str, v: int) -> int:
+        self.bit(f"{pre}_z", 0, 1 if v == 0 else 0)
+        if v:
+            self.bit(f"{pre}_s", 0, 1 if v < 0 else 0)
+            self.uint(f"{pre}_m", abs(v) - 1)
+        return v
+
+    def sint_i(self, z: str, s: str, m: str, i: int, v: int) -> int:
+        self.bit(z, i, 1 if v == 0 else 0)
+        if v:
+            self.bit(s, i, 1 if v < 0 else 0)
+            self.uint(m, abs(v) - 1)
+        return v
+
+    def symbol(self, table: FreqTable, s: int, what: str = "") -> int:
+        if self.count:
+            self.count(what, -1, s)
+        self.e.symbol(table, s)
+        return s
+
+    def uniform(self, v: int, n: int) -> int:
+        self.e.uniform(v, n)
+        return v
+
+
+class _Dec:
+    def __init__(self, tabs: Tables, data: bytes):
+        self.d = Decoder(data)
+        self.t = tabs
+        self.c = tabs.fresh_contexts()
+
+    def bit(self, name: str, i: int, b=None) -> int:
+        return self.d.bit(self.c[name][i])
+
+    def uint(self, name: str, v=None) -> int:
+        return self.d.uint(self.c[name])
+
+    def sint(self, pre: str, v=None) -> int:
+        return self.d.sint(self.c[f"{pre}_z"][0], self.c[f"{pre}_s"][0], self.c[f"{pre}_m"])
+
+    def sint_i(self, z: str, s: str, m: str, i: int, v=None) -> int:
+        return self.d.sint(self.c[z][i], self.c[s][i], self.c[m])
+
+    def symbol(self, table: FreqTable, s=None, what: str = "") -> int:
+        return self.d.symbol(table)
+
+    def uniform(self, v, n: int) -> int:
+        return self.d.uniform(n)
+
+
+def encode(win: KWindow, tabs: Tables | None = None, counter: Callable | None = None) -> bytes:
+    """KWindow -> payload bytes (the cheaper of the two residual modes)."""
+    tabs = tabs or tables()
+    best = None
+    for diff in (0, 1):
+        c = _Enc(tabs)
+        _code(c, win, diff)
+        data = c.e.finish()
+        if best is None or len(data) < len(best[0]):
+            best = (data, diff)
+    if counter is not None:
+        _code(_Enc(tabs, counter), win, best[1])
+    return best[0]
+
+
+def decode(payload: bytes, t_ms: int, tabs: Tables | None = None) -> KWindow:
+    """Payload bytes -> KWindow; any bytes either decode or raise StreamError."""
+    tabs = tabs or tables()
+    c = _Dec(tabs, bytes(payload))
+    win = KWindow(t_ms)
+    try:
+        _code(c, win, None)
+    except (ValueError, IndexError, KeyError) as e:
+        raise StreamError(f"K packet at {t_ms} ms: undecodable payload ({e})") from None
+    return win
+
+
+def _code(c, win: KWindow, diff: int | None) -> None:
+    """The K payload, written (c = _Enc) or read (c = _Dec) by the same code."""
+    enc = isinstance(c, _Enc)
+    T = tick(win.t_ms)
+    # 1. timing
+    if enc:
+        if win.timing not in TIMING_CODES:
+            raise StreamError(f"timing {win.timing!r} cannot be carried (use one of {', '.join(TIMING_CODES)})")
+        code = TIMING_CODES.index(win.timing)
+    tcode = c.uniform(code if enc else None, N_TIMING_CODES)
+    if tcode >= len(TIMING_CODES):
+        raise StreamError(f"K packet at {win.t_ms} ms: unknown timing code {tcode}")
+    timing = TIMING_CODES[tcode]
+    win.timing = timing
+
+    # 2. phonemes
+    src = win.phonemes if enc else None
+    out: list[PhonemeTime] = []
+    ctx = CTX_START
+    group = 0
+    prev_end: int | None = None
+    pending_pause: int | None = None
+    i = 0
+    while True:
+        if enc:
+            if i < len(src):
+                p = src[i]
+                sym = NEWGROUP if p.group != group else PHONEMES.index(chart.normalize(p.symbol))
+            else:
+                sym = END
+        s = c.symbol(c.t.bigram[ctx], sym if enc else None, "bigram" + str(ctx))
+        if s == END:
+            if ctx == NEWGROUP:
+                raise StreamError(f"K packet at {win.t_ms} ms: a breath group with no phoneme")
+            break
+        if s == NEWGROUP:
+            if ctx == NEWGROUP:
+                raise StreamError(f"K packet at {win.t_ms} ms: two group marks in a row")
+            step = c.uint("group_m", (src[i].group - group - 1) if enc else None) + 1
+            group += step
+            if out:  # the pause from the previous phoneme (none before the window's first)
+                pending_pause = c.sint("pause", (tick(src[i].start_ms) - prev_end) if enc else None)
+            ctx = NEWGROUP
+            continue
+        if len(out) >= MAX_PHONEMES:
+            raise StreamError(f"K packet at {win.t_ms} ms: more than {MAX_PHONEMES} phonemes")
+        sym_s = PHONEMES[s]
+        if not out:
+            start = T + c.sint("first", (tick(src[i].start_ms) - T) if enc else None)
+        elif pending_pause is not None:
+            start = prev_end + pending_pause
+        else:
+            start = prev_end + c.sint("gap", (tick(src[i].start_ms) - prev_end) if enc else None)
+        pending_pause = None
+        if enc:
+            d = tick(src[i].end_ms) - tick(src[i].start_ms)
+        dv = c.symbol(c.t.durations[s], min(d, DUR_DIRECT) if enc else None, "dur" + sym_s)
+        if dv == DUR_DIRECT:
+            dv += c.uint("dur_m", (d - DUR_DIRECT) if enc else None)
+        out.append(PhonemeTime(sym_s, start * TICK_MS, (start + dv) * TICK_MS, group))
+        prev_end = start + dv
+        ctx = s
+        i += 1
+    if enc and len(out) != len(src):
+        raise StreamError("internal: phoneme count mismatch")
+    win.phonemes = out if not enc else win.phonemes
+    phon = out  # the decoder's view, shared by both sides from here on
+
+    # 3. events
+    evs = win.events if enc else []
+    n_ev = 0
+    dec_events: list[Event] = []
+    while True:
+        more = c.bit("ev_more", 0, (1 if n_ev < len(evs) else 0) if enc else None)
+        if not more:
+            break
+        if n_ev >= MAX_EVENTS:
+            raise StreamError(f"K packet at {win.t_ms} ms: more than {MAX_EVENTS} events")
+        if enc:
+            ev = evs[n_ev]
+            if ev.kind not in EVENT_KINDS:
+                raise StreamError(f"event kind {ev.kind!r} cannot be carried (use one of {', '.join(EVENT_KINDS)})")
+        kind = EVENT_KINDS[c.uniform(EVENT_KINDS.index(ev.kind) if enc else None, len(EVENT_KINDS))]
+        st = T + c.sint("ev_start", (tick(ev.start_ms) - T) if enc else None)
+        du = c.uint("ev_dur_m", (tick(ev.end_ms) - tick(ev.start_ms)) if enc else None)
+        dec_events.append(Event(kind, st * TICK_MS, (st + du) * TICK_MS, ""))
+        n_ev += 1
+    if not enc:
+        win.events = dec_events
+
+    # 4. keys: an edit of the predicted keys
+    pred = predicted_keys(phon, timing) if phon else []
+    actual = win.keys if enc else None
+    ops: list[tuple[str, int]] = []
+    if enc:
+        ops = _edit_script([_ident(k) for k in pred], [_ident(_norm_key(k)) for k in actual])
+    keys: list[KeyGesture] = []
+    pi = 0
+    oi = 0
+    n_ops = 0
+    while True:
+        n_ops += 1
+        if n_ops > 2 * MAX_KEYS + 2:
+            raise StreamError(f"K packet at {win.t_ms} ms: too many key edits")
+        op = ops[oi][0] if enc else None
+        if pi < len(pred):
+            sel = 1 if pred[pi].kind == "rest" else 0
+            if pi == len(pred) - 1 and sel:
+                sel = 2
+            if c.bit("op_match", sel, (1 if op == "match" else 0) if enc else None):
+                keys.append(_copy_key(pred[pi]))
+                pi += 1
+                oi += 1
+            elif c.bit("op_ins", 0, (1 if op == "insert" else 0) if enc else None):
+                keys.append(_key_explicit(c, actual[ops[oi][1]] if enc else None, keys, win))
+                oi += 1
+            elif c.bit("op_del", 0, (1 if op == "delete" else 0) if enc else None):
+                pi += 1
+                oi += 1
+            else:
+                keys.append(_key_explicit(c, actual[ops[oi][1]] if enc else None, keys, win))
+                pi += 1
+                oi += 1
+        else:
+            if c.bit("op_end", 0, (1 if op == "end" else 0) if enc else None):
+                break
+            keys.append(_key_explicit(c, actual[ops[oi][1]] if enc else None, keys, win))
+            oi += 1
+        if len(keys) > MAX_KEYS:
+            raise StreamError(f"K packet at {win.t_ms} ms: more than {MAX_KEYS} keys")
+
+    # 5. gesture times
+    dflag = c.bit("t_diff", 0, diff if enc else None)
+    preds = _phase_predictions(keys, phon, timing)
+    last_r = [0] * 6
+    prev_dec: tuple[int, ...] | None = None
+    for j, k in enumerate(keys):
+        base = preds[j] if preds[j] is not None else _fallback(prev_dec, T * TICK_MS)
+        rs = 6 if k.kind == "rest" else 0
+        vals = []
+        for f in range(6):
+            if enc:
+                r = (getattr(actual[j], FIELDS[f]) - base[f] + TICK_MS // 2) // TICK_MS
+                v = r - last_r[f] if dflag else r
+            v = c.sint_i("t_z", "t_s", "t_m", rs + f, v if enc else None)
+            r = v + last_r[f] if dflag else v
+            last_r[f] = r
+            vals.append(base[f] + TICK_MS * r)
+        prev_dec = _order(vals)
+        for f in range(6):
+            setattr(k, FIELDS[f], prev_dec[f])
+    if not enc:
+        win.keys = keys
+
+
+def _norm_key(k: KeyGesture) -> KeyGesture:
+    ph = [chart.normalize(p) for p in k.phonemes]
+    if ph != list(k.phonemes):
+        return KeyGesture(**{**k.__dict__, "phonemes": ph})
+    return k
+
+
+def _copy_key(k: KeyGesture) -> KeyGesture:
+    return KeyGesture(k.shape, k.placement, k.kind, list(k.phonemes), "", k.first_phoneme, k.group)
+
+
+def _key_explicit(c, k: KeyGesture | None, keys: list[KeyGesture], win: KWindow) -> KeyGesture:
+    enc = k is not None
+    if enc:
+        k = _norm_key(k)
+        if not (0 <= k.shape <= chart.N_SHAPES and 0 <= k.placement <= chart.N_PLACEMENTS) or k.kind not in KINDS:
+            raise StreamError(f"key ({k.shape}, {k.placement}, {k.kind}) cannot be carried")
+        if len(k.phonemes) > MAX_KEY_PHONEMES:
+            raise StreamError(f"a key covering {len(k.phonemes)} phonemes cannot be carried (max {MAX_KEY_PHONEMES})")
+    shape = c.uniform(k.shape if enc else None, chart.N_SHAPES + 1)
+    placement = c.uniform(k.placement if enc else None, chart.N_PLACEMENTS + 1)
+    kind = KINDS[c.uniform(KINDS.index(k.kind) if enc else None, len(KINDS))]
+    n = c.uint("k_nph_m", len(k.phonemes) if enc else None)
+    if n > MAX_KEY_PHONEMES:
+        raise StreamError(f"K packet at {win.t_ms} ms: a key with {n} phonemes")
+    phs = [PHONEMES[c.uniform(PHONEMES.index(k.phonemes[q]) if enc else None, len(PHONEMES))] for q in range(n)]
+    cursor = 0
+    gref = 0
+    for q in reversed(keys):
+        if q.first_phoneme >= 0:
+            cursor = q.first_phoneme + len(q.phonemes)
+            break
+    if keys:
+        gref = keys[-1].group
+    has = c.bit("k_first_has", 0, (1 if k.first_phoneme >= 0 else 0) if enc else None)
+    first = -1
+    if has:
+        first = cursor + c.sint("k_first", (k.first_phoneme - cursor) if enc else None)
+        if first < 0:
+            raise StreamError(f"K packet at {win.t_ms} ms: a key before the window's phonemes")
+    group = gref + c.sint("k_grp", (k.group - gref) if enc else None)
+    return KeyGesture(shape, placement, kind, phs, "", first, group)
+
+
+def _edit_script(pred: list[tuple], act: list[tuple]) -> list[tuple[str, int]]:
+    """Ops turning pred into act: (match|subst|insert|delete|end, index in act)."""
+    ops: list[tuple[str, int]] = []
+    sm = difflib.SequenceMatcher(None, pred, act, autojunk=False)
+    for tag, i1, i2, j1, j2 in sm.get_opcodes():
+        if tag == "equal":
+            ops += [("match", j) for j in range(j1, j2)]
+        elif tag == "delete":
+            ops += [("delete", -1)] * (i2 - i1)
+        elif tag == "insert":
+            ops += [("insert", j) for j in range(j1, j2)]
+        else:
+            m = min(i2 - i1, j2 - j1)
+            ops += [("subst", j1 + q) for q in range(m)]
+            ops += [("delete", -1)] * ((i2 - i1) - m)
+            ops += [("insert", j1 + m + q) for q in range((j2 - j1) - m)]
+    ops.append(("end", -1))
+    # after the predicted keys run out, only insert/end are codable: already so (end last)
+    return ops
+
+
+# --- a score <-> its windows ---------------------------------------------------------
+
+DEFAULT_WINDOW_MS = 1000
+#: an empty K packet at least this often, so a decoder always knows the programme time
+KEEPALIVE_MS = 30000
+
+
+def split_score(score, window_ms: int = DEFAULT_WINDOW_MS) -> list[KWindow]:
+    """Cut a score into K windows of about ``window_ms``, on key boundaries.
+
+    A window holds whole predicted keys (so the decoder predicts the same keys
+    from its phonemes alone), prefers to end at a breath-group boundary once
+    it is half full, keeps a rest key with the key before it, and holds the
+    events that start in it; long stretches without speech get event-only or
+    empty windows (at least every ``KEEPALIVE_MS``).
+    """
+    from ..score import Score  # noqa: F401  (type only)
+    phs = score.phonemes
+    n = len(phs)
+    # predicted key segments: phoneme index ranges, never across a group
+    cuts: list[int] = []  # phoneme indices where a predicted key starts
+    i = 0
+    while i < n:
+        j = i
+        while j < n and phs[j].group == phs[i].group:
+            j += 1
+        syms = tuple(chart.normalize(p.symbol) for p in phs[i:j])
+        pos = i
+        for k in keys_for_group([Word("", syms)]):
+            cuts.append(pos)
+            pos += len(k.phonemes)
+        i = j
+    # windows of phonemes
+    win_start: list[int] = []   # first phoneme index of each phoneme window
+    t0 = None
+    for c in cuts:
+        t = phs[c].start_ms
+        new_group = c > 0 and phs[c].group != phs[c - 1].group
+        if t0 is None or t - t0 >= window_ms or (new_group and t - t0 >= window_ms // 2) \
+                or c - win_start[-1] >= MAX_PHONEMES - MAX_KEY_PHONEMES:
+            win_start.append(c)
+            t0 = t
+    wp = [0] * n
+    for w, a in enumerate(win_start):
+        b = win_start[w + 1] if w + 1 < len(win_start) else n
+        for q in range(a, b):
+            wp[q] = w
+    nw = len(win_start)
+    wins = [KWindow(tick(phs[a].start_ms) * TICK_MS, score.timing) for a in win_start]
+    # keys: with their first phoneme's window; others with the key before (or after, at the start)
+    kw: list[int] = []
+    for k in score.keys:
+        if 0 <= k.first_phoneme < n:
+            kw.append(wp[k.first_phoneme])
+        else:
+            kw.append(-1)
+    last = -1
+    for q in range(len(kw)):
+        if kw[q] < 0:
+            kw[q] = last
+        last = max(last, kw[q])
+        kw[q] = last
+    first_known = next((w for w in kw if w >= 0), 0)
+    kw = [w if w >= 0 else first_known for w in kw]
+    if nw == 0 and score.keys:
+        wins.append(KWindow(min(tick(k.shape_onset_ms) for k in score.keys) * TICK_MS, score.timing))
+        nw = 1
+    # window-relative phonemes and groups
+    g_in = [0] * nw
+    for w, a in enumerate(win_start):
+        g_in[w] = phs[a - 1].group if a > 0 else -1
+        b = win_start[w + 1] if w + 1 < nw else n
+        wins[w].phonemes = [PhonemeTime(p.symbol, p.start_ms, p.end_ms, p.group - g_in[w]) for p in phs[a:b]]
+    for k, w in zip(score.keys, kw):
+        base = win_start[w] if w < len(win_start) else 0
+        gi = g_in[w] if w < len(g_in) else -1
+        rel = KeyGesture(**{**k.__dict__})
+        rel.word = ""
+        rel.first_phoneme = k.first_phoneme - base if k.first_phoneme >= 0 else -1
+        rel.group = k.group - gi
+        wins[w].keys.append(rel)
+    # events: with the window they start in, or their own window when far from speech
+    extra: list[KWindow] = []
+    for ev in sorted(score.events, key=lambda e: (e.start_ms, e.end_ms)):
+        host = None
+        for w in range(nw - 1, -1, -1):
+            if wins[w].t_ms <= ev.start_ms:
+                host = w
+                break
+        if host is None and nw and wins[0].t_ms - ev.start_ms < window_ms:
+            host = 0
+        if host is not None and ev.start_ms - _window_end(wins[host]) < window_ms:
+            wins[host].events.append(ev)
+            continue
+        ex = next((x for x in extra if 0 <= ev.start_ms - x.t_ms < window_ms), None)
+        if ex is None:
+            ex = KWindow(tick(ev.start_ms) * TICK_MS, score.timing)
+            extra.append(ex)
+        ex.events.append(ev)
+    allw = sorted(wins + extra, key=lambda x: x.t_ms)
+    # keepalives in long silences
+    out: list[KWindow] = []
+    for x in allw:
+        while out and x.t_ms - out[-1].t_ms > KEEPALIVE_MS:
+            out.append(KWindow(out[-1].t_ms + KEEPALIVE_MS, score.timing))
+        out.append(x)
+    return out
+
+
+def _window_end(w: KWindow) -> int:
+    ends = [w.t_ms] + [p.end_ms for p in w.phonemes] + [k.placement_offset_ms for k in w.keys]
+    return max(ends)
+
+
+def join_windows(windows: Sequence[KWindow | None], timing: str | None = None):
+    """Decoded windows in order -> a Score (None: a lost window; indices stay consistent).
+
+    Phoneme indices and group numbers are rebuilt by counting; after a lost
+    window the group number steps by one, so the groups of the decoded score
+    stay distinct (they match the original exactly when nothing was lost).
+    """
+    from ..score import Score
+    s = Score(timing=timing or next((w.timing for w in windows if w is not None), "gibert2005"))
+    group = -1
+    lost_before = False
+    for w in windows:
+        if w is None:
+            lost_before = True
+            continue
+        g_in = group + 1 if lost_before and w.phonemes and w.phonemes[0].group == 0 else group
+        lost_before = False
+        base = len(s.phonemes)
+        for p in w.phonemes:
+            s.phonemes.append(PhonemeTime(p.symbol, p.start_ms, p.end_ms, g_in + p.group))
+        for k in w.keys:
+            q = KeyGesture(**{**k.__dict__})
+            q.first_phoneme = base + k.first_phoneme if k.first_phoneme >= 0 else -1
+            q.group = g_in + k.group
+            s.keys.append(q)
+        s.events.extend(Event(e.kind, e.start_ms, e.end_ms, e.text) for e in w.events)
+        if s.phonemes:
+            group = s.phonemes[-1].group
+        elif w.keys:
+            group = max(group, s.keys[-1].group)
+    ends = [0] + [p.end_ms for p in s.phonemes] + [e.end_ms for e in s.events] + \
+        [max(k.shape_offset_ms, k.placement_offset_ms) for k in s.keys]
+    s.duration_ms = max(ends)
+    return s
