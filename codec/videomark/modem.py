@@ -90,9 +90,10 @@ class VideoModem:
         self.key = bytes(key)
         self.band_lines = P.band_lines(self.height)
         # embedding: which row each band line belongs to, which symbol each column
-        pos_y = (np.arange(self.band_lines) + 0.5) * P.NOMINAL_HEIGHT / (P.ROW_LINES * self.height)
-        self._line_row = np.floor(pos_y).astype(np.int64)
-        self._embed_lines = np.nonzero(self._line_row < P.N_ROWS)[0]
+        self.embed_lines = P.embed_lines(self.height)
+        pos_y = (np.arange(self.embed_lines) + 0.5) * P.NOMINAL_HEIGHT / (P.ROW_LINES * self.height)
+        self._line_row = np.minimum(np.floor(pos_y).astype(np.int64), P.N_ROWS - 1)
+        self._embed_lines = np.arange(self.embed_lines)
         self._col_sym = np.minimum(np.floor((np.arange(self.width) + 0.5) * P.SYMBOLS_PER_ROW / self.width)
                                    .astype(np.int64), P.SYMBOLS_PER_ROW - 1)
         # detection: the centre lines of each row, the centre columns of each symbol

@@ -37,6 +37,11 @@ ROW_LINES = 8
 SYMBOLS_PER_ROW = 240
 #: run-in symbols at the start of every row (a keyed, balanced 0/1 pattern)
 RUNIN_SYMBOLS = 16
+#: the embedder extends the last row down to a multiple of this many lines of
+#: the picture it marks (at 720p the 10.67-line band becomes 16 lines), so no
+#: 8×8 or 4×4 transform block of the codec straddles the band's last symbols
+#: and the programme's picture; the detector still reads the nominal rows
+EMBED_ALIGN_LINES = 8
 #: luma levels of a 0 and a 1 (8-bit limited range: black and white)
 LEVEL_0 = 16
 LEVEL_1 = 235
@@ -77,5 +82,11 @@ assert PAYLOAD_BYTES == 32
 
 
 def band_lines(height: int) -> int:
-    """Lines the band occupies at this picture height (rounded up)."""
+    """Lines the nominal rows occupy at this picture height (rounded up): what the detector reads."""
     return -(-N_ROWS * ROW_LINES * height // NOMINAL_HEIGHT)
+
+
+def embed_lines(height: int) -> int:
+    """Lines the embedder replaces at this picture height: the band, aligned down to EMBED_ALIGN_LINES."""
+    n = band_lines(height)
+    return min(height, -(-n // EMBED_ALIGN_LINES) * EMBED_ALIGN_LINES)

@@ -1,0 +1,294 @@
+"""Video carrier benchmark: robustness, false packets, speed.
+
+`python -m bench videomark` writes under ``bench/results/``:
+
+- ``videomark_robustness.{md,csv,json}`` and ``videomark_robustness.png``:
+  packet loss after each attack of the broadcast chain (libx264 at 2 and
+  4 Mbit/s for 720p and 1080p, CRF 28, 1080p → 720p → 1080p, 50 → 25 fps,
+  a second H.264 generation), on generated hard content (moving gradients,
+  grain, captions, bright and dark tops, one-pixel stripes under the band,
+  scene cuts every 2 s, fades). Every attack runs libx264 ``-preset veryfast``
+  (worse pictures per bit than the slower presets broadcasters use).
+- ``videomark_false.{md,json}``: false packets over an hour of unmarked
+  generated video (only the top 64 lines of a 1920-wide picture are generated
+  and encoded: the detector reads nothing else), with a wrong key, and with
+  random bands that carry the right run-in (the CRC and Reed–Solomon alone).
+- ``videomark_speed.{md,json}``: embedding and detection per 1080p frame
+  (the modem alone, one core) and the whole file jobs with ffmpeg's decoding
+  and encoding.
+- ``videomark_band.png``: the top of a frame: source, marked, after the
+  hardest attack.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import pathlib
+import tempfile
+import time
+
+import numpy as np
+
+from codec.media import run_ffmpeg
+from codec.videomark import PAYLOAD_BYTES, VideoModem, embed_file, probe, scan_file, synth
+from codec.videomark.io import read_frames
+
+KEY = b"bench-videomark-key-0123456789"
+WRONG_KEY = b"bench-videomark-other-key-9876"
+SECONDS = 20                       # per source clip
+SOURCE_BITRATE = {1080: "8M", 720: "5M"}
+PRESET = "veryfast"
+FALSE_HOUR_FRAMES = 90_000         # one hour at 25 fps
+FALSE_CHUNKS = 6
+GATE_BYPASS_FRAMES = 20_000
+
+
+def _payloads(n: int) -> list[bytes]:
+    g = np.random.default_rng(2026)
+    return [g.bytes(PAYLOAD_BYTES) for _ in range(n)]
+
+
+def _x264(src, dst, *rc, vf=None, fps=None):
+    args = ["-i", str(src)]
+    if vf:
+        args += ["-vf", vf]
+    if fps:
+        args += ["-r", str(fps)]
+    run_ffmpeg(args + ["-c:v", "libx264", "-preset", PRESET, *rc, "-pix_fmt", "yuv420p", "-c:a", "copy",
+                       str(dst)], f"attack {dst}")
+    return dst
+
+
+# name, source, steps: each step (video filter or None, rate control options)
+ATTACKS = [
+    ("720p H.264 2 Mbit/s", "720p25", [(None, ["-b:v", "2M"])]),
+    ("720p H.264 4 Mbit/s", "720p25", [(None, ["-b:v", "4M"])]),
+    ("720p H.264 CRF 28", "720p25", [(None, ["-crf", "28"])]),
+    ("720p H.264 2 Mbit/s, second generation 2 Mbit/s", "720p25", [(None, ["-b:v", "2M"]), (None, ["-b:v", "2M"])]),
+    ("1080p H.264 2 Mbit/s", "1080p25", [(None, ["-b:v", "2M"])]),
+    ("1080p H.264 4 Mbit/s", "1080p25", [(None, ["-b:v", "4M"])]),
+    ("1080p H.264 CRF 28", "1080p25", [(None, ["-crf", "28"])]),
+    ("1080p H.264 2 Mbit/s, second generation 2 Mbit/s", "1080p25", [(None, ["-b:v", "2M"]), (None, ["-b:v", "2M"])]),
+    ("1080p → 720p (4 Mbit/s) → 1080p (4 Mbit/s)", "1080p25",
+     [("scale=1280:720", ["-b:v", "4M"]), ("scale=1920:1080", ["-b:v", "4M"])]),
+    ("1080p → 720p at 2 Mbit/s (read at 720p)", "1080p25", [("scale=1280:720", ["-b:v", "2M"])]),
+    ("1080p50 → 25 fps, 4 Mbit/s", "1080p50", [("fps=25", ["-b:v", "4M"])]),
+    ("1080p50 → 25 fps, 2 Mbit/s", "1080p50", [("fps=25", ["-b:v", "2M"])]),
+]
+
+SOURCES = {"720p25": (1280, 720, 25), "1080p25": (1920, 1080, 25), "1080p50": (1920, 1080, 50)}
+
+
+def _score(path, payloads, key=KEY):
+    got, wrong, conf, errs, frames = set(), 0, [], [], 0
+    for _i, p in scan_file(path, key):
+        frames += 1
+        if p is None:
+            continue
+        if p.counter < len(payloads) and p.payload == payloads[p.counter]:
+            got.add(p.counter)
+            conf.append(p.confidence)
+            errs.append(p.byte_errors)
+        else:
+            wrong += 1
+    return frames, got, wrong, conf, errs
+
+
+def robustness(results: pathlib.Path, work: pathlib.Path) -> list[dict]:
+    payloads = _payloads(SECONDS * 50)
+    marked, expected, embed_reports = {}, {}, {}
+    for name, (w, h, fps) in SOURCES.items():
+        src = work / f"src_{name}.mp4"
+        synth.write_video(src, w, h, fps, 1, SECONDS, seed=len(name) + fps,
+                          encoder_args=("-c:v", "libx264", "-preset", PRESET, "-b:v", SOURCE_BITRATE[h]))
+        mk = work / f"marked_{name}.mp4"
+        rep = embed_file(src, mk, lambda k: payloads[k], key=KEY, preset=PRESET)
+        marked[name], embed_reports[name] = mk, rep
+        expected[name] = rep.packets
+    rows = []
+    for name, srcname, steps in [("none (the marked file itself)", s, []) for s in SOURCES] + ATTACKS:
+        path = marked[srcname]
+        for j, (vf, rc) in enumerate(steps):
+            path = _x264(path, work / f"att_{len(rows)}_{j}.mp4", *rc, vf=vf)
+        info = probe(path)
+        frames, got, wrong, conf, errs = _score(path, payloads)
+        wk = sum(1 for _ in filter(None, (p for _i, p in scan_file(path, WRONG_KEY, info))))
+        exp = expected[srcname]
+        rows.append({
+            "attack": name, "source": srcname, "read_at": f"{info.width}x{info.height}@{info.fps_num}/{info.fps_den}",
+            "frames": frames, "packets_sent": exp, "packets_found": len(got),
+            "loss_pct": round(100 * (1 - len(got) / exp), 2), "wrong_packets": wrong, "wrong_key_packets": wk,
+            "mean_confidence": round(float(np.mean(conf)), 3) if conf else None,
+            "max_byte_errors": int(max(errs)) if errs else None,
+            "payload_kbit_s": round(embed_reports[srcname].bitrate_bps / 1000, 1),
+            "attacked_kbit_s_video": round((info.bit_rate or 0) / 1000),
+        })
+        print(f"  {name}: loss {rows[-1]['loss_pct']} % ({len(got)}/{exp}), wrong {wrong}, wrong key {wk}", flush=True)
+    keys = list(rows[0])
+    with open(results / "videomark_robustness.csv", "w", newline="") as f:
+        wr = csv.DictWriter(f, keys)
+        wr.writeheader()
+        wr.writerows(rows)
+    (results / "videomark_robustness.json").write_text(json.dumps(rows, indent=1))
+    md = ["# Video carrier: packet loss after the broadcast chain", "",
+          f"Generated hard content, {SECONDS} s per source (1080p25 and 720p25 from libx264 at 8 and 5 Mbit/s, "
+          f"1080p50 at 8 Mbit/s), marked by `embed_file` (re-encoded once like the source); attacks with "
+          f"libx264 `-preset {PRESET}`. Payload {PAYLOAD_BYTES} bytes per packet; at 50 fps each packet is "
+          "repeated on 2 frames. Loss = packets sent that no frame returned intact.", "",
+          "| attack | source | read at | frames | sent | found | loss % | wrong | wrong key | mean conf. | max byte err. | payload kbit/s |",
+          "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        md.append(f"| {r['attack']} | {r['source']} | {r['read_at']} | {r['frames']} | {r['packets_sent']} | "
+                  f"{r['packets_found']} | {r['loss_pct']} | {r['wrong_packets']} | {r['wrong_key_packets']} | "
+                  f"{r['mean_confidence']} | {r['max_byte_errors']} | {r['payload_kbit_s']} |")
+    md += ["", "Command: `.venv/bin/python -m bench videomark`"]
+    (results / "videomark_robustness.md").write_text("\n".join(md) + "\n")
+    _plot_loss(results, rows)
+    _plot_band(results, work, marked)
+    return rows
+
+
+def _plot_loss(results, rows):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(9, 0.45 * len(rows) + 1.2))
+    names = [r["attack"] for r in rows][::-1]
+    loss = [r["loss_pct"] for r in rows][::-1]
+    errs = [r["max_byte_errors"] or 0 for r in rows][::-1]
+    ax.barh(names, loss, color=["tab:red" if v > 1 else "tab:green" for v in loss])
+    for i, (v, e) in enumerate(zip(loss, errs)):
+        ax.text(max(v, 0) + 0.02, i, f"{v:.2f} %  (max {e}/16 byte errors)", va="center", fontsize=8)
+    ax.axvline(1.0, color="k", ls="--", lw=0.8)
+    ax.set_xlim(0, max(2.0, max(loss) * 1.3))
+    ax.set_xlabel("packet loss (%) — target ≤ 1 %")
+    ax.set_title("Video carrier after the broadcast chain")
+    ax.tick_params(axis="y", labelsize=8)
+    fig.tight_layout()
+    fig.savefig(results / "videomark_robustness.png", dpi=110)
+    plt.close(fig)
+
+
+def _plot_band(results, work, marked):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    src, mk = work / "src_1080p25.mp4", marked["1080p25"]
+    att = sorted(work.glob("att_7_1.mp4"))  # 1080p 2 Mbit/s, second generation
+    paths = [("source", src), ("marked", mk)] + ([("2 Mbit/s twice", att[0])] if att else [])
+    fig, axes = plt.subplots(len(paths), 1, figsize=(10, 1.3 * len(paths)))
+    for ax, (label, p) in zip(np.atleast_1d(axes), paths):
+        for i, (y, _u, _v) in enumerate(read_frames(p, top_lines=48)):
+            if i == 30:
+                break
+        ax.imshow(y[:48, :480], cmap="gray", vmin=0, vmax=255, aspect="auto", interpolation="nearest")
+        ax.set_title(f"{label}: top 48 lines, left quarter of frame 30", fontsize=8)
+        ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(results / "videomark_band.png", dpi=110)
+    plt.close(fig)
+
+
+def false_packets(results: pathlib.Path, work: pathlib.Path) -> dict:
+    modem = VideoModem(1920, 1080, 25, 1, KEY)
+    per = FALSE_HOUR_FRAMES // FALSE_CHUNKS
+    total = found = 0
+    t0 = time.perf_counter()
+    for c in range(FALSE_CHUNKS):
+        p = work / f"unmarked_{c}.mp4"
+        synth.write_video(p, 1920, 64, 25, 1, per / 25, seed=100 + c, audio=False,
+                          encoder_args=("-c:v", "libx264", "-preset", "ultrafast", "-crf", "28"))
+        for y, _u, _v in read_frames(p):
+            total += 1
+            found += modem.detect_frame(y) is not None
+        p.unlink()
+        print(f"  unmarked chunk {c + 1}/{FALSE_CHUNKS}: {total} frames, {found} false packets", flush=True)
+    hour_s = time.perf_counter() - t0
+    # the CRC and RS alone: random data behind this key's run-in (the gate passes every frame)
+    g = np.random.default_rng(7)
+    other = VideoModem(1920, 1080, 25, 1, WRONG_KEY)
+    y = np.full((modem.band_lines + 2, 1920), 128, np.uint8)
+    bypass_found = 0
+    for i in range(GATE_BYPASS_FRAMES):
+        bits = np.concatenate([modem._runin, g.integers(0, 2, (2, 224), dtype=np.uint8)], axis=1)
+        other_pkt = other.packet_bits(g.bytes(32), i)          # or a real packet of another key
+        if i % 2:
+            bits[:, 16:] = other_pkt[:, 16:]
+        y[:modem.embed_lines] = np.where(bits[modem._line_row][:, modem._col_sym], 235, 16)[:modem.embed_lines]
+        bypass_found += modem.detect_frame(y) is not None
+    out = {"unmarked_frames": total, "unmarked_seconds_of_video": total / 25, "unmarked_false_packets": found,
+           "unmarked_note": "top 64 lines of 1920-wide generated video, libx264 ultrafast CRF 28, read as 1080p",
+           "gate_bypass_frames": GATE_BYPASS_FRAMES, "gate_bypass_false_packets": bypass_found,
+           "gate_bypass_note": "right run-in, data random or another key's packet: Reed–Solomon + keyed CRC-32 alone",
+           "seconds": round(hour_s, 1)}
+    (results / "videomark_false.json").write_text(json.dumps(out, indent=1))
+    md = ["# Video carrier: false packets", "",
+          "| test | frames | false packets |", "|---|---|---|",
+          f"| unmarked generated video ({total / 25 / 60:.0f} min at 25 fps; {out['unmarked_note']}) | {total} | {found} |",
+          f"| right run-in, random data or another key's packet (the RS + keyed CRC-32 alone) | {GATE_BYPASS_FRAMES} | {bypass_found} |",
+          "", "Wrong-key reads of every attacked file are in `videomark_robustness.md` (column *wrong key*).",
+          "", "Command: `.venv/bin/python -m bench videomark`"]
+    (results / "videomark_false.md").write_text("\n".join(md) + "\n")
+    return out
+
+
+def speed(results: pathlib.Path, work: pathlib.Path) -> dict:
+    modem = VideoModem(1920, 1080, 25, 1, KEY)
+    fr = [y.copy() for (y, _u, _v), _ in zip(synth.frames(1920, 1080, 50, 25, seed=3), range(50))]
+    pay = _payloads(50)
+    t = time.perf_counter()
+    for i, y in enumerate(fr):
+        modem.embed_frame(y, pay[i], counter=i, inplace=True)
+    emb = (time.perf_counter() - t) / len(fr)
+    att = work / "att_7_1.mp4"  # the 1080p two-generation file: detection with corrections
+    ys = [y.copy() for (y, _u, _v), _ in zip(read_frames(att, top_lines=modem.band_lines + 2), range(200))] \
+        if att.exists() else fr
+    t = time.perf_counter()
+    for y in ys:
+        modem.detect_frame(y)
+    det = (time.perf_counter() - t) / len(ys)
+    unm = [y for y, _u, _v in synth.frames(1920, 64, 200, 25, seed=9)]
+    t = time.perf_counter()
+    for y in unm:
+        modem.detect_frame(y)
+    det_un = (time.perf_counter() - t) / len(unm)
+    # whole-file jobs, ffmpeg included
+    src = work / "src_1080p25.mp4"
+    rep = embed_file(src, work / "speed_marked.mp4", b"".join(_payloads(8)), key=KEY, preset=PRESET)
+    stats: dict = {}
+    t = time.perf_counter()
+    n = sum(1 for _ in scan_file(work / "speed_marked.mp4", KEY, stats=stats))
+    det_wall = time.perf_counter() - t
+    frame_s = 1 / 25
+    out = {"embed_ms_per_1080p_frame": round(emb * 1e3, 3), "embed_x_realtime_25fps": round(frame_s / emb, 1),
+           "detect_ms_per_1080p_frame_attacked": round(det * 1e3, 3), "detect_x_realtime_25fps": round(frame_s / det, 1),
+           "detect_ms_per_unmarked_frame": round(det_un * 1e3, 3),
+           "embed_file_seconds_per_second_of_1080p25": round(rep.wall_seconds / (rep.duration_ms / 1000), 3),
+           "embed_file_modem_share": round(rep.modem_seconds / rep.wall_seconds, 3),
+           "detect_file_seconds_per_second_of_1080p25": round(det_wall / (n / 25), 3),
+           "detect_file_modem_share": round(stats.get("modem_seconds", 0) / det_wall, 3),
+           "ffmpeg_encoder": f"libx264 -preset {PRESET} (2 threads shared)", "cpu_count": os.cpu_count()}
+    (results / "videomark_speed.json").write_text(json.dumps(out, indent=1))
+    md = ["# Video carrier: speed at 1080p25", "",
+          "| step | time | × real time |", "|---|---|---|",
+          f"| embed one 1080p frame (modem only, one core) | {out['embed_ms_per_1080p_frame']} ms | {out['embed_x_realtime_25fps']} |",
+          f"| detect one 1080p frame after 2 Mbit/s twice (modem only) | {out['detect_ms_per_1080p_frame_attacked']} ms | {out['detect_x_realtime_25fps']} |",
+          f"| detect one unmarked frame (modem only) | {out['detect_ms_per_unmarked_frame']} ms | {round(frame_s / det_un, 1)} |",
+          f"| embed_file, ffmpeg decode + libx264 {PRESET} encode included | {out['embed_file_seconds_per_second_of_1080p25']} s per s | "
+          f"{round(1 / out['embed_file_seconds_per_second_of_1080p25'], 2)} (modem {100 * out['embed_file_modem_share']:.1f} % of it) |",
+          f"| detect_file, ffmpeg decode included | {out['detect_file_seconds_per_second_of_1080p25']} s per s | "
+          f"{round(1 / out['detect_file_seconds_per_second_of_1080p25'], 2)} (modem {100 * out['detect_file_modem_share']:.1f} % of it) |",
+          "", "Command: `.venv/bin/python -m bench videomark`"]
+    (results / "videomark_speed.md").write_text("\n".join(md) + "\n")
+    return out
+
+
+def main(results_dir: pathlib.Path) -> None:
+    results_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="bench-videomark-") as d:
+        work = pathlib.Path(d)
+        robustness(results_dir, work)
+        speed(results_dir, work)
+        false_packets(results_dir, work)
