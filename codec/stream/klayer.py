@@ -7,11 +7,13 @@ on a 10 ms grid (every time within 5 ms of the original).
 
 What is coded, in this order (``docs/stream.md`` has every bit):
 
-1. the phasing model (``score.timing``);
-2. the phonemes: symbols by a bigram table trained on French, with NEWGROUP
+(the phasing model, ``score.timing``, travels in the packet header)
+1. the phonemes: symbols by a bigram table trained on French, with NEWGROUP
    (a new breath group: group step, pause before it) and END symbols; for each
    phoneme its gap to the previous one (0 inside a group) and its duration
    (10 ms units) by a per-phoneme table;
+2. a hint on the key that opens the next window (gap, kind; duration for
+   ``attina``), so the last key's offsets are predicted as well as the others;
 3. the non-speech events (kind, start, duration; not their text);
 4. the keys, as an edit of the keys the chart predicts from the phonemes
    (``codec.keys.keys_for_group`` per breath group, rest keys where
@@ -70,6 +72,7 @@ CONTEXTS: dict[str, int] = {
     "k_nph_m": 3, "k_first_has": 1, "k_first_z": 1, "k_first_s": 1, "k_first_m": 4,
     "k_grp_z": 1, "k_grp_s": 1, "k_grp_m": 3,
     "t_diff": 1, "t_z": 12, "t_s": 12, "t_m": 6,
+    "nx_has": 1, "nx_gap_z": 1, "nx_gap_s": 1, "nx_gap_m": 4, "nx_k": 2, "nx_d_m": 5,
 }
 
 
@@ -91,6 +94,8 @@ class KWindow:
     phonemes: list[PhonemeTime] = field(default_factory=list)
     keys: list[KeyGesture] = field(default_factory=list)
     events: list[Event] = field(default_factory=list)
+    #: the key opening the next window: (kind, A1 ms, D ms), or None
+    next_key: tuple[str, int, int] | None = None
 
 
 # --- tables --------------------------------------------------------------------------
@@ -142,7 +147,38 @@ def _ident(k: KeyGesture) -> tuple:
     return (k.shape, k.placement, k.kind, tuple(k.phonemes), k.first_phoneme, k.group)
 
 
-def predicted_keys(phonemes: Sequence[PhonemeTime], timing: str) -> list[KeyGesture]:
+_VIRTUAL = {"CV": ("t", "a"), "C": ("t",), "V": ("a",)}
+
+
+def _virtual(nxt: tuple[str, int, int] | None, group: int) -> tuple[list[Key], list[PhonemeTime]]:
+    """A stand-in for the next window's first key: its kind, A1 and D are all phasing needs."""
+    if nxt is None:
+        return [], []
+    kind, a1, d = nxt
+    syms = _VIRTUAL[kind]
+    cut = a1 + d // 2 if len(syms) == 2 else a1 + d
+    times = [(a1, cut), (cut, a1 + d)] if len(syms) == 2 else [(a1, a1 + d)]
+    k = Key(*keys_for_group([Word("", syms)])[0].__dict__.values())
+    return [k], [PhonemeTime(s_, a, b, group) for s_, (a, b) in zip(syms, times)]
+
+
+def _phase(keys: list[Key], phs: list[PhonemeTime], timing: str,
+           nxt: tuple[str, int, int] | None) -> list[KeyGesture]:
+    """codec.phasing.phase with the next window's first key appended, then dropped."""
+    vk, vp = _virtual(nxt, phs[-1].group if phs else 0)
+    g = phasing.phase(keys + vk, phs + vp, timing)
+    if vk:
+        n_speech = 0
+        for i, kg in enumerate(g):
+            if kg.kind != "rest":
+                n_speech += 1
+                if n_speech > len(keys):
+                    return g[:i]
+    return g
+
+
+def predicted_keys(phonemes: Sequence[PhonemeTime], timing: str,
+                   nxt: tuple[str, int, int] | None = None) -> list[KeyGesture]:
     """The keys the chart and the phasing model give for a window's phonemes."""
     keys: list[Key] = []
     i, n = 0, len(phonemes)
@@ -157,11 +193,11 @@ def predicted_keys(phonemes: Sequence[PhonemeTime], timing: str) -> list[KeyGest
         i = j
     if not keys:
         return []
-    return phasing.phase(keys, list(phonemes), timing)
+    return _phase(keys, list(phonemes), timing, nxt)
 
 
 def _phase_predictions(keys: Sequence[KeyGesture], phonemes: Sequence[PhonemeTime],
-                       timing: str) -> list[tuple[int, ...] | None]:
+                       timing: str, nxt: tuple[str, int, int] | None = None) -> list[tuple[int, ...] | None]:
     """Per key, the six times ``codec.phasing`` gives (None where it cannot say)."""
     out: list[tuple[int, ...] | None] = [None] * len(keys)
     speech = [(i, k) for i, k in enumerate(keys) if k.kind != "rest"]
@@ -179,7 +215,7 @@ def _phase_predictions(keys: Sequence[KeyGesture], phonemes: Sequence[PhonemeTim
         phs.extend(phonemes[f:f + m])
         ks.append(Key(k.shape, k.placement, tuple(k.phonemes), "", k.kind, 0, k.group, 0))
     try:
-        g = phasing.phase(ks, phs, timing)
+        g = _phase(ks, phs, timing, nxt)
     except (ValueError, KeyError, IndexError):
         return out
     # walk both lists: speech keys match one to one, a rest follows the same speech key
@@ -315,11 +351,11 @@ def encode(win: KWindow, tabs: Tables | None = None, counter: Callable | None = 
     return best[0]
 
 
-def decode(payload: bytes, t_ms: int, tabs: Tables | None = None) -> KWindow:
+def decode(payload: bytes, t_ms: int, timing: str = "gibert2005", tabs: Tables | None = None) -> KWindow:
     """Payload bytes -> KWindow; any bytes either decode or raise StreamError."""
     tabs = tabs or tables()
     c = _Dec(tabs, bytes(payload))
-    win = KWindow(t_ms)
+    win = KWindow(t_ms, timing)
     try:
         _code(c, win, None)
     except (ValueError, IndexError, KeyError) as e:
@@ -331,16 +367,9 @@ def _code(c, win: KWindow, diff: int | None) -> None:
     """The K payload, written (c = _Enc) or read (c = _Dec) by the same code."""
     enc = isinstance(c, _Enc)
     T = tick(win.t_ms)
-    # 1. timing
-    if enc:
-        if win.timing not in TIMING_CODES:
-            raise StreamError(f"timing {win.timing!r} cannot be carried (use one of {', '.join(TIMING_CODES)})")
-        code = TIMING_CODES.index(win.timing)
-    tcode = c.uniform(code if enc else None, N_TIMING_CODES)
-    if tcode >= len(TIMING_CODES):
-        raise StreamError(f"K packet at {win.t_ms} ms: unknown timing code {tcode}")
-    timing = TIMING_CODES[tcode]
-    win.timing = timing
+    timing = win.timing
+    if timing not in TIMING_CODES:
+        raise StreamError(f"timing {timing!r} cannot be carried (use one of {', '.join(TIMING_CODES)})")
 
     # 2. phonemes
     src = win.phonemes if enc else None
@@ -395,6 +424,20 @@ def _code(c, win: KWindow, diff: int | None) -> None:
     win.phonemes = out if not enc else win.phonemes
     phon = out  # the decoder's view, shared by both sides from here on
 
+    # 2b. the next window's first key
+    nxt = None
+    if phon:
+        nk = win.next_key if enc else None
+        if c.bit("nx_has", 0, (1 if nk is not None else 0) if enc else None):
+            a1 = prev_end + c.sint("nx_gap", (tick(nk[1]) - prev_end) if enc else None)
+            is_cv = c.bit("nx_k", 0, (1 if nk[0] == "CV" else 0) if enc else None)
+            kind = "CV" if is_cv else ("V" if c.bit("nx_k", 1, (1 if nk[0] == "V" else 0) if enc else None) else "C")
+            d = c.uint("nx_d_m", max(0, tick(nk[1] + nk[2]) - tick(nk[1])) if enc else None) \
+                if timing == "attina" else 15
+            nxt = (kind, a1 * TICK_MS, d * TICK_MS)
+    if not enc:
+        win.next_key = nxt
+
     # 3. events
     evs = win.events if enc else []
     n_ev = 0
@@ -418,7 +461,7 @@ def _code(c, win: KWindow, diff: int | None) -> None:
         win.events = dec_events
 
     # 4. keys: an edit of the predicted keys
-    pred = predicted_keys(phon, timing) if phon else []
+    pred = predicted_keys(phon, timing, nxt) if phon else []
     actual = win.keys if enc else None
     ops: list[tuple[str, int]] = []
     if enc:
@@ -460,7 +503,7 @@ def _code(c, win: KWindow, diff: int | None) -> None:
 
     # 5. gesture times
     dflag = c.bit("t_diff", 0, diff if enc else None)
-    preds = _phase_predictions(keys, phon, timing)
+    preds = _phase_predictions(keys, phon, timing, nxt)
     last_r = [0] * 6
     prev_dec: tuple[int, ...] | None = None
     for j, k in enumerate(keys):
@@ -596,6 +639,12 @@ def split_score(score, window_ms: int = DEFAULT_WINDOW_MS) -> list[KWindow]:
             wp[q] = w
     nw = len(win_start)
     wins = [KWindow(tick(phs[a].start_ms) * TICK_MS, score.timing) for a in win_start]
+    for w in range(nw - 1):
+        a = win_start[w + 1]
+        k0 = keys_for_group([Word("", tuple(chart.normalize(p.symbol) for p in phs[a:a + 2]))])[0]
+        b = a + len(k0.phonemes) - 1
+        if phs[a].start_ms - phs[a - 1].end_ms < phasing.REST_MIN_GAP_MS * 4:
+            wins[w].next_key = (k0.kind, phs[a].start_ms, phs[b].end_ms - phs[a].start_ms)
     # keys: with their first phoneme's window; others with the key before (or after, at the start)
     kw: list[int] = []
     for k in score.keys:
