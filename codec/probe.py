@@ -67,6 +67,7 @@ class StreamInfo:
     bit_rate_measured: bool = False  # True when bit_rate comes from summing packets
     start_ms: int | None = None
     duration_ms: int | None = None
+    start_exact: Fraction | None = None  # start time in seconds, exactly as the container has it
     language: str | None = None
     title: str | None = None
     disposition: tuple[str, ...] = ()
@@ -97,6 +98,7 @@ class StreamInfo:
         d = {k: getattr(self, k) for k in self.__dataclass_fields__}
         d["frame_rate"] = None if self.frame_rate is None else f"{self.frame_rate.numerator}/{self.frame_rate.denominator}"
         d["disposition"] = list(self.disposition)
+        d["start_exact"] = None if self.start_exact is None else str(self.start_exact)
         return {k: v for k, v in d.items() if v not in (None, {}, [])}
 
 
@@ -263,6 +265,7 @@ def _stream_info(s, type_index: int) -> StreamInfo:
         disp = ()
     common = dict(index=s.index, kind=kind, type_index=type_index, codec=codec, profile=profile,
                   bit_rate=bit_rate, start_ms=_ms(s.start_time, tb), duration_ms=_ms(s.duration, tb),
+                  start_exact=None if s.start_time is None or tb is None else Fraction(s.start_time) * Fraction(tb),
                   language=md.get("language") or getattr(s, "language", None) or None,
                   title=md.get("title"), disposition=disp, metadata=md)
     if kind == "audio" and cc is not None:

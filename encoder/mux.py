@@ -321,7 +321,6 @@ def write_programme(src: str | os.PathLike, out: str | os.PathLike, *,
     fmt = output_format(out, info)
     ast = audio_settings or AudioSettings()
     vst = video_settings or VideoSettings()
-    base = info.start_ms or 0
 
     inputs: list[str] = ["-i", str(src)]
     feeders: list[_Feeder] = []
@@ -338,9 +337,6 @@ def write_programme(src: str | os.PathLike, out: str | os.PathLike, *,
             if b.ndim != 2 or b.shape[1] != ch:
                 raise ValueError(f"marked audio must be (n, {ch}) samples, got {b.shape}")
 
-        offset = (a_src.start_ms or 0) - base
-        if offset:
-            inputs += ["-itsoffset", f"{offset / 1000:.3f}"]
         inputs += ["-f", "f32le", "-ar", str(a_src.sample_rate), "-ac", str(ch)]
         if a_src.layout:
             inputs += ["-ch_layout", a_src.layout]
@@ -361,9 +357,6 @@ def write_programme(src: str | os.PathLike, out: str | os.PathLike, *,
         rate = v_src.frame_rate
         if not rate:
             raise MediaError(f"{src}: its video track has no frame rate ffmpeg can tell; cannot re-encode it")
-        offset = (v_src.start_ms or 0) - base
-        if offset:
-            inputs += ["-itsoffset", f"{offset / 1000:.3f}"]
         r, w = os.pipe()
         pass_fds.append(r)
         child_fds.append(r)
@@ -381,11 +374,11 @@ def write_programme(src: str | os.PathLike, out: str | os.PathLike, *,
         if _is_mp4_chapter_track(info, s):
             continue
         if a_src is not None and s.index == a_src.index:
-            maps += ["-map", f"{a_in}:a:0", *_audio_args(s, ast, o, src),
+            maps += ["-map", f"{a_in}:a:0", *_audio_args(s, ast, o, src), *_place(s, o, "asetpts"),
                      f"-map_metadata:s:{o}", f"0:s:{s.index}", f"-disposition:{o}", _disposition(s)]
             action = "re-encoded (marked audio)"
         elif v_src is not None and s.index == v_src.index:
-            maps += ["-map", f"{v_in}:v:0", *_video_args(s, vst, o, src),
+            maps += ["-map", f"{v_in}:v:0", *_video_args(s, vst, o, src), *_place(s, o, "setpts"),
                      f"-map_metadata:s:{o}", f"0:s:{s.index}", f"-disposition:{o}", _disposition(s)]
             if vst.frame_rate:
                 maps += [f"-r:{o}", f"{vst.frame_rate.numerator}/{vst.frame_rate.denominator}"]
@@ -396,7 +389,12 @@ def write_programme(src: str | os.PathLike, out: str | os.PathLike, *,
         report.streams.append({"output_index": o, "input_index": s.index, "kind": s.kind,
                                "codec": s.codec, "action": action})
         o += 1
-    globals_ = ["-map_metadata", "0", "-map_chapters", "0", "-copy_unknown", "-max_muxing_queue_size", "4096"]
+    # -copyts: the copied streams keep their timestamps exactly; the piped streams are placed
+    # at their original stream's start (a setpts filter), so sync holds to the sample
+    globals_ = ["-copyts", "-map_metadata", "0", "-map_chapters", "0", "-copy_unknown", "-max_muxing_queue_size", "4096"]
+    if fmt == "mpegts":
+        # the input's timestamps already hold the transport stream's mux delay: add none again
+        globals_ += ["-muxdelay", "0", "-muxpreload", "0"]
     if fmt in ("mp4", "mov"):
         globals_ += ["-movflags", "+faststart"] if _has_faststart(src) else []
 
@@ -443,6 +441,17 @@ def write_programme(src: str | os.PathLike, out: str | os.PathLike, *,
         report.video_frames = feeders[-1].count
     report.seconds = round(time.monotonic() - t0, 3)
     return report
+
+
+def _place(s: StreamInfo, o: int, filt: str) -> list[str]:
+    """Start piped stream o where the original stream s started (exactly: a rational in seconds).
+
+    (ffmpeg ignores -itsoffset on a raw pipe under -copyts; a setpts filter does the same job.)
+    """
+    t = s.start_exact
+    if not t:
+        return []
+    return [f"-filter:{o}", f"{filt}=PTS+({t.numerator}/{t.denominator})/TB"]
 
 
 def _wait(proc, feeders, progress, timeout, out):

@@ -1,0 +1,131 @@
+"""codec.probe: describing media, refusing broken media clearly, decoding through pipes."""
+
+from fractions import Fraction
+
+import numpy as np
+import pytest
+
+from codec.errors import CuecastError, MediaError
+from codec.probe import audio_blocks, probe, read_audio, video_frames
+from cuecast.material.programmes import click_times, flash_times, sync_programme
+
+
+@pytest.fixture(scope="module")
+def programme(tmp_path_factory):
+    p = tmp_path_factory.mktemp("probe") / "prog.mp4"
+    events = sync_programme(p, duration_ms=4000)
+    return p, events
+
+
+def test_probe_describes_streams_chapters_and_metadata(programme):
+    path, _ = programme
+    info = probe(path)
+    assert info.is_mp4 and info.duration_ms == 4000
+    v = info.video_stream(0)
+    assert (v.codec, v.width, v.height, v.pix_fmt, v.frame_rate) == ("h264", 320, 240, "yuv420p", Fraction(25))
+    a0, a1 = info.audio
+    assert (a0.codec, a0.sample_rate, a0.channels, a0.layout, a0.language) == ("aac", 48000, 2, "stereo", "fra")
+    assert (a1.channels, a1.layout, a1.language) == (1, "mono", "eng")
+    assert 100_000 < a0.bit_rate < 160_000
+    assert "default" in a0.disposition and "default" not in a1.disposition
+    s = info.subtitle_stream(0)
+    assert s.codec == "mov_text" and s.text is True and s.language == "fra"
+    assert [c.title for c in info.chapters] == ["Début", "Milieu"]
+    assert info.chapters[1].start_ms == 2000
+    assert info.metadata["title"] == "Essai de synchronisation"
+    assert info.to_json()["streams"][0]["frame_rate"] == "25/1"
+
+
+def test_scan_counts_packets_and_finds_the_stream_ends(programme):
+    path, _ = programme
+    info = probe(path, scan=True)
+    v = info.video_stream(0)
+    assert v.packets == 100 and v.end_ms == 4000
+    assert info.audio[0].packets >= 4000 * 48 // 1024
+
+
+def test_a_truncated_mp4_with_its_index_first_is_reported_as_truncated(programme, tmp_path):
+    path, _ = programme
+    cut = tmp_path / "cut.mp4"
+    data = path.read_bytes()
+    cut.write_bytes(data[: len(data) // 2])
+    with pytest.raises(MediaError, match=r"cut\.mp4.*truncated.*again"):
+        probe(cut, scan=True)
+
+
+def test_an_mp4_cut_before_its_index_is_reported_with_the_file_name(tmp_path):
+    p = tmp_path / "noindex.mp4"
+    sync_programme(p.with_suffix(".mkv"), duration_ms=2000, subtitles_track=False, chapters=False)
+    # an MP4 written without +faststart keeps its index (moov) at the end: cut it off
+    from codec.media import run_ffmpeg
+    full = tmp_path / "full.mp4"
+    run_ffmpeg(["-i", str(p.with_suffix(".mkv")), "-map", "0", "-c", "copy", str(full)], "remux")
+    data = full.read_bytes()
+    assert data.find(b"moov") > data.find(b"mdat")
+    p.write_bytes(data[: int(len(data) * 0.8)])
+    with pytest.raises(MediaError, match=r"noindex\.mp4.*(truncated|moov)"):
+        probe(p)
+
+
+def test_a_text_file_named_mp4_is_called_a_text_file(tmp_path):
+    p = tmp_path / "notes.mp4"
+    p.write_text("1\n00:00:01,000 --> 00:00:02,000\nBonjour\n", encoding="utf-8")
+    with pytest.raises(MediaError, match=r"notes\.mp4.*text file"):
+        probe(p)
+
+
+@pytest.mark.parametrize("make, words", [
+    (lambda p: None, "no such file"),
+    (lambda p: p.write_bytes(b""), "empty"),
+    (lambda p: p.mkdir(), "directory"),
+    (lambda p: p.write_bytes(bytes(range(256)) * 64), "not a media file"),
+])
+def test_unreadable_inputs_raise_media_errors_naming_the_file(tmp_path, make, words):
+    p = tmp_path / "prog.mp4"
+    make(p)
+    with pytest.raises(MediaError, match=words) as e:
+        probe(p)
+    assert str(p) in str(e.value)
+    assert isinstance(e.value, CuecastError)
+
+
+def test_a_programme_without_audio_says_so(tmp_path):
+    p = tmp_path / "mute.mp4"
+    from codec.media import run_ffmpeg
+    run_ffmpeg(["-f", "lavfi", "-i", "testsrc2=s=160x120:r=25:d=1", "-c:v", "libx264", str(p)], "mute")
+    info = probe(p)
+    with pytest.raises(MediaError, match=r"mute\.mp4.*no audio track"):
+        info.audio_stream(0)
+    with pytest.raises(MediaError, match=r"mute\.mp4.*no audio track"):
+        read_audio(p)
+
+
+def test_read_audio_gives_float32_at_the_streams_own_rate_with_clicks_in_place(programme):
+    path, events = programme
+    a = read_audio(path)
+    assert a.samples.dtype == np.float32 and a.samples.shape == (4000 * 48, 2) and a.sample_rate == 48000
+    clicks = click_times(a.samples, a.sample_rate)
+    assert len(clicks) == len(events)
+    assert np.max(np.abs(np.array(clicks) - np.array(events))) < 1.0
+    mono = read_audio(path, 1)
+    assert mono.samples.shape[1] == 1
+
+
+def test_audio_blocks_join_into_read_audio(programme):
+    path, _ = programme
+    blocks = list(audio_blocks(path, 10000))
+    assert all(len(b) == 10000 for b in blocks[:-1])
+    assert np.array_equal(np.concatenate(blocks), read_audio(path).samples)
+    part = read_audio(path, start_ms=1000, duration_ms=500)
+    assert len(part.samples) == 24000
+
+
+def test_video_frames_come_in_every_layout_with_the_flashes_in_place(programme):
+    path, events = programme
+    grey = list(video_frames(path, pix_fmt="gray"))
+    assert len(grey) == 100 and grey[0].shape == (240, 320)
+    assert flash_times(iter(grey)) == events
+    f = next(video_frames(path, pix_fmt="yuv420p"))
+    assert f.shape == (360, 320)
+    f = next(video_frames(path, pix_fmt="rgba", size=(160, 120)))
+    assert f.shape == (120, 160, 4)

@@ -1,0 +1,189 @@
+"""encoder.mux: marked streams re-encoded like the input, everything else copied untouched."""
+
+from pathlib import Path
+
+import av
+import numpy as np
+import pytest
+
+from codec.errors import MediaError
+from codec.probe import probe, read_audio, video_frames
+from cuecast.material.programmes import click_times, flash_times, sync_programme
+from encoder.mux import AudioSettings, extract_subtitles, write_programme
+
+
+def packets(path):
+    """Every packet of every stream: (pts, dts, duration, keyframe, bytes)."""
+    out = {}
+    with av.open(str(path)) as c:
+        for p in c.demux():
+            if p.size == 0 and p.pts is None:
+                continue
+            out.setdefault(p.stream_index, []).append((p.pts, p.dts, p.duration, p.is_keyframe, bytes(p)))
+    return out
+
+
+def sync_offsets(path):
+    """Click time minus flash time (ms) at each event, in programme time."""
+    info = probe(path)
+    base = info.start_ms or 0
+    v, a = info.video_stream(0), info.audio_stream(0)
+    flashes = flash_times(video_frames(path, pix_fmt="gray", info=info), v.frame_rate, (v.start_ms or 0) - base)
+    au = read_audio(path, info=info)
+    clicks = click_times(au.samples, au.sample_rate, (a.start_ms or 0) - base)
+    assert len(flashes) == len(clicks) > 2
+    return np.array(clicks) - np.array(flashes)
+
+
+def marked(x, seed=0):
+    """A stand-in for a marker's output: the programme's sound with a tone sweep added."""
+    t = np.arange(len(x)) / 48000
+    sweep = 0.2 * np.sin(2 * np.pi * (500 * t + 150 * t ** 2))
+    return (x * 0.8 + sweep[:, None]).astype(np.float32)
+
+
+@pytest.fixture(scope="module", params=["mp4", "mkv", "ts"])
+def programme(request, tmp_path_factory):
+    d = tmp_path_factory.mktemp(f"mux-{request.param}")
+    src = d / f"prog.{request.param}"
+    sync_programme(src, duration_ms=5000)
+    out = d / f"marked.{request.param}"
+    a = read_audio(src)
+    report = write_programme(src, out, audio=marked(a.samples))
+    return src, out, a, report
+
+
+def test_every_stream_but_the_marked_audio_is_copied_bit_identical(programme):
+    src, out, _, report = programme
+    a, b = packets(src), packets(out)
+    copied = [s for s in report.streams if s["action"] == "copied"]
+    assert {s["kind"] for s in copied} >= {"video", "audio"}
+    for s in copied:
+        assert b[s["output_index"]] == a[s["input_index"]], s
+
+
+def test_the_marked_audio_keeps_codec_bitrate_rate_and_layout(programme):
+    src, out, _, _ = programme
+    i, o = probe(src, scan=True), probe(out, scan=True)
+    assert len(i.streams) == len(o.streams)
+    for s, t in zip(i.streams, o.streams):
+        assert (s.kind, s.codec, s.language, s.disposition) == (t.kind, t.codec, t.language, t.disposition)
+        if s.kind == "audio":
+            assert (s.sample_rate, s.channels, s.layout) == (t.sample_rate, t.channels, t.layout)
+            assert abs(t.bit_rate - s.bit_rate) <= 0.1 * s.bit_rate
+        if s.kind == "video":
+            assert (s.frame_rate, s.width, s.height, s.pix_fmt) == (t.frame_rate, t.width, t.height, t.pix_fmt)
+    assert abs(o.duration_ms - i.duration_ms) <= 40           # one frame at 25 fps
+    assert [(c.start_ms, c.end_ms, c.title) for c in o.chapters] == [(c.start_ms, c.end_ms, c.title) for c in i.chapters]
+    assert o.metadata.get("title") == i.metadata.get("title")
+
+
+def test_the_marked_audio_is_the_samples_given_in_their_place(programme):
+    src, out, a, _ = programme
+    got = read_audio(out).samples
+    want = marked(a.samples)
+    # where the output's first sample sits against the input's, in programme time
+    # (an MP2 encoder starts its stream earlier by its priming; an AAC in MP4 says so in its edit list)
+    expected = int(round((probe(src).audio[0].start_exact - probe(out).audio[0].start_exact) * 48000))
+    n = min(len(got), len(want)) - 2000
+    g, w = got[:n, 0].astype(np.float64), want[:n, 0].astype(np.float64)
+    lags = list(range(-1000, 1001))
+    score = [np.dot(g[max(0, k):n + min(0, k)], w[max(0, -k):n - max(0, k)]) for k in lags]
+    best = lags[int(np.argmax(score))]
+    assert abs(best - expected) <= 8, (best, expected)          # within 0.17 ms
+    g = g[max(0, best):n + min(0, best)]
+    w = w[max(0, -best):n - max(0, best)]
+    snr = 10 * np.log10(np.sum(w ** 2) / np.sum((g - w) ** 2))
+    assert snr > 15, snr
+
+
+def test_audio_video_sync_is_unchanged(programme):
+    src, out, _, _ = programme
+    before, after = sync_offsets(src), sync_offsets(out)
+    assert np.max(np.abs(after - before)) < 2.0, (before, after)
+
+
+def test_replacing_the_video_keeps_sync_and_copies_the_audio(tmp_path):
+    src = tmp_path / "prog.mp4"
+    sync_programme(src, duration_ms=4000, subtitles_track=False)
+
+    def frames():
+        for f in video_frames(src, pix_fmt="yuv420p"):
+            f = f.copy()
+            f[:2] = 235                                   # a mark in the top lines of the luma
+            yield f
+
+    out = tmp_path / "marked.mp4"
+    report = write_programme(src, out, video=frames())
+    assert report.video_frames == 100
+    i, o = probe(src), probe(out)
+    v = o.video_stream(0)
+    assert (v.codec, v.frame_rate, v.width, v.height) == ("h264", i.video[0].frame_rate, 320, 240)
+    a, b = packets(src), packets(out)
+    assert b[1] == a[1] and b[2] == a[2]
+    assert np.max(np.abs(sync_offsets(out) - sync_offsets(src))) < 2.0
+    top = next(video_frames(out, pix_fmt="gray"))[:2]
+    assert np.mean(top) > 200
+
+
+def test_an_interrupted_write_leaves_nothing_under_the_final_name(tmp_path):
+    src = tmp_path / "prog.mp4"
+    sync_programme(src, duration_ms=2000, subtitles_track=False, chapters=False)
+    a = read_audio(src)
+    out = tmp_path / "marked.mp4"
+
+    def blocks():
+        yield a.samples[:20000]
+        yield a.samples[20000:40000]
+        raise RuntimeError("the marker failed half-way")
+
+    with pytest.raises(RuntimeError, match="half-way"):
+        write_programme(src, out, audio=blocks())
+    assert not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["prog.mp4"]
+
+
+def test_a_failed_write_leaves_an_existing_output_as_it_was(tmp_path):
+    src = tmp_path / "prog.mp4"
+    sync_programme(src, duration_ms=1000, second_audio=False, subtitles_track=False, chapters=False)
+    out = tmp_path / "marked.mp4"
+    out.write_bytes(b"previous run")
+    a = read_audio(src)
+    with pytest.raises(MediaError, match="marked.mp4"):
+        write_programme(src, out, audio=a.samples, audio_settings=AudioSettings(bit_rate=128000,
+                                                                                options=("-no_such_option", "1")))
+    assert out.read_bytes() == b"previous run"
+    assert len(list(tmp_path.iterdir())) == 2
+
+
+def test_the_input_is_never_the_output(tmp_path):
+    src = tmp_path / "prog.mp4"
+    sync_programme(src, duration_ms=1000, second_audio=False, subtitles_track=False, chapters=False)
+    before = src.read_bytes()
+    with pytest.raises(MediaError, match="never modifies its input"):
+        write_programme(src, tmp_path / "." / "prog.mp4", audio=read_audio(src).samples)
+    assert src.read_bytes() == before
+
+
+def test_the_users_settings_override_the_inputs(tmp_path):
+    src = tmp_path / "prog.mp4"
+    sync_programme(src, duration_ms=2000, second_audio=False, subtitles_track=False, chapters=False)
+    out = tmp_path / "marked.mkv"
+    write_programme(src, out, audio=read_audio(src).samples,
+                    audio_settings=AudioSettings(codec="ac3", bit_rate=192000, sample_rate=44100))
+    a = probe(out).audio_stream(0)
+    assert (a.codec, a.bit_rate, a.sample_rate, a.channels) == ("ac3", 192000, 44100, 2)
+
+
+def test_a_subtitle_track_inside_a_programme_is_extracted_to_srt(tmp_path):
+    src = tmp_path / "prog.mp4"
+    events = sync_programme(src, duration_ms=3000, second_audio=False, chapters=False)
+    srt = extract_subtitles(src, tmp_path / "subs.srt")
+    import pysrt
+    subs = pysrt.open(str(srt))
+    assert [s.text for s in subs] == [f"Top {i + 1}" for i in range(len(events))]
+    assert [s.start.ordinal for s in subs] == events
+    with pytest.raises(MediaError, match="no subtitle track"):
+        mute = tmp_path / "nosubs.mp4"
+        sync_programme(mute, duration_ms=1000, second_audio=False, subtitles_track=False, chapters=False)
+        extract_subtitles(mute, tmp_path / "x.srt")
