@@ -188,6 +188,12 @@ def _engine() -> _Engine:
     return _Engine()
 
 
+def native_rate() -> int:
+    """espeak-ng's own output rate (22 050 Hz): synthesizing at it skips the resampling."""
+    with _LOCK:
+        return _engine().native_rate
+
+
 def _voice_name(voice: str) -> str:
     base, _, variant = voice.partition("+")
     base = {"fr-be": "fr-be", "fr-ch": "fr-ch", "fr": "fr", "fr-fr": "fr"}.get(base.lower(), base)
