@@ -1,0 +1,489 @@
+"""The audio modem: bytes in frames of its own, hidden under the masking threshold.
+
+Method: spread-transform dither modulation (STDM) on MDCT coefficients
+normalised by a relative masking threshold (:class:`~.psycho.ShapingModel`),
+the same mark added to every channel (so a downmix keeps it), computed on the
+mid signal at the modem's internal rate.
+
+    embed:  mid -> MCLT -> threshold M -> v = Re(X)/sqrt(M)
+            per bit: p = <v_I, u>, move p to the lattice of the bit, v += (q - p) u
+            mark = IMDCT((v' - v) sqrt(M)) overlap-added, resampled, added to each channel
+    detect: mid -> sync search over every sample shift (8 transforms + phase
+            rotation for the fine shifts) and hop phase -> candidate frames
+            -> exact transform -> soft bits -> Viterbi -> CRC -> DetectedFrame
+
+Both sides derive every random choice from one key by named streams
+(``codec.rng.generator(key, "audiomark/...")``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from fractions import Fraction
+from functools import cached_property
+from typing import Iterable, Iterator, Sequence
+
+import numpy as np
+from scipy.signal import resample_poly
+
+from .. import fec
+from ..errors import WatermarkError
+from ..rng import DEFAULT_KEY, generator
+from . import mdct
+from .convcode import conv_decode_soft, conv_encode
+from .params import Params
+from .psycho import ShapingModel
+
+
+@dataclass(frozen=True)
+class DetectedFrame:
+    start_sample: int        # where the frame begins, in samples of the analysed audio
+    payload: bytes
+    sync_score: float        # mean soft value along the sync word (1 = perfect, ~0 = unmarked)
+    error_estimate: float    # share of raw coded bits that disagreed with the decoded frame
+
+    @property
+    def start_ms(self) -> int:
+        return -1  # set by the caller who knows the rate; kept for symmetry
+
+    def as_dict(self, sample_rate: int) -> dict:
+        return {"start_sample": self.start_sample, "time_ms": self.start_sample * 1000 // sample_rate,
+                "payload_hex": self.payload.hex(), "bytes": len(self.payload),
+                "sync_score": round(self.sync_score, 4), "error_estimate": round(self.error_estimate, 4)}
+
+
+@dataclass
+class CapacityProfile:
+    sample_rate: int
+    frame_samples: int                 # frame slot length at sample_rate (may be fractional at 44.1 kHz: rounded starts)
+    slot_starts: list[int]             # start sample of every slot
+    usable: list[bool]                 # can the slot carry a frame
+    payload_bytes: int                 # bytes a usable slot carries
+    duration_samples: int
+    per_second_bps: list[float] = field(default_factory=list)
+
+    @property
+    def mean_bps(self) -> float:
+        dur = self.duration_samples / self.sample_rate
+        return 8 * self.payload_bytes * sum(self.usable) / dur if dur > 0 else 0.0
+
+    def zero_stretches_ms(self) -> list[tuple[int, int]]:
+        """(start, end) ms of runs of slots that carry nothing."""
+        out, run = [], None
+        for s, u in zip(self.slot_starts, self.usable):
+            if not u and run is None:
+                run = s
+            if u and run is not None:
+                out.append((run * 1000 // self.sample_rate, s * 1000 // self.sample_rate))
+                run = None
+        if run is not None:
+            out.append((run * 1000 // self.sample_rate, self.duration_samples * 1000 // self.sample_rate))
+        return out
+
+    def as_dict(self) -> dict:
+        return {"sample_rate": self.sample_rate, "payload_bytes_per_frame": self.payload_bytes,
+                "frame_ms": self.frame_samples * 1000 / self.sample_rate, "frames": len(self.usable),
+                "usable_frames": int(sum(self.usable)), "mean_bps": round(self.mean_bps, 1),
+                "per_second_bps": [round(b, 1) for b in self.per_second_bps],
+                "zero_stretches_ms": self.zero_stretches_ms(),
+                "slots": [{"start_sample": s, "usable": u} for s, u in zip(self.slot_starts, self.usable)]}
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+class AudioModem:
+    """One modem = (sample rate of the programme, key, Params). Settings here, data to the methods."""
+
+    def __init__(self, sample_rate: int = 48000, key: bytes = DEFAULT_KEY, params: Params | None = None):
+        self.params = p = params or Params()
+        p.check()
+        if sample_rate < 32000:
+            raise WatermarkError(f"sample rate {sample_rate} Hz: the audio mark needs at least 32 kHz "
+                                 f"(resample the programme to 44.1 or 48 kHz)")
+        self.sample_rate = int(sample_rate)
+        self.key = bytes(key)
+        r = Fraction(p.sample_rate, self.sample_rate)
+        self._up, self._down = r.numerator, r.denominator
+        self.model = ShapingModel(p.hop, p.sample_rate, p.pre_rise_db)
+        self._tables()
+
+    # ---------------------------------------------------------------- tables from the key
+    def _tables(self) -> None:
+        p, key = self.params, self.key
+        F, nb, L = p.frame_hops, p.data_bits_per_hop, p.coefs_per_bit
+        band = np.arange(p.bin_lo, p.bin_lo + p.n_bins)
+        g = generator(key, "audiomark/sync-bins")
+        sub = p.n_bins // p.sync_bins
+        sync_rel = np.arange(p.sync_bins) * sub + g.integers(0, sub, p.sync_bins)
+        self.sync_bins = band[sync_rel]
+        data_pool = np.setdiff1d(band, self.sync_bins)
+        self.sync_u = _unit(generator(key, "audiomark/sync-u").standard_normal(p.sync_bins))
+        self.delta_sync = float(np.sqrt(12 * p.sync_bins * 10 ** (p.sync_strength_db / 10)))
+        self.sync_dither = float(generator(key, "audiomark/sync-dither").uniform(0, self.delta_sync))
+        self.sync_word = generator(key, "audiomark/sync-word").integers(0, 2, F).astype(np.int8)
+        self.sync_sign = 2.0 * self.sync_word - 1.0
+        bins = np.empty((F, nb, L), dtype=np.int64)
+        for h in range(F):
+            perm = generator(key, "audiomark/data-bins", h).permutation(data_pool)
+            bins[h] = perm[:nb * L].reshape(nb, L)
+        self.data_bins = bins
+        self.data_u = _unit(generator(key, "audiomark/data-u").standard_normal((F, nb, L)))
+        self.delta = float(np.sqrt(12 * L * 10 ** (p.strength_db / 10)))
+        self.data_dither = generator(key, "audiomark/data-dither").uniform(0, self.delta, (F, nb))
+        self.bit_order = generator(key, "audiomark/bit-order").permutation(p.raw_bits)
+        self.scramble = generator(key, "audiomark/scramble").integers(0, 2, p.info_bits).astype(np.uint8)
+        self.filler = generator(key, "audiomark/filler").integers(0, 2, p.raw_bits - p.coded_bits).astype(np.uint8)
+        self._crc_mask = int.from_bytes(generator(key, "audiomark/crc-mask").bytes(4), "little")
+
+    # ---------------------------------------------------------------- rates
+    def _to_internal(self, x: np.ndarray) -> np.ndarray:
+        if self._up == self._down:
+            return np.asarray(x, dtype=np.float64)
+        return resample_poly(np.asarray(x, dtype=np.float64), self._up, self._down)
+
+    def _from_internal(self, x: np.ndarray, n: int) -> np.ndarray:
+        if self._up == self._down:
+            y = x
+        else:
+            y = resample_poly(x, self._down, self._up)
+        out = np.zeros(n)
+        m = min(n, len(y))
+        out[:m] = y[:m]
+        return out
+
+    def _ext(self, pos48: int) -> int:
+        return int(round(pos48 * self._down / self._up))
+
+    @staticmethod
+    def _mid(audio: np.ndarray) -> np.ndarray:
+        a = np.asarray(audio)
+        if a.ndim == 1:
+            return a.astype(np.float64)
+        if a.ndim != 2 or a.shape[1] < 1:
+            raise WatermarkError(f"audio must be (samples, channels); got shape {a.shape}")
+        return a.astype(np.float64).mean(axis=1)
+
+    # ---------------------------------------------------------------- frame bits
+    def frame_bits(self, payload: bytes) -> np.ndarray:
+        """The raw bits of one frame (in slot order) for a payload of at most payload_bytes."""
+        p = self.params
+        if len(payload) > p.payload_bytes:
+            raise WatermarkError(f"a frame carries at most {p.payload_bytes} bytes; got {len(payload)}")
+        body = bytes([len(payload)]) + payload + bytes(p.payload_bytes - len(payload))
+        crc = (fec.crc32(body) ^ self._crc_mask).to_bytes(4, "big")
+        info = np.unpackbits(np.frombuffer(body + crc, dtype=np.uint8)) ^ self.scramble
+        coded = np.concatenate([conv_encode(info), self.filler])
+        raw = np.empty(p.raw_bits, dtype=np.uint8)
+        raw[self.bit_order] = coded
+        return raw
+
+    def _frame_decode(self, soft_raw: np.ndarray) -> tuple[bytes | None, float]:
+        p = self.params
+        coded_soft = soft_raw[self.bit_order][:p.coded_bits]
+        info, err = conv_decode_soft(coded_soft)
+        bits = info ^ self.scramble
+        data = np.packbits(bits).tobytes()
+        body, crc = data[:-4], int.from_bytes(data[-4:], "big")
+        if (fec.crc32(body) ^ self._crc_mask) != crc:
+            return None, err
+        n = body[0]
+        if n > p.payload_bytes or any(body[1 + n:]):
+            return None, err
+        return bytes(body[1:1 + n]), err
+
+    # ---------------------------------------------------------------- analysis helpers
+    def _analyse(self, x48: np.ndarray, first_hop: int, count: int, mask: bool = False):
+        """MCLT and scale S (and mask M if asked) for hops first_hop..first_hop+count-1 (hop t: window at tN - N)."""
+        X = mdct.mclt(x48, self.params.hop, first_hop - 1, count + 2)
+        P = X.real ** 2 + X.imag ** 2
+        if mask:
+            S, M = self.model.analyse(P, tonal=self.params.mask_mode == "tonal")
+            return X[1:-1], S, M
+        return X[1:-1], self.model.scale(P), None
+
+    def _slot_count(self, n48: int) -> int:
+        p = self.params
+        # slot n uses hops 1 + nF .. (n+1)F, whose last window ends at ((n+1)F + 1) N
+        return max(0, (n48 // p.hop - 1) // p.frame_hops)
+
+    def _slot_weights(self, S: np.ndarray, M: np.ndarray) -> np.ndarray:
+        """Amplitude weight of the mark per coefficient: 0 in silence, lowered where the mask is low."""
+        p = self.params
+        floor = 2.0 * 10 ** (p.silence_db / 10)
+        if p.mask_mode == "tonal":      # below Johnston's threshold everywhere (costs capacity)
+            m = 10 ** ((p.strength_db + p.mask_margin_db) / 10)
+            w = np.sqrt(np.clip(M / (m * S), 0.0, 1.0))
+        else:                           # fixed strength re S, lowered only before onsets (pre-echo)
+            w = np.sqrt(np.clip(M / S, 0.0, 1.0))
+        w[S < floor] = 0.0
+        return w
+
+    # ---------------------------------------------------------------- capacity
+    def capacity(self, audio: np.ndarray) -> CapacityProfile:
+        x48 = self._to_internal(self._mid(audio))
+        n = len(np.asarray(audio))
+        usable = [self._slot_usable(x48, s)[0] for s in range(self._slot_count(len(x48)))]
+        return self._profile(usable, n)
+
+    def _profile(self, usable: list[bool], n: int) -> CapacityProfile:
+        p = self.params
+        fs = self.sample_rate
+        starts = [self._ext(s * p.frame_samples) for s in range(len(usable))]
+        fl = p.frame_samples * self._down / self._up
+        secs = int(np.ceil(n / fs)) if n else 0
+        bps = np.zeros(secs)
+        bits = 8 * p.payload_bytes
+        for s, u in zip(starts, usable):
+            if not u:
+                continue
+            a, b = s / fs, (s + fl) / fs
+            for sec in range(int(a), min(secs, int(np.ceil(b)))):
+                ov = min(b, sec + 1) - max(a, sec)
+                if ov > 0:
+                    bps[sec] += bits * ov / (b - a)
+        return CapacityProfile(fs, int(round(fl)), starts, usable, p.payload_bytes, n, bps.tolist())
+
+    def _slot_usable(self, x48: np.ndarray, slot: int):
+        p = self.params
+        t0 = 1 + slot * p.frame_hops
+        X, S, M = self._analyse(x48, t0, p.frame_hops, mask=True)
+        W = self._slot_weights(S, M)
+        ok_s, ok_d = self._active(W)
+        share = (ok_s.sum() + ok_d.sum()) / (ok_s.size + ok_d.size)
+        return bool(share >= p.usable_share), (X, S, W, ok_s, ok_d)
+
+    def _active(self, W: np.ndarray):
+        p = self.params
+        ws = W[:, self.sync_bins]                                   # (F, S)
+        es = (ws * self.sync_u ** 2).sum(axis=1)
+        h = np.arange(p.frame_hops)[:, None, None]
+        wd = W[h, self.data_bins]                                   # (F, nb, L)
+        ed = (wd * self.data_u ** 2).sum(axis=2)
+        return es >= p.min_active, ed >= p.min_active
+
+    # ---------------------------------------------------------------- embedding
+    def embed(self, audio: np.ndarray, payload: Sequence[bytes] | bytes) -> np.ndarray:
+        """Mark `audio` ((n, ch) or (n,) float) with payload: bytes (split over frames) or a list of frames."""
+        p = self.params
+        if isinstance(payload, (bytes, bytearray)):
+            b = bytes(payload)
+            chunks = [b[i:i + p.payload_bytes] for i in range(0, len(b), p.payload_bytes)]
+        else:
+            chunks = [bytes(c) for c in payload]
+        x48 = self._to_internal(self._mid(audio))
+        slots = []
+        s = 0
+        nslots = self._slot_count(len(x48))
+        for c in chunks:
+            while s < nslots and not self._slot_usable(x48, s)[0]:
+                s += 1
+            if s >= nslots:
+                raise WatermarkError(
+                    f"the audio ({len(np.asarray(audio)) / self.sample_rate:.1f} s) has room for only "
+                    f"{len(slots)} of {len(chunks)} frames ({p.payload_bytes} bytes each); "
+                    f"give less payload (see `cuecast mark capacity`)")
+            slots.append((s, c))
+            s += 1
+        return self._embed_slots(audio, x48, slots)
+
+    def embed_frames(self, audio: np.ndarray, frames: Sequence[tuple[int, bytes]]) -> np.ndarray:
+        """Mark frames at given slot starts (samples of `audio`, as listed by capacity())."""
+        p = self.params
+        x48 = self._to_internal(self._mid(audio))
+        nslots = self._slot_count(len(x48))
+        starts = {self._ext(s * p.frame_samples): s for s in range(nslots)}
+        slots = []
+        for start, data in frames:
+            if start not in starts:
+                raise WatermarkError(f"sample {start} ({start / self.sample_rate:.3f} s) is not the start of a "
+                                     f"frame slot; slots start every {p.frame_samples / p.sample_rate:.2f} s")
+            slots.append((starts[start], bytes(data)))
+        return self._embed_slots(audio, x48, slots, check=True)
+
+    def _embed_slots(self, audio, x48, slots, check: bool = False) -> np.ndarray:
+        p = self.params
+        N, F = p.hop, p.frame_hops
+        mark48 = np.zeros(len(x48))
+        for s, data in slots:
+            ok, (X, M, W, ok_s, ok_d) = self._slot_usable(x48, s)
+            if check and not ok:
+                raise WatermarkError(f"the frame slot at {s * p.frame_samples / p.sample_rate:.2f} s is too quiet "
+                                     f"to carry data (see `cuecast mark capacity`)")
+            raw = self.frame_bits(data).reshape(F, p.data_bits_per_hop)
+            dC = self._modulate(X.real, M, W, raw, ok_s, ok_d)
+            t0 = 1 + s * F
+            mark48 += mdct.imdct_ola(dC, N, len(x48), start=t0)
+        mark = self._from_internal(mark48, len(np.asarray(audio)))
+        a = np.asarray(audio)
+        out = a.astype(np.float64) + (mark[:, None] if a.ndim == 2 else mark)
+        return np.clip(out, -1.0, 1.0).astype(a.dtype if a.dtype.kind == "f" else np.float32)
+
+    def _modulate(self, C, M, W, raw, ok_s, ok_d) -> np.ndarray:
+        """dC for one frame: input host MDCT C (F, N), threshold M, weights W, raw bits (F, nb)."""
+        p = self.params
+        F = p.frame_hops
+        sc = np.sqrt(M)
+        dC = np.zeros_like(C)
+        # sync
+        sb = self.sync_bins
+        v = C[:, sb] / sc[:, sb]
+        a = W[:, sb] * self.sync_u
+        e = (a * self.sync_u).sum(axis=1)
+        pr = v @ self.sync_u
+        q = _quantize(pr, self.sync_word, self.delta_sync, self.sync_dither)
+        step = np.where(ok_s, (q - pr) / np.maximum(e, 1e-9), 0.0)
+        dC[:, sb] += step[:, None] * a * sc[:, sb]
+        # data
+        h = np.arange(F)[:, None, None]
+        bins = self.data_bins
+        v = C[h, bins] / sc[h, bins]
+        a = W[h, bins] * self.data_u
+        e = (a * self.data_u).sum(axis=2)
+        pr = (v * self.data_u).sum(axis=2)
+        q = _quantize(pr, raw, self.delta, self.data_dither)
+        step = np.where(ok_d, (q - pr) / np.maximum(e, 1e-9), 0.0)
+        np.add.at(dC, (np.broadcast_to(h, bins.shape), bins), step[:, :, None] * a * sc[h, bins])
+        return dC
+
+    # ---------------------------------------------------------------- detection
+    def detect(self, audio: np.ndarray) -> list[DetectedFrame]:
+        """Every frame found in `audio` ((n, ch) or (n,)), in time order."""
+        return list(self.detect_blocks([np.asarray(audio)]))
+
+    def detect_blocks(self, blocks: Iterable[np.ndarray], chunk_frames: int = 8) -> Iterator[DetectedFrame]:
+        """Streaming detection: feed blocks of (n, ch) or (n,) samples; frames come out as they complete."""
+        p = self.params
+        fs_frame = p.frame_samples
+        chunk48 = chunk_frames * fs_frame
+        margin48 = fs_frame + 4 * p.hop
+        # native-rate bookkeeping (chunk boundaries on whole resampling periods)
+        per = self._down  # native samples per resampling period
+        chunk_nat = (chunk48 * self._down // self._up) // per * per
+        chunk48 = chunk_nat * self._up // self._down
+        margin_nat = -(-margin48 * self._down // self._up) + 64
+        pad_nat = 64 if self._up != self._down else 0
+        buf = np.zeros(0)
+        base = 0            # native index of buf[0]
+        last = None         # (start48_abs, payload) of the last frame emitted
+        done = False
+        it = iter(blocks)
+        while not done:
+            try:
+                b = next(it)
+                buf = np.concatenate([buf, self._mid(b)])
+            except StopIteration:
+                done = True
+            while len(buf) >= chunk_nat + margin_nat + pad_nat or (done and len(buf) > pad_nat):
+                seg = buf[:chunk_nat + margin_nat + pad_nat]
+                full = len(buf) >= chunk_nat + margin_nat + pad_nat
+                base48 = base * self._up // self._down
+                x48 = self._to_internal(seg)
+                limit = chunk48 if full else max(0, len(x48) - fs_frame - 2 * p.hop)
+                for f, pos48 in self._scan(x48, limit):
+                    abs48 = base48 + pos48
+                    if last is not None and abs48 - last[0] < fs_frame // 2 and f.payload == last[1]:
+                        continue
+                    last = (abs48, f.payload)
+                    yield DetectedFrame(self._ext(abs48), f.payload, f.sync_score, f.error_estimate)
+                if not full:
+                    buf = np.zeros(0)
+                    break
+                buf = buf[chunk_nat:]
+                base += chunk_nat
+
+    def sync_scores(self, x48: np.ndarray, limit: int) -> np.ndarray:
+        """S[shift, j]: normalised sync score of a frame starting at sample shift + j*N, for starts < limit."""
+        p = self.params
+        N, F, G = p.hop, p.frame_hops, p.coarse_step
+        J = -(-limit // N)            # hop phases to test
+        if J <= 0:
+            return np.zeros((N, 0))
+        H = J + F - 1                 # hops needed
+        sb = self.sync_bins
+        kk = sb + 0.5
+        d = np.arange(-G // 2, G // 2)
+        rot = np.exp(1j * np.pi * d[:, None] * kk[None, :] / N)          # (G, S)
+        A = np.zeros((N, H))
+        for s0 in range(G // 2, N, G):
+            X, S, _ = self._analyse_at(x48, s0, H)
+            Xs = X[:, sb] / np.sqrt(S[:, sb])                             # (H, S)
+            V = (Xs[None, :, :] * rot[:, None, :]).real                   # (G, H, S)
+            pr = V @ self.sync_u                                          # (G, H)
+            A[s0 + d] = _soft(pr, self.delta_sync, self.sync_dither)
+        # correlate along hops with the sync word
+        win = np.lib.stride_tricks.sliding_window_view(A, F, axis=1)      # (N, J, F)
+        return (win @ self.sync_sign) / F
+
+    def _analyse_at(self, x48: np.ndarray, s: int, count: int):
+        """Like _analyse for hops whose windows start at s + j*N, j = 0..count-1 (x read as 0 outside)."""
+        N = self.params.hop
+        if s >= N:
+            seg = x48[s - N:]
+        else:
+            seg = np.concatenate([np.zeros(N - s), x48])
+        # window of hop j starts at seg index N + j*N  -> mdct frame index t = j + 2 (t window at tN - N)
+        return self._analyse(seg, 2, count)
+
+    def _scan(self, x48: np.ndarray, limit: int) -> Iterator[tuple[DetectedFrame, int]]:
+        p = self.params
+        N, F = p.hop, p.frame_hops
+        if limit <= 0 or len(x48) < p.frame_samples + 2 * N:
+            return
+        S = self.sync_scores(x48, limit)
+        J = S.shape[1]
+        cand = np.argwhere(S > p.sync_threshold)
+        if len(cand) == 0:
+            return
+        pos = cand[:, 0] + cand[:, 1] * N
+        val = S[cand[:, 0], cand[:, 1]]
+        order = np.argsort(-val)
+        taken: list[int] = []
+        for i in order:
+            ps = int(pos[i])
+            if ps >= limit or ps + p.frame_samples + N > len(x48):
+                continue
+            if any(abs(ps - t) < p.frame_samples // 2 for t in taken):
+                continue
+            taken.append(ps)
+        for ps in sorted(taken):
+            f = self._decode_at(x48, ps)
+            if f is not None:
+                yield f, f.start_sample
+
+    def _decode_at(self, x48: np.ndarray, pos: int) -> DetectedFrame | None:
+        p = self.params
+        best = None
+        for q in (pos - 1, pos, pos + 1):
+            if q < 0:
+                continue
+            X, S, _ = self._analyse_at(x48, q, p.frame_hops)
+            v = X.real / np.sqrt(S)
+            a = _soft(v[:, self.sync_bins] @ self.sync_u, self.delta_sync, self.sync_dither)
+            score = float(a @ self.sync_sign) / p.frame_hops
+            if best is None or score > best[0]:
+                best = (score, q, v)
+        score, q, v = best
+        if score < p.sync_threshold:
+            return None
+        h = np.arange(p.frame_hops)[:, None, None]
+        pr = (v[h, self.data_bins] * self.data_u).sum(axis=2)
+        soft = _soft(pr, self.delta, self.data_dither).reshape(-1)
+        data, err = self._frame_decode(soft)
+        if data is None:
+            return None
+        return DetectedFrame(q, data, score, err)
+
+
+def _quantize(pr: np.ndarray, bits: np.ndarray, delta: float, dither) -> np.ndarray:
+    """Nearest point to pr of the lattice delta*Z + dither + bit*delta/2."""
+    off = dither + bits * (delta / 2)
+    return off + delta * np.round((pr - off) / delta)
+
+
+def _soft(pr: np.ndarray, delta: float, dither) -> np.ndarray:
+    """Soft bit in [-1, 1] (+1: surely 1) from a projection: distance to the bit-0 lattice."""
+    r = np.mod(pr - dither, delta)
+    x = np.minimum(r, delta - r)
+    return 4.0 * x / delta - 1.0

@@ -1,0 +1,97 @@
+"""The one set of parameters the embedder and the detector share.
+
+Everything here is part of the watermark format: change a value and marks made
+before can no longer be read. Time is in samples at ``sample_rate`` (the
+modem's internal rate; programmes at other rates are resampled to it).
+
+Layout (at 48 kHz):
+
+    hop N = 512 samples (10.7 ms); MCLT frames of 2N with a sine window
+    band = bins bin_lo .. bin_lo + n_bins - 1  (about 0.2 .. 4.3 kHz: above it
+        AAC at 96 kbit/s leaves too little of the mark)
+    one modem frame = frame_hops hops = 46 080 samples (0.96 s):
+        in every hop: 1 sync bit on sync_bins bins (same bins, same spreading
+        vector, a known +-1 word along the frame),
+        data_bits_per_hop data bits, each on coefs_per_bit bins spread over
+        the band (a permutation per hop);
+        the data bits carry conv_encode(len8 | payload | CRC-32), scrambled,
+        in a key-derived order; spare slots carry known filler bits.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .convcode import conv_code_size
+
+
+@dataclass(frozen=True)
+class Params:
+    sample_rate: int = 48000
+    hop: int = 512
+    bin_lo: int = 4
+    n_bins: int = 88
+    sync_bins: int = 8
+    coefs_per_bit: int = 13
+    frame_hops: int = 90
+    # strength: mark energy per coefficient relative to the local spread energy S
+    # (both sides normalise by S); the embedder lowers it where the masking
+    # threshold M is below strength + mask_margin (weights, receiver-blind)
+    strength_db: float = -17.0
+    sync_strength_db: float = -17.0
+    mask_margin_db: float = 0.0
+    # "temporal": the strength is fixed re S and lowered only where the next or
+    # previous frame is much quieter (pre-echo); "tonal": also kept under the
+    # embedder's tonality-dependent threshold (quieter, far less capacity)
+    mask_mode: str = "temporal"
+    pre_rise_db: float = 6.0
+    # no mark where the host's local power per bin is below this (dB re the
+    # per-bin power of full-scale white noise): "nothing added to silence"
+    silence_db: float = -85.0
+    # a bit is embedded only if at least this share of its spreading energy
+    # falls on non-silent bins; a frame is usable if this share of its bits is
+    min_active: float = 0.6
+    usable_share: float = 0.97
+    # detection: normalised sync score (mean soft value along the sync word)
+    sync_threshold: float = 0.30
+    coarse_step: int = 64
+    crc_bits: int = 32
+    len_bits: int = 8
+
+    @property
+    def data_bits_per_hop(self) -> int:
+        return (self.n_bins - self.sync_bins) // self.coefs_per_bit
+
+    @property
+    def raw_bits(self) -> int:
+        return self.frame_hops * self.data_bits_per_hop
+
+    @property
+    def payload_bytes(self) -> int:
+        info = self.raw_bits // 2 - 6
+        return (info - self.len_bits - self.crc_bits) // 8
+
+    @property
+    def info_bits(self) -> int:
+        return self.len_bits + 8 * self.payload_bytes + self.crc_bits
+
+    @property
+    def coded_bits(self) -> int:
+        return conv_code_size(self.info_bits)
+
+    @property
+    def frame_samples(self) -> int:
+        return self.frame_hops * self.hop
+
+    @property
+    def payload_bps(self) -> float:
+        """Payload bit/s of a frame slot that can carry data."""
+        return 8 * self.payload_bytes * self.sample_rate / self.frame_samples
+
+    def check(self) -> None:
+        if self.payload_bytes < 1 or self.payload_bytes > 255:
+            raise ValueError(f"Params give {self.payload_bytes} payload bytes per frame; need 1..255")
+        if self.coded_bits > self.raw_bits:
+            raise ValueError("coded frame does not fit the raw bits")
+        if self.sample_rate % 100 or self.hop % self.coarse_step:
+            raise ValueError("hop must be a multiple of coarse_step")
