@@ -29,21 +29,22 @@ from codec.cuer import faceskel, handskel, shapes
 from codec.cuer.geometry import minimum_jerk, pose
 
 #: fingertip used to point at the placement: handskel point name per shape
-REF_TIP = {s: ("index_tip" if chart.REFERENCE_FINGER[s] == 1 else "middle_tip") for s in range(0, 9)}
+REF_TIP = {s: ("index" if chart.REFERENCE_FINGER[s] == 1 else "middle") for s in range(0, 9)}
 PT = {n: i for i, n in enumerate(handskel.POINTS)}
 
-#: hand orientation per placement, codec head frame (x forward, y cuer's left, z up):
-#: (direction the fingers point, direction the back of the hand faces)
-ORIENT = {
-    0: ((0.25, 0.35, 0.90), (0.95, 0.0, -0.25)),
-    1: ((0.20, 0.45, 0.87), (0.92, -0.30, -0.10)),
-    2: ((-0.05, 0.85, 0.52), (0.95, 0.10, 0.10)),
-    3: ((-0.05, 0.90, 0.42), (0.95, 0.10, 0.10)),
-    4: ((-0.10, 0.55, 0.83), (0.90, 0.35, -0.05)),
-    5: ((-0.05, 0.95, 0.30), (0.95, 0.05, 0.15)),
-}
-#: where the fingertip sits relative to the placement point (mm, codec frame): resting on the skin
-TOUCH = {0: (0, 0, 0), 1: (0, 0, 0), 2: (4.0, -2.0, 0.0), 3: (5.0, 0, 0), 4: (5.0, -1.0, 0), 5: (6.0, 0, 0)}
+#: where the reference fingertip's marker stands off the placement point (the performer's choice:
+#: the finger touches the skin, its tip marker stands off it), codec head frame, mm
+TOUCH_MM = np.array([6.0, 0.0, 0.0])
+
+
+def orientation(placement: int) -> np.ndarray:
+    """Palm frame at a placement (columns: fingers, thumb side, back of the hand), head frame.
+
+    The reference performer's (``codec.cuer.performer._orient``), so that the
+    preview holds the hand as the corpora and the models do.
+    """
+    from codec.cuer.performer import _orient
+    return _orient(int(placement))
 
 
 def _frame(fingers, dorsal) -> np.ndarray:
@@ -65,8 +66,8 @@ class HandTarget:
 
 def hand_target(shape: int, placement: int, angles=None, head_pose=None) -> HandTarget:
     a = shapes.target(shape) if angles is None else np.asarray(angles, float)
-    rot = _frame(*ORIENT[placement])
-    tip = faceskel.placement_point(placement) + np.asarray(TOUCH[placement], float)
+    rot = orientation(placement)
+    tip = faceskel.placement_point(placement) + TOUCH_MM
     if head_pose is not None:
         hp = np.asarray(head_pose, float)
         rot = hp[:3, :3] @ rot
@@ -80,10 +81,19 @@ def hand_points(shape: int, placement: int, angles=None, head_pose=None, ref_sha
     return place(t.angles, t.rot, t.tip, REF_TIP[shape if ref_shape is None else ref_shape])
 
 
-def place(angles, rot, tip, tip_name: str) -> np.ndarray:
-    """Pose the hand so that the point `tip_name` lands on `tip`, palm frame `rot`."""
-    local = handskel.forward(angles)["points"]
-    trans = tip - rot @ local[PT[tip_name]]
+def place(angles, rot, tip, tip_name) -> np.ndarray:
+    """Pose the hand so that the tip marker of finger `tip_name` lands on `tip`, palm frame `rot`.
+
+    tip_name may be a (finger_a, finger_b, w) blend while the reference finger changes.
+    """
+    fk = handskel.forward(angles)
+    local, mk = fk["points"], fk["markers"]
+    if isinstance(tip_name, tuple):
+        fa, fb, w = tip_name
+        anchor = (1 - w) * mk[handskel.tip_of(fa)] + w * mk[handskel.tip_of(fb)]
+    else:
+        anchor = mk[handskel.tip_of(tip_name)]
+    trans = tip - rot @ anchor
     return local @ rot.T + trans
 
 
@@ -179,8 +189,9 @@ class ScoreDriver:
             # the position moves the reference fingertip; its name switches halfway through the shape change
             cur_p = cur_p + wp * (tgt.tip - cur_p)
             cur_r = _slerp(cur_r, tgt.rot, wp)
-            if ws >= 0.5:
-                name = REF_TIP[k.shape]
+            new = REF_TIP[k.shape]
+            base = name if isinstance(name, str) else (name[1] if name[2] >= 0.5 else name[0])
+            name = new if (ws >= 1 or new == base) else (base, new, float(ws))
         # back to rest after the last key
         if self.keys:
             end = max(k.placement_offset_ms for k in self.keys)

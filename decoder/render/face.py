@@ -107,11 +107,22 @@ def head_surface(d: np.ndarray) -> np.ndarray:
     return np.stack([x, y, z], 1)
 
 
-def head_template(n_lon: int = 80, n_lat: int = 64) -> tuple[Mesh, np.ndarray]:
-    """The head skin and each vertex's unit direction (for the hair)."""
-    d, _, tri = uv_sphere(n_lon, n_lat)
-    # more latitude rings over the face: warp the sphere's parameter toward the mouth
-    return make_mesh(head_surface(d), tri), d
+def _hairline(p):
+    """Height of the hairline above each point's direction, and how far round the head it is."""
+    x, z = p[:, 0], p[:, 2]
+    side = np.abs(np.arctan2(x, z)) / np.pi          # 0 front .. 1 back
+    line = 58 - 30 * smoothstep(0.15, 0.40, side) - 70 * smoothstep(0.5, 0.9, side)
+    line = line - 6 * np.exp(-0.5 * ((x - 12) / 14) ** 2) * (side < 0.2)   # a parting, side-swept
+    return line, side
+
+
+def head_template(n_lon: int = 60, n_lat: int = 50) -> Mesh:
+    """The head skin, with more meridians over the face; the skin hidden under the hair is left out."""
+    d, _, tri = uv_sphere(n_lon, n_lat, front_bias=0.45)
+    p = head_surface(d)
+    line, _ = _hairline(p)
+    hidden = p[:, 1] > line + 14
+    return make_mesh(p, tri[~hidden[tri].all(1)])
 
 
 def neck_template(n_around: int = 40, n_up: int = 14) -> Mesh:
@@ -141,14 +152,13 @@ def torso_template(n_lon: int = 56, n_lat: int = 32) -> Mesh:
     return make_mesh(np.stack([x, y, z], 1), tri)
 
 
-def hair_template(d: np.ndarray, tri: np.ndarray) -> Mesh:
+def hair_template(n_lon: int = 48, n_lat: int = 40) -> Mesh:
     """A shell over the skull above the hairline (high forehead, down to the ears, low at the back)."""
+    d, _, tri = uv_sphere(n_lon, n_lat, front_bias=0.3)
     p = head_surface(d)
     n = vertex_normals(p, tri)
-    x, y, z = p[:, 0], p[:, 1], p[:, 2]
-    side = np.abs(np.arctan2(x, z)) / np.pi          # 0 front .. 1 back
-    line = 58 - 30 * smoothstep(0.15, 0.40, side) - 70 * smoothstep(0.5, 0.9, side)
-    line = line - 6 * np.exp(-0.5 * ((x - 12) / 14) ** 2) * (side < 0.2)   # a parting, side-swept
+    y = p[:, 1]
+    line, side = _hairline(p)
     # below the hairline the shell sinks under the skin: the depth test draws a smooth hairline
     thick = -4 + 6.5 * smoothstep(line - 3, line + 3, y) + 9 * smoothstep(line, line + 45, y) \
         + 6 * smoothstep(0.3, 0.8, side)
@@ -167,13 +177,17 @@ def eye_template() -> Mesh:
     return make_mesh(d * EYE_R, tri)
 
 
-def _curve(points: np.ndarray, n: int) -> np.ndarray:
-    """n points on a Catmull-Rom spline through points (k,3), by chord length."""
+def _curve_matrix(rest_points: np.ndarray, n: int) -> np.ndarray:
+    """(n, k) weights: n samples of the natural cubic spline through k points.
+
+    The spline's parameter is the chord length of the rest contour, so the
+    weights are fixed and a frame's curve is one small product."""
     from scipy.interpolate import CubicSpline
-    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    seg = np.linalg.norm(np.diff(rest_points, axis=0), axis=1)
     s = np.concatenate([[0], np.cumsum(np.maximum(seg, 1e-3))])
-    cs = CubicSpline(s / s[-1], points, bc_type="natural")
-    return cs(np.linspace(0, 1, n))
+    k = len(rest_points)
+    cs = CubicSpline(s / s[-1], np.eye(k), bc_type="natural")
+    return cs(np.linspace(0, 1, n)).astype(np.float64)
 
 
 @dataclass
@@ -201,11 +215,11 @@ class FaceRig:
     N_CROSS = 6    # samples across each lip
 
     def __init__(self):
-        head, self.dirs = head_template()
+        head = head_template()
         self.head = head
         self.neck0 = neck_template()
         self.torso = torso_template()
-        self.hair = hair_template(self.dirs, head.tri)
+        self.hair = hair_template()
         self.ear = ear_template()
         self.eye = eye_template()
         self.head_normals = FastNormals(head.tri, len(head.pos))
@@ -237,6 +251,9 @@ class FaceRig:
         self.teeth_upper_y = float(REST[IDX["inner_up_c"], 1] - 1.0)
         self.lo_rest_y = float(REST[IDX["inner_lo_c"], 1])
         self.lip_tri = self._lip_triangles()
+        self.lip_normals = FastNormals(self.lip_tri, 2 * self.N_LIP * self.N_CROSS)
+        self.c_up, self.c_lo = (_curve_matrix(REST[i], self.N_LIP) for i in (self.up_ids, self.lo_ids))
+        self.c_iu, self.c_il = (_curve_matrix(REST[i], self.N_LIP) for i in (self.iu_ids, self.il_ids))
         n = 2 * self.N_LIP
         fan = [(0, 1 + i, 1 + (i + 1) % n) for i in range(n)]
         self.mouth_tri = np.array(fan, np.uint32)
@@ -247,10 +264,10 @@ class FaceRig:
         k = self.N_CROSS * self.N_LIP
         return np.concatenate([g, g[:, ::-1] + k]).astype(np.uint32)
 
-    def _lip(self, outer, inner, forward, sign):
+    def _lip(self, outer, inner, forward, sign, mo, mi):
         """Grid (N_CROSS, N_LIP, 3) from the outer contour (row 0) to the inner one (last row)."""
-        o = _curve(outer, self.N_LIP)
-        i = _curve(inner, self.N_LIP)
+        o = mo @ outer
+        i = mi @ inner
         k = np.linspace(0, 1, self.N_CROSS)[:, None, None]
         s = np.linspace(-1, 1, self.N_LIP)[None, :, None]
         g = o[None] * (1 - k) + i[None] * k
@@ -276,14 +293,15 @@ class FaceRig:
         neck = n0 + self.neck_follow * ((n0 @ r.T.astype(np.float32) + t.astype(np.float32)) - n0)
         neck = neck + (self.neck_w(m[self.throat]) - n0)
         fwd = np.array([0.0, 0.0, 1.0])
-        up = self._lip(local[self.up_ids], local[self.iu_ids], fwd, +1)
-        lo = self._lip(local[self.lo_ids], local[self.il_ids], fwd, -1)
+        up = self._lip(local[self.up_ids], local[self.iu_ids], fwd, +1, self.c_up, self.c_iu)
+        lo = self._lip(local[self.lo_ids], local[self.il_ids], fwd, -1, self.c_lo, self.c_il)
         lips_l = np.concatenate([up.reshape(-1, 3), lo.reshape(-1, 3)])
         lips = lips_l @ r.T + t
-        lips_n = vertex_normals(lips.astype(np.float32), self.lip_tri)
+        lips = lips.astype(np.float32)
+        lips_n = self.lip_normals(lips)
         # mouth interior: the inner contour, slightly behind the lips
-        iu = _curve(local[self.iu_ids], self.N_LIP)
-        il = _curve(local[self.il_ids], self.N_LIP)
+        iu = self.c_iu @ local[self.iu_ids]
+        il = self.c_il @ local[self.il_ids]
         ring = np.concatenate([iu, il[::-1]])
         ring[:, 2] -= 0.8
         centre = ring.mean(0)

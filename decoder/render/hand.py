@@ -35,7 +35,8 @@ MAT_SKIN, MAT_SHIRT, MAT_NAIL, MAT_BROW = 0.0, 1.0, 2.0, 3.0
 
 @dataclass
 class HandFrame:
-    capsules: np.ndarray   # (N, 12) float32: p0(3) p1(3) r0 r1 up(3) material
+    capsules: np.ndarray   # (N, 12) float32: p0(3) p1(3) r0 r1 up(3) material; the hand's first, the arm's last
+    n_hand: int            # how many come first and are outlined (fingers, thumb)
     palm: np.ndarray       # (4,4) float32: palm template -> renderer frame
     palm_normal: np.ndarray  # (3,3) float32: inverse-transpose for normals
 
@@ -54,11 +55,11 @@ def hand_frame(points) -> HandFrame:
     yv -= (yv @ x) * x
     yv /= np.linalg.norm(yv)
     z = np.cross(x, yv)            # out of the back of the hand (the codec's hand frame is right-handed)
-    rows = []
+    rows, inner = [], []
     for f in FINGERS:
         r = _R[f]
         j = [g(f"{f}_{k}") for k in ("cmc", "mcp", "pip", "dip", "tip")]
-        rows.append(_row(j[0], j[1], 8.5 if f != "little" else 7.5, r[0], z, MAT_SKIN))
+        inner.append(_row(j[0], j[1], 8.5 if f != "little" else 7.5, r[0], z, MAT_SKIN))
         rows.append(_row(j[1], j[2], r[0], r[1], z, MAT_SKIN))
         rows.append(_row(j[2], j[3], r[1], r[2], z, MAT_SKIN))
         d = j[4] - j[3]
@@ -75,6 +76,8 @@ def hand_frame(points) -> HandFrame:
     # the thenar eminence: from the palm's base to the thumb's metacarpal head
     base = wrist + 14 * x + 14 * yv - 8 * z
     rows.append(_row(base, 0.6 * t[1] + 0.4 * t[0], 15.0, 12.0, z, MAT_SKIN))
+    n_hand = len(rows)              # outlined: the fingers, the thumb and its eminence
+    rows += inner                   # the metacarpals' knuckles, mostly inside the palm
     # the arm: forearm (wrist -> elbow along the forearm's axis), sleeve, upper arm
     fa = g("forearm") - wrist
     fa /= np.linalg.norm(fa)
@@ -93,4 +96,4 @@ def hand_frame(points) -> HandFrame:
     m[:3, 2] = z * 24.0
     m[:3, 3] = wrist + yv * centre_y - 2.0 * z - 6.0 * x
     nm = np.linalg.inv(m[:3, :3]).T
-    return HandFrame(caps, m.astype(np.float32), nm.astype(np.float32))
+    return HandFrame(caps, n_hand, m.astype(np.float32), nm.astype(np.float32))

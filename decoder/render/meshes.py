@@ -28,12 +28,16 @@ import numpy as np
 # basic shapes
 
 
-def uv_sphere(n_lon: int, n_lat: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def uv_sphere(n_lon: int, n_lat: int, front_bias: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Unit sphere: directions (V,3), (u, v) in [0,1]^2 (V,2), triangles (T,3).
 
-    Poles are rings of coincident vertices so the grid stays regular.
+    Poles are rings of coincident vertices so the grid stays regular; the
+    seam is at the back (-z). front_bias in [0, 1) puts more meridians in
+    front (+z) than behind.
     """
-    lon = np.linspace(0, 2 * np.pi, n_lon + 1) + np.pi   # the seam at the back
+    u = np.linspace(0, 1, n_lon + 1)
+    u = u - front_bias * np.sin(2 * np.pi * u) / (2 * np.pi)
+    lon = 2 * np.pi * u + np.pi   # the seam at the back
     lat = np.linspace(-np.pi / 2, np.pi / 2, n_lat + 1)
     lo, la = np.meshgrid(lon, lat)  # (n_lat+1, n_lon+1)
     d = np.stack([np.cos(la) * np.sin(lo), np.sin(la), np.cos(la) * np.cos(lo)], -1).reshape(-1, 3)
@@ -143,7 +147,7 @@ class MarkerSkin:
 # the hand: capsules between joints
 
 
-def capsule_template(n_around: int = 16, n_half: int = 6) -> tuple[np.ndarray, np.ndarray]:
+def capsule_template(n_around: int = 12, n_half: int = 3) -> tuple[np.ndarray, np.ndarray]:
     """Unit sphere split at its equator into two hemispheres.
 
     Returns vertices (V,4): local direction (x, y, z along the bone) and the

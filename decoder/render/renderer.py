@@ -28,16 +28,38 @@ from .hand import MAT_BROW, MAT_NAIL, MAT_SHIRT, MAT_SKIN, hand_frame
 from .meshes import capsule_template, palm_template
 from .scene import BACKGROUND, Camera, Lights, material
 
+_LIGHTING = """
+uniform vec3 u_eye; uniform vec3 u_ldir[3]; uniform vec3 u_lint; uniform float u_amb;
+""" + """vec3 shade(vec3 base, vec3 N, float spec, float shin) {
+    vec3 V = normalize(u_eye - v_pos);
+    if (dot(N, V) < 0.0) N = -N * 0.3 + V * 0.7;
+    vec3 c = base * u_amb * mix(vec3(0.85, 0.82, 0.80), vec3(1.05, 1.05, 1.10), 0.5 + 0.5 * N.y);
+    for (int i = 0; i < 3; i++) {
+        vec3 L = u_ldir[i];
+        float w = i == 2 ? 0.0 : 0.35;
+        float d = max((dot(N, L) + w) / (1.0 + w), 0.0);
+        vec3 H = normalize(L + V);
+        float s = pow(max(dot(N, H), 0.0), shin) * spec;
+        if (i == 2) { d = pow(d, 2.0) * (1.0 - max(dot(N, V), 0.0)); s = 0.0; }
+        c += u_lint[i] * (base * d + vec3(s));
+    }
+    return c;
+}
+
+"""
+
 _VS_MESH = """
 #version 330
-uniform mat4 u_vp; uniform mat4 u_model; uniform mat3 u_nmat; uniform vec3 u_eye; uniform float u_bias;
-uniform float u_inflate;
+uniform mat4 u_vp; uniform mat4 u_model; uniform mat3 u_nmat; uniform float u_bias;
+uniform float u_inflate; uniform int u_gouraud; uniform vec3 u_color; uniform float u_spec; uniform float u_shin;
 in vec3 in_pos; in vec3 in_nrm;
-out vec3 v_pos; out vec3 v_nrm; out vec3 v_local; out vec4 v_aux;
+out vec3 v_pos; out vec3 v_nrm; out vec3 v_local; out vec4 v_aux; out vec3 v_lit;
+""" + _LIGHTING + """
 void main() {
     vec3 lp = in_pos + in_nrm * u_inflate;
     vec4 w = u_model * vec4(lp, 1.0);
     v_pos = w.xyz; v_nrm = normalize(u_nmat * in_nrm); v_local = in_pos; v_aux = vec4(0.0);
+    v_lit = u_gouraud == 1 ? shade(u_color, v_nrm, u_spec, u_shin) : vec3(0.0);
     vec3 p = w.xyz;
     if (u_bias != 0.0) p += normalize(u_eye - p) * u_bias;
     gl_Position = u_vp * vec4(p, 1.0);
@@ -49,8 +71,9 @@ _VS_CAPSULE = """
 uniform mat4 u_vp; uniform vec3 u_eye; uniform float u_inflate;
 in vec4 in_d;
 in vec3 i_p0; in vec3 i_p1; in vec2 i_r; in vec3 i_up; in float i_mat;
-out vec3 v_pos; out vec3 v_nrm; out vec3 v_local; out vec4 v_aux;
+out vec3 v_pos; out vec3 v_nrm; out vec3 v_local; out vec4 v_aux; out vec3 v_lit;
 void main() {
+    v_lit = vec3(0.0);
     vec3 ax = i_p1 - i_p0; float L = length(ax);
     vec3 a = L > 1e-4 ? ax / L : vec3(0.0, 1.0, 0.0);
     vec3 b = cross(i_up, a);
@@ -70,36 +93,21 @@ void main() {
 
 _FS = """
 #version 330
-uniform vec3 u_eye; uniform vec3 u_ldir[3]; uniform vec3 u_lint; uniform float u_amb;
 uniform vec3 u_color; uniform float u_spec; uniform float u_shin;
 uniform int u_mode;            // 0 plain, 1 face skin, 2 eye, 3 mouth, 4 capsule, 5 flat (outline)
 uniform vec3 u_palette[4];     // capsule materials: skin, shirt, nail-finger, brow
 uniform vec3 u_teeth; uniform vec3 u_tongue; uniform vec3 u_nail; uniform vec3 u_iris;
 uniform vec4 u_mouthp;         // upper teeth edge y, lower teeth edge y, opening, -
 uniform vec3 u_gaze;
-in vec3 v_pos; in vec3 v_nrm; in vec3 v_local; in vec4 v_aux;
+in vec3 v_pos; in vec3 v_nrm; in vec3 v_local; in vec4 v_aux; in vec3 v_lit;
 out vec4 f_color;
-
-vec3 shade(vec3 base, vec3 N, float spec, float shin) {
-    vec3 V = normalize(u_eye - v_pos);
-    if (dot(N, V) < 0.0) N = -N * 0.3 + V * 0.7;
-    vec3 c = base * u_amb * mix(vec3(0.85, 0.82, 0.80), vec3(1.05, 1.05, 1.10), 0.5 + 0.5 * N.y);
-    for (int i = 0; i < 3; i++) {
-        vec3 L = u_ldir[i];
-        float w = i == 2 ? 0.0 : 0.35;
-        float d = max((dot(N, L) + w) / (1.0 + w), 0.0);
-        vec3 H = normalize(L + V);
-        float s = pow(max(dot(N, H), 0.0), shin) * spec;
-        if (i == 2) { d = pow(d, 2.0) * (1.0 - max(dot(N, V), 0.0)); s = 0.0; }
-        c += u_lint[i] * (base * d + vec3(s));
-    }
-    return c;
-}
+""" + _LIGHTING + """
 
 void main() {
     vec3 N = normalize(v_nrm);
     vec3 base = u_color; float spec = u_spec; float shin = u_shin;
     if (u_mode == 5) { f_color = vec4(pow(u_color, vec3(1.0 / 2.2)), 1.0); return; }
+    if (u_mode == 6) { vec3 g = v_lit / (1.0 + 0.15 * v_lit); f_color = vec4(pow(clamp(g, 0.0, 1.0), vec3(1.0 / 2.2)), 1.0); return; }
     if (u_mode == 1) {
         // a little warmth on the cheeks, nose tip and ears
         vec3 q = v_local;
@@ -152,6 +160,48 @@ void main() {
 """
 
 
+_VS_QUAD = """
+#version 330
+out vec2 v_uv;
+void main() {
+    vec2 p = vec2(float((gl_VertexID & 1) << 2) - 1.0, float((gl_VertexID & 2) << 1) - 1.0);
+    v_uv = 0.5 * p + 0.5;
+    gl_Position = vec4(p, 0.0, 1.0);
+}
+"""
+
+# FXAA (after T. Lottes' FXAA, the reduced "PC console" variant): edges found from luma,
+# silhouettes against the transparent background from alpha
+_FS_FXAA = """
+#version 330
+uniform sampler2D u_tex; uniform vec2 u_px;
+in vec2 v_uv; out vec4 f_color;
+float lum(vec4 c) { return dot(c.rgb, vec3(0.299, 0.587, 0.114)) + 0.5 * c.a; }
+void main() {
+    vec4 cM = texture(u_tex, v_uv);
+    float lM = lum(cM);
+    float lNW = lum(texture(u_tex, v_uv + vec2(-1.0, -1.0) * u_px));
+    float lNE = lum(texture(u_tex, v_uv + vec2(1.0, -1.0) * u_px));
+    float lSW = lum(texture(u_tex, v_uv + vec2(-1.0, 1.0) * u_px));
+    float lSE = lum(texture(u_tex, v_uv + vec2(1.0, 1.0) * u_px));
+    float lMin = min(lM, min(min(lNW, lNE), min(lSW, lSE)));
+    float lMax = max(lM, max(max(lNW, lNE), max(lSW, lSE)));
+    if (lMax - lMin < max(0.03, lMax * 0.08)) { f_color = cM; return; }
+    vec2 dir = vec2(-((lNW + lNE) - (lSW + lSE)), (lNW + lSW) - (lNE + lSE));
+    float reduce = max((lNW + lNE + lSW + lSE) * 0.03125, 1.0 / 128.0);
+    float rcp = 1.0 / (min(abs(dir.x), abs(dir.y)) + reduce);
+    dir = clamp(dir * rcp, vec2(-8.0), vec2(8.0)) * u_px;
+    vec4 a = 0.5 * (texture(u_tex, v_uv + dir * (1.0 / 3.0 - 0.5)) + texture(u_tex, v_uv + dir * (2.0 / 3.0 - 0.5)));
+    vec4 b = 0.5 * a + 0.25 * (texture(u_tex, v_uv - dir * 0.5) + texture(u_tex, v_uv + dir * 0.5));
+    float lB = lum(b);
+    f_color = (lB < lMin || lB > lMax) ? a : b;
+}
+"""
+
+#: anti-aliasing methods: 4x multisampling, or one FXAA pass over a plain render
+AA_METHODS = ("msaa", "fxaa", "none")
+
+
 def _mvp(view, proj):
     return (proj @ view).astype(np.float32)
 
@@ -159,7 +209,7 @@ def _mvp(view, proj):
 class Renderer:
     """Draws the cuer. Settings (size, samples, camera, lights) here; poses to ``render``."""
 
-    def __init__(self, size: tuple[int, int] = (360, 360), samples: int = 4,
+    def __init__(self, size: tuple[int, int] = (360, 360), aa: str = "fxaa", samples: int = 4,
                  camera: Camera | None = None, lights: Lights | None = None):
         self.width, self.height = int(size[0]), int(size[1])
         if self.width < 16 or self.height < 16:
@@ -167,13 +217,33 @@ class Renderer:
         self.camera = camera or Camera()
         self.lights = lights or Lights()
         self.rig = FaceRig()
+        from .scene import MATERIALS
+        self._mat = {n: (tuple(float(c) for c in material(n)[0]), material(n)[1], material(n)[2]) for n in MATERIALS}
+        self._palette = np.array([material("hand")[0], material("shirt")[0], material("hand")[0],
+                                  material("brow")[0]], np.float32)
         self.ctx = shared_context()
         ctx = self.ctx
+        if aa not in AA_METHODS:
+            raise ValueError(f"anti-aliasing {aa!r} is not one of {', '.join(AA_METHODS)}")
+        self.aa = aa
+        samples = samples if aa == "msaa" else 0
         self.samples = samples
-        self.fbo_ms = ctx.framebuffer(
-            color_attachments=[ctx.renderbuffer((self.width, self.height), 4, samples=samples)],
-            depth_attachment=ctx.depth_renderbuffer((self.width, self.height), samples=samples))
-        self.fbo = ctx.framebuffer(color_attachments=[ctx.renderbuffer((self.width, self.height), 4)])
+        #: hair, ears, neck and torso are lit per vertex (6) or per pixel (0)
+        self.big_mode = 6
+        wh = (self.width, self.height)
+        if aa == "msaa":
+            color = ctx.renderbuffer(wh, 4, samples=samples)
+        else:
+            color = self._scene_tex = ctx.texture(wh, 4)
+            self._scene_tex.filter = (ctx.LINEAR, ctx.LINEAR)
+            self._scene_tex.repeat_x = self._scene_tex.repeat_y = False
+        self.fbo_ms = ctx.framebuffer(color_attachments=[color],
+                                      depth_attachment=ctx.depth_renderbuffer(wh, samples=samples))
+        self.fbo = ctx.framebuffer(color_attachments=[ctx.renderbuffer(wh, 4)])
+        if aa == "fxaa":
+            self.p_fxaa = ctx.program(vertex_shader=_VS_QUAD, fragment_shader=_FS_FXAA)
+            self.p_fxaa["u_px"].value = (1.0 / self.width, 1.0 / self.height)
+            self._quad = ctx.vertex_array(self.p_fxaa, [])
         self.p_mesh = ctx.program(vertex_shader=_VS_MESH, fragment_shader=_FS)
         self.p_caps = ctx.program(vertex_shader=_VS_CAPSULE, fragment_shader=_FS)
         self._static = {}
@@ -219,8 +289,8 @@ class Renderer:
                     u.value = v
 
     def _material(self, prog, name, mode=0):
-        col, spec, shin = material(name)
-        prog["u_color"].value = tuple(col)
+        col, spec, shin = self._mat[name]
+        prog["u_color"].value = col
         if "u_spec" in prog:
             prog["u_spec"].value = spec
             prog["u_shin"].value = shin
@@ -260,6 +330,7 @@ class Renderer:
         pose = ff.pose
 
         def draw_static(name, model, mat, mode=0, nmat=None, bias=0.0):
+            pm["u_gouraud"].value = 1 if mode == 6 else 0
             pm["u_model"].write(model.T.astype(np.float32).tobytes())
             nm = model[:3, :3] if nmat is None else nmat
             pm["u_nmat"].write(np.ascontiguousarray(nm, np.float32).T.tobytes())
@@ -268,6 +339,7 @@ class Renderer:
             self._static[name].render()
 
         def draw_dyn(name, pos, nrm, mat, mode=0, bias=0.0):
+            pm["u_gouraud"].value = 1 if mode == 6 else 0
             vbo, vao = self._dyn[name]
             vbo.write(np.hstack([pos, nrm]).astype(np.float32).tobytes())
             pm["u_model"].write(ident.tobytes())
@@ -276,67 +348,74 @@ class Renderer:
             self._material(pm, mat, mode)
             vao.render()
 
-        draw_static("torso", ident, "shirt")
-        draw_dyn("neck", ff.neck, ff.neck_n, "skin")
-        # the head skin: its local coordinates drive the blush, so pass the head-frame skin as positions
-        draw_dyn("head", ff.skin, ff.skin_n, "skin", mode=1)
-        draw_static("hair", pose, "hair")
-        for sx in (-1.0, 1.0):
-            m = pose @ _translate(sx * 72.0, 6.0, -8.0)
-            draw_static("ear", m, "skin")
-        pm["u_gaze"].value = (0.0, 0.0, 1.0)
-        col, _, _ = material("iris")
-        pm["u_iris"].value = tuple(col)
-        for c in EYES:
-            draw_static("eye", pose @ _translate(*c), "sclera", mode=2)
-        # mouth interior, then the lips, just in front of the skin
-        col_t, _, _ = material("teeth")
-        col_g, _, _ = material("tongue")
-        pm["u_teeth"].value = tuple(col_t)
-        pm["u_tongue"].value = tuple(col_g)
-        pm["u_mouthp"].value = (ff.teeth_upper_y, ff.teeth_lower_y, ff.opening, 0.0)
-        ctx.disable(ctx.CULL_FACE)
-        vbo, vao = self._dyn["mouth"]
-        vbo.write(np.hstack([ff.mouth, np.tile((0, 0, 1), (len(ff.mouth), 1))]).astype(np.float32).tobytes())
-        # for the procedural teeth the fragment shader needs head-frame coordinates: use u_model = pose
-        vbo.write(np.hstack([ff.mouth_local, np.tile((0, 0, 1), (len(ff.mouth), 1))]).astype(np.float32).tobytes())
-        pm["u_model"].write(pose.T.astype(np.float32).tobytes())
-        pm["u_nmat"].write(np.ascontiguousarray(pose[:3, :3]).T.tobytes())
-        pm["u_bias"].value = 2.5
-        self._material(pm, "mouth", 3)
-        vao.render()
-        draw_dyn("lips", ff.lips, ff.lips_n, "lips", bias=3.0)
-        ctx.enable(ctx.CULL_FACE)
-        # brows and the hand: capsules
+        # front to back, so that the depth test spares the shading of hidden pixels
+        # 1. the hand and the arm (capsules), the brows with them
         caps = [self._brow_caps(ff.brows)]
+        n_hand = 0
         if hand_points is not None:
             hf = hand_frame(hand_points)
-            caps.append(hf.capsules)
+            caps.insert(0, hf.capsules)
+            n_hand = hf.n_hand
         caps = np.concatenate(caps).astype(np.float32)
         pc = self.p_caps
-        pal = np.array([material("hand")[0], material("shirt")[0], material("hand")[0], material("brow")[0]], np.float32)
-        pc["u_palette"].write(pal.tobytes())
-        pc["u_nail"].value = tuple(material("nail")[0])
+        pc["u_palette"].write(self._palette.tobytes())
+        pc["u_nail"].value = self._mat["nail"][0]
         self._cap_inst.orphan(len(caps) * 48)
         self._cap_inst.write(caps.tobytes())
-        if hand_points is not None:
-            # soft outline: the hull inflated, back faces only, flat colour
-            ctx.cull_face = "front"
-            pc["u_inflate"].value = 1.1
-            self._material(pc, "outline", 5)
-            self._cap_vao.render(instances=len(caps))
-            pm["u_inflate"].value = 1.1 / 24.0
-            draw_static("palm", hf.palm, "outline", mode=5, nmat=hf.palm_normal)
-            pm["u_inflate"].value = 0.0
-            ctx.cull_face = "back"
-            pc["u_inflate"].value = 0.0
         self._material(pc, "hand", 4)
-        pc["u_spec"].value, pc["u_shin"].value = material("hand")[1], material("hand")[2]
         self._cap_vao.render(instances=len(caps))
         if hand_points is not None:
             draw_static("palm", hf.palm, "hand", nmat=hf.palm_normal)
-        ctx.copy_framebuffer(self.fbo, self.fbo_ms)
-        raw = self.fbo.read(components=4, alignment=1)
+            # a soft outline: the hull inflated, back faces only, flat colour, seen only at the silhouette
+            ctx.cull_face = "front"
+            pc["u_inflate"].value = 1.1
+            self._material(pc, "outline", 5)
+            self._cap_vao.render(instances=n_hand)
+            pm["u_inflate"].value = 1.1 / 24.0
+            draw_static("palm", hf.palm, "outline", mode=5, nmat=hf.palm_normal)
+            pm["u_inflate"].value = 0.0
+            pc["u_inflate"].value = 0.0
+            ctx.cull_face = "back"
+        # 2. the eyes, the mouth interior and the lips (just in front of the skin), the face
+        pm["u_gaze"].value = (0.0, 0.0, 1.0)
+        pm["u_iris"].value = self._mat["iris"][0]
+        for c in EYES:
+            draw_static("eye", pose @ _translate(*c), "sclera", mode=2)
+        pm["u_teeth"].value = self._mat["teeth"][0]
+        pm["u_tongue"].value = self._mat["tongue"][0]
+        pm["u_mouthp"].value = (ff.teeth_upper_y, ff.teeth_lower_y, ff.opening, 0.0)
+        ctx.disable(ctx.CULL_FACE)
+        draw_dyn("lips", ff.lips, ff.lips_n, "lips", bias=3.0)
+        # the mouth fan is given in the head frame (the teeth are drawn from its coordinates)
+        vbo, vao = self._dyn["mouth"]
+        vbo.write(np.hstack([ff.mouth_local, np.tile((0, 0, 1), (len(ff.mouth_local), 1))]).astype(np.float32).tobytes())
+        pm["u_model"].write(pose.T.astype(np.float32).tobytes())
+        pm["u_nmat"].write(np.ascontiguousarray(pose[:3, :3]).T.tobytes())
+        pm["u_bias"].value = 2.5
+        pm["u_gouraud"].value = 0
+        self._material(pm, "mouth", 3)
+        vao.render()
+        ctx.enable(ctx.CULL_FACE)
+        draw_dyn("head", ff.skin, ff.skin_n, "skin", mode=1)
+        draw_static("hair", pose, "hair", mode=self.big_mode)
+        for sx in (-1.0, 1.0):
+            draw_static("ear", pose @ _translate(sx * 72.0, 6.0, -8.0), "skin", mode=self.big_mode)
+        # 3. the neck and the shoulders
+        draw_dyn("neck", ff.neck, ff.neck_n, "skin", mode=self.big_mode)
+        draw_static("torso", ident, "shirt", mode=self.big_mode)
+        if self.aa == "fxaa":
+            self.fbo.use()
+            ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE)
+            self._scene_tex.use(0)
+            self.p_fxaa["u_tex"].value = 0
+            self._quad.render(mode=ctx.TRIANGLES, vertices=3)
+            src = self.fbo
+        elif self.aa == "msaa":
+            ctx.copy_framebuffer(self.fbo, self.fbo_ms)
+            src = self.fbo
+        else:
+            src = self.fbo_ms
+        raw = src.read(components=4, alignment=1)
         img = np.frombuffer(raw, np.uint8).reshape(self.height, self.width, 4)[::-1]
         return _unpremultiply(img)
 
@@ -350,7 +429,7 @@ class Renderer:
         return out
 
     def info(self) -> dict:
-        return {"size": [self.width, self.height], "samples": self.samples,
+        return {"size": [self.width, self.height], "aa": self.aa, "samples": self.samples,
                 "renderer": self.ctx.info.get("GL_RENDERER"), "head_triangles": int(len(self.rig.head.tri))}
 
 
