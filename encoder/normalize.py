@@ -167,7 +167,7 @@ UNITS = {
     "cl": ("centilitre", "centilitres"), "ml": ("millilitre", "millilitres"),
     "ha": ("hectare", "hectares"), "km²": ("kilomètre carré", "kilomètres carrés"),
     "m²": ("mètre carré", "mètres carrés"), "m2": ("mètre carré", "mètres carrés"),
-    "°C": ("degré Celsius", "degrés Celsius"), "°": ("degré", "degrés"),
+    "°C": ("degré", "degrés"), "°": ("degré", "degrés"),
     "min": ("minute", "minutes"), "mn": ("minute", "minutes"), "s": ("seconde", "secondes"),
     "ans": ("an", "ans"), "Mo": ("mégaoctet", "mégaoctets"), "Go": ("gigaoctet", "gigaoctets"),
     "ko": ("kilooctet", "kilooctets"), "kW": ("kilowatt", "kilowatts"), "W": ("watt", "watts"),

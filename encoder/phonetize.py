@@ -59,6 +59,7 @@ quand dont
 petit petits petites grand grands grandes bon bons bonnes gros grosses mauvais mauvaises
 premier premiers dernier derniers second seconds ancien anciens anciennes nouveaux nouvelles
 beaux belles vieux vieilles certain plein moyen prochain prochains prochaines vrais vraies
+joyeux comment
 mon ton son
 """.split())
 #: liaison in n that denasalises the vowel (bon ami -> bɔn ami)
@@ -248,6 +249,12 @@ def _lenient(s: str) -> list[str]:
     return good
 
 
+#: voiceless consonants: b before them is said p (absent, obtenir)
+VOICELESS = frozenset("ptkfsʃ")
+#: spellings where o is said o even in an open syllable before the stress
+_O_PROTECT = re.compile(r"ô|au|eau|otion|osion|oo")
+
+
 def fix_word(spelling: str, phones: Sequence[str]) -> list[str]:
     """Repair espeak-ng's French where the chart would show the wrong key."""
     p = list(phones)
@@ -267,10 +274,36 @@ def fix_word(spelling: str, phones: Sequence[str]) -> list[str]:
             cluster = i >= 2 and p[i - 1] in LIQUIDS and p[i - 2] not in VOWELS
             if not cluster or p[i + 1] == "i":
                 p[i] = "ɥ"
+    # w before a consonant is the vowel u (espeak: jouent -> ʒ w)
+    for i in range(len(p)):
+        if p[i] == "w" and (i + 1 == len(p) or p[i + 1] not in VOWELS):
+            p[i] = "u"
+    # consonant + liquid + i + vowel takes a j: février, ouvrier, crier (espeak: fevʁie)
+    i = 2
+    while i < len(p) - 1:
+        if p[i] == "i" and p[i + 1] in VOWELS and p[i - 1] in LIQUIDS and p[i - 2] not in VOWELS:
+            p.insert(i + 1, "j")
+        i += 1
+    # b before a voiceless consonant is devoiced: absent, obscur, obtenir
+    for i in range(len(p) - 1):
+        if p[i] == "b" and p[i + 1] in VOICELESS:
+            p[i] = "p"
     # o before z is closed: chose, rose, oser (espeak writes ɔ)
     for i in range(len(p) - 1):
         if p[i] == "ɔ" and p[i + 1] == "z":
             p[i] = "o"
+    # a written o before the last syllable is open: chocolat, orange, soleil, novembre
+    # (espeak writes o); not for ô, au, eau, -otion, nor before z (poser)
+    if not _O_PROTECT.search(low):
+        for i in range(len(p) - 1):
+            if p[i] == "o" and p[i + 1] != "z" and any(q in VOWELS for q in p[i + 1:]):
+                p[i] = "ɔ"
+    # quatre-vingt-deux: espeak says the t of vingt
+    if low.startswith("quatre-vingt-"):
+        for i in range(len(p) - 1):
+            if p[i] == "ɛ̃" and p[i + 1] == "t":
+                del p[i + 1]
+                break
     # double consonants are said once (pizza: espeak z z)
     out: list[str] = []
     for q in p:
@@ -278,6 +311,52 @@ def fix_word(spelling: str, phones: Sequence[str]) -> list[str]:
             continue
         out.append(q)
     return out
+
+
+#: common words with an h aspiré (no liaison, no elision before them)
+H_ASPIRE = frozenset("""
+hache haine hall halle halte hamac hameau hamburger hanche handball handicap hangar hanter harceler
+hardi hareng hargne haricot haricots harpe hasard hâte hausse hausses haut hauts haute hautes hauteur
+havre hérisson héros hernie heurter hibou hiboux hiérarchie hisser hocher hockey hollande homard
+hongrie honte hoquet horde hors hotte houx hublot huer huit huitième huitièmes hurler hutte hyène
+""".split())
+
+
+def h_aspire(word: str) -> bool:
+    return _key(word) in H_ASPIRE
+
+
+#: numbers whose last consonant is silent before a consonant (six livres, dix jours, huit jours)
+_SILENT_BEFORE_C = {"six": "s", "dix": "s", "huit": "t"}
+#: determiners after which tous is [tu] (tous les ans), not [tus]
+_DETERMINERS = frozenset("les ces mes tes ses nos vos leurs ceux celles deux trois quatre".split())
+
+
+def _starts_with(lexicon: "Lexicon", iso: dict, word: str | None) -> str:
+    if not word:
+        return ""
+    ph = lexicon.lookup(word) or iso.get(word, ((), False))[0]
+    return ph[0] if ph else ""
+
+
+def _in_context(w: str, iso: tuple[str, ...], nxt: str | None,
+                cache: dict, lexicon: "Lexicon") -> tuple[str, ...]:
+    """A word's form that depends on the next word (and that espeak-ng gets wrong)."""
+    low = _key(w)
+    first = _starts_with(lexicon, cache, nxt)
+    if nxt is None:
+        return iso
+    if low in _SILENT_BEFORE_C and first and first not in VOWELS and iso and iso[-1] == _SILENT_BEFORE_C[low]:
+        return iso[:-1]
+    if low in ("six", "dix") and first in VOWELS and iso and iso[-1] == "s" and not h_aspire(nxt):
+        return iso[:-1] + ("z",)  # six enfants, dix euros: the liaison is z
+    if low == "neuf" and _key(nxt) in ("ans", "heures", "heure", "hommes") and iso and iso[-1] == "f":
+        return iso[:-1] + ("v",)
+    if low == "tous" and _key(nxt) in _DETERMINERS and iso and iso[-1] == "s":
+        return iso[:-1]
+    if low in ("y", "n'y") and first in VOWELS and iso and iso[-1] == "i":
+        return iso[:-1] + ("j",)  # il y a, il n'y a pas
+    return iso
 
 
 def _is_proper(word: str, first_in_group: bool) -> bool:
@@ -354,11 +433,12 @@ class Phonetizer:
                 liaison = ""
             elif not liaison and _key(w) in LIAISON_FORCED:
                 nph = self.lexicon.lookup(nxt) or self._iso[nxt][0]
-                if nph and nph[0] in VOWELS and not nxt.lower().startswith("h"):
+                if nph and nph[0] in VOWELS and not h_aspire(nxt):
                     liaison = LIAISON_LETTER.get(_key(w)[-1], "")
             base = self.lexicon.lookup(w)
-            if base is None:
-                base = iso
+            known = base is not None
+            base = _in_context(w, base if known else iso, nxt, self._iso, self.lexicon)
+            if not known:
                 if _is_proper(w, i == 0):
                     flags.append({"word": w, "reason": "not-in-lexicon",
                                   "note": "a name read by espeak's rules; add it to the lexicon if wrong"})

@@ -27,7 +27,7 @@ _BRACKETS = re.compile(r"\[[^\]]*\]|\([^)]*\)|\*[^*\n]+\*")
 _SONG = re.compile(r"[♪♫]+[^♪♫]*(?:[♪♫]+|$)")
 # a speaker label at the start of a turn: "JEAN :", "MARIE-CLAIRE:", "L'HOMME :"
 _LABEL = re.compile(r"^\s*([A-ZÀ-Ý][A-ZÀ-Ý0-9'’ .-]{1,30})\s?:\s*(?=\S|$)")
-_DASH = re.compile(r"^\s*[-–—‐]\s*")
+_DASH = re.compile(r"^\s*[-–—‐](?!\d)\s*")
 ELLIPSIS = ("…", "...")
 #: a cue ends a sentence with one of these
 TERMINAL = tuple(".?!…;:")
