@@ -154,7 +154,9 @@ def score_analysis(analysis, audio: np.ndarray | None = None, sample_rate: int |
             if not times:
                 times, where = _duration_times(groups, pauses, grp, max(cue.start_ms, prev_end),
                                                cue.end_ms, span if prog is not None else None)
-                if prog is not None:
+                if prog is None:
+                    info.note = f"no audio given; duration model in {where}"
+                else:
                     info.note = f"{info.note}; duration model in {where}" if info.note else \
                         f"duration model in {where}"
             times = _monotonic(times, prev_end)
