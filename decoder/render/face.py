@@ -172,22 +172,35 @@ def ear_template() -> Mesh:
     return make_mesh(d * (7.0, 30.0, 17.0), tri)
 
 
+def cavity_template() -> Mesh:
+    """The inside of the mouth: a dark bag behind the lips, seen through the opening."""
+    d, _, tri = uv_sphere(20, 14)
+    return make_mesh(d * (27.0, 22.0, 15.0) + (0.0, -47.0, 84.0), tri)
+
+
 def eye_template() -> Mesh:
     d, _, tri = uv_sphere(28, 20)
     return make_mesh(d * EYE_R, tri)
 
 
-def _curve_matrix(rest_points: np.ndarray, n: int) -> np.ndarray:
+def _curve_matrix(rest_points: np.ndarray, n, at_x=None) -> np.ndarray:
     """(n, k) weights: n samples of the natural cubic spline through k points.
 
     The spline's parameter is the chord length of the rest contour, so the
-    weights are fixed and a frame's curve is one small product."""
+    weights are fixed and a frame's curve is one small product. With at_x,
+    the samples are where the rest curve crosses those x instead (clamped to
+    its ends)."""
     from scipy.interpolate import CubicSpline
     seg = np.linalg.norm(np.diff(rest_points, axis=0), axis=1)
     s = np.concatenate([[0], np.cumsum(np.maximum(seg, 1e-3))])
     k = len(rest_points)
     cs = CubicSpline(s / s[-1], np.eye(k), bc_type="natural")
-    return cs(np.linspace(0, 1, n)).astype(np.float64)
+    if at_x is None:
+        return cs(np.linspace(0, 1, n)).astype(np.float64)
+    fine = np.linspace(0, 1, 400)
+    xs = cs(fine) @ rest_points[:, 0]
+    u = np.interp(np.asarray(at_x, float), xs, fine)   # the rest contours run in +x
+    return cs(u).astype(np.float64)
 
 
 @dataclass
@@ -239,6 +252,18 @@ class FaceRig:
         yline = (REST[IDX["inner_up_c"], 1] + REST[IDX["inner_lo_c"], 1]) / 2
         near_mouth = (np.abs(v[:, 0]) < 40) & (v[:, 2] > 60) & (v[:, 1] < -15) & (v[:, 1] > -75)
         vside = np.where(near_mouth, np.where(v[:, 1] > yline, 1.0, -1.0), 0.0)
+        # open the mouth slit: the triangles joining the upper and the lower lip
+        t = head.tri
+        slit = (vside[t] > 0).any(1) & (vside[t] < 0).any(1) & (np.abs(v[t, 0]) < 26).all(1)
+        head.tri = t[~slit]
+        # the slit's rim is pinned to the inner lip contours every frame: the skin's opening is the mouth's
+        rim = np.unique(t[slit])
+        self.rim_up = rim[vside[rim] > 0]
+        self.rim_lo = rim[vside[rim] < 0]
+        self.c_rim_up = _curve_matrix(REST[_ids(INNER_UP)], None, at_x=v[self.rim_up, 0])
+        self.c_rim_lo = _curve_matrix(REST[_ids(INNER_LO)], None, at_x=v[self.rim_lo, 0])
+        self.head_normals = FastNormals(head.tri, len(head.pos))
+        self.cavity = cavity_template()
         self.skin_w = MarkerSkin(v, REST[face_ids], sigma=11.0, vertex_side=vside,
                                  marker_side=mside[face_ids], falloff=25.0)
         self.neck_w = MarkerSkin(self.neck0.pos, REST[throat], sigma=18.0, falloff=30.0)
@@ -248,7 +273,7 @@ class FaceRig:
         self.iu_ids, self.il_ids = _ids(INNER_UP), _ids(INNER_LO)
         self.brow_ids = np.array([[IDX[f"brow_{s}{i}"] for i in (2, 1, 0)] for s in ("r",)] +
                                  [[IDX[f"brow_l{i}"] for i in (0, 1, 2)]])
-        self.teeth_upper_y = float(REST[IDX["inner_up_c"], 1] - 1.0)
+        self.teeth_upper_y = float(REST[IDX["inner_up_c"], 1] - 2.5)
         self.lo_rest_y = float(REST[IDX["inner_lo_c"], 1])
         self.lip_tri = self._lip_triangles()
         self.lip_normals = FastNormals(self.lip_tri, 2 * self.N_LIP * self.N_CROSS)
@@ -287,6 +312,8 @@ class FaceRig:
         pose[:3, :3], pose[:3, 3] = r, t
         local = (m - t) @ r            # markers in the head frame (rigid motion removed)
         skin_l = self.skin_w(local[self.face_ids])
+        skin_l[self.rim_up] = self.c_rim_up @ local[self.iu_ids] - (0, 0, 1.0)
+        skin_l[self.rim_lo] = self.c_rim_lo @ local[self.il_ids] - (0, 0, 1.0)
         skin = skin_l @ r.T.astype(np.float32) + t.astype(np.float32)
         # neck: follows the head near the jaw, the throat markers everywhere
         n0 = self.neck0.pos

@@ -45,6 +45,33 @@ def _row(p0, p1, r0, r1, up, mat):
     return np.concatenate([p0, p1, [r0, r1], up, [mat]])
 
 
+UPPER_ARM_MM = 290.0
+#: the elbow hangs down and out to the cuer's right
+_POLE = np.array([-0.55, -1.0, 0.15])
+
+
+def _elbow(wrist: np.ndarray, forearm_pt: np.ndarray) -> np.ndarray:
+    """Elbow of a two-bone arm from the right shoulder to the wrist (law of cosines, pole vector).
+
+    Where the wrist's own forearm direction gives a plausible elbow (below
+    the wrist), it is blended in, so the forearm follows the hand's wrist angles."""
+    d = wrist - SHOULDER
+    L = float(np.linalg.norm(d))
+    a, b = UPPER_ARM_MM, FOREARM_MM
+    L = min(max(L, abs(a - b) + 1.0), a + b - 1.0)
+    u = d / np.linalg.norm(d)
+    x = (a * a - b * b + L * L) / (2 * L)          # along the shoulder-wrist line
+    h = np.sqrt(max(a * a - x * x, 0.0))
+    pole = _POLE - (_POLE @ u) * u
+    pole /= np.linalg.norm(pole) + 1e-9
+    ik = SHOULDER + x * u + h * pole
+    fa = forearm_pt - wrist
+    fa /= np.linalg.norm(fa) + 1e-9
+    own = wrist + FOREARM_MM * fa
+    w = float(np.clip(-fa[1] * 1.5, 0.0, 0.6))     # trust the wrist when the forearm points down
+    return (1 - w) * ik + w * own
+
+
 def hand_frame(points) -> HandFrame:
     p = to_render(np.asarray(points, float))
     g = lambda n: p[P[n]]
@@ -79,9 +106,9 @@ def hand_frame(points) -> HandFrame:
     n_hand = len(rows)              # outlined: the fingers, the thumb and its eminence
     rows += inner                   # the metacarpals' knuckles, mostly inside the palm
     # the arm: forearm (wrist -> elbow along the forearm's axis), sleeve, upper arm
-    fa = g("forearm") - wrist
+    elbow = _elbow(wrist, g("forearm"))
+    fa = elbow - wrist
     fa /= np.linalg.norm(fa)
-    elbow = wrist + FOREARM_MM * fa
     rows.append(_row(wrist + 4 * x, elbow, 25.0, 33.0, z, MAT_SKIN))
     rows.append(_row(wrist + 0.45 * FOREARM_MM * fa, elbow, 34.0, 40.0, z, MAT_SHIRT))
     rows.append(_row(elbow, SHOULDER, 42.0, 52.0, z, MAT_SHIRT))

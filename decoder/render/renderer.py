@@ -52,13 +52,14 @@ _VS_MESH = """
 #version 330
 uniform mat4 u_vp; uniform mat4 u_model; uniform mat3 u_nmat; uniform float u_bias;
 uniform float u_inflate; uniform int u_gouraud; uniform vec3 u_color; uniform float u_spec; uniform float u_shin;
-in vec3 in_pos; in vec3 in_nrm;
+uniform int u_use_ref;
+in vec3 in_pos; in vec3 in_nrm; in vec3 in_ref;
 out vec3 v_pos; out vec3 v_nrm; out vec3 v_local; out vec4 v_aux; out vec3 v_lit;
 """ + _LIGHTING + """
 void main() {
     vec3 lp = in_pos + in_nrm * u_inflate;
     vec4 w = u_model * vec4(lp, 1.0);
-    v_pos = w.xyz; v_nrm = normalize(u_nmat * in_nrm); v_local = in_pos; v_aux = vec4(0.0);
+    v_pos = w.xyz; v_nrm = normalize(u_nmat * in_nrm); v_local = u_use_ref == 1 ? in_ref : in_pos; v_aux = vec4(0.0);
     v_lit = u_gouraud == 1 ? shade(u_color, v_nrm, u_spec, u_shin) : vec3(0.0);
     vec3 p = w.xyz;
     if (u_bias != 0.0) p += normalize(u_eye - p) * u_bias;
@@ -98,7 +99,7 @@ uniform int u_mode;            // 0 plain, 1 face skin, 2 eye, 3 mouth, 4 capsul
 uniform vec3 u_palette[4];     // capsule materials: skin, shirt, nail-finger, brow
 uniform vec3 u_teeth; uniform vec3 u_tongue; uniform vec3 u_nail; uniform vec3 u_iris;
 uniform vec4 u_mouthp;         // upper teeth edge y, lower teeth edge y, opening, -
-uniform vec3 u_gaze;
+uniform vec3 u_gaze; uniform vec3 u_skin; uniform float u_lid;
 in vec3 v_pos; in vec3 v_nrm; in vec3 v_local; in vec4 v_aux; in vec3 v_lit;
 out vec4 f_color;
 """ + _LIGHTING + """
@@ -109,11 +110,17 @@ void main() {
     if (u_mode == 5) { f_color = vec4(pow(u_color, vec3(1.0 / 2.2)), 1.0); return; }
     if (u_mode == 6) { vec3 g = v_lit / (1.0 + 0.15 * v_lit); f_color = vec4(pow(clamp(g, 0.0, 1.0), vec3(1.0 / 2.2)), 1.0); return; }
     if (u_mode == 1) {
-        // a little warmth on the cheeks, nose tip and ears
+        // the template's rest coordinates: warmth on the cheeks and the nose, nostrils, eye sockets
         vec3 q = v_local;
         float blush = exp(-0.5 * (pow((abs(q.x) - 42.0) / 14.0, 2.0) + pow((q.y + 20.0) / 12.0, 2.0)))
                     + 0.6 * exp(-0.5 * (pow(q.x / 8.0, 2.0) + pow((q.y + 4.0) / 7.0, 2.0)));
         base = mix(base, base * vec3(1.05, 0.80, 0.78), 0.35 * clamp(blush, 0.0, 1.0));
+        float nost = exp(-0.5 * (pow((abs(q.x) - 6.0) / 2.6, 2.0) + pow((q.y + 13.5) / 1.6, 2.0)));
+        base *= 1.0 - 0.55 * nost * step(95.0, q.z);
+        float sock = exp(-0.5 * pow((length(vec2(abs(q.x) - 31.0, (q.y - 19.0) * 1.25)) - 14.5) / 3.5, 2.0)) * step(12.0, q.y);
+        base *= 1.0 - 0.12 * sock;
+        float lipline = exp(-0.5 * pow((abs(q.x) - 27.0) / 2.5, 2.0)) * exp(-0.5 * pow((q.y + 42.0) / 5.0, 2.0));
+        base *= 1.0 - 0.25 * lipline;
     } else if (u_mode == 2) {
         vec3 d = normalize(v_local);
         float c = dot(d, u_gaze);
@@ -121,6 +128,13 @@ void main() {
         else if (c > 0.86) base = u_iris * (0.7 + 0.6 * (c - 0.86) / 0.1);  // iris
         else base = u_color * (0.80 + 0.20 * smoothstep(0.0, 0.8, c));
         spec = 0.6; shin = 90.0;
+        // eyelids drawn on the ball: the upper lid with its lashes, the lower lid
+        float lid = 0.40 + 0.22 * d.x * d.x - u_lid;
+        if (d.y > lid) { base = u_skin * (0.92 - 0.1 * smoothstep(lid, lid + 0.3, d.y)); spec = 0.08; shin = 16.0; }
+        else if (d.y > lid - 0.10) { base = vec3(0.02, 0.012, 0.01); spec = 0.1; }
+        float low = -0.55 + 0.2 * d.x * d.x;
+        if (d.y < low) { base = u_skin * 0.95; spec = 0.08; shin = 16.0; }
+        else if (d.y < low + 0.05) base = mix(base, u_skin * 0.6, 0.6);
     } else if (u_mode == 3) {
         float x = v_local.x, y = v_local.y;
         float up = u_mouthp.x, lo = u_mouthp.y, open = u_mouthp.z;
@@ -139,8 +153,8 @@ void main() {
         float tx = ax < 8.5 ? fract(ax / 8.5) : fract((ax - 8.5) / 6.5);
         gap = smoothstep(0.0, 0.08, tx) * smoothstep(1.0, 0.92, tx);
         float bump = 0.8 * sqrt(max(0.0, 1.0 - pow(2.0 * tx - 1.0, 2.0)));
-        if (ax < 21.0 && y > up - bump) { base = u_teeth * (0.55 + 0.45 * gap) * (1.0 - 0.45 * smoothstep(8.0, 21.0, ax)); spec = 0.4; }
-        if (ax < 17.0 && y < lo + 0.6 * bump && y > lo - 9.0) { base = u_teeth * (0.5 + 0.4 * gap) * (0.92 - 0.45 * smoothstep(6.0, 17.0, ax)); spec = 0.3; }
+        if (open > 1.8 && ax < 21.0 && y > up - bump) { base = u_teeth * (0.55 + 0.45 * gap) * (1.0 - 0.45 * smoothstep(8.0, 21.0, ax)); spec = 0.4; }
+        if (open > 1.8 && ax < 17.0 && y < lo + 0.6 * bump && y > lo - 9.0) { base = u_teeth * (0.5 + 0.4 * gap) * (0.92 - 0.45 * smoothstep(6.0, 17.0, ax)); spec = 0.3; }
         N = normalize(u_eye - v_pos);
     } else if (u_mode == 4) {
         int m = int(v_aux.x + 0.5);
@@ -253,10 +267,16 @@ class Renderer:
             self._static[name] = self._vao_static(mesh)
         # dynamic meshes: head skin, neck, lips, mouth
         self._dyn = {}
-        for name, n_vert, tri in (("head", len(rig.head.pos), rig.head.tri), ("neck", len(rig.neck0.pos), rig.neck0.tri),
+        for name, n_vert, tri in (("neck", len(rig.neck0.pos), rig.neck0.tri),
                                   ("lips", rig.N_LIP * rig.N_CROSS * 2, rig.lip_tri),
                                   ("mouth", 2 * rig.N_LIP + 1, rig.mouth_tri)):
             self._dyn[name] = self._vao_dynamic(n_vert, tri)
+        vbo = ctx.buffer(reserve=len(rig.head.pos) * 24, dynamic=True)
+        ref = ctx.buffer(rig.head.pos.astype(np.float32).tobytes())
+        ibo = ctx.buffer(rig.head.tri.astype(np.uint32).tobytes())
+        self._dyn["head"] = (vbo, ctx.vertex_array(self.p_mesh, [(vbo, "3f 3f", "in_pos", "in_nrm"),
+                                                                  (ref, "3f", "in_ref")], ibo))
+        self._static["cavity"] = self._vao_static(rig.cavity)
         d, tri = capsule_template()
         self._cap_vbo = ctx.buffer(d.tobytes())
         self._cap_ibo = ctx.buffer(tri.astype(np.uint32).tobytes())
@@ -379,6 +399,8 @@ class Renderer:
         # 2. the eyes, the mouth interior and the lips (just in front of the skin), the face
         pm["u_gaze"].value = (0.0, 0.0, 1.0)
         pm["u_iris"].value = self._mat["iris"][0]
+        pm["u_skin"].value = self._mat["skin"][0]
+        pm["u_lid"].value = 0.0
         for c in EYES:
             draw_static("eye", pose @ _translate(*c), "sclera", mode=2)
         pm["u_teeth"].value = self._mat["teeth"][0]
@@ -396,7 +418,10 @@ class Renderer:
         self._material(pm, "mouth", 3)
         vao.render()
         ctx.enable(ctx.CULL_FACE)
+        pm["u_use_ref"].value = 1
         draw_dyn("head", ff.skin, ff.skin_n, "skin", mode=1)
+        pm["u_use_ref"].value = 0
+        draw_static("cavity", pose, "mouth", mode=6)
         draw_static("hair", pose, "hair", mode=self.big_mode)
         for sx in (-1.0, 1.0):
             draw_static("ear", pose @ _translate(sx * 72.0, 6.0, -8.0), "skin", mode=self.big_mode)
