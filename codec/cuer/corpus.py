@@ -84,13 +84,14 @@ def record(perf: performer.Performance, rng: np.random.Generator, *, hand=True, 
            occlusion=True, gaps=True, swaps=True, noise_sd=NOISE_SD_MM, name="") -> Recording:
     """What the capture system delivers for a performance."""
     clean = perf.markers
+    if clean.shape[1] != 113:       # one part only: the other is not captured at all
+        full = np.full((len(clean), 113, 3), np.nan)
+        full[:, HAND if hand else FACE] = clean
+        clean = full
     n = len(clean)
-    if hand and face:
-        labels, hidx, fidx = MARKERS, slice(0, 50), slice(50, 113)
-    elif hand:
-        labels, hidx, fidx = MARKERS[:50], slice(0, 50), None
-    else:
-        labels, hidx, fidx = MARKERS[50:], None, slice(0, 63)
+    labels = MARKERS
+    hidx = slice(0, 50) if hand else None
+    fidx = slice(50, 113) if face else None
     m = clean + rng.normal(0, noise_sd, clean.shape)
     hide = np.zeros(clean.shape[:2], bool)
     if occlusion:
@@ -117,6 +118,7 @@ def record(perf: performer.Performance, rng: np.random.Generator, *, hand=True, 
             a, b = m[s:s + L, j].copy(), m[s:s + L, i].copy()
             m[s:s + L, j], m[s:s + L, i] = b, a
     m[hide] = np.nan
+    clean = np.where(np.isfinite(clean), clean, np.nan)
     truth = {"markers": clean.astype(np.float32), "angles": perf.angles.astype(np.float32),
              "palm": perf.palm.astype(np.float32), "articulation": perf.articulation.astype(np.float32),
              "head": perf.head.astype(np.float32), "head_share": np.array(perf.head_share)}

@@ -120,3 +120,33 @@ def minimum_jerk(s):
     """0 -> 1 smooth step with zero velocity and acceleration at both ends."""
     s = np.clip(s, 0.0, 1.0)
     return s * s * s * (10 - 15 * s + 6 * s * s)
+
+
+def mean_rotation(r):
+    """Chordal L2 mean of (n, 3, 3) rotations."""
+    u, _, vt = np.linalg.svd(np.nansum(r, 0))
+    m = u @ vt
+    if np.linalg.det(m) < 0:
+        u[:, -1] *= -1
+        m = u @ vt
+    return m
+
+
+def procrustes_mean(pts, iters: int = 4):
+    """Generalised Procrustes mean shape of (n, k, 3) configurations (complete frames)."""
+    ref = pts[0] - pts[0].mean(0)
+    for _ in range(iters):
+        r, t = kabsch(ref, pts)
+        local = np.einsum("nji,nkj->nki", r, pts - t[:, None, :])
+        ref = local.mean(0)
+        ref = ref - ref.mean(0)
+    return ref
+
+
+def frame_from_axes(origin, x_dir, y_hint):
+    """A right-handed frame (R columns x, y, z) with x along x_dir and y near y_hint."""
+    x = x_dir / np.linalg.norm(x_dir)
+    y = y_hint - (y_hint @ x) * x
+    y /= np.linalg.norm(y)
+    z = np.cross(x, y)
+    return np.stack([x, y, z], -1), origin
