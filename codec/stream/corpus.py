@@ -215,3 +215,56 @@ def syllables_per_second(score: Score) -> float:
     for ps in by_group.values():
         speech += ps[-1].end_ms - ps[0].start_ms
     return 1000.0 * n / speech if speech else 0.0
+
+
+def _min_jerk_track(times_ms: Sequence[int], targets: np.ndarray, move_ms: Sequence[int], n: int,
+                    fps: int) -> np.ndarray:
+    """Piecewise minimum-jerk moves to ``targets[i]`` ending at ``times_ms[i]`` over ``move_ms[i]``."""
+    out = np.zeros((n, targets.shape[1]))
+    t = np.arange(n) * 1000.0 / fps
+    cur = targets[0].copy()
+    out[:] = cur
+    for tm, tg, mv in zip(times_ms, targets, move_ms):
+        a, b = tm - mv, tm
+        s = np.clip((t - a) / max(mv, 1), 0.0, 1.0)
+        s = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
+        sel = t >= a
+        out[sel] = cur + (tg - cur) * s[sel, None]
+        cur = tg.copy()
+    return out
+
+
+def synthetic_track(score: Score, fps: int = 50, seed: int = 0, noise: float = 0.01) -> np.ndarray:
+    """Model-parameter track (frames, 29) shaped like a cuer's: unit-scale parameters.
+
+    Hand motion (5) and hand shape (12) move to a per-key target (placement /
+    shape codebook plus variability) by minimum-jerk moves ending at the key's
+    target time; head (5) sways slowly and nods with the hand's approach; face
+    (7) moves to a per-phoneme viseme target in 60-120 ms. Plus tremor-like noise.
+    """
+    rng = np.random.default_rng(seed)
+    n = int(score.duration_ms * fps / 1000) + 1
+    place_cb = rng.normal(0, 1, (chart.N_PLACEMENTS + 1, 5))
+    shape_cb = rng.normal(0, 1, (chart.N_SHAPES + 1, 12))
+    vis_cb = {p: rng.normal(0, 1, 7) for p in chart.inventory()}
+    ks = sorted(score.keys, key=lambda k: k.placement_target_ms)
+    if ks:
+        tt = [k.placement_target_ms for k in ks]
+        mv = [max(60, k.placement_target_ms - k.placement_onset_ms) for k in ks]
+        hm = _min_jerk_track(tt, np.array([place_cb[k.placement] + rng.normal(0, 0.1, 5) for k in ks]), mv, n, fps)
+        ts = [k.shape_target_ms for k in ks]
+        ms = [max(60, k.shape_target_ms - k.shape_onset_ms) for k in ks]
+        hs = _min_jerk_track(ts, np.array([shape_cb[k.shape] + rng.normal(0, 0.1, 12) for k in ks]), ms, n, fps)
+    else:
+        hm, hs = np.zeros((n, 5)), np.zeros((n, 12))
+    t = np.arange(n) / fps
+    head = np.stack([0.5 * np.sin(2 * np.pi * rng.uniform(0.1, 0.5) * t + rng.uniform(0, 6)) for _ in range(5)], 1)
+    head += 0.3 * hm[:, :5]
+    if score.phonemes:
+        pt = [p.start_ms + (p.end_ms - p.start_ms) // 2 for p in score.phonemes]
+        pm = [int(rng.integers(60, 120)) for _ in score.phonemes]
+        face = _min_jerk_track(pt, np.array([vis_cb[p.symbol] for p in score.phonemes]), pm, n, fps)
+    else:
+        face = np.zeros((n, 7))
+    x = np.hstack([hm, hs, head, face])
+    return x + rng.normal(0, noise, x.shape)

@@ -1,0 +1,237 @@
+"""P layer: tracks of model parameters <-> arithmetic-coded payloads, one per window.
+
+input (encoder): a track ``x`` of shape (frames, 29) -- hand motion 5, hand
+shape 12, head 5, face 7 (``GROUPS``) -- at ``fps`` frames a second, from the
+synthesizer or fitted to a human interpreter's motion capture; the settings
+(``PConfig``: window, key-frame spacing D, quality). output: one payload per
+window of N frames; the decoder returns the window's N frames.
+
+Coding, per window and parameter j (``docs/stream.md`` has every bit):
+- key frames every D frames from the window's first, plus one at the
+  window's end (the next window's first frame, or the track's last frame);
+- each key value quantized to an integer index ``round(x / step_j)``,
+  ``step_j = base_j * 2^((quality - 16) / 4)`` (``base_j`` per model version,
+  ``codec/data/stream_p_steps.tsv``);
+- the first index coded as a signed integer, the next by its residual
+  against linear extrapolation of the two before (``2 i[k-1] - i[k-2]``;
+  ``i[k-1]`` for the second), in adaptive contexts per parameter group;
+- the decoder interpolates the frames between key frames with a cubic
+  Hermite spline (Catmull-Rom slopes, one-sided at the ends).
+The distortion is whatever function the caller measures with
+(``measure``): mean marker error in mm through the cuer models, or
+parameter error while they are not there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from importlib import resources
+from typing import Callable, Sequence
+
+import numpy as np
+
+from ..errors import ModelError, StreamError
+from .arith import BitContext, Decoder, Encoder
+
+GROUPS = (("hand_motion", 5), ("hand_shape", 12), ("head", 5), ("face", 7))
+N_PARAMS = sum(n for _, n in GROUPS)
+GROUP_OF = np.repeat(np.arange(len(GROUPS)), [n for _, n in GROUPS])
+FPS_CODES = (25, 30, 50, 60, 100, 120, 24, 48)
+MAX_WINDOW_FRAMES = 255
+MAX_D = 8
+N_QUALITY = 32
+
+
+@dataclass(frozen=True)
+class PConfig:
+    fps: int = 50
+    window_frames: int = 25     #: frames per window (packet): 500 ms at 50 Hz
+    d: int = 5                  #: key-frame spacing in frames
+    quality: int = 16           #: step multiplier 2^((quality - 16) / 4); lower is finer
+    model_version: int = 0
+    source: int = 0             #: 0 synthesized, 1 human motion
+
+
+@lru_cache(maxsize=8)
+def base_steps(model_version: int = 0) -> np.ndarray:
+    """Per-parameter quantizer steps of a model version (codec/data/stream_p_steps.tsv)."""
+    text = resources.files("codec").joinpath("data/stream_p_steps.tsv").read_text("utf-8")
+    for ln in text.splitlines():
+        if ln.startswith("#") or not ln.strip():
+            continue
+        f = ln.split("\t")
+        if int(f[0]) == model_version:
+            v = np.array([float(x) for x in f[1:]], float)
+            if len(v) != N_PARAMS or np.any(v <= 0):
+                raise ModelError(f"stream_p_steps.tsv: model {model_version} needs {N_PARAMS} positive steps")
+            return v
+    raise ModelError(f"stream_p_steps.tsv has no steps for model version {model_version}; "
+                     f"the decoder is older than the stream's model (update cuecast)")
+
+
+def steps(cfg_quality: int, model_version: int = 0) -> np.ndarray:
+    return base_steps(model_version) * 2.0 ** ((cfg_quality - 16) / 4.0)
+
+
+def key_frames(n: int, d: int, has_next: bool) -> list[int]:
+    """Key frame positions of a window of n frames (n: the next window's first frame)."""
+    ks = list(range(0, n, d))
+    end = n if has_next else n - 1
+    if end > ks[-1]:
+        ks.append(end)
+    return ks
+
+
+def interpolate(kf: Sequence[int], vals: np.ndarray, n: int) -> np.ndarray:
+    """Cubic Hermite through (kf, vals[k]) at frames 0..n-1; vals (keys, params)."""
+    t = np.asarray(kf, float)
+    v = np.asarray(vals, float)
+    if len(t) == 1:
+        return np.repeat(v[:1], n, axis=0)
+    m = np.empty_like(v)
+    m[0] = (v[1] - v[0]) / (t[1] - t[0])
+    m[-1] = (v[-1] - v[-2]) / (t[-1] - t[-2])
+    if len(t) > 2:
+        m[1:-1] = (v[2:] - v[:-2]) / (t[2:] - t[:-2])[:, None]
+    f = np.arange(n, dtype=float)
+    seg = np.clip(np.searchsorted(t, f, side="right") - 1, 0, len(t) - 2)
+    h = t[seg + 1] - t[seg]
+    s = (f - t[seg]) / h
+    s2, s3 = s * s, s * s * s
+    h00, h10, h01, h11 = 2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s, -2 * s3 + 3 * s2, s3 - s2
+    return (h00[:, None] * v[seg] + (h10 * h)[:, None] * m[seg] + h01[:, None] * v[seg + 1]
+            + (h11 * h)[:, None] * m[seg + 1])
+
+
+def _contexts() -> dict[str, list[BitContext]]:
+    c = {}
+    for g in range(len(GROUPS)):
+        c[f"z{g}"] = [BitContext(2048)]
+        c[f"s{g}"] = [BitContext(2048)]
+        c[f"m{g}"] = [BitContext(2048) for _ in range(8)]
+    c["az"], c["as"], c["am"] = [BitContext(400)], [BitContext(2048)], [BitContext(3000) for _ in range(16)]
+    c["n"] = [BitContext(2048) for _ in range(8)]
+    return c
+
+
+def encode_window(x: np.ndarray, cfg: PConfig, nxt: np.ndarray | None) -> bytes:
+    """Frames x (n, 29) of one window (and the next window's first frame) -> payload."""
+    n = len(x)
+    if not (1 <= n <= MAX_WINDOW_FRAMES) or x.shape[1] != N_PARAMS:
+        raise StreamError(f"P window of shape {x.shape}: need 1..{MAX_WINDOW_FRAMES} frames of {N_PARAMS}")
+    if cfg.fps not in FPS_CODES or not (1 <= cfg.d <= MAX_D) or not (0 <= cfg.quality < N_QUALITY):
+        raise StreamError(f"P settings fps={cfg.fps} d={cfg.d} quality={cfg.quality} cannot be carried")
+    st = steps(cfg.quality, cfg.model_version)
+    kf = key_frames(n, cfg.d, nxt is not None)
+    full = np.vstack([x, nxt[None, :]]) if nxt is not None else x
+    idx = np.rint(full[kf] / st).astype(np.int64)
+    e = Encoder()
+    c = _contexts()
+    e.uniform(cfg.model_version, 256)
+    e.uniform(FPS_CODES.index(cfg.fps), len(FPS_CODES))
+    e.uniform(cfg.d - 1, MAX_D)
+    e.uniform(cfg.quality, N_QUALITY)
+    e.uint(n - 1, c["n"])
+    e.raw(1 if nxt is not None else 0)
+    _code_indices(e, idx, c)
+    return e.finish()
+
+
+def _code_indices(e, idx: np.ndarray, c) -> None:
+    K, P = idx.shape
+    for j in range(P):
+        g = GROUP_OF[j]
+        z, s, m = c[f"z{g}"][0], c[f"s{g}"][0], c[f"m{g}"]
+        e.sint(int(idx[0, j]), c["az"][0], c["as"][0], c["am"])
+        for k in range(1, K):
+            pred = idx[k - 1, j] if k == 1 else 2 * idx[k - 1, j] - idx[k - 2, j]
+            e.sint(int(idx[k, j] - pred), z, s, m)
+
+
+def decode_window(payload: bytes, model_version_expected: int | None = None) -> tuple[PConfig, np.ndarray]:
+    """Payload -> (settings, frames (n, 29)); StreamError on anything inconsistent."""
+    d = Decoder(bytes(payload))
+    c = _contexts()
+    mv = d.uniform(256)
+    if model_version_expected is not None and mv != model_version_expected:
+        raise StreamError(f"P packet for model version {mv}, this decoder has {model_version_expected}")
+    fps = FPS_CODES[d.uniform(len(FPS_CODES))]
+    dd = d.uniform(MAX_D) + 1
+    q = d.uniform(N_QUALITY)
+    n = d.uint(c["n"]) + 1
+    if n > MAX_WINDOW_FRAMES:
+        raise StreamError(f"P packet with {n} frames (max {MAX_WINDOW_FRAMES})")
+    has_next = bool(d.raw())
+    try:
+        st = steps(q, mv)
+    except ModelError as e:
+        raise StreamError(str(e)) from None
+    kf = key_frames(n, dd, has_next)
+    K = len(kf)
+    idx = np.zeros((K, N_PARAMS), np.int64)
+    limit = 1 << 40
+    for j in range(N_PARAMS):
+        g = GROUP_OF[j]
+        z, s, m = c[f"z{g}"][0], c[f"s{g}"][0], c[f"m{g}"]
+        idx[0, j] = d.sint(c["az"][0], c["as"][0], c["am"])
+        for k in range(1, K):
+            pred = idx[k - 1, j] if k == 1 else 2 * idx[k - 1, j] - idx[k - 2, j]
+            v = pred + d.sint(z, s, m)
+            if abs(v) > limit:
+                raise StreamError("P packet: parameter out of range")
+            idx[k, j] = v
+    vals = idx.astype(float) * st
+    return PConfig(fps, n, dd, q, mv), interpolate(kf, vals, n)
+
+
+def encode_track(x: np.ndarray, cfg: PConfig) -> list[tuple[int, bytes]]:
+    """A whole track -> [(first frame, payload)] for windows of cfg.window_frames."""
+    x = np.asarray(x, float)
+    N = cfg.window_frames
+    out = []
+    for a in range(0, len(x), N):
+        b = min(a + N, len(x))
+        nxt = x[b] if b < len(x) else None
+        out.append((a, encode_window(x[a:b], cfg, nxt)))
+    return out
+
+
+def decode_track(windows: Sequence[tuple[int, bytes | None]], n_frames: int | None = None) -> np.ndarray:
+    """[(first frame, payload or None)] -> track; lost windows hold the last frame decoded (NaN before)."""
+    parts = []
+    for a, pl in windows:
+        if pl is None:
+            parts.append((a, None))
+            continue
+        _, y = decode_window(pl)
+        parts.append((a, y))
+    end = max((a + (len(y) if y is not None else 0)) for a, y in parts) if parts else 0
+    n = n_frames or end
+    out = np.full((n, N_PARAMS), np.nan)
+    for a, y in parts:
+        if y is not None:
+            out[a:a + len(y)] = y[:max(0, n - a)]
+    # hold through lost windows
+    for i in range(1, n):
+        if np.isnan(out[i, 0]) and not np.isnan(out[i - 1, 0]):
+            out[i] = out[i - 1]
+    return out
+
+
+def rate_bps(payloads: Sequence[bytes], n_frames: int, fps: int, overhead_bytes: int = 0) -> float:
+    return 8.0 * sum(len(p) + overhead_bytes for p in payloads) * fps / max(1, n_frames)
+
+
+def parameter_error(ref: np.ndarray, dec: np.ndarray) -> float:
+    """Mean absolute parameter error (the default measure while no cuer model is given)."""
+    return float(np.nanmean(np.abs(np.asarray(ref) - np.asarray(dec))))
+
+
+def measure(ref: np.ndarray, cfg: PConfig, distortion: Callable[[np.ndarray, np.ndarray], float]
+            = parameter_error) -> tuple[float, float]:
+    """(bit/s of payload + packet overhead, distortion) of coding ``ref`` with ``cfg``."""
+    from .packet import OVERHEAD
+    enc = encode_track(ref, cfg)
+    dec = decode_track(enc, len(ref))
+    return rate_bps([p for _, p in enc], len(ref), cfg.fps, OVERHEAD), distortion(ref, dec)
