@@ -253,6 +253,15 @@ def _assign_keys(cues: list[CueText]) -> None:
             for wi, w in enumerate(cues[c].groups[gi].words):
                 owners.append((c, gi, wi))
                 words.append(w)
+        if len(chain) == 1:  # the usual case: a group within one cue, numbered as it is
+            c, gi = chain[0]
+            ks = keys_for_group(words, gi)
+            if ks:
+                if last_chain[c] not in (-1, n):
+                    per_cue[c].append(Key(chart.REST, chart.REST, (), "", "rest", -1, gi, -1))
+                last_chain[c] = n
+                per_cue[c].extend(ks)
+            continue
         pos: dict[tuple[int, int], int] = {}
         for key in keys_for_group(words, 0):
             c, gi, wi = owners[key.word_index]

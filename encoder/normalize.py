@@ -160,7 +160,7 @@ _NEEDS_NAME = {"M.", "MM.", "Me", "Dr", "Pr", "St", "Ste", "Mgr", "Gén."}
 
 #: units after a number: (singular, plural)
 UNITS = {
-    "km/h": ("kilomètre-heure", "kilomètres-heure"), "km": ("kilomètre", "kilomètres"),
+    "km/h": ("kilomètre heure", "kilomètres heure"), "km": ("kilomètre", "kilomètres"),
     "m": ("mètre", "mètres"), "cm": ("centimètre", "centimètres"), "mm": ("millimètre", "millimètres"),
     "kg": ("kilo", "kilos"), "g": ("gramme", "grammes"), "mg": ("milligramme", "milligrammes"),
     "t": ("tonne", "tonnes"), "l": ("litre", "litres"), "L": ("litre", "litres"),
@@ -193,6 +193,11 @@ _SP = r"[ \u00a0\u202f\u2009]"          # spaces that may sit inside numbers and
 _NUM = r"\d{1,3}(?:" + _SP + r"\d{3})+|\d+"   # 1 500 000 or 1500
 
 
+_KEEP_GLUED = re.compile(r"\d+(?:er|re|ère|ere|e|ème|eme|è|nd|nde|es|èmes|h\d*|"
+                         + "|".join(re.escape(u) for u in sorted(UNITS, key=len, reverse=True) if u[0].isalpha())
+                         + r")")
+
+
 def _int(s: str) -> int:
     return int(re.sub(_SP, "", s))
 
@@ -204,11 +209,18 @@ class Normalizer:
     currencies before decimals); each rewrites its matches into words.
     """
 
+    _compiled: list | None = None
+
     def __init__(self) -> None:
         self.flags: list[dict] = []
+        if Normalizer._compiled is None:
+            Normalizer._compiled = self._compile()
+        self._rules = [(rx, getattr(self, name), reason) for rx, name, reason in Normalizer._compiled]
+
+    def _compile(self) -> list:
         cur = "|".join(re.escape(c) for c in sorted(CURRENCIES, key=len, reverse=True))
         unit = "|".join(re.escape(u) for u in sorted(UNITS, key=len, reverse=True))
-        self._rules: list[tuple[re.Pattern, Callable[[re.Match], str], str]] = [
+        rules: list[tuple[re.Pattern, Callable[[re.Match], str], str]] = [
             # 21h30, 14 h 05, 8h, 0 h 15 — before any other number rule
             (re.compile(r"(?<![\d,.])(\d{1,2})" + _SP + r"?h" + _SP + r"?(\d{2})?(?![\wà-ÿ])"), self._time, "expanded-number"),
             # 12h30 written 12:30 only when followed by a time word is ambiguous: left to espeak
@@ -235,6 +247,7 @@ class Normalizer:
             # plain integers (with spaces as thousands separators), negative signs
             (re.compile(r"(?<![\d\wà-ÿ])(-|−)?(" + _NUM + r")(?![\d])"), self._integer, "expanded-number"),
         ]
+        return [(rx, fn.__name__, reason) for rx, fn, reason in rules]
 
     # -- public ------------------------------------------------------------
     def normalize(self, text: str) -> tuple[str, list[dict]]:
@@ -279,13 +292,13 @@ class Normalizer:
         return re.sub(r"(?<![\wà-ÿ.])(n°|N°|(?:[A-Za-zÀ-ÿ]+\.?)(?:-?[A-Za-zÀ-ÿ]+\.)*)(?![\wà-ÿ])", sub, t)
 
     def _split_digits_in_words(self, t: str) -> str:
-        unit = "|".join(re.escape(u) for u in sorted(UNITS, key=len, reverse=True) if u[0].isalpha())
-        ordsuf = r"(?:er|re|ère|ere|e|ème|eme|è|nd|nde|es|èmes|h\d*)"
+        if not any(ch.isdigit() for ch in t):
+            return t
 
         def sub(m: re.Match) -> str:
             word = m.group(0)
             # ordinals, times, roman-free units and amounts are left to the rules
-            if re.fullmatch(r"\d+" + ordsuf, word) or re.fullmatch(r"\d+(?:" + unit + r")", word):
+            if _KEEP_GLUED.fullmatch(word):
                 return word
             parts = re.findall(r"\d+|[^\d]+", word)
             out = " ".join(p.strip("-") for p in parts if p.strip("-"))

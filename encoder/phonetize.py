@@ -274,6 +274,18 @@ def fix_word(spelling: str, phones: Sequence[str]) -> list[str]:
             cluster = i >= 2 and p[i - 1] in LIQUIDS and p[i - 2] not in VOWELS
             if not cluster or p[i + 1] == "i":
                 p[i] = "ɥ"
+    # i before a vowel is the glide j (rien, hier: espeak writes ʁ i ɛ̃ for rien alone);
+    # after consonant + liquid it stays i and takes a j (see below)
+    for i in range(len(p) - 1):
+        if p[i] == "i" and p[i + 1] in VOWELS and not (i >= 2 and p[i - 1] in LIQUIDS and p[i - 2] not in VOWELS):
+            if i == 0 or p[i - 1] not in VOWELS:
+                p[i] = "j"
+    # ø in a final syllable closed by a consonant is open: immeuble, peuple, aveugle
+    # (not before z, t, k: heureuse, neutre, meute)
+    for i in range(len(p) - 1):
+        if p[i] == "ø" and p[i + 1] not in VOWELS and p[i + 1] not in ("z", "t", "k") \
+                and all(q not in VOWELS for q in p[i + 1:]):
+            p[i] = "œ"
     # w before a consonant is the vowel u (espeak: jouent -> ʒ w)
     for i in range(len(p)):
         if p[i] == "w" and (i + 1 == len(p) or p[i + 1] not in VOWELS):
@@ -422,9 +434,11 @@ class Phonetizer:
             liaison = ""
             if aligned:
                 cphones, _ = _parse_word(parts[i])
-                cphones = fix_word(w, cphones)
-                if len(cphones) == len(iso) + 1 and tuple(cphones[:-1]) == iso and cphones[-1] not in VOWELS:
+                cphones = tuple(fix_word(w, cphones))
+                if len(cphones) == len(iso) + 1 and cphones[:-1] == iso and cphones[-1] not in VOWELS:
                     liaison = cphones[-1]
+                elif cphones and len(cphones) >= len(iso) - 1:
+                    iso = cphones  # espeak's form in context (rien: ʁjɛ̃ in context, ʁiɛ̃ alone)
             nxt = words[i + 1] if i + 1 < len(words) else None
             if nxt is None:
                 liaison = ""

@@ -1,0 +1,63 @@
+"""Subtitle clean-up: markup, speakers, descriptions, run-on cues."""
+
+import pytest
+
+from encoder.textclean import clean_cue_text, event_kind, strip_markup
+
+
+@pytest.mark.parametrize("raw,text", [
+    ("<i>Bonjour</i> à tous.", "Bonjour à tous."),
+    ("{\\an8}<b>Alerte</b> météo.", "Alerte météo."),
+    ('<font color="#ffff00">Tu viens&nbsp;?</font>', "Tu viens ?"),
+    ("<c.yellow.bg_blue>Bleu</c> et <u>jaune</u>", "Bleu et jaune"),
+    ("<ruby>東<rt>とう</rt></ruby>京", "東京"),
+    ("Il est <00:00:01.500>parti.", "Il est parti."),
+    ("Fin de\nligne coupée.", "Fin de ligne coupée."),
+    ("Ligne\\Ncoupée ASS.", "Ligne coupée ASS."),
+    ("Tom &amp; Jerry", "Tom & Jerry"),
+])
+def test_if_markup_and_line_breaks_are_removed(raw, text):
+    assert clean_cue_text(raw).text == text
+
+
+def test_if_speaker_dashes_make_turns():
+    c = clean_cue_text("- Salut !\n- Ça va ?")
+    assert c.turns == ["Salut !", "Ça va ?"]
+
+
+def test_if_a_negative_number_is_not_a_speaker_dash():
+    assert clean_cue_text("-5 degrés ce matin.").turns == ["-5 degrés ce matin."]
+
+
+def test_if_speaker_labels_and_voice_tags_are_kept_apart():
+    c = clean_cue_text("JEAN : Viens ici.")
+    assert c.turns == ["Viens ici."] and c.speakers == ["JEAN"]
+    v = clean_cue_text("<v Marie>Oui.</v>\n<v Paul>Non.</v>")
+    assert v.turns == ["Oui.", "Non."] and v.speakers == ["Marie", "Paul"]
+
+
+@pytest.mark.parametrize("raw,desc,kind,left", [
+    ("[Musique]", "[Musique]", "music", []),
+    ("(rires) Oh non !", "(rires)", "non-speech", ["Oh non !"]),
+    ("♪ La vie en rose ♪", "♪ La vie en rose ♪", "music", []),
+    ("Écoutez. [Sonnerie de téléphone]", "[Sonnerie de téléphone]", "non-speech", ["Écoutez."]),
+    ("*soupir*", "*soupir*", "non-speech", []),
+])
+def test_if_hearing_impaired_descriptions_become_events_not_speech(raw, desc, kind, left):
+    c = clean_cue_text(raw)
+    assert c.nonspeech == [desc]
+    assert event_kind(desc) == kind
+    assert c.turns == left
+
+
+def test_if_ellipses_mark_run_on_cues():
+    a, b = clean_cue_text("Les étudiants sont arrivés..."), clean_cue_text("... devant le ministère.")
+    assert a.ends_open and a.ends_ellipsis and not a.starts_continued
+    assert b.starts_continued and not b.ends_open and b.turns == ["devant le ministère."]
+    assert clean_cue_text("une phrase sans fin").ends_open
+    assert not clean_cue_text("Fini.").ends_open
+
+
+def test_if_strip_markup_returns_voice_names():
+    text, speakers = strip_markup("<v.loud Jean Dupont>Ah !</v>")
+    assert text == "Ah !" and speakers == ["Jean Dupont"]
