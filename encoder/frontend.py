@@ -33,6 +33,7 @@ PAUSES = ("…", "?", "!", ".", ";", ":", ",")
 JOIN_MAX_GAP_MS = 250
 
 _SPLIT = re.compile(r"([.?!;:…,]+|\s[—–-]+\s|[—–]+)")
+_LATIN = re.compile(r"[A-Za-zÀ-ÖØ-öø-ÿŒœÆæŸ]")
 _TOKEN = re.compile(r"[\wÀ-ÿœŒæÆ'’]+(?:[-‐][\wÀ-ÿœŒæÆ'’]+)*")
 
 
@@ -79,7 +80,10 @@ def _prepare(text: str) -> list[_Pending]:
         chunk = pieces[k].strip()
         punct = pieces[k + 1] if k + 1 < len(pieces) else ""
         tokens = [t.replace("’", "'").strip("'") for t in _TOKEN.findall(chunk)]
-        tokens = [t for t in tokens if any(c.isalpha() for c in t)]
+        foreign = [t for t in tokens if any(c.isalpha() for c in t) and not _LATIN.search(t)]
+        tokens = [t for t in tokens if _LATIN.search(t)]
+        for t in foreign:  # another script: espeak would spell it out letter by letter
+            nflags.append({"word": t, "reason": "foreign-script", "as": ""})
         if not tokens:
             if out and punct:
                 out[-1].pause = _pause_of(punct) if out[-1].pause in ("", ",") else out[-1].pause
@@ -87,11 +91,14 @@ def _prepare(text: str) -> list[_Pending]:
         out.append(_Pending(chunk, tokens, _pause_of(punct) if punct else "", []))
     # each normalisation flag goes with the first group that holds its spoken form
     for f in nflags:
-        first = f.get("as", "").split(" ")[0]
+        first = f.get("as", "").split(" ")[0] or f["word"]
         for g in out:
             if first and first in g.text:
                 g.flags.append(f)
                 break
+        else:
+            if out and f["reason"] == "foreign-script":
+                out[-1].flags.append(f)
     return out
 
 

@@ -174,3 +174,9 @@ def test_a_film_of_1500_cues_is_analysed_within_a_generous_bound(tmp_path):
     assert len(an.cues) == 1500 and sum(len(c.keys) for c in an.cues) > 20000
     # target 2 s (issue 2); the bound leaves room for a shared, loaded machine
     assert dt < 6.0, f"1500 cues took {dt:.2f} s"
+
+
+def test_words_in_another_script_are_flagged_not_spelled_out():
+    [g] = analyze_text("Il a dit 東京 hier")
+    assert [w.text for w in g.words] == ["Il", "a", "dit", "hier"]
+    assert {"word": "東京", "reason": "foreign-script", "as": ""} in g.flags
