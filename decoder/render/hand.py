@@ -23,14 +23,14 @@ from .face import to_render
 P = {n: i for i, n in enumerate(handskel.POINTS)}
 FINGERS = handskel.FINGERS
 #: finger radii at MCP, PIP, DIP, tip (mm)
-_R = {"index": (9.0, 8.2, 7.3, 6.4), "middle": (9.2, 8.4, 7.5, 6.6),
-      "ring": (8.6, 7.9, 7.0, 6.2), "little": (7.6, 6.9, 6.2, 5.5)}
-_R_THUMB = (12.5, 10.8, 9.6, 8.2)
+_R = {"index": (9.8, 9.0, 8.1, 7.1), "middle": (10.0, 9.2, 8.3, 7.3),
+      "ring": (9.4, 8.7, 7.8, 6.9), "little": (8.4, 7.6, 6.9, 6.2)}
+_R_THUMB = (15.5, 11.5, 10.0, 8.6)
 #: the right shoulder (renderer frame)
 SHOULDER = np.array([-172.0, -236.0, -30.0])
 FOREARM_MM = 245.0
 
-MAT_SKIN, MAT_SHIRT, MAT_NAIL, MAT_BROW = 0.0, 1.0, 2.0, 3.0
+MAT_SKIN, MAT_SHIRT, MAT_NAIL, MAT_BROW, MAT_PHALANX = 0.0, 1.0, 2.0, 3.0, 4.0
 
 
 @dataclass
@@ -88,11 +88,16 @@ def hand_frame(points) -> HandFrame:
         j = [g(f"{f}_{k}") for k in ("cmc", "mcp", "pip", "dip", "tip")]
         inner.append(_row(j[0], j[1], 8.5 if f != "little" else 7.5, r[0], z, MAT_SKIN))
         rows.append(_row(j[1], j[2], r[0], r[1], z, MAT_SKIN))
-        rows.append(_row(j[2], j[3], r[1], r[2], z, MAT_SKIN))
+        rows.append(_row(j[2], j[3], r[1], r[2], z, MAT_PHALANX))
         d = j[4] - j[3]
         L = np.linalg.norm(d)
         end = j[3] + d * max(0.2, (L - 0.75 * r[3]) / max(L, 1e-6))
         rows.append(_row(j[3], end, r[2], r[3], z, MAT_NAIL))
+    # the webs between neighbouring fingers, near the knuckles
+    for fa, fb in zip(FINGERS[:-1], FINGERS[1:]):
+        pa = g(f"{fa}_mcp") + 0.22 * (g(f"{fa}_pip") - g(f"{fa}_mcp"))
+        pb = g(f"{fb}_mcp") + 0.22 * (g(f"{fb}_pip") - g(f"{fb}_mcp"))
+        inner.append(_row(pa - 2.0 * z, pb - 2.0 * z, 6.5, 6.5, z, MAT_SKIN))
     t = [g(f"thumb_{k}") for k in ("cmc", "mcp", "ip", "tip")]
     rows.append(_row(t[0], t[1], _R_THUMB[0], _R_THUMB[1], z, MAT_SKIN))
     rows.append(_row(t[1], t[2], _R_THUMB[1], _R_THUMB[2], z, MAT_SKIN))
@@ -100,6 +105,10 @@ def hand_frame(points) -> HandFrame:
     L = np.linalg.norm(d)
     rows.append(_row(t[2], t[2] + d * max(0.2, (L - 0.7 * _R_THUMB[3]) / max(L, 1e-6)),
                      _R_THUMB[2], _R_THUMB[3], z, MAT_NAIL))
+    # the first web space, between the thumb and the index: it makes the thumb read as a thumb
+    imcp, icmc = g("index_mcp"), g("index_cmc")
+    inner.append(_row(t[0] + 0.45 * (t[1] - t[0]), icmc + 0.45 * (imcp - icmc) - 3.0 * z, 13.0, 12.0, z, MAT_SKIN))
+    inner.append(_row(t[0] + 0.8 * (t[1] - t[0]), icmc + 0.8 * (imcp - icmc) - 3.0 * z, 10.0, 9.5, z, MAT_SKIN))
     # the thenar eminence: from the palm's base to the thumb's metacarpal head
     base = wrist + 14 * x + 14 * yv - 8 * z
     rows.append(_row(base, 0.6 * t[1] + 0.4 * t[0], 15.0, 12.0, z, MAT_SKIN))

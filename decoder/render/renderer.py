@@ -96,7 +96,7 @@ _FS = """
 #version 330
 uniform vec3 u_color; uniform float u_spec; uniform float u_shin;
 uniform int u_mode;            // 0 plain, 1 face skin, 2 eye, 3 mouth, 4 capsule, 5 flat (outline)
-uniform vec3 u_palette[4];     // capsule materials: skin, shirt, nail-finger, brow
+uniform vec3 u_palette[5];     // capsule materials: skin, shirt, last phalanx, brow, middle phalanx
 uniform vec3 u_teeth; uniform vec3 u_tongue; uniform vec3 u_nail; uniform vec3 u_iris;
 uniform vec4 u_mouthp;         // upper teeth edge y, lower teeth edge y, opening, -
 uniform vec3 u_gaze; uniform vec3 u_skin; uniform float u_lid;
@@ -159,10 +159,23 @@ void main() {
     } else if (u_mode == 4) {
         int m = int(v_aux.x + 0.5);
         base = u_palette[m];
-        if (m == 2) {
+        float dorsal = v_local.x, axial = v_local.y, along = v_local.z;
+        if (m == 2 || m == 4) {
             base = u_palette[0];
-            float along = v_local.z + max(v_local.y, 0.0) * 0.0;
-            if (v_local.x > 0.45 && v_local.z > 0.35 && v_local.y < 0.55) { base = u_nail; spec = 0.4; shin = 50.0; }
+            // the knuckle's creases on the back of the finger, at the joint this phalanx starts from
+            float near = (1.0 - smoothstep(0.0, 0.16, along)) * smoothstep(-0.45, -0.1, axial);
+            float lines = 0.5 + 0.5 * cos(along * 90.0 + axial * 8.0);
+            base *= 1.0 - 0.20 * near * smoothstep(0.25, 0.7, dorsal) * (0.6 + 0.4 * lines);
+            base = mix(base, base * vec3(1.04, 0.90, 0.88), 0.5 * near * smoothstep(0.2, 0.8, dorsal));
+        }
+        if (m == 2) {
+            // the nail: a pale, glossy plate on the back of the last phalanx, with a darker rim
+            float nail = smoothstep(0.42, 0.52, dorsal) * smoothstep(0.30, 0.42, along) * (1.0 - smoothstep(0.55, 0.7, axial));
+            base = mix(base, u_nail, nail);
+            base *= 1.0 - 0.25 * (smoothstep(0.36, 0.44, dorsal) - smoothstep(0.44, 0.52, dorsal)) * step(0.3, along);
+            spec = mix(spec, 0.45, nail); shin = mix(shin, 60.0, nail);
+            // the fingertip a little pinker
+            base = mix(base, base * vec3(1.03, 0.9, 0.9), 0.4 * smoothstep(0.2, 0.9, axial) * step(0.99, along));
         }
         if (m == 1) { spec = 0.05; shin = 8.0; }
         if (m == 3) { spec = 0.02; }
@@ -234,7 +247,7 @@ class Renderer:
         from .scene import MATERIALS
         self._mat = {n: (tuple(float(c) for c in material(n)[0]), material(n)[1], material(n)[2]) for n in MATERIALS}
         self._palette = np.array([material("hand")[0], material("shirt")[0], material("hand")[0],
-                                  material("brow")[0]], np.float32)
+                                  material("brow")[0], material("hand")[0]], np.float32)
         self.ctx = shared_context()
         ctx = self.ctx
         if aa not in AA_METHODS:
