@@ -62,9 +62,13 @@ def _motion_apply(mvt, pts, w=None):
     if w is None:
         r = rotvec_to_matrix(mvt[..., :3] / ROT_SCALE)
         return pts @ np.swapaxes(r, -1, -2) + mvt[..., None, 3:]
-    m = mvt[..., None, :] * w[:, None]                     # (..., n, 6)
-    r = rotvec_to_matrix(m[..., :3] / ROT_SCALE)            # (..., n, 3, 3)
-    return (r @ pts[..., None])[..., 0] + m[..., 3:]
+    out = np.empty(np.broadcast_shapes(mvt.shape[:-1] + (1, 1), pts.shape))
+    for wv in np.unique(w):                                  # one rotation per distinct weight
+        sel = w == wv
+        m = mvt * wv
+        r = rotvec_to_matrix(m[..., :3] / ROT_SCALE)
+        out[..., sel, :] = pts[..., sel, :] @ np.swapaxes(r, -1, -2) + m[..., None, 3:]
+    return out
 
 
 class FaceModel:
@@ -95,10 +99,10 @@ class FaceModel:
             J.append((self._gen_flat(x + d) - pred) / eps)
         # articulation enters linearly before the (per-marker) rigid motion: rotate the basis
         mvt = self.a["mean_mF"] + pm @ self.a["eigv_mF"]
-        m = mvt[:, None, :] * self.a["wmF"][:, None]
-        r = rotvec_to_matrix(m[..., :3] / ROT_SCALE)                    # (B, 63, 3, 3)
         basis = self.a["eigv_F"].reshape(N_ART, 63, 3)
-        jb = (r[:, None] @ basis[None, ..., None])[..., 0] @ self.a["R_ref"].T   # (B, 7, 63, 3)
+        # the motion without its translation, applied to each basis direction
+        jb = _motion_apply(np.concatenate([mvt[:, :3], np.zeros_like(mvt[:, 3:])], -1)[:, None, :],
+                           np.broadcast_to(basis, (len(x), N_ART, 63, 3)), self.a["wmF"]) @ self.a["R_ref"].T
         return pred, np.concatenate([np.stack(J, 1), jb], 1)
 
     def initial(self, markers):

@@ -330,3 +330,16 @@ def perform_face(phonemes: list[str], rng, rate: int = RATE_HZ) -> Performance:
     face_m = faceskel.forward(art, head)
     return Performance(rate, np.zeros((n, 23)), np.broadcast_to(np.eye(4), (n, 4, 4)).copy(), art, head,
                        face_m, ptimes, [], [])
+
+
+def key_pose(shape: int, placement: int, angles=None, head_pose=None):
+    """The nominal target of a key: (joint angles (23,), palm pose (4, 4)) with the reference
+    finger tip on the placement point, the head at `head_pose` (default: at rest)."""
+    ang = shapes.target(shape) if angles is None else np.asarray(angles, float)
+    h = np.eye(4) if head_pose is None else np.asarray(head_pose, float)
+    name = faceskel.PLACEMENT_BY_NUMBER[int(placement)]
+    pt = h[:3, :3] @ (faceskel.PLACEMENT_POINTS[name] + np.array([6.0, 0, 0])) + h[:3, 3]
+    R = h[:3, :3] @ _orient(int(placement))
+    ref = "index" if chart.REFERENCE_FINGER[int(shape)] == 1 else "middle"
+    tip = handskel.forward(ang)["markers"][handskel.tip_of(ref)]
+    return ang, pose(R, pt - R @ tip)
