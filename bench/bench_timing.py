@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 SR = 48000
+LOOP_S = 47
 
 SENTENCES = [
     "Bonjour à tous, et bienvenue dans notre journal du soir.",
@@ -122,7 +123,13 @@ def _srt_time(ms: int) -> str:
 # --- beds ------------------------------------------------------------------
 
 def music_bed(n: int, rng: np.random.Generator, sr: int = SR) -> np.ndarray:
-    """Music-like: chords of harmonic notes, a bass line, kick and hi-hat, at 100-130 bpm."""
+    """Music-like: chords of harmonic notes, a bass line, kick and hi-hat, at 100-130 bpm.
+
+    Longer than ``LOOP_S`` it is a loop of that length repeated (long programmes).
+    """
+    if n > LOOP_S * sr:
+        loop = music_bed(LOOP_S * sr, rng, sr)
+        return np.tile(loop, n // len(loop) + 1)[:n]
     t_beat = 60.0 / rng.uniform(100, 130)
     beat = int(t_beat * sr)
     out = np.zeros(n + 4 * beat, np.float32)
@@ -157,13 +164,13 @@ def music_bed(n: int, rng: np.random.Generator, sr: int = SR) -> np.ndarray:
     return out[:n]
 
 
-def noise_bed(n: int, rng: np.random.Generator) -> np.ndarray:
-    """Pink-ish noise with a slow level wander (street, air conditioning, crowd)."""
+def noise_bed(n: int, rng: np.random.Generator, sr: int = SR) -> np.ndarray:
+    """Pink noise (Kellet's filter) with a slow level wander (street, air conditioning, crowd)."""
+    from scipy.signal import lfilter
     w = rng.standard_normal(n).astype(np.float32)
-    spec = np.fft.rfft(w)
-    f = np.arange(len(spec)) + 1.0
-    x = np.fft.irfft(spec / np.sqrt(f), n).astype(np.float32)
-    wander = 1 + 0.4 * np.sin(2 * np.pi * np.arange(n) / (SR * rng.uniform(3, 9)) + rng.uniform(0, 6))
+    x = lfilter([0.049922035, -0.095993537, 0.050612699, -0.004408786],
+                [1, -2.494956002, 2.017265875, -0.522189400], w).astype(np.float32)
+    wander = 1 + 0.4 * np.sin(2 * np.pi * np.arange(n) / (sr * rng.uniform(3, 9)) + rng.uniform(0, 6))
     return x * wander.astype(np.float32)
 
 
@@ -171,9 +178,10 @@ def noise_bed(n: int, rng: np.random.Generator) -> np.ndarray:
 
 def make_programme(seed: int, duration_s: float = 30, bed: str = "music", snr_db: float | None = None,
                    shift_ms: int = 400, merge_prob: float = 0.3, condense_prob: float = 0.0,
-                   sentences: list[str] | None = None) -> Programme:
+                   sentences: list[str] | None = None, sr: int = SR) -> Programme:
     """A programme with ground truth (see the module doc)."""
     from encoder import speech
+    SR = sr  # noqa: N806 -- the whole programme at this rate
     rng = np.random.default_rng(seed)
     sents = sentences or SENTENCES
     n_total = int(duration_s * SR)
@@ -209,7 +217,7 @@ def make_programme(seed: int, duration_s: float = 30, bed: str = "music", snr_db
     if bed == "none":
         mix = speech_track
     else:
-        b = music_bed(n_total, rng) if bed == "music" else noise_bed(n_total, rng)
+        b = music_bed(n_total, rng, SR) if bed == "music" else noise_bed(n_total, rng, SR)
         rb = float(np.sqrt(np.mean(b.astype(np.float64) ** 2)) + 1e-9)
         mix = speech_track + b * ((10 ** (-23 / 20)) / rb / 10 ** (snr_db / 20))
     mix = np.clip(mix, -1, 1).astype(np.float32)
@@ -252,3 +260,232 @@ def onset_errors(truth: list[tuple[str, int, int]], got: list[tuple[str, int, in
         for k in range(blk.size):
             err.append(abs(got[blk.b + k][1] - truth[blk.a + k][1]))
     return np.asarray(err, dtype=np.int64)
+
+
+def score_programme(P: Programme, srt_dir: pathlib.Path, name: str, audio: bool = True,
+                    vad_backend: str | None = None, timing: str = "gibert2005"):
+    """The real stage on a programme: front end on its SRT, then timing (with or without audio)."""
+    from encoder import frontend
+    from encoder import timing as etiming
+    path = srt_dir / f"{name}.srt"
+    path.write_text(P.srt(), encoding="utf-8")
+    an = frontend.analyze_subtitles(str(path))
+    if audio:
+        return etiming.score_analysis(an, P.samples, P.sample_rate, timing, vad_backend)
+    return etiming.score_analysis(an, None, None, timing)
+
+
+def _stats(e: np.ndarray) -> dict:
+    if len(e) == 0:
+        return {"n": 0, "median_ms": None, "p95_ms": None, "mean_ms": None, "within_50ms": None}
+    return {"n": int(len(e)), "median_ms": float(np.median(e)), "p95_ms": float(np.percentile(e, 95)),
+            "mean_ms": round(float(np.mean(e)), 1), "within_50ms": round(float(np.mean(e <= 50)), 3)}
+
+
+CONDITIONS = [
+    # name, bed, snr (None: drawn per programme), merge, condense, seeds
+    ("music", "music", None, 0.3, 0.0, (101, 102, 103)),
+    ("noise", "noise", None, 0.3, 0.0, (201, 202, 203)),
+    ("clean", "none", None, 0.3, 0.0, (301,)),
+    ("condensed", "music", None, 0.3, 0.6, (401, 402)),
+    ("music 0 dB", "music", 0.0, 0.3, 0.0, (501, 502)),
+    ("music 5 dB", "music", 5.0, 0.3, 0.0, (511, 512)),
+    ("noise 5 dB", "noise", 5.0, 0.3, 0.0, (521, 522)),
+]
+PROGRAMME_S = 60
+
+
+def accuracy(results_dir: pathlib.Path, work: pathlib.Path) -> tuple[list[dict], dict]:
+    rows, pooled_a, pooled_d, hist = [], [], [], {}
+    for name, bed, snr, merge, condense, seeds in CONDITIONS:
+        ea_all, ed_all, n_cues, n_fb = [], [], 0, 0
+        snrs = []
+        for seed in seeds:
+            P = make_programme(seed, PROGRAMME_S, bed=bed, snr_db=snr, merge_prob=merge,
+                               condense_prob=condense)
+            snrs.append(P.snr_db)
+            sa, rep = score_programme(P, work, f"p{seed}")
+            sd, _ = score_programme(P, work, f"p{seed}", audio=False)
+            truth = P.truth()
+            ea_all.append(onset_errors(truth, [(p.symbol, p.start_ms, p.end_ms) for p in sa.phonemes]))
+            ed_all.append(onset_errors(truth, [(p.symbol, p.start_ms, p.end_ms) for p in sd.phonemes]))
+            n_cues += len(rep.cues)
+            n_fb += len(rep.cues) - rep.n_audio
+        ea, ed = np.concatenate(ea_all), np.concatenate(ed_all)
+        hist[name] = (ea, ed)
+        if name in ("music", "noise", "clean", "condensed"):
+            pooled_a.append(ea)
+            pooled_d.append(ed)
+        a, d = _stats(ea), _stats(ed)
+        rows.append({"condition": name, "bed": bed, "snr_db": round(float(np.mean(snrs)), 1),
+                     "programmes": len(seeds), "cues": n_cues, "fallbacks": n_fb,
+                     "audio_median_ms": a["median_ms"], "audio_p95_ms": a["p95_ms"],
+                     "audio_within_50ms": a["within_50ms"],
+                     "duration_median_ms": d["median_ms"], "duration_p95_ms": d["p95_ms"],
+                     "phonemes": a["n"]})
+        print(f"  {name:<12} audio median {a['median_ms']:.0f} p95 {a['p95_ms']:.0f} ms | "
+              f"duration median {d['median_ms']:.0f} p95 {d['p95_ms']:.0f} ms | "
+              f"{n_fb}/{n_cues} fallbacks", flush=True)
+    pa, pd = np.concatenate(pooled_a), np.concatenate(pooled_d)
+    headline = {"audio": _stats(pa), "duration": _stats(pd),
+                "material": "music, noise, clean and condensed conditions pooled (SNR drawn 6-18 dB music, "
+                            "8-22 dB noise), 60 s programmes"}
+    _plot_errors(results_dir / "timing_errors.png", hist)
+    return rows, headline
+
+
+def _plot_errors(path: pathlib.Path, hist: dict) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    for name, (ea, ed) in hist.items():
+        for k, e in enumerate((ea, ed)):
+            x = np.sort(e)
+            ax[k].plot(x, np.arange(1, len(x) + 1) / max(1, len(x)), label=name)
+    for k, t in enumerate(("audio alignment", "duration model (no audio)")):
+        ax[k].set_xscale("symlog", linthresh=10)
+        ax[k].set_xlabel("|phoneme onset error| (ms)")
+        ax[k].set_title(t)
+        ax[k].axvline(30, color="grey", lw=0.5)
+        ax[k].axvline(80, color="grey", lw=0.5, ls="--")
+        ax[k].grid(alpha=0.3)
+    ax[0].set_ylabel("fraction of phonemes")
+    ax[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def vad_compare(work: pathlib.Path) -> list[dict]:
+    from encoder import vad
+    rows = []
+    for bed, seeds in (("music", (601, 602)), ("noise", (611, 612)), ("none", (621,))):
+        progs = [make_programme(s, PROGRAMME_S, bed=bed) for s in seeds]
+        for backend in ("silero", "webrtc", "energy"):
+            det = vad.detector(backend)
+            miss, fa, err, cpu, secs = [], [], [], 0.0, 0.0
+            ea = []
+            for P in progs:
+                x16 = vad.to_16k(P.samples, P.sample_rate)
+                t = time.process_time()
+                p = det.probabilities(x16)
+                cpu += time.process_time() - t
+                secs += len(x16) / vad.RATE
+                truth = np.zeros(len(p), bool)
+                for u in P.utterances:
+                    for _, a, b in u.phonemes:
+                        truth[a // vad.FRAME_MS:b // vad.FRAME_MS] = True
+                seg = vad.VadResult(p, vad.segments(p, det.threshold)).speech_mask()
+                miss.append(np.mean(~seg[truth]))
+                fa.append(np.mean(seg[~truth]))
+                err.append(np.mean(seg != truth))
+                sa, _ = score_programme(P, work, "vad", vad_backend=backend)
+                ea.append(onset_errors(P.truth(), [(q.symbol, q.start_ms, q.end_ms) for q in sa.phonemes]))
+            e = np.concatenate(ea)
+            rows.append({"bed": bed, "vad": backend, "frame_error": round(float(np.mean(err)), 3),
+                         "speech_missed": round(float(np.mean(miss)), 3),
+                         "false_alarm": round(float(np.mean(fa)), 3),
+                         "cpu_s_per_hour": round(cpu / secs * 3600, 1),
+                         "align_median_ms": float(np.median(e)), "align_p95_ms": float(np.percentile(e, 95))})
+            print(f"  vad {bed:<6} {backend:<7} frame error {rows[-1]['frame_error']:.3f} "
+                  f"align p95 {rows[-1]['align_p95_ms']:.0f} ms", flush=True)
+    return rows
+
+
+def speed(work: pathlib.Path, minutes: int = 90) -> dict:
+    """Score a generated programme of ``minutes`` (16 kHz audio, already decoded) on one core."""
+    from encoder import frontend
+    from encoder import timing as etiming
+    from encoder.align import RATE
+    t0 = time.monotonic()
+    P = make_programme(900, minutes * 60, bed="music", sr=RATE, merge_prob=0.3)
+    gen_s = time.monotonic() - t0
+    path = work / "long.srt"
+    path.write_text(P.srt(), encoding="utf-8")
+    c0, w0 = time.process_time(), time.monotonic()
+    an = frontend.analyze_subtitles(str(path))
+    c1, w1 = time.process_time(), time.monotonic()
+    score, rep = etiming.score_analysis(an, P.samples, P.sample_rate)
+    c2, w2 = time.process_time(), time.monotonic()
+    e = onset_errors(P.truth(), [(p.symbol, p.start_ms, p.end_ms) for p in score.phonemes])
+    # decoding: ffmpeg reads a 10-minute 48 kHz stereo AAC file and resamples it to 16 kHz mono
+    dec = _decode_cost(work, P)
+    return {"programme_min": minutes, "cues": len(an.cues), "phonemes": len(score.phonemes),
+            "keys": len(score.keys), "aligned_to_audio": rep.n_audio,
+            "frontend_cpu_s": round(c1 - c0, 1), "timing_cpu_s": round(c2 - c1, 1),
+            "total_cpu_s": round(c2 - c0, 1), "total_wall_s": round(w2 - w0, 1),
+            "generation_s": round(gen_s, 1), "onset_median_ms": float(np.median(e)),
+            "onset_p95_ms": float(np.percentile(e, 95)),
+            "ffmpeg_decode_s_per_90min": dec}
+
+
+def _decode_cost(work: pathlib.Path, P: Programme) -> float | None:
+    from codec.media import run_ffmpeg
+    from encoder import timing as etiming
+    import soundfile as sf
+    wav = work / "ten.wav"
+    n = min(len(P.samples), 600 * P.sample_rate)
+    sf.write(wav, P.samples[:n], P.sample_rate)
+    aac = work / "ten.m4a"
+    run_ffmpeg(["-i", str(wav), "-ac", "2", "-ar", "48000", "-c:a", "aac", "-b:a", "128k", str(aac)], "bench")
+    t = time.monotonic()
+    x, _ = etiming.load_audio(str(aac))
+    dt = time.monotonic() - t
+    return round(dt * (90 * 60) / (n / P.sample_rate), 1)
+
+
+def _md_table(rows: list[dict]) -> str:
+    if not rows:
+        return ""
+    keys = list(rows[0])
+    out = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    for r in rows:
+        out.append("| " + " | ".join("" if r[k] is None else str(r[k]) for k in keys) + " |")
+    return "\n".join(out) + "\n"
+
+
+def main(results_dir: pathlib.Path) -> None:
+    import csv
+    import tempfile
+    results_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="bench-timing-") as tmp:
+        work = pathlib.Path(tmp)
+        print("accuracy (phoneme onsets against the test voice's espeak-ng events)", flush=True)
+        rows, headline = accuracy(results_dir, work)
+        print("voice activity detectors", flush=True)
+        vrows = vad_compare(work)
+        print("speed: a 90-minute programme", flush=True)
+        sp = speed(work)
+        print(f"  {sp}", flush=True)
+    out = {"headline": headline, "conditions": rows, "vad": vrows, "speed": sp}
+    (results_dir / "timing.json").write_text(json.dumps(out, indent=1, ensure_ascii=False), encoding="utf-8")
+    with open(results_dir / "timing.csv", "w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    with open(results_dir / "vad.csv", "w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=list(vrows[0]))
+        w.writeheader()
+        w.writerows(vrows)
+    a, d = headline["audio"], headline["duration"]
+    md = ["# Timing: phoneme-onset error (`make bench`, bench/bench_timing.py)", "",
+          f"Pooled ({headline['material']}):", "",
+          "| method | phonemes | median (ms) | 95th pct (ms) | within 50 ms |", "|---|---|---|---|---|",
+          f"| audio alignment | {a['n']} | {a['median_ms']:.0f} | {a['p95_ms']:.0f} | {a['within_50ms']:.1%} |",
+          f"| duration model alone | {d['n']} | {d['median_ms']:.0f} | {d['p95_ms']:.0f} | {d['within_50ms']:.1%} |",
+          "", "Targets: median <= 30 ms, 95th percentile <= 80 ms with audio alignment.", "",
+          "## By condition", "", _md_table(rows),
+          "## Speed", "",
+          f"A {sp['programme_min']}-minute programme ({sp['cues']} cues, {sp['phonemes']} phonemes), "
+          f"audio decoded at 16 kHz: front end {sp['frontend_cpu_s']} s + timing {sp['timing_cpu_s']} s "
+          f"= **{sp['total_cpu_s']} s CPU** ({sp['total_wall_s']} s wall on a shared machine); "
+          f"{sp['aligned_to_audio']} of {sp['cues']} cues aligned, onset median {sp['onset_median_ms']:.0f} ms, "
+          f"p95 {sp['onset_p95_ms']:.0f} ms. Decoding the audio from 48 kHz stereo AAC with ffmpeg adds "
+          f"about {sp['ffmpeg_decode_s_per_90min']} s (measured on 10 minutes).", "",
+          "![errors](timing_errors.png)", ""]
+    (results_dir / "timing.md").write_text("\n".join(md), encoding="utf-8")
+    (results_dir / "vad.md").write_text("# Voice activity detectors (bench/bench_timing.py)\n\n"
+                                        "Frame error against the phonemes' true extent (10 ms frames, after "
+                                        "segmenting), and the alignment error with each detector.\n\n"
+                                        + _md_table(vrows), encoding="utf-8")

@@ -12,18 +12,22 @@ output: ``Alignment``: each phoneme's start and end in programme ms, the
 
 Method: the cue's text is spoken by espeak-ng with a reference voice
 (``REFERENCE_VOICE`` at ``REFERENCE_RATE``, at espeak's native 22 050 Hz)
-whose phoneme times are known from its events. Both signals become 10 ms
+whose phoneme times are known from its events. Both signals become 20 ms
 frames of MFCCs (c1-c12 + deltas over a 40-band mel filterbank, 100-7000 Hz),
 normalized per dimension over their speech frames (cepstral mean and
 variance normalization: it removes most of a stationary bed and of the
 voices' difference). A subsequence DTW then matches the whole reference to a
 stretch of the window, with free start and end:
 
-    D[i, j] = C[i, j] + min(D[i-1, j-1],                 diagonal
-                            D[i-1, j-2] + C[i, j-1],     programme twice as slow
-                            D[i-2, j-1] + C[i-1, j],     programme twice as fast
-                            D[i-1, j] + V[i])            reference frame skipped
+    D[i, j] = min(D[i-1, j-1] + C[i, j],                    diagonal
+                  D[i-2, j-1] + C[i-1, j] + C[i, j],        programme twice as fast
+                  D[i-1, j-2] + (C[i, j-1] + C[i, j]) / 2,  programme twice as slow
+                  D[i-1, j] + C[i, j] + V[i])               reference frame skipped
     then     D[i, j] = min(D[i, j], D[i, j-1] + C[i, j] + H[i])   programme frame held
+
+Every reference frame weighs one cell whatever the local rate (the
+asymmetric pattern), so a match is not cheaper for being compressed or
+stretched.
 
 i a reference frame, j a programme frame; H and V are small in the
 reference's pauses (a speaker pauses as long as they like between phrases)
@@ -64,7 +68,8 @@ from . import vad as evad
 REFERENCE_VOICES = ("fr", "fr+Annie")
 REFERENCE_VOICE = REFERENCE_VOICES[0]
 REFERENCE_RATE = 170
-FRAME_MS = 10
+FRAME_MS = 20  # the DTW's frame (features every 20 ms, 23 ms windows)
+WINDOW_MS = 23.2
 RATE = 16000  # the programme's analysis rate
 
 PRE_MS = 700
@@ -109,10 +114,10 @@ def _dct() -> np.ndarray:
 
 
 def features(x: np.ndarray, sr: int) -> np.ndarray:
-    """MFCC c1..c12 and their deltas, one row per 10 ms frame (frame k centred at k*10 ms)."""
+    """MFCC c1..c12 and their deltas, one row per ``FRAME_MS`` (frame k centred at k*FRAME_MS)."""
     import scipy.fft
     x = np.asarray(x, np.float32)
-    win = int(round(sr * 0.025))
+    win = int(round(sr * WINDOW_MS / 1000))
     nfft = 1 << (win - 1).bit_length()
     n_frames = len(x) * 1000 // (sr * FRAME_MS)
     if n_frames == 0:
@@ -161,6 +166,11 @@ class ProgrammeAudio:
         self.vad = evad.VadResult(evad.detector(vad_backend).probabilities(self.x16), backend=vad_backend)
         det = evad.detector(vad_backend)
         self.vad.segments = evad.segments(self.vad.probs, det.threshold)
+        # the detector's 10 ms frames pooled (mean) to the aligner's frames
+        k = FRAME_MS // evad.FRAME_MS
+        pr = self.vad.probs
+        pr = np.pad(pr, (0, (-len(pr)) % k))
+        self.vprobs = pr.reshape(-1, k).mean(1) if len(pr) else pr
         self._feat: np.ndarray | None = None
 
     @property
@@ -171,7 +181,7 @@ class ProgrammeAudio:
 
     def frames(self, start_ms: int, end_ms: int) -> tuple[np.ndarray, np.ndarray]:
         a, b = max(0, start_ms // FRAME_MS), min(len(self.feats), end_ms // FRAME_MS)
-        p = self.vad.probs[a:b]
+        p = self.vprobs[a:b]
         if len(p) < b - a:
             p = np.pad(p, (0, b - a - len(p)))
         return self.feats[a:b], p
@@ -259,7 +269,7 @@ def subsequence_dtw(C: np.ndarray, hpen: np.ndarray, vpen: np.ndarray) -> tuple[
         best[1:] = D1[:-1]                       # DIAG
         brow[:] = DIAG
         cand[:2] = inf
-        np.add(D1[:-2], c[1:-1], out=cand[2:])   # SLOW
+        np.add(D1[:-2], 0.5 * (c[1:-1] - c[2:]), out=cand[2:])   # SLOW: mean of the two cells
         _take(best, cand, brow, SLOW)
         if i >= 2:
             cand[0] = inf

@@ -121,6 +121,13 @@ def score_analysis(analysis, audio: np.ndarray | None = None, sample_rate: int |
                    progress: Callable[[int], None] | None = None) -> tuple[Score, TimingReport]:
     """The gestural score of a subtitle analysis (see the module doc)."""
     phasing.model(timing)  # unknown names fail before any work
+    # the matrices are small: BLAS threads would only spin against each other
+    from threadpoolctl import threadpool_limits
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _score(analysis, audio, sample_rate, timing, vad_backend, progress)
+
+
+def _score(analysis, audio, sample_rate, timing, vad_backend, progress) -> tuple[Score, TimingReport]:
     prog = None
     if audio is not None:
         from . import align, vad
