@@ -20,6 +20,12 @@ second per hour of programme): it measures each stream's bitrate where the
 headers do not give it, and finds files cut short — an MP4 whose index
 promises more than its data holds.
 
+The last part holds what both muxers (``encoder.mux`` writes the marked
+programme, ``decoder.mux`` composites the cuer onto it) need to write media
+back: which ffmpeg encoder re-creates a stream and with which options, the
+muxer for an output name, atomic output (``OUT.part-XXXXXX`` renamed over OUT
+only on success), and threads that feed arrays into ffmpeg's pipes.
+
 Every failure a user can cause is a ``MediaError`` naming the file and what
 to do about it.
 """
@@ -27,12 +33,14 @@ to do about it.
 from __future__ import annotations
 
 import os
+import secrets
 import subprocess
 import threading
+import time
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 import numpy as np
 
@@ -68,6 +76,7 @@ class StreamInfo:
     start_ms: int | None = None
     duration_ms: int | None = None
     start_exact: Fraction | None = None  # start time in seconds, exactly as the container has it
+    time_base: Fraction | None = None    # the container's clock for this stream (1/90000 in MPEG-TS)
     language: str | None = None
     title: str | None = None
     disposition: tuple[str, ...] = ()
@@ -99,6 +108,7 @@ class StreamInfo:
         d["frame_rate"] = None if self.frame_rate is None else f"{self.frame_rate.numerator}/{self.frame_rate.denominator}"
         d["disposition"] = list(self.disposition)
         d["start_exact"] = None if self.start_exact is None else str(self.start_exact)
+        d["time_base"] = None if self.time_base is None else str(self.time_base)
         return {k: v for k, v in d.items() if v not in (None, {}, [])}
 
 
@@ -266,6 +276,7 @@ def _stream_info(s, type_index: int) -> StreamInfo:
     common = dict(index=s.index, kind=kind, type_index=type_index, codec=codec, profile=profile,
                   bit_rate=bit_rate, start_ms=_ms(s.start_time, tb), duration_ms=_ms(s.duration, tb),
                   start_exact=None if s.start_time is None or tb is None else Fraction(s.start_time) * Fraction(tb),
+                  time_base=None if tb is None else Fraction(tb),
                   language=md.get("language") or getattr(s, "language", None) or None,
                   title=md.get("title"), disposition=disp, metadata=md)
     if kind == "audio" and cc is not None:
@@ -544,3 +555,301 @@ def video_frames(path: str | os.PathLike, stream: int = 0, pix_fmt: str = "rgb24
         r.finish()
     finally:
         r.kill()
+
+
+# --- writing back: shared by encoder.mux and decoder.mux ---------------------------------------
+
+#: decoder name (as probe reports it) -> the ffmpeg encoder that writes it again
+AUDIO_ENCODERS = {
+    "aac": "aac", "mp2": "mp2", "mp3": "libmp3lame", "ac3": "ac3", "eac3": "eac3",
+    "opus": "libopus", "vorbis": "libvorbis", "flac": "flac", "alac": "alac",
+    "pcm_s16le": "pcm_s16le", "pcm_s16be": "pcm_s16be", "pcm_s24le": "pcm_s24le",
+    "pcm_s32le": "pcm_s32le", "pcm_f32le": "pcm_f32le", "pcm_s24be": "pcm_s24be",
+    "pcm_bluray": "pcm_bluray", "pcm_dvd": "pcm_dvd", "s302m": "s302m",
+}
+VIDEO_ENCODERS = {
+    "h264": "libx264", "hevc": "libx265", "mpeg2video": "mpeg2video", "mpeg4": "mpeg4",
+    "vp9": "libvpx-vp9", "vp8": "libvpx", "av1": "libsvtav1", "mjpeg": "mjpeg", "prores": "prores_ks",
+    "dnxhd": "dnxhd", "ffv1": "ffv1",
+}
+#: codecs without a bitrate to keep (lossless or fixed by the sample format)
+NO_BITRATE = ("pcm_", "flac", "alac", "s302m", "ffv1")
+
+#: output file extension -> ffmpeg muxer (the part file's own name has no usable extension)
+FORMATS = {
+    ".mp4": "mp4", ".m4v": "mp4", ".m4a": "mp4", ".mov": "mov", ".mkv": "matroska", ".mka": "matroska",
+    ".webm": "webm", ".ts": "mpegts", ".m2ts": "mpegts", ".mts": "mpegts", ".trp": "mpegts",
+    ".mxf": "mxf", ".wav": "wav", ".mp3": "mp3", ".aac": "adts", ".ac3": "ac3", ".mp2": "mp2",
+    ".flac": "flac", ".ogg": "ogg", ".avi": "avi",
+}
+
+
+@dataclass(frozen=True)
+class AudioSettings:
+    """How to encode the marked audio; None keeps what the input has."""
+
+    codec: str | None = None           # an ffmpeg encoder name ("aac", "mp2", "ac3")
+    bit_rate: int | None = None        # bit/s
+    sample_rate: int | None = None
+    layout: str | None = None          # "stereo", "mono", "5.1"
+    options: tuple[str, ...] = ()      # extra ffmpeg output options for this stream, e.g. ("-aac_coder", "fast")
+
+
+@dataclass(frozen=True)
+class VideoSettings:
+    """How to encode the marked video; None keeps what the input has."""
+
+    codec: str | None = None           # an ffmpeg encoder name ("libx264")
+    bit_rate: int | None = None        # bit/s
+    frame_rate: Fraction | None = None
+    pix_fmt: str | None = None
+    preset: str | None = "medium"      # for x264/x265
+    options: tuple[str, ...] = ()
+
+
+# --- atomic output ---------------------------------------------------------------------------
+
+def part_path(out: Path) -> Path:
+    """Where OUT is written before it is complete: ``OUT.part-XXXXXX`` beside it."""
+    return out.with_name(f"{out.name}.part-{secrets.token_hex(3)}")
+
+
+class atomic_output:
+    """``with atomic_output(out) as part: <write part>`` — renamed to out only if the block succeeds."""
+
+    def __init__(self, out: str | os.PathLike):
+        self.out = Path(out)
+        self.part = part_path(self.out)
+
+    def __enter__(self) -> Path:
+        if not self.out.parent.is_dir():
+            raise MediaError(f"{self.out}: its folder {self.out.parent} does not exist; create it first")
+        if not os.access(self.out.parent, os.W_OK):
+            raise MediaError(f"{self.out}: cannot write in {self.out.parent} (permission denied)")
+        return self.part
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            if not self.part.exists():
+                raise MediaError(f"{self.out}: ffmpeg wrote nothing")
+            os.replace(self.part, self.out)
+        else:
+            try:
+                self.part.unlink()
+            except FileNotFoundError:
+                pass
+        return False
+
+
+def output_format(out: Path, info: MediaInfo | None = None) -> str:
+    """The ffmpeg muxer for OUT, from its extension (else the input's container)."""
+    fmt = FORMATS.get(out.suffix.lower())
+    if fmt:
+        return fmt
+    if info is not None:
+        name = info.format.split(",")[0]
+        return {"mov": "mp4", "matroska": "matroska"}.get(name, name)
+    raise MediaError(f"{out}: cannot tell the container from the extension {out.suffix!r}; "
+                     f"name it .mp4, .mkv, .ts or .mov")
+
+
+def same_file(a: Path, b: Path) -> bool:
+    try:
+        return b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+# --- ffmpeg's list of encoders -----------------------------------------------------------------
+
+_encoders: set[str] | None = None
+
+
+def available_encoders() -> set[str]:
+    global _encoders
+    if _encoders is None:
+        r = subprocess.run([ffmpeg_exe(), "-hide_banner", "-encoders"], capture_output=True, text=True)
+        names = set()
+        started = False
+        for line in r.stdout.splitlines():
+            if line.strip().startswith("------"):
+                started = True
+                continue
+            parts = line.split()
+            if started and len(parts) >= 2:
+                names.add(parts[1])
+        _encoders = names
+    return _encoders
+
+
+def encoder_for(s: StreamInfo, wanted: str | None, table: dict[str, str], src: Path) -> str:
+    enc = wanted or table.get(s.codec or "")
+    if enc is None:
+        raise MediaError(f"{src}: its {s.kind} track {s.type_index} is {s.codec}, which cuecast does not know "
+                         f"how to re-encode; choose an encoder (e.g. --audio-codec aac / --video-codec libx264)")
+    if enc not in available_encoders():
+        raise MediaError(f"{src}: the {s.kind} track {s.type_index} needs the encoder {enc}, which this ffmpeg "
+                         f"lacks; choose another codec")
+    return enc
+
+
+# --- writing ---------------------------------------------------------------------------------
+
+def as_blocks(source, dtype, validate: Callable[[np.ndarray], None]):
+    if isinstance(source, Audio):
+        source = source.samples
+    if isinstance(source, np.ndarray):
+        validate(source)
+        step = 1 << 16
+        for i in range(0, len(source), step):
+            yield source[i:i + step]
+        return
+    for b in source:
+        validate(b)
+        yield b
+
+
+class Feeder(threading.Thread):
+    """Writes an iterable of arrays into a pipe; keeps the first exception for the caller."""
+
+    def __init__(self, fd_or_file, blocks, dtype: str, count_rows: bool):
+        super().__init__(daemon=True)
+        self.f = fd_or_file
+        self.blocks = blocks
+        self.dtype = dtype
+        self.count_rows = count_rows
+        self.count = 0
+        self.error: BaseException | None = None
+        self.broken = False
+
+    def run(self):
+        try:
+            for b in self.blocks:
+                a = np.ascontiguousarray(b, dtype=self.dtype)
+                try:
+                    self.f.write(memoryview(a).cast("B"))
+                except (BrokenPipeError, ValueError, OSError):
+                    self.broken = True
+                    return
+                self.count += len(a) if self.count_rows else 1
+        except BaseException as e:              # the caller's generator failed: abort the whole write
+            self.error = e
+        finally:
+            try:
+                self.f.close()
+            except OSError:
+                pass
+
+
+def audio_args(s: StreamInfo, st: AudioSettings, o: int, src: Path) -> list[str]:
+    enc = encoder_for(s, st.codec, AUDIO_ENCODERS, src)
+    args = [f"-c:{o}", enc]
+    br = st.bit_rate or (None if any(enc.startswith(p) for p in NO_BITRATE) else s.bit_rate)
+    if br:
+        args += [f"-b:{o}", str(int(br))]
+    sr = st.sample_rate or s.sample_rate
+    if sr:
+        args += [f"-ar:{o}", str(sr)]
+    layout = st.layout or s.layout
+    if layout:
+        args += [f"-ch_layout:{o}", layout]
+    if enc == "aac" and s.codec == "aac" and s.profile and not st.codec:
+        prof = {"LC": "aac_low", "Main": "aac_main", "LTP": "aac_ltp"}.get(s.profile)
+        if prof:
+            args += [f"-profile:{o}", prof]
+    return args + list(st.options)
+
+
+def video_args(s: StreamInfo, st: VideoSettings, o: int, src: Path) -> list[str]:
+    enc = encoder_for(s, st.codec, VIDEO_ENCODERS, src)
+    args = [f"-c:{o}", enc]
+    br = st.bit_rate or (None if any(enc.startswith(p) for p in NO_BITRATE) else s.bit_rate)
+    if br:
+        args += [f"-b:{o}", str(int(br)), f"-maxrate:{o}", str(int(br * 3 // 2)), f"-bufsize:{o}", str(int(br * 2))]
+    if s.time_base:
+        # the encoder's clock: the container's, not 1/fps, or a start like 1.41 s would round to 1.40
+        args += [f"-enc_time_base:{o}", f"{s.time_base.numerator}/{s.time_base.denominator}"]
+    pix = st.pix_fmt or s.pix_fmt
+    if pix:
+        args += [f"-pix_fmt:{o}", pix]
+    if enc in ("libx264", "libx265") and st.preset:
+        args += [f"-preset:{o}", st.preset]
+    if enc == "libx264" and s.codec == "h264" and s.profile and not st.codec:
+        prof = {"High": "high", "Main": "main", "Baseline": "baseline", "Constrained Baseline": "baseline",
+                "High 10": "high10", "High 4:2:2": "high422", "High 4:4:4 Predictive": "high444"}.get(s.profile)
+        if prof:
+            args += [f"-profile:{o}", prof]
+    return args + list(st.options)
+
+
+def disposition_flags(s: StreamInfo) -> str:
+    keep = [d for d in s.disposition if d in ("default", "dub", "original", "comment", "lyrics", "karaoke",
+                                              "forced", "hearing_impaired", "visual_impaired", "captions",
+                                              "descriptions", "dependent", "metadata")]
+    return "+".join(keep) if keep else "0"
+
+
+def is_mp4_chapter_track(info: MediaInfo, s: StreamInfo) -> bool:
+    # MP4/MOV keep chapters as a hidden text track; ffmpeg writes it anew from the chapters
+    return info.is_mp4 and s.kind == "data" and s.codec is None and bool(info.chapters)
+
+
+def place_filter(s: StreamInfo, o: int, filt: str) -> list[str]:
+    """Start piped stream o where the original stream s started (exactly: a rational in seconds).
+
+    (ffmpeg ignores -itsoffset on a raw pipe under -copyts; a setpts filter does the same job,
+    on the original's clock — a raw video pipe's own clock, 1/fps, would round the start.)
+    """
+    t = s.start_exact
+    if not t:
+        return []
+    tb = f"{filt.replace('setpts', 'settb')}={s.time_base.numerator}/{s.time_base.denominator}," if s.time_base else ""
+    return [f"-filter:{o}", f"{tb}{filt}=PTS+({t.numerator}/{t.denominator})/TB"]
+
+
+def wait_feeders(proc, feeders, progress, timeout, out):
+    deadline = None if timeout is None else time.monotonic() + timeout
+    last = {id(f): 0 for f in feeders}
+    while True:
+        for f in feeders:
+            f.join(timeout=0.1)
+            if f.error is not None:
+                raise f.error
+            if progress is not None and f.count != last[id(f)]:
+                progress("audio" if f.count_rows else "video", f.count - last[id(f)])
+                last[id(f)] = f.count
+        if all(not f.is_alive() for f in feeders):
+            break
+        if proc.poll() is not None and proc.returncode != 0:
+            return
+        if deadline is not None and time.monotonic() > deadline:
+            raise MediaError(f"{out}: writing did not finish in {timeout:.0f} s")
+    try:
+        proc.wait(timeout=None if deadline is None else max(1.0, deadline - time.monotonic()))
+    except subprocess.TimeoutExpired:
+        raise MediaError(f"{out}: ffmpeg did not finish in {timeout:.0f} s") from None
+
+
+def has_faststart(path: Path) -> bool:
+    """An MP4/MOV whose index (moov) comes before its data (mdat)."""
+    try:
+        with open(path, "rb") as f:
+            pos = 0
+            size_total = os.fstat(f.fileno()).st_size
+            while pos + 8 <= size_total:
+                f.seek(pos)
+                h = f.read(16)
+                size = int.from_bytes(h[:4], "big")
+                kind = h[4:8]
+                if size == 1:
+                    size = int.from_bytes(h[8:16], "big")
+                if kind == b"moov":
+                    return True
+                if kind == b"mdat":
+                    return False
+                if size < 8:
+                    return False
+                pos += size
+    except OSError:
+        return False
+    return False

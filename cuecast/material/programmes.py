@@ -45,7 +45,7 @@ import numpy as np
 from codec.errors import MediaError
 from codec.media import ffmpeg_exe
 
-from . import beds
+from . import music as music_beds
 
 FPS = 25
 SAMPLE_RATE = 48000
@@ -85,7 +85,7 @@ class Programme:
     duration_ms: int
     lines: tuple[Line, ...]
     music: tuple[Music, ...] = ()
-    bed_style: str = "news"
+    bed_style: str = "pop"               # a style of cuecast.material.music
     silence: tuple[tuple[int, int], ...] = ()      # stretches of digital silence (the bed is cut)
     container: str = "mp4"                         # "mp4" (H.264 + AAC) or "ts" (H.264 + MP2)
     palette: tuple[tuple[int, int, int], tuple[int, int, int]] = ((20, 40, 90), (90, 140, 200))
@@ -109,7 +109,7 @@ def _register(p: Programme) -> Programme:
 
 _register(Programme(
     name="journal", title="Le journal", description="a newsreader over a music bed",
-    duration_ms=42000, bed_style="news", seed=11,
+    duration_ms=42000, bed_style="pop", seed=11,
     palette=((14, 30, 70), (70, 120, 190)),
     lower_third={"Paul Lefèvre": "Journal de 20 h"},
     chapters=((0, "Titres"), (17000, "Régions"), (30000, "Sport")),
@@ -128,7 +128,7 @@ _register(Programme(
 
 _register(Programme(
     name="dialogue", title="Sur le quai", description="a two-voice dialogue",
-    duration_ms=36000, bed_style="warm", seed=23, subtitle_track=True, srt_crlf_bom=True,
+    duration_ms=36000, bed_style="piano", seed=23, subtitle_track=True, srt_crlf_bom=True,
     palette=((80, 40, 20), (200, 150, 90)),
     lower_third={"Marie": "la voyageuse", "Julien": "son frère"},
     music=(Music(0, 2500, -6.0, "[Musique douce]"), Music(2500, 33000, -30.0), Music(33000, 36000, -6.0)),
@@ -149,7 +149,7 @@ _register(Programme(
 
 _register(Programme(
     name="magazine", title="Hors du temps", description="music, silence and speech",
-    duration_ms=48000, bed_style="calm", seed=37,
+    duration_ms=48000, bed_style="ambient", seed=37,
     palette=((20, 70, 40), (140, 190, 120)),
     lower_third={"Anne Roux": "habitante du village"},
     silence=((22500, 26000),),
@@ -171,7 +171,7 @@ _register(Programme(
 _register(Programme(
     name="journal-ts", title="Le journal (diffusion)",
     description="the newsreader in MPEG-TS: MP2 audio, an English second audio track, a subtitle track",
-    duration_ms=32000, bed_style="news", seed=41, container="ts", second_language="eng", subtitle_track=True,
+    duration_ms=32000, bed_style="pop", seed=41, container="ts", second_language="eng", subtitle_track=True,
     palette=((40, 20, 60), (150, 100, 190)),
     lower_third={"Claire Martin": "Édition de la nuit"},
     music=(Music(0, 3000, 0.0, "[Musique]"), Music(3000, 29000, -22.0), Music(29000, 32000, 0.0)),
@@ -233,7 +233,8 @@ def _level_curve(n: int, sr: int, music: tuple[Music, ...], silence, ramp_ms: in
         a, b = m.start_ms * sr // 1000, min(n, m.end_ms * sr // 1000)
         g[a:b] = 10 ** (m.level_db / 20) if m.level_db > -100 else 0.0
     k = max(1, ramp_ms * sr // 1000)
-    g = np.convolve(g, np.ones(k) / k, mode="same")      # smooth the ducking
+    c = np.concatenate([[0.0], np.cumsum(np.pad(g, (k // 2, k - k // 2 - 1), mode="edge"))])
+    g = (c[k:] - c[:-k]) / k                              # a k-sample moving average: smooth ducking
     for a, b in silence:
         g[a * sr // 1000:b * sr // 1000] = 0.0
     return g
@@ -246,7 +247,7 @@ def mix(p: Programme, sample_rate: int = SAMPLE_RATE) -> tuple[list[np.ndarray],
     for u in utts:
         if u.end_ms > p.duration_ms - 500:
             raise ValueError(f"{p.name}: the script runs past the programme's end ({u.end_ms} ms)")
-    music = beds.bed(n, sample_rate, p.bed_style, seed=p.seed).astype(np.float64)
+    music = music_beds.music(p.duration_ms, sample_rate, p.bed_style, seed=p.seed).astype(np.float64)[:n]
     gain = _level_curve(n, sample_rate, p.music, p.silence)
     tracks = []
     target = 10 ** (SPEECH_RMS_DBFS / 20)

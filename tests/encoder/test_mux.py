@@ -103,8 +103,9 @@ def test_audio_video_sync_is_unchanged(programme):
     assert np.max(np.abs(after - before)) < 2.0, (before, after)
 
 
-def test_replacing_the_video_keeps_sync_and_copies_the_audio(tmp_path):
-    src = tmp_path / "prog.mp4"
+@pytest.mark.parametrize("ext", ["mp4", "ts"])
+def test_replacing_the_video_keeps_sync_and_copies_the_audio(tmp_path, ext):
+    src = tmp_path / f"prog.{ext}"
     sync_programme(src, duration_ms=4000, subtitles_track=False)
 
     def frames():
@@ -113,7 +114,7 @@ def test_replacing_the_video_keeps_sync_and_copies_the_audio(tmp_path):
             f[:2] = 235                                   # a mark in the top lines of the luma
             yield f
 
-    out = tmp_path / "marked.mp4"
+    out = tmp_path / f"marked.{ext}"
     report = write_programme(src, out, video=frames())
     assert report.video_frames == 100
     i, o = probe(src), probe(out)
