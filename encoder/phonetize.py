@@ -68,8 +68,8 @@ DENASALISE = {"bon": "ɔ", "certain": "ɛ", "plein": "ɛ", "ancien": "ɛ", "moye
 #: the consonant a word's last letter gives in liaison, for liaisons espeak misses
 LIAISON_LETTER = {"s": "z", "x": "z", "z": "z", "t": "t", "d": "t", "n": "n", "r": "ʁ", "p": "p",
                   "f": "v"}
-#: liaisons espeak-ng 1.52 leaves out but French makes (cent ans)
-LIAISON_FORCED = frozenset({"cent"})
+#: liaisons espeak-ng 1.52 leaves out but French makes (cent ans, vingt heures)
+LIAISON_FORCED = frozenset({"cent", "vingt"})
 
 
 def _setup_espeak_env() -> None:
@@ -445,7 +445,7 @@ class Phonetizer:
             elif liaison and not _liaison_allowed(w, i == 0):
                 flags.append({"word": w, "reason": "liaison", "note": f"espeak's liaison in {liaison} dropped"})
                 liaison = ""
-            elif not liaison and _key(w) in LIAISON_FORCED:
+            elif not liaison and _key(w) in LIAISON_FORCED and not (i > 0 and _key(words[i - 1]) == "pour"):
                 nph = self.lexicon.lookup(nxt) or self._iso[nxt][0]
                 if nph and nph[0] in VOWELS and not h_aspire(nxt):
                     liaison = LIAISON_LETTER.get(_key(w)[-1], "")

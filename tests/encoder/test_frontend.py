@@ -56,6 +56,24 @@ def test_the_hand_written_reference_keys_are_at_least_98_percent_right(name):
     assert acc >= TARGET, f"{name}: {acc:.2%} of keys right, below {TARGET:.0%}:\n" + "\n".join(misses)
 
 
+@pytest.mark.parametrize("name", ["reference_keys.tsv", "heldout_keys.tsv"])
+def test_the_hand_written_phonemes_are_at_least_98_percent_right(name):
+    """Keys can hide a wrong phoneme (t + vowel and a vowel alone both use shape 5): check phonemes too.
+
+    Schwa is left out of the comparison: it is optional in French and never changes a key.
+    """
+    total = errors = 0
+    misses = []
+    for n, text, ph, _ref, _ in load(name):
+        hand = [p for g in ph.split("|") for p in chart.split_phonemes(g) if p != "ə"]
+        got = [p for g in analyze_text(text) for w in g.words for p in w.phonemes if p != "ə"]
+        e = edit_distance(hand, got)
+        total, errors = total + len(hand), errors + e
+        if e:
+            misses.append(f"line {n}: {text!r}: hand {''.join(hand)} | got {''.join(got)}")
+    assert 1 - errors / total >= TARGET, "\n".join(misses)
+
+
 def test_the_reference_set_is_large_and_covers_the_chart():
     rows = load("reference_keys.tsv")
     assert len(rows) >= 300
