@@ -161,6 +161,7 @@ class ScoreDriver:
         self.f_arts = np.array(arts)
         # hand keyframes: rest, then each key's target held from target to offset
         self.rest = hand_target(0, 0)
+        self.targets = [hand_target(k.shape, k.placement) for k in keys]
 
     def _face(self, t: int) -> np.ndarray:
         ft, fa = self.f_times, self.f_arts
@@ -179,8 +180,7 @@ class ScoreDriver:
         """(angles, rot, tip, ref tip name) at t by interpolating between key targets."""
         prev = (self.rest.angles, self.rest.rot, self.rest.tip, REF_TIP[0], 0)
         cur_a, cur_r, cur_p, name = prev[0], prev[1], prev[2], prev[3]
-        for k in self.keys:
-            tgt = hand_target(k.shape, k.placement)
+        for k, tgt in zip(self.keys, self.targets):
             if t < k.shape_onset_ms and t < k.placement_onset_ms:
                 break
             ws = minimum_jerk((t - k.shape_onset_ms) / max(1, k.shape_target_ms - k.shape_onset_ms))
