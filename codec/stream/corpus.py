@@ -222,15 +222,15 @@ def _min_jerk_track(times_ms: Sequence[int], targets: np.ndarray, move_ms: Seque
     """Piecewise minimum-jerk moves to ``targets[i]`` ending at ``times_ms[i]`` over ``move_ms[i]``."""
     out = np.zeros((n, targets.shape[1]))
     t = np.arange(n) * 1000.0 / fps
-    cur = targets[0].copy()
-    out[:] = cur
+    out[:] = targets[0]
     for tm, tg, mv in zip(times_ms, targets, move_ms):
-        a, b = tm - mv, tm
+        a = tm - mv
+        i0 = int(np.searchsorted(t, a))
+        cur = out[min(i0, n - 1)].copy()  # a move starts from where the articulator is
         s = np.clip((t - a) / max(mv, 1), 0.0, 1.0)
         s = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
         sel = t >= a
         out[sel] = cur + (tg - cur) * s[sel, None]
-        cur = tg.copy()
     return out
 
 
@@ -240,7 +240,7 @@ def synthetic_track(score: Score, fps: int = 50, seed: int = 0, noise: float = 0
     Hand motion (5) and hand shape (12) move to a per-key target (placement /
     shape codebook plus variability) by minimum-jerk moves ending at the key's
     target time; head (5) sways slowly and nods with the hand's approach; face
-    (7) moves to a per-phoneme viseme target in 60-120 ms. Plus tremor-like noise.
+    (7) moves to a per-phoneme viseme target in 100-200 ms. Plus tremor-like noise.
     """
     rng = np.random.default_rng(seed)
     n = int(score.duration_ms * fps / 1000) + 1
@@ -262,7 +262,7 @@ def synthetic_track(score: Score, fps: int = 50, seed: int = 0, noise: float = 0
     head += 0.3 * hm[:, :5]
     if score.phonemes:
         pt = [p.start_ms + (p.end_ms - p.start_ms) // 2 for p in score.phonemes]
-        pm = [int(rng.integers(60, 120)) for _ in score.phonemes]
+        pm = [int(rng.integers(100, 200)) for _ in score.phonemes]
         face = _min_jerk_track(pt, np.array([vis_cb[p.symbol] for p in score.phonemes]), pm, n, fps)
     else:
         face = np.zeros((n, 7))

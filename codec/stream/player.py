@@ -40,6 +40,7 @@ GROUP_OF = np.repeat(np.arange(len(GROUPS)), [n for _, n in GROUPS])
 FPS_CODES = (25, 30, 50, 60, 100, 120, 24, 48)
 MAX_WINDOW_FRAMES = 255
 MAX_D = 8
+FRAME_MOD = 1 << 16
 N_QUALITY = 32
 
 
@@ -47,8 +48,10 @@ N_QUALITY = 32
 class PConfig:
     fps: int = 50
     window_frames: int = 25     #: frames per window (packet): 500 ms at 50 Hz
-    d: int = 5                  #: key-frame spacing in frames
-    quality: int = 16           #: step multiplier 2^((quality - 16) / 4); lower is finer
+    #: key-frame spacing in frames, one for all groups or one per group
+    #: (hand motion, hand shape, head, face)
+    d: int | tuple[int, int, int, int] = (4, 4, 8, 3)
+    quality: int = 24           #: step multiplier 2^((quality - 16) / 4); lower is finer
     model_version: int = 0
     source: int = 0             #: 0 synthesized, 1 human motion
 
@@ -115,50 +118,101 @@ def _contexts() -> dict[str, list[BitContext]]:
     return c
 
 
-def encode_window(x: np.ndarray, cfg: PConfig, nxt: np.ndarray | None) -> bytes:
-    """Frames x (n, 29) of one window (and the next window's first frame) -> payload."""
+def fit_keys(x: np.ndarray, kf: Sequence[int], first: np.ndarray | None = None) -> np.ndarray:
+    """Key values whose spline fits frames x (the encoder's choice; least squares, so that
+    noise and the samples between keys count): x has kf[-1] + 1 frames; ``first`` fixes key 0."""
+    K = len(kf)
+    m = kf[-1] + 1
+    B = interpolate(kf, np.eye(K), m)
+    if kf[-1] >= m - 1 and len(x) > m - 1:
+        B[-1] = 0.0
+        B[-1, -1] = 1.0
+    y = np.asarray(x[:m], float)
+    if first is not None:
+        y = y - B[:, :1] * first[None, :]
+        B = B[:, 1:]
+    sol = np.linalg.lstsq(B, y, rcond=None)[0]
+    return np.vstack([first[None, :], sol]) if first is not None else sol
+
+
+def _ds(cfg: "PConfig") -> tuple[int, ...]:
+    d = cfg.d if isinstance(cfg.d, tuple) else (cfg.d,) * len(GROUPS)
+    if len(d) != len(GROUPS) or not all(1 <= v <= MAX_D for v in d):
+        raise StreamError(f"P key-frame spacing {cfg.d} cannot be carried (1..{MAX_D} per group)")
+    return tuple(int(v) for v in d)
+
+
+def encode_window(x: np.ndarray, cfg: PConfig, nxt: np.ndarray | None, frame0: int = 0,
+                  first_index: np.ndarray | None = None, out_last: list | None = None) -> bytes:
+    """Frames x (n, 29) of one window starting at frame ``frame0`` (and the next window's first frame).
+
+    ``first_index``: the quantized first keys the previous window ended on (keeps the track
+    continuous); ``out_last`` receives this window's last key indices."""
     n = len(x)
     if not (1 <= n <= MAX_WINDOW_FRAMES) or x.shape[1] != N_PARAMS:
         raise StreamError(f"P window of shape {x.shape}: need 1..{MAX_WINDOW_FRAMES} frames of {N_PARAMS}")
-    if cfg.fps not in FPS_CODES or not (1 <= cfg.d <= MAX_D) or not (0 <= cfg.quality < N_QUALITY):
-        raise StreamError(f"P settings fps={cfg.fps} d={cfg.d} quality={cfg.quality} cannot be carried")
+    if cfg.fps not in FPS_CODES or not (0 <= cfg.quality < N_QUALITY) or not (0 <= cfg.model_version < 256):
+        raise StreamError(f"P settings fps={cfg.fps} quality={cfg.quality} cannot be carried")
+    ds = _ds(cfg)
     st = steps(cfg.quality, cfg.model_version)
-    kf = key_frames(n, cfg.d, nxt is not None)
     full = np.vstack([x, nxt[None, :]]) if nxt is not None else x
-    idx = np.rint(full[kf] / st).astype(np.int64)
     e = Encoder()
     c = _contexts()
     e.uniform(cfg.model_version, 256)
     e.uniform(FPS_CODES.index(cfg.fps), len(FPS_CODES))
-    e.uniform(cfg.d - 1, MAX_D)
+    for d in ds:
+        e.uniform(d - 1, MAX_D)
     e.uniform(cfg.quality, N_QUALITY)
+    e.uniform(frame0 % FRAME_MOD, FRAME_MOD)
     e.uint(n - 1, c["n"])
     e.raw(1 if nxt is not None else 0)
-    _code_indices(e, idx, c)
+    last = np.zeros(N_PARAMS, np.int64)
+    for g, cols in enumerate(_GROUP_COLS):
+        kf = key_frames(n, ds[g], nxt is not None)
+        sub = full[:, cols]
+        f_idx = first_index[cols] if first_index is not None else None
+        if len(kf) > 1:
+            vals = fit_keys(sub, kf, f_idx * st[cols] if f_idx is not None else None)
+        else:
+            vals = sub[kf]
+        idx = np.rint(vals / st[cols]).astype(np.int64)
+        if f_idx is not None:
+            idx[0] = f_idx
+        last[cols] = idx[-1]
+        _code_indices(e, idx, c, g)
+    if out_last is not None:
+        out_last.append(last)
     return e.finish()
 
 
-def _code_indices(e, idx: np.ndarray, c) -> None:
+_GROUP_COLS: list[np.ndarray] = []
+_a = 0
+for _name, _n in GROUPS:
+    _GROUP_COLS.append(np.arange(_a, _a + _n))
+    _a += _n
+
+
+def _code_indices(e, idx: np.ndarray, c, g: int) -> None:
     K, P = idx.shape
+    z, s, m = c[f"z{g}"][0], c[f"s{g}"][0], c[f"m{g}"]
     for j in range(P):
-        g = GROUP_OF[j]
-        z, s, m = c[f"z{g}"][0], c[f"s{g}"][0], c[f"m{g}"]
         e.sint(int(idx[0, j]), c["az"][0], c["as"][0], c["am"])
         for k in range(1, K):
             pred = idx[k - 1, j] if k == 1 else 2 * idx[k - 1, j] - idx[k - 2, j]
             e.sint(int(idx[k, j] - pred), z, s, m)
 
 
-def decode_window(payload: bytes, model_version_expected: int | None = None) -> tuple[PConfig, np.ndarray]:
-    """Payload -> (settings, frames (n, 29)); StreamError on anything inconsistent."""
+def decode_window(payload: bytes, model_version_expected: int | None = None) -> tuple[PConfig, int, np.ndarray]:
+    """Payload -> (settings, first frame mod 2^16, frames (n, 29)); StreamError on anything inconsistent."""
     d = Decoder(bytes(payload))
     c = _contexts()
     mv = d.uniform(256)
     if model_version_expected is not None and mv != model_version_expected:
         raise StreamError(f"P packet for model version {mv}, this decoder has {model_version_expected}")
     fps = FPS_CODES[d.uniform(len(FPS_CODES))]
-    dd = d.uniform(MAX_D) + 1
+    ds = tuple(d.uniform(MAX_D) + 1 for _ in GROUPS)
     q = d.uniform(N_QUALITY)
+    f0 = d.uniform(FRAME_MOD)
     n = d.uint(c["n"]) + 1
     if n > MAX_WINDOW_FRAMES:
         raise StreamError(f"P packet with {n} frames (max {MAX_WINDOW_FRAMES})")
@@ -167,51 +221,74 @@ def decode_window(payload: bytes, model_version_expected: int | None = None) -> 
         st = steps(q, mv)
     except ModelError as e:
         raise StreamError(str(e)) from None
-    kf = key_frames(n, dd, has_next)
-    K = len(kf)
-    idx = np.zeros((K, N_PARAMS), np.int64)
+    out = np.zeros((n, N_PARAMS))
     limit = 1 << 40
-    for j in range(N_PARAMS):
-        g = GROUP_OF[j]
+    for g, cols in enumerate(_GROUP_COLS):
+        kf = key_frames(n, ds[g], has_next)
+        K = len(kf)
+        idx = np.zeros((K, len(cols)), np.int64)
         z, s, m = c[f"z{g}"][0], c[f"s{g}"][0], c[f"m{g}"]
-        idx[0, j] = d.sint(c["az"][0], c["as"][0], c["am"])
-        for k in range(1, K):
-            pred = idx[k - 1, j] if k == 1 else 2 * idx[k - 1, j] - idx[k - 2, j]
-            v = pred + d.sint(z, s, m)
-            if abs(v) > limit:
-                raise StreamError("P packet: parameter out of range")
-            idx[k, j] = v
-    vals = idx.astype(float) * st
-    return PConfig(fps, n, dd, q, mv), interpolate(kf, vals, n)
+        for j in range(len(cols)):
+            idx[0, j] = d.sint(c["az"][0], c["as"][0], c["am"])
+            for k in range(1, K):
+                pred = idx[k - 1, j] if k == 1 else 2 * idx[k - 1, j] - idx[k - 2, j]
+                v = pred + d.sint(z, s, m)
+                if abs(v) > limit:
+                    raise StreamError("P packet: parameter out of range")
+                idx[k, j] = v
+        out[:, cols] = interpolate(kf, idx.astype(float) * st[cols], n)
+    return PConfig(fps, n, ds, q, mv), f0, out
 
 
-def encode_track(x: np.ndarray, cfg: PConfig) -> list[tuple[int, bytes]]:
-    """A whole track -> [(first frame, payload)] for windows of cfg.window_frames."""
+def encode_track(x: np.ndarray, cfg: PConfig, max_payload: int = 255) -> list[tuple[int, bytes]]:
+    """A whole track -> [(first frame, payload)] for windows of cfg.window_frames (halved until they fit)."""
     x = np.asarray(x, float)
-    N = cfg.window_frames
+    if x.ndim != 2 or x.shape[1] != N_PARAMS:
+        raise StreamError(f"a P track has {N_PARAMS} parameters per frame, not shape {x.shape}")
+    if not np.all(np.isfinite(x)):
+        raise StreamError("the P track has NaN or infinite values")
     out = []
-    for a in range(0, len(x), N):
-        b = min(a + N, len(x))
+    prev: list = [None]
+
+    def window(a: int, b: int) -> None:
         nxt = x[b] if b < len(x) else None
-        out.append((a, encode_window(x[a:b], cfg, nxt)))
+        last: list = []
+        pl = encode_window(x[a:b], cfg, nxt, a, prev[0], last)
+        if len(pl) > max_payload and b - a > 1:
+            mid = a + (b - a) // 2
+            window(a, mid)
+            window(mid, b)
+        elif len(pl) > max_payload:
+            raise StreamError("a single P frame does not fit a packet; raise the quality number")
+        else:
+            out.append((a, pl))
+            prev[0] = last[0] if nxt is not None else None
+
+    for a in range(0, len(x), cfg.window_frames):
+        window(a, min(a + cfg.window_frames, len(x)))
     return out
 
 
+def unwrap_frame(f0_field: int, approx_frame: int) -> int:
+    d = (f0_field - approx_frame) % FRAME_MOD
+    return approx_frame + (d - FRAME_MOD if d >= FRAME_MOD // 2 else d)
+
+
 def decode_track(windows: Sequence[tuple[int, bytes | None]], n_frames: int | None = None) -> np.ndarray:
-    """[(first frame, payload or None)] -> track; lost windows hold the last frame decoded (NaN before)."""
+    """[(approximate first frame, payload or None)] -> track; frames of lost windows hold the
+    last frame decoded (NaN before the first)."""
     parts = []
     for a, pl in windows:
         if pl is None:
-            parts.append((a, None))
             continue
-        _, y = decode_window(pl)
-        parts.append((a, y))
-    end = max((a + (len(y) if y is not None else 0)) for a, y in parts) if parts else 0
+        _, f0, y = decode_window(pl)
+        parts.append((unwrap_frame(f0, a), y))
+    end = max(a + len(y) for a, y in parts) if parts else 0
     n = n_frames or end
     out = np.full((n, N_PARAMS), np.nan)
     for a, y in parts:
-        if y is not None:
-            out[a:a + len(y)] = y[:max(0, n - a)]
+        if 0 <= a < n:
+            out[a:a + len(y)] = y[:n - a]
     # hold through lost windows
     for i in range(1, n):
         if np.isnan(out[i, 0]) and not np.isnan(out[i - 1, 0]):

@@ -214,3 +214,23 @@ class Reassembler:
     def score(self):
         """The K layer's score (phoneme indices and groups renumbered across losses)."""
         return klayer.join_windows(self.k_windows())
+
+
+def p_track_from(reasm: Reassembler, n_frames: int | None = None, fps: int | None = None):
+    """The P layer's track from a Reassembler's packets (lost windows hold the last frame)."""
+    from . import player
+    wins = []
+    ref = None
+    for s, p in reasm.windows(packet.T_P):
+        if p is None:
+            continue
+        t = p.time if ref is None else packet.unwrap(p.time, ref)
+        ref = t
+        try:
+            cfg, f0, _ = player.decode_window(p.payload)
+        except StreamError:
+            reasm.report.undecodable += 1
+            continue
+        approx = t * packet.TICK_MS * cfg.fps // 1000
+        wins.append((approx, p.payload))
+    return player.decode_track(wins, n_frames)

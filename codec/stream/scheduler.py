@@ -173,3 +173,37 @@ def join_times(outs: Sequence[Out], speech: Sequence[tuple[int, int]], step_ms: 
         return JoinStats(0.0, 0.0, 0.0, 0)
     w = np.array(waits, float)
     return JoinStats(float(w.mean()), float(np.percentile(w, 95)), float(w.max()), len(w))
+
+
+def p_packets(track, pcfg) -> list[tuple[Packet, int]]:
+    """A parameter track -> (P packet, window time ms), sequence numbers from 0."""
+    from . import player
+    out = []
+    for i, (f0, payload) in enumerate(player.encode_track(track, pcfg)):
+        t = f0 * 1000 // pcfg.fps
+        out.append((Packet(packet.T_P, i % packet.SEQ_MOD, packet.time_field(t), payload, pcfg.source & 3), t))
+    return out
+
+
+def build_all(score, track=None, cfg: StreamConfig = StreamConfig(), pcfg=None,
+              rate_bps: float = 400.0, tabs=None) -> list[Out]:
+    """K stream of a score, and P stream of a track if given, scheduled together on one carrier
+    (merged by deadline, each layer's groups kept whole)."""
+    outs = protect(packet.T_K, k_packets(klayer.split_score(score, cfg.window_ms), tabs), cfg)
+    if track is not None:
+        from .player import PConfig
+        pouts = protect(packet.T_P, p_packets(track, pcfg or PConfig()), cfg)
+        outs = _merge(outs, pouts)
+    return schedule(outs, rate_bps)
+
+
+def _merge(a: list[Out], b: list[Out]) -> list[Out]:
+    out, i, j = [], 0, 0
+    while i < len(a) or j < len(b):
+        if j >= len(b) or (i < len(a) and a[i].deadline_ms <= b[j].deadline_ms):
+            out.append(a[i])
+            i += 1
+        else:
+            out.append(b[j])
+            j += 1
+    return out

@@ -1,0 +1,167 @@
+"""`cuecast stream pack|unpack|stats`: the cue stream of a score, and back."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+
+from codec import rng
+from codec.errors import InputError
+from codec.score import Score
+from cuecast.cli import Command
+from cuecast.cliutil import Progress, add_json, print_json
+
+
+def _stream_args(p: argparse.ArgumentParser) -> None:
+    from codec.stream import scheduler
+    d = scheduler.StreamConfig()
+    p.add_argument("--window-ms", type=int, default=d.window_ms, help=f"K window length (default {d.window_ms})")
+    p.add_argument("--lookahead-ms", type=int, default=d.lookahead_ms,
+                   help=f"data for time t is sent by t minus this (default {d.lookahead_ms})")
+    p.add_argument("--fec-k", type=int, default=d.fec_k, help=f"data packets per FEC group (default {d.fec_k})")
+    p.add_argument("--fec-m", type=int, default=d.fec_m, help=f"parity packets per group, 0 for none (default {d.fec_m})")
+    p.add_argument("--interleave", type=int, default=d.interleave, help="FEC groups sent interleaved (default 1)")
+    p.add_argument("--rate", type=float, default=400.0, help="carrier capacity in bit/s for the schedule (default 400)")
+    p.add_argument("--key", help="key file: authenticate packet groups with a MAC (omit: no MAC)")
+
+
+def _config(a):
+    from codec.stream import scheduler
+    if not (1 <= a.fec_k <= 32) or not (0 <= a.fec_m <= 8) or a.window_ms < 100 or a.interleave < 1:
+        raise InputError("--fec-k must be 1..32, --fec-m 0..8, --window-ms at least 100, --interleave at least 1")
+    return scheduler.StreamConfig(a.window_ms, a.lookahead_ms, a.fec_k, a.fec_m, a.interleave,
+                                  rng.load_key(a.key) if a.key else None)
+
+
+def _pack_args(p):
+    p.add_argument("score", help="gestural score (JSON, from `cuecast score`)")
+    p.add_argument("-o", "--output", required=True, help="stream file to write (.cs: packets back to back)")
+    _stream_args(p)
+    add_json(p)
+
+
+def _pack(a) -> int:
+    from codec.stream import packet, scheduler
+    score = Score.load(a.score)
+    cfg = _config(a)
+    with Progress(None, "packing"):
+        outs = scheduler.build(score, cfg, a.rate)
+    data = scheduler.to_bytes(outs)
+    out = pathlib.Path(a.output)
+    tmp = out.with_name(out.name + ".part")
+    try:
+        tmp.write_bytes(data)
+        tmp.replace(out)
+    except OSError as e:
+        raise InputError(f"{out}: cannot write the stream ({e.strerror})") from None
+    dur = max(1, score.duration_ms) / 1000
+    res = {"output": str(out), "packets": len(outs), "bytes": len(data),
+           "k_packets": sum(o.pkt.ptype == packet.T_K for o in outs),
+           "parity_packets": sum(o.pkt.ptype == packet.T_PARITY for o in outs),
+           "bits_per_s": 8 * len(data) / dur, "late_packets": sum(o.late for o in outs)}
+    if a.json:
+        print_json(res)
+    else:
+        print(f"{out}: {res['packets']} packets, {res['bytes']} bytes, {res['bits_per_s']:.0f} bit/s on air, "
+              f"{res['late_packets']} late at {a.rate:g} bit/s")
+    return 0
+
+
+def _unpack_args(p):
+    p.add_argument("stream", help="stream file (.cs)")
+    p.add_argument("-o", "--output", help="write the decoded score here (JSON)")
+    p.add_argument("--key", help="key file: check the packet groups' MAC")
+    p.add_argument("--require-mac", action="store_true", help="drop packets whose group's MAC does not verify")
+    add_json(p)
+
+
+def _unpack(a) -> int:
+    from codec.stream import reassembly
+    try:
+        data = pathlib.Path(a.stream).read_bytes()
+    except OSError as e:
+        raise InputError(f"{a.stream}: cannot read the stream ({e.strerror})") from None
+    r = reassembly.Reassembler(rng.load_key(a.key) if a.key else None, a.require_mac)
+    r.push_stream(data)
+    score = r.score()
+    if a.output:
+        score.save(a.output)
+    rep = r.report.to_json()
+    if a.json:
+        print_json({"report": rep, "score": score.to_json()})
+    else:
+        print(f"{a.stream}: {rep['good']} packets good, {rep['repaired']} repaired, {rep['lost']} lost, "
+              f"{rep['damaged']} damaged; {len(score.phonemes)} phonemes, {len(score.keys)} keys"
+              + (f"; MAC: {rep['mac_ok']} groups ok, {rep['mac_failed']} failed" if a.key else ""))
+        if not a.output:
+            print("(give -o score.json to keep the score, or --json to print it)")
+    return 0
+
+
+def _stats_args(p):
+    p.add_argument("score", help="gestural score (JSON)")
+    p.add_argument("--track", help="model-parameter track (.npz with 'params' (frames, 29) and 'fps') for the P layer")
+    p.add_argument("--quality", type=int, default=24, help="P quantizer (0 finest .. 31 coarsest; default 24)")
+    p.add_argument("--d", type=int, nargs=4, default=[4, 4, 8, 3], metavar=("HM", "HS", "HEAD", "FACE"),
+                   help="P key-frame spacing in frames per group: hand motion, hand shape, head, face (default 4 4 8 3)")
+    add_json(p)
+
+
+def _stats(a) -> int:
+    import numpy as np
+    from codec.stream import corpus, klayer, player
+    score = Score.load(a.score)
+    wins = klayer.split_score(score)
+    bits = sum(8 * len(klayer.encode(w)) for w in wins)
+    dur = max(1, score.duration_ms) / 1000
+    res = {"k_bits_per_s": bits / dur, "syllables_per_s": corpus.syllables_per_second(score),
+           "p_bits_per_s": None, "p_mae_mm": None}
+    if a.track:
+        try:
+            z = np.load(a.track)
+            x, fps = np.asarray(z["params"], float), int(z["fps"])
+        except (OSError, KeyError, ValueError) as e:
+            raise InputError(f"{a.track}: not a parameter track (.npz with params and fps): {e}") from None
+        res["p_track"] = a.track
+    else:
+        # no track given: a stand-in cuer-like track driven by the score's keys and phonemes
+        fps = 50
+        x = corpus.synthetic_track(score, fps, seed=0)
+        res["p_track"] = "synthetic stand-in (codec.stream.corpus.synthetic_track)"
+    cfg = player.PConfig(fps=fps, d=tuple(a.d), quality=a.quality)
+    dist = _marker_distortion()
+    with Progress(None, "P layer"):
+        rate, err = player.measure(x, cfg, dist or player.parameter_error)
+    res["p_bits_per_s"] = rate
+    if dist:
+        res["p_mae_mm"] = err
+    else:
+        res["p_mean_abs_param_error"] = err
+        res["note"] = "no cuer model installed (codec.cuer.models): P distortion in parameter units, not mm"
+    if a.json:
+        print_json(res)
+    else:
+        print(json.dumps(res, indent=1))
+    return 0
+
+
+def _marker_distortion():
+    """Mean marker error (mm) through the cuer models, when they are installed."""
+    try:
+        from codec.cuer import models  # type: ignore
+        m = models.load()
+    except Exception:  # not installed yet, or no trained model: parameter error instead
+        return None
+    from codec.stream import pmeasure
+    return pmeasure.marker_error_fn(m)
+
+
+COMMANDS = [
+    Command("stream pack", "score -> cue stream file (K layer packets with CRC, FEC, optional MAC)",
+            _pack_args, _pack, side="encoder"),
+    Command("stream unpack", "cue stream file -> score, with a report of packets good/repaired/lost",
+            _unpack_args, _unpack, side="decoder"),
+    Command("stream stats", "bit rates of a score's K layer (and of a parameter track's P layer)",
+            _stats_args, _stats, side="any"),
+]
