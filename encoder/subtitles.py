@@ -112,6 +112,9 @@ def decode_bytes(data: bytes, name: str, encoding: str | None = None) -> tuple[s
         return data.decode("utf-8"), "utf-8", warnings
     except UnicodeDecodeError as e:
         bad = e.start
+    mixed = _mixed_utf8(data, name, warnings)
+    if mixed is not None:
+        return mixed, "utf-8+cp1252", warnings
     from charset_normalizer import from_bytes
     best = from_bytes(data, cp_isolation=WESTERN).best()
     candidates = [best.encoding] if best is not None else []
@@ -142,6 +145,33 @@ def decode_bytes(data: bytes, name: str, encoding: str | None = None) -> tuple[s
                     f"({letters} accented letters found, checked); convert the file to UTF-8 "
                     f"or pass --encoding if the accents look wrong")
     return text, enc, warnings
+
+
+def _mixed_utf8(data: bytes, name: str, warnings: list[str]) -> str | None:
+    """A UTF-8 file with some lines in Windows-1252 (files pasted together): decode line by line.
+
+    Only when UTF-8 letters are really there (at least as many valid non-ASCII
+    UTF-8 lines as bad lines); otherwise the file is a single-byte one.
+    """
+    lines = data.split(b"\n")
+    good = bad_lines = 0
+    out: list[str] = []
+    where: list[int] = []
+    for n, ln in enumerate(lines, 1):
+        try:
+            s = ln.decode("utf-8")
+            good += any(b > 127 for b in ln)
+        except UnicodeDecodeError:
+            s = ln.decode("cp1252", "replace")
+            bad_lines += 1
+            where.append(n)
+        out.append(s)
+    if good == 0 or good < bad_lines:
+        return None
+    shown = ", ".join(str(n) for n in where[:8]) + (" ..." if len(where) > 8 else "")
+    warnings.append(f"{name}: UTF-8 with {len(where)} line(s) in another encoding (line {shown}); "
+                    f"those lines read as Windows-1252 — check their accents")
+    return "\n".join(out)
 
 
 def _french_score(text: str) -> float:

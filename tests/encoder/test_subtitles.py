@@ -211,3 +211,10 @@ def test_if_binary_garbage_without_zero_bytes_is_refused(tmp_path):
     data = np.random.default_rng(3).integers(1, 256, 5000, dtype=np.uint8).tobytes()
     with pytest.raises(SubtitleError, match="garbage.bin"):
         read_subtitles(write(tmp_path, "garbage.bin", data))
+
+
+def test_if_a_utf8_file_with_windows_1252_lines_is_read_line_by_line(tmp_path):
+    data = TEXT.encode("utf-8") + "\n3\n00:00:05,000 --> 00:00:06,000\nDéjà collé.\n".encode("cp1252")
+    cues, warnings = read_subtitles(write(tmp_path, "mixed.srt", data))
+    assert texts(cues) == ["Voilà l'été, déjà !", "Où est le garçon ? Ça coûte 5 €.", "Déjà collé."]
+    assert any("mixed.srt: UTF-8 with 1 line(s) in another encoding (line 11)" in w for w in warnings)
