@@ -32,6 +32,14 @@ ELLIPSIS = ("…", "...")
 #: a cue ends a sentence with one of these
 TERMINAL = tuple(".?!…;:")
 
+#: words of a sound description written in capitals without brackets (French SDH: "RIRES", "MUSIQUE DOUCE")
+SOUND_WORDS = frozenset("""
+musique musiques rire rires applaudissements sonnerie sonneries cri cris soupir soupirs pleurs toux
+bruit bruits explosion explosions klaxon klaxons aboiements aboie silence générique chant chants
+chanson tonnerre sirène sirènes coups coup feu vent pluie moteur moteurs porte claque frappe
+frappent rit rient soupire tousse pleure hurle hurlements murmures brouhaha jingle
+""".split())
+
 MUSIC_WORDS = ("musique", "chanson", "chant", "générique", "jingle", "mélodie", "piano",
                "guitare", "fanfare")
 
@@ -64,6 +72,14 @@ def event_kind(description: str) -> str:
     return "non-speech"
 
 
+def _is_caps_description(line: str) -> bool:
+    """A whole line in capitals made of sound words: "RIRES", "MUSIQUE DOUCE", "SONNERIE DE TÉLÉPHONE"."""
+    words = re.findall(r"[^\W\d_]+", line)
+    if not words or len(words) > 5 or line != line.upper() or line.rstrip().endswith(tuple("!?.…")):
+        return False
+    return any(w.lower() in SOUND_WORDS for w in words)
+
+
 def strip_markup(raw: str) -> tuple[str, list[str]]:
     """Remove SRT/ASS/WebVTT markup and entities; return the text and voice-tag names."""
     speakers = [m.group(1).strip() for m in _VOICE.finditer(raw) if m.group(1)]
@@ -93,6 +109,9 @@ def clean_cue_text(raw: str) -> CleanCue:
     for ln in lines:
         new_turn = bool(_DASH.match(ln))
         ln = _DASH.sub("", ln)
+        if _is_caps_description(ln):
+            nonspeech.append(ln)
+            continue
         ln = _SONG.sub(keep_desc, ln)
         ln = _BRACKETS.sub(keep_desc, ln)
         lab = _LABEL.match(ln)

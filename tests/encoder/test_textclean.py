@@ -42,6 +42,8 @@ def test_if_speaker_labels_and_voice_tags_are_kept_apart():
     ("♪ La vie en rose ♪", "♪ La vie en rose ♪", "music", []),
     ("Écoutez. [Sonnerie de téléphone]", "[Sonnerie de téléphone]", "non-speech", ["Écoutez."]),
     ("*soupir*", "*soupir*", "non-speech", []),
+    ("MUSIQUE DOUCE\nBonsoir.", "MUSIQUE DOUCE", "music", ["Bonsoir."]),
+    ("RIRES", "RIRES", "non-speech", []),
 ])
 def test_if_hearing_impaired_descriptions_become_events_not_speech(raw, desc, kind, left):
     c = clean_cue_text(raw)
@@ -61,3 +63,9 @@ def test_if_ellipses_mark_run_on_cues():
 def test_if_strip_markup_returns_voice_names():
     text, speakers = strip_markup("<v.loud Jean Dupont>Ah !</v>")
     assert text == "Ah !" and speakers == ["Jean Dupont"]
+
+
+def test_a_shouted_line_is_speech_not_a_description():
+    assert clean_cue_text("AU SECOURS !").turns == ["AU SECOURS !"]
+    assert clean_cue_text("JE NE SAIS PAS").turns == ["JE NE SAIS PAS"]
+    assert clean_cue_text("ARRÊTEZ CE BRUIT !").turns == ["ARRÊTEZ CE BRUIT !"]
