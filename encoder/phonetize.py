@@ -167,7 +167,17 @@ class Lexicon:
         return cls.parse(text, "encoder/data/lexicon.tsv")
 
     def lookup(self, word: str) -> tuple[str, ...] | None:
-        return self.entries.get(_key(word))
+        """The entry for ``word``; an elided article or pronoun in front is allowed (l'Insee)."""
+        k = _key(word)
+        hit = self.entries.get(k)
+        if hit is not None or "'" not in k:
+            return hit
+        head, _, rest = k.partition("'")
+        pre = ELIDED.get(head + "'")
+        if pre is None or not rest:
+            return None
+        tail = self.entries.get(rest)
+        return None if tail is None else pre + tail
 
     def merged(self, other: "Lexicon | None") -> "Lexicon":
         """This lexicon with ``other``'s entries on top."""
@@ -177,6 +187,13 @@ class Lexicon:
 
     def __len__(self) -> int:
         return len(self.entries)
+
+
+#: elided words before an apostrophe, and how they sound
+ELIDED = {"l'": ("l",), "d'": ("d",), "j'": ("ʒ",), "m'": ("m",), "t'": ("t",), "s'": ("s",),
+          "n'": ("n",), "c'": ("s",), "qu'": ("k",), "jusqu'": ("ʒ", "y", "s", "k"),
+          "lorsqu'": ("l", "ɔ", "ʁ", "s", "k"), "puisqu'": ("p", "ɥ", "i", "s", "k"),
+          "quoiqu'": ("k", "w", "a", "k")}
 
 
 def _key(word: str) -> str:
@@ -422,9 +439,37 @@ class Phonetizer:
             out.append(self._group(g, raw))
         return out
 
+    def _align(self, words: list[str], parts: list[str]) -> list[str | None] | None:
+        """espeak's in-context words onto ours when it merged some (qu'est-ce que -> one word).
+
+        A merged span gets None (citation forms, no liaison inside it); None if no alignment.
+        """
+        out: list[str | None] = []
+        i = 0
+        for raw in parts:
+            cph = tuple(fix_word("", _parse_word(raw)[0]))
+            if i >= len(words):
+                return None
+            acc: tuple[str, ...] = ()
+            j = i
+            while j < len(words) and len(acc) < len(cph) - 1:
+                acc += self._iso[words[j]][0]
+                j += 1
+            if j == i:
+                j, acc = i + 1, self._iso[words[i]][0]
+            if abs(len(acc) - len(cph)) > 1:
+                return None
+            out.extend([raw] if j == i + 1 else [None] * (j - i))
+            i = j
+        return out if i == len(words) else None
+
     def _group(self, words: list[str], raw: str) -> list[Pron]:
         parts = raw.split("|") if raw else []
         aligned = len(parts) == len(words)
+        if not aligned and parts:
+            al = self._align(words, parts)
+            if al is not None:
+                parts, aligned = al, True
         prons: list[Pron] = []
         for i, w in enumerate(words):
             iso, switched = self._iso[w]
@@ -432,7 +477,7 @@ class Phonetizer:
             if switched:
                 flags.append({"word": w, "reason": "language-switch"})
             liaison = ""
-            if aligned:
+            if aligned and parts[i] is not None:
                 cphones, _ = _parse_word(parts[i])
                 cphones = tuple(fix_word(w, cphones))
                 if len(cphones) == len(iso) + 1 and cphones[:-1] == iso and cphones[-1] not in VOWELS:

@@ -100,3 +100,18 @@ def test_words_are_phonetized_in_one_batch():
     out = ph.phonetize_words(words)
     assert len(out) == len(words) and out[0] == ("œ̃",)
     assert len(ph._iso) == 10  # each distinct word once
+
+
+def test_words_espeak_merges_are_realigned_and_keep_their_liaisons():
+    out = group(["Qu'est-ce", "que", "vous", "en", "pensez"])
+    assert [p[0] for p in out] == ["Qu'est-ce", "que", "vous", "en", "pensez"]
+    assert out[2] == ("vous", "vuz", "z")
+    assert not any(f["reason"] == "no-context" for p in Phonetizer().phonetize_groups(
+        [["Qu'est-ce", "que", "vous", "en", "pensez"]])[0] for f in p.flags)
+
+
+def test_a_lexicon_word_after_an_elided_article_is_found():
+    lex = Lexicon({"insee": ("i", "n", "s", "e")})
+    assert lex.lookup("l'Insee") == ("l", "i", "n", "s", "e")
+    assert lex.lookup("jusqu'insee") == ("ʒ", "y", "s", "k", "i", "n", "s", "e")
+    assert lex.lookup("x'insee") is None
