@@ -55,19 +55,29 @@ def frames(x: np.ndarray, N: int, start: int = 0, count: int | None = None) -> n
     return np.lib.stride_tricks.sliding_window_view(buf, 2 * N)[::N][:count]
 
 
-def mclt(x: np.ndarray, N: int, start: int = 0, count: int | None = None) -> np.ndarray:
-    """X[t, k] for frames start..start+count-1 (see the module docstring)."""
+def mclt(x: np.ndarray, N: int, start: int = 0, count: int | None = None, kmax: int | None = None,
+         single: bool = False) -> np.ndarray:
+    """X[t, k] for frames start..start+count-1, bins k < kmax (see the module docstring).
+
+    single=True computes in single precision (the detector's search).
+    """
+    import scipy.fft
     _, pre, post, _, _ = _tables(N)
+    kmax = N if kmax is None else kmax
     fr = frames(x, N, start, count)
-    return np.fft.fft(fr * pre, axis=1)[:, :N] * post
+    if single:
+        y = scipy.fft.fft(fr.astype(np.float32) * pre.astype(np.complex64), axis=1, overwrite_x=True)
+        return y[:, :kmax] * post[:kmax].astype(np.complex64)
+    return scipy.fft.fft(fr * pre, axis=1, overwrite_x=True)[:, :kmax] * post[:kmax]
 
 
 def imdct_ola(C: np.ndarray, N: int, n_samples: int, start: int = 0) -> np.ndarray:
-    """Overlap-add the inverse MDCT of real coefficients C (frames start.. ) into n_samples."""
+    """Overlap-add the inverse MDCT of real coefficients C (frames start.., bins 0..K-1) into n_samples."""
     _, _, _, ipre, ipost = _tables(N)
     T = C.shape[0]
     Z = np.zeros((T, 2 * N), dtype=np.complex128)
-    Z[:, :N] = C * ipre
+    K = C.shape[1]                      # bins above K are zero
+    Z[:, :K] = C * ipre[:K]
     y = (np.fft.ifft(Z, axis=1) * (2 * N) * ipost).real
     a = start * N - N
     out = np.zeros((T + 1) * N, dtype=np.float64)

@@ -106,7 +106,8 @@ class AudioModem:
         self.key = bytes(key)
         r = Fraction(p.sample_rate, self.sample_rate)
         self._up, self._down = r.numerator, r.denominator
-        self.model = ShapingModel(p.hop, p.sample_rate, p.pre_rise_db)
+        self.model = ShapingModel(p.hop, p.sample_rate, p.pre_rise_db, tonal_sfm_db=p.tonal_sfm_db,
+                                  n_bins=p.analysis_bins)
         self._tables()
 
     # ---------------------------------------------------------------- tables from the key
@@ -119,7 +120,9 @@ class AudioModem:
         sync_rel = np.arange(p.sync_bins) * sub + g.integers(0, sub, p.sync_bins)
         self.sync_bins = band[sync_rel]
         data_pool = np.setdiff1d(band, self.sync_bins)
-        self.sync_u = _unit(generator(key, "audiomark/sync-u").standard_normal(p.sync_bins))
+        # spreading vectors tilted towards low frequencies, where codecs and noise leave more of the mark
+        tilt = lambda k: ((k + 0.5) * p.sample_rate / (2 * p.hop) / 1000.0) ** (-p.tilt)
+        self.sync_u = _unit(generator(key, "audiomark/sync-u").standard_normal(p.sync_bins) * tilt(self.sync_bins))
         self.delta_sync = float(np.sqrt(12 * p.sync_bins * 10 ** (p.sync_strength_db / 10)))
         self.sync_dither = float(generator(key, "audiomark/sync-dither").uniform(0, self.delta_sync))
         self.sync_word = generator(key, "audiomark/sync-word").integers(0, 2, F).astype(np.int8)
@@ -129,7 +132,10 @@ class AudioModem:
             perm = generator(key, "audiomark/data-bins", h).permutation(data_pool)
             bins[h] = perm[:nb * L].reshape(nb, L)
         self.data_bins = bins
-        self.data_u = _unit(generator(key, "audiomark/data-u").standard_normal((F, nb, L)))
+        k = np.arange(p.analysis_bins)
+        tg = tilt(k) ** 2
+        self._tilt_gain = tg / tg[band].mean()    # mean mark energy per bin re strength x S
+        self.data_u = _unit(generator(key, "audiomark/data-u").standard_normal((F, nb, L)) * tilt(bins))
         self.delta = float(np.sqrt(12 * L * 10 ** (p.strength_db / 10)))
         self.data_dither = generator(key, "audiomark/data-dither").uniform(0, self.delta, (F, nb))
         self.bit_order = generator(key, "audiomark/bit-order").permutation(p.raw_bits)
@@ -194,9 +200,14 @@ class AudioModem:
         return bytes(body[1:1 + n]), err
 
     # ---------------------------------------------------------------- analysis helpers
-    def _analyse(self, x48: np.ndarray, first_hop: int, count: int, mask: bool = False):
-        """MCLT and scale S (and mask M if asked) for hops first_hop..first_hop+count-1 (hop t: window at tN - N)."""
-        X = mdct.mclt(x48, self.params.hop, first_hop - 1, count + 2)
+    def _analyse(self, x48: np.ndarray, first_hop: int, count: int, mask: bool = False, single: bool = False):
+        """MCLT and scale S (and mask M if asked) for hops first_hop..first_hop+count-1 (hop t: window at tN - N).
+
+        Only bins below analysis_bins are computed (the scale at the band's top
+        takes no measurable energy from above them).
+        """
+        p = self.params
+        X = mdct.mclt(x48, p.hop, first_hop - 1, count + 2, kmax=p.analysis_bins, single=single)
         P = X.real ** 2 + X.imag ** 2
         if mask:
             S, M = self.model.analyse(P, tonal=self.params.mask_mode == "tonal")
@@ -214,7 +225,7 @@ class AudioModem:
         floor = 2.0 * 10 ** (p.silence_db / 10)
         if p.mask_mode == "tonal":      # below Johnston's threshold everywhere (costs capacity)
             m = 10 ** ((p.strength_db + p.mask_margin_db) / 10)
-            w = np.sqrt(np.clip(M / (m * S), 0.0, 1.0))
+            w = np.sqrt(np.clip(M / (m * S * self._tilt_gain[:S.shape[1]]), 0.0, 1.0))
         else:                           # fixed strength re S, lowered only before onsets (pre-echo)
             w = np.sqrt(np.clip(M / S, 0.0, 1.0))
         w[S < floor] = 0.0
@@ -254,6 +265,10 @@ class AudioModem:
         share = (ok_s.sum() + ok_d.sum()) / (ok_s.size + ok_d.size)
         return bool(share >= p.usable_share), (X, S, W, ok_s, ok_d)
 
+    def _completeness(self, e: np.ndarray) -> np.ndarray:
+        """How far a bit can be moved to its lattice point (1 = all the way) given its active energy e."""
+        return np.minimum(1.0, e / self.params.min_active)
+
     def _active(self, W: np.ndarray):
         p = self.params
         ws = W[:, self.sync_bins]                                   # (F, S)
@@ -261,7 +276,7 @@ class AudioModem:
         h = np.arange(p.frame_hops)[:, None, None]
         wd = W[h, self.data_bins]                                   # (F, nb, L)
         ed = (wd * self.data_u ** 2).sum(axis=2)
-        return es >= p.min_active, ed >= p.min_active
+        return self._completeness(es), self._completeness(ed)
 
     # ---------------------------------------------------------------- embedding
     def embed(self, audio: np.ndarray, payload: Sequence[bytes] | bytes) -> np.ndarray:
@@ -333,7 +348,7 @@ class AudioModem:
         e = (a * self.sync_u).sum(axis=1)
         pr = v @ self.sync_u
         q = _quantize(pr, self.sync_word, self.delta_sync, self.sync_dither)
-        step = np.where(ok_s, (q - pr) / np.maximum(e, 1e-9), 0.0)
+        step = (q - pr) / np.maximum(e, p.min_active)
         dC[:, sb] += step[:, None] * a * sc[:, sb]
         # data
         h = np.arange(F)[:, None, None]
@@ -343,7 +358,7 @@ class AudioModem:
         e = (a * self.data_u).sum(axis=2)
         pr = (v * self.data_u).sum(axis=2)
         q = _quantize(pr, raw, self.delta, self.data_dither)
-        step = np.where(ok_d, (q - pr) / np.maximum(e, 1e-9), 0.0)
+        step = (q - pr) / np.maximum(e, p.min_active)
         np.add.at(dC, (np.broadcast_to(h, bins.shape), bins), step[:, :, None] * a * sc[h, bins])
         return dC
 
@@ -403,20 +418,29 @@ class AudioModem:
         H = J + F - 1                 # hops needed
         sb = self.sync_bins
         kk = sb + 0.5
-        d = np.arange(-G // 2, G // 2)
-        rot = np.exp(1j * np.pi * d[:, None] * kk[None, :] / N)          # (G, S)
-        A = np.zeros((N, H))
-        for s0 in range(G // 2, N, G):
-            X, S, _ = self._analyse_at(x48, s0, H)
-            Xs = X[:, sb] / np.sqrt(S[:, sb])                             # (H, S)
-            V = (Xs[None, :, :] * rot[:, None, :]).real                   # (G, H, S)
-            pr = V @ self.sync_u                                          # (G, H)
-            A[s0 + d] = _soft(pr, self.delta_sync, self.sync_dither)
-        # correlate along hops with the sync word
-        win = np.lib.stride_tricks.sliding_window_view(A, F, axis=1)      # (N, J, F)
-        return (win @ self.sync_sign) / F
+        d = np.arange(G)
+        al = (d / G).astype(np.float32)[:, None, None]
+        rot0 = np.exp(1j * np.pi * d[:, None] * kk[None, :] / N).astype(np.complex64)[:, None, :]
+        rot1 = np.exp(1j * np.pi * (d[:, None] - G) * kk[None, :] / N).astype(np.complex64)[:, None, :]
+        # passes at shifts 0, G, 2G, ... (the pass at N is pass 0 one hop later)
+        passes = []
+        for s0 in range(0, N, G):
+            X, S, _ = self._analyse_at(x48, s0, H + 1, single=True)
+            passes.append(X[:, sb] / np.sqrt(S[:, sb]).astype(np.float32))
+        passes.append(passes[0][1:])
+        A = np.empty((N, H), dtype=np.float32)
+        for i in range(N // G):
+            a0, a1 = passes[i][:H], passes[i + 1][:H]
+            # between two passes: both phase-rotated, weighted by distance (errors cancel to first order)
+            V = ((1 - al) * (a0[None] * rot0) + al * (a1[None] * rot1)).real      # (G, H, S)
+            A[i * G:(i + 1) * G] = _soft(V @ self.sync_u, self.delta_sync, self.sync_dither)
+        # correlate along hops with the sync word (FFT along the hop axis)
+        import scipy.fft
+        L = scipy.fft.next_fast_len(H + F)
+        R = scipy.fft.irfft(scipy.fft.rfft(A, L, axis=1) * np.conj(scipy.fft.rfft(self.sync_sign, L)), L, axis=1)
+        return R[:, :J] / F
 
-    def _analyse_at(self, x48: np.ndarray, s: int, count: int):
+    def _analyse_at(self, x48: np.ndarray, s: int, count: int, single: bool = False):
         """Like _analyse for hops whose windows start at s + j*N, j = 0..count-1 (x read as 0 outside)."""
         N = self.params.hop
         if s >= N:
@@ -424,7 +448,7 @@ class AudioModem:
         else:
             seg = np.concatenate([np.zeros(N - s), x48])
         # window of hop j starts at seg index N + j*N  -> mdct frame index t = j + 2 (t window at tN - N)
-        return self._analyse(seg, 2, count)
+        return self._analyse(seg, 2, count, single=single)
 
     def _scan(self, x48: np.ndarray, limit: int) -> Iterator[tuple[DetectedFrame, int]]:
         p = self.params
@@ -469,7 +493,12 @@ class AudioModem:
             return None
         h = np.arange(p.frame_hops)[:, None, None]
         pr = (v[h, self.data_bins] * self.data_u).sum(axis=2)
-        soft = _soft(pr, self.delta, self.data_dither).reshape(-1)
+        soft = _soft(pr, self.delta, self.data_dither)
+        # the sync bits are pilots: how right they are around a hop says how far to trust its data
+        a = _soft(v[:, self.sync_bins] @ self.sync_u, self.delta_sync, self.sync_dither) * self.sync_sign
+        k = p.pilot_hops
+        r = np.convolve(np.r_[a[k - 1::-1], a, a[:-k - 1:-1]], np.ones(2 * k + 1) / (2 * k + 1), "valid")
+        soft = (soft * np.clip(r, 0.05, 1.0)[:, None]).reshape(-1)
         data, err = self._frame_decode(soft)
         if data is None:
             return None

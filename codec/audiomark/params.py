@@ -33,7 +33,9 @@ class Params:
     n_bins: int = 88
     sync_bins: int = 8
     coefs_per_bit: int = 13
+    tilt: float = 1.0             # spreading weights ~ (f / 1 kHz) ** -tilt
     frame_hops: int = 90
+    analysis_bins: int = 160     # bins computed for the scale S (7.5 kHz)
     # strength: mark energy per coefficient relative to the local spread energy S
     # (both sides normalise by S); the embedder lowers it where the masking
     # threshold M is below strength + mask_margin (weights, receiver-blind)
@@ -44,17 +46,20 @@ class Params:
     # previous frame is much quieter (pre-echo); "tonal": also kept under the
     # embedder's tonality-dependent threshold (quieter, far less capacity)
     mask_mode: str = "temporal"
-    pre_rise_db: float = 6.0
+    tonal_sfm_db: float = -30.0   # local flatness taken as fully tonal (shaping model, "tonal" mode)
+    pre_rise_db: float = 10.0
     # no mark where the host's local power per bin is below this (dB re the
     # per-bin power of full-scale white noise): "nothing added to silence"
     silence_db: float = -85.0
-    # a bit is embedded only if at least this share of its spreading energy
-    # falls on non-silent bins; a frame is usable if this share of its bits is
-    min_active: float = 0.6
-    usable_share: float = 0.97
+    # a bit whose spreading energy on active (weighted) bins is e is moved
+    # min(1, e / min_active) of the way to its lattice point; a frame is usable
+    # if that fraction, averaged over its bits, reaches usable_share
+    min_active: float = 0.5
+    usable_share: float = 0.95
     # detection: normalised sync score (mean soft value along the sync word)
     sync_threshold: float = 0.30
-    coarse_step: int = 64
+    pilot_hops: int = 3           # data reliability from the sync bits of +-3 hops
+    coarse_step: int = 128       # search: transforms every 128 samples, interpolated between
     crc_bits: int = 32
     len_bits: int = 8
 

@@ -13,8 +13,10 @@ embedder's own shortcuts:
   receiver recomputes the same normalisation after any gain.
 - :func:`nmr` is a noise-to-mask meter: Hann-windowed FFT at two resolutions
   (1024 and 256 points at 48 kHz, hop a quarter), the 25 critical bands of
-  Zwicker, Schroeder spreading between band centres, Johnston's tonality from
-  the *whole-frame* spectral flatness (SFMmax = -60 dB), the absolute
+  Zwicker, Schroeder spreading between band centres, tonality either by MPEG
+  psychoacoustic model 2 (unpredictability of each line from the two previous
+  frames; offsets TMN = 18 dB, NMT = 6 dB) or by Johnston (whole-frame
+  spectral flatness, SFMmax = -60 dB, offsets 14.5 + z / 5.5 dB), the absolute
   threshold of hearing (Terhardt) with full scale = 96 dB SPL, and no
   temporal-masking credit at all.
 """
@@ -58,12 +60,13 @@ class _Partitions:
 
 
 @lru_cache(maxsize=8)
-def _partitions(N: int, sample_rate: int, max_width_bark: float = 0.5) -> _Partitions:
-    f = (np.arange(N) + 0.5) * sample_rate / (2 * N)
+def _partitions(N: int, sample_rate: int, max_width_bark: float = 0.5, n_bins: int | None = None) -> _Partitions:
+    K = n_bins or N
+    f = (np.arange(K) + 0.5) * sample_rate / (2 * N)
     z = bark(f)
-    index = np.zeros(N, dtype=np.int64)
+    index = np.zeros(K, dtype=np.int64)
     p, z0 = 0, z[0]
-    for k in range(1, N):
+    for k in range(1, K):
         if z[k] - z0 > max_width_bark:
             p += 1
             z0 = z[k]
@@ -94,12 +97,16 @@ class ShapingModel:
     Both are relative: they scale with the signal.
     """
 
-    def __init__(self, N: int, sample_rate: int, pre_rise_db: float = 6.0, tonal_sfm_db: float = -30.0):
+    def __init__(self, N: int, sample_rate: int, pre_rise_db: float = 6.0, tonal_sfm_db: float = -30.0,
+                 next_rise_db: float = 20.0, post_decay_db: float = 3.0,
+                 n_bins: int | None = None):
         self.N, self.sample_rate = N, sample_rate
-        self.parts = _partitions(N, sample_rate)
+        self.parts = _partitions(N, sample_rate, n_bins=n_bins or N)
         self.pre_rise = 10.0 ** (pre_rise_db / 10.0)
+        self.next_rise = 10.0 ** (next_rise_db / 10.0)
+        self.post_decay = 10.0 ** (-post_decay_db / 10.0)
         self.tonal_sfm_db = tonal_sfm_db
-        self.zb = bark((np.arange(N) + 0.5) * sample_rate / (2 * N))
+        self.zb = bark((np.arange(n_bins or N) + 0.5) * sample_rate / (2 * N))
 
     def spread(self, P: np.ndarray) -> np.ndarray:
         """Spread energy per bin, frame by frame (no time smoothing)."""
@@ -131,10 +138,12 @@ class ShapingModel:
             Mraw = C * 10.0 ** (-offset_db / 10.0)
         else:
             Mraw = C
+        # forward masking: a frame is masked by the previous one decaying post_decay dB per frame
+        M = np.maximum(Mraw[1:-1], Mraw[:-2] * self.post_decay)
         # limited backward masking: no more than pre_rise above the previous frame's
-        M = np.minimum(Mraw[1:-1], Mraw[:-2] * self.pre_rise)
+        M = np.minimum(M, Mraw[:-2] * self.pre_rise)
         # and the mark's window reaches into the next frame: no more than its threshold + pre_rise either
-        M = np.minimum(M, Mraw[2:] * self.pre_rise)
+        M = np.minimum(M, Mraw[2:] * self.next_rise)
         return S, M
 
 
@@ -167,7 +176,7 @@ class NMRResult:
                 "mean_nmr_db": self.mean_db}
 
 
-def _meter(host: np.ndarray, mark: np.ndarray, sr: int, nfft: int):
+def _meter(host: np.ndarray, mark: np.ndarray, sr: int, nfft: int, model: str = "model2"):
     hop = nfft // 4
     win = np.hanning(nfft)
     n = max(0, (len(host) - nfft) // hop + 1)
@@ -195,12 +204,33 @@ def _meter(host: np.ndarray, mark: np.ndarray, sr: int, nfft: int):
     S = 10.0 ** (schroeder_db(zc[:, None] - zc[None, :]) / 10.0)
     S = S / S.sum(axis=1, keepdims=True) * 1.0  # renormalised per maskee
     C = Eh @ S.T
-    # Johnston: tonality from the whole-frame flatness up to 16 kHz
-    sel = (f > 50) & (f < min(16000.0, sr / 2))
-    lp = np.log(Ph[:, sel] + 1e-20)
-    sfm_db = 10.0 / np.log(10.0) * (lp.mean(axis=1) - np.log(Ph[:, sel].mean(axis=1) + 1e-20))
-    a = np.clip(sfm_db / -60.0, 0.0, 1.0)[:, None]
-    O = a * (14.5 + zc[None, :]) + (1.0 - a) * 5.5
+    if model == "johnston":
+        # Johnston (1988): tonality from the whole-frame flatness up to 16 kHz, O = a(14.5 + z) + (1 - a)5.5
+        sel = (f > 50) & (f < min(16000.0, sr / 2))
+        lp = np.log(Ph[:, sel] + 1e-20)
+        sfm_db = 10.0 / np.log(10.0) * (lp.mean(axis=1) - np.log(Ph[:, sel].mean(axis=1) + 1e-20))
+        a = np.clip(sfm_db / -60.0, 0.0, 1.0)[:, None]
+        O = a * (14.5 + zc[None, :]) + (1.0 - a) * 5.5
+    else:
+        # ISO/IEC 11172-3 psychoacoustic model 2 (and the AAC model): unpredictability of each
+        # line from the two previous frames, tonality t = -0.299 - 0.43 ln(c), energy-weighted
+        # per band; O = t TMN + (1 - t) NMT with TMN = 18 dB, NMT = 6 dB
+        Xc = np.fft.rfft(host[idx] * win, axis=1)
+        r, ph = np.abs(Xc), np.angle(Xc)
+        rp = np.empty_like(r)
+        pp = np.empty_like(ph)
+        rp[2:] = 2 * r[1:-1] - r[:-2]
+        pp[2:] = 2 * ph[1:-1] - ph[:-2]
+        rp[:2], pp[:2] = r[:2], ph[:2]
+        num = np.abs(r * np.exp(1j * ph) - np.abs(rp) * np.exp(1j * pp))
+        c = num / (r + np.abs(rp) + 1e-20)
+        tl = np.clip(-0.299 - 0.43 * np.log(np.maximum(c, 1e-6)), 0.0, 1.0)
+        tb = np.zeros((n, B))
+        for b in range(B):
+            sel = valid & (band == b)
+            if sel.any():
+                tb[:, b] = (Ph[:, sel] * tl[:, sel]).sum(axis=1) / (Ph[:, sel].sum(axis=1) + 1e-30)
+        O = tb * 18.0 + (1.0 - tb) * 6.0
     T = C * 10.0 ** (-O / 10.0)
     # absolute threshold of hearing, per band: its minimum over the band's bins, times bins
     ath = np.zeros(B)
@@ -215,15 +245,22 @@ def _meter(host: np.ndarray, mark: np.ndarray, sr: int, nfft: int):
     return nmr, live, active
 
 
-def nmr(host: np.ndarray, mark: np.ndarray, sample_rate: int) -> NMRResult:
-    """Noise-to-mask ratio of `mark` (marked - original, mono) under the masking of `host`."""
+def nmr(host: np.ndarray, mark: np.ndarray, sample_rate: int, model: str = "model2") -> NMRResult:
+    """Noise-to-mask ratio of `mark` (marked - original, mono) under the masking of `host`.
+
+    model: "model2" (MPEG psychoacoustic model 2 tonality and offsets) or
+    "johnston" (Johnston 1988, whole-frame flatness: much stricter on
+    spectra that fall steeply with frequency, which it takes for tonal).
+    """
+    if model not in ("model2", "johnston"):
+        raise ValueError(f"unknown masking model {model!r}")
     host = np.asarray(host, dtype=np.float64)
     mark = np.asarray(mark, dtype=np.float64)
     scale = sample_rate / 48000.0
     long_n = int(2 ** round(np.log2(1024 * scale)))
     short_n = int(2 ** round(np.log2(256 * scale)))
-    nl, live_l, act_l = _meter(host, mark, sample_rate, long_n)
-    ns, live_s, _ = _meter(host, mark, sample_rate, short_n)
+    nl, live_l, act_l = _meter(host, mark, sample_rate, long_n, model)
+    ns, live_s, _ = _meter(host, mark, sample_rate, short_n, model)
     share = float(np.mean(nl[live_l] <= 0.0)) if live_l.any() else 1.0
     share_s = float(np.mean(ns[live_s] <= 0.0)) if live_s.any() else 1.0
     share_a = float(np.mean(nl[act_l] <= 0.0)) if act_l.any() else 1.0

@@ -1,0 +1,164 @@
+"""`cuecast mark embed|detect|capacity`: the audio watermark modem on WAV files."""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+import numpy as np
+
+from codec.errors import InputError, MediaError, WatermarkError
+from codec.rng import load_key
+
+from ..cli import Command
+from ..cliutil import Progress, add_json, print_json
+
+
+def _read(path: str):
+    import soundfile as sf
+    if not os.path.exists(path):
+        raise InputError(f"{path}: no such file; give a WAV (or FLAC) file")
+    try:
+        info = sf.info(path)
+        x, sr = sf.read(path, dtype="float32", always_2d=True)
+    except Exception as e:  # libsndfile's own messages are clear enough
+        raise MediaError(f"{path}: cannot read the audio ({e}); convert it to WAV first, e.g. "
+                         f"ffmpeg -i {path} -c:a pcm_s16le out.wav") from None
+    return x, sr, info.subtype
+
+
+def _key(args) -> bytes:
+    return load_key(args.key)
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--key", metavar="FILE", help="key file (default: the public test key)")
+    add_json(p)
+
+
+def _embed_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("input", metavar="IN.wav")
+    p.add_argument("output", metavar="OUT.wav")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--payload", metavar="FILE", help="bytes to carry (split over frames)")
+    g.add_argument("--random-bits", metavar="N", type=int, help="carry N random bits (rounded up to bytes), "
+                   "or 0 for as many as the audio holds")
+    p.add_argument("--seed", type=int, default=0, help="seed of --random-bits (default 0)")
+    _add_common(p)
+
+
+def _embed(args) -> int:
+    from codec.audiomark import AudioModem
+    import soundfile as sf
+    x, sr, subtype = _read(args.input)
+    m = AudioModem(sr, _key(args))
+    pb = m.params.payload_bytes
+    if args.payload:
+        try:
+            with open(args.payload, "rb") as f:
+                data = f.read()
+        except OSError as e:
+            raise InputError(f"{args.payload}: cannot read the payload ({e.strerror})") from None
+        if not data:
+            raise InputError(f"{args.payload}: the payload file is empty")
+    else:
+        if args.random_bits < 0:
+            raise InputError("--random-bits must be 0 or more")
+        cap = m.capacity(x)
+        n = -(-args.random_bits // 8) if args.random_bits else pb * sum(cap.usable)
+        data = np.random.default_rng(args.seed).bytes(n)
+    frames = [data[i:i + pb] for i in range(0, len(data), pb)]
+    with Progress(None, "embedding"):
+        y = m.embed(x, frames)
+    try:
+        sf.write(args.output, y, sr, subtype=subtype if subtype in ("PCM_16", "PCM_24", "FLOAT") else "PCM_16")
+    except Exception as e:
+        raise MediaError(f"{args.output}: cannot write ({e})") from None
+    cap = m.capacity(x)
+    starts = [s for s, u in zip(cap.slot_starts, cap.usable) if u][:len(frames)]
+    res = {"input": args.input, "output": args.output, "sample_rate": sr, "bytes": len(data),
+           "frames": [{"start_sample": s, "time_ms": s * 1000 // sr, "payload_hex": f.hex()}
+                      for s, f in zip(starts, frames)],
+           "payload_bps_while_carrying": round(m.params.payload_bps, 1),
+           "capacity_mean_bps": round(cap.mean_bps, 1)}
+    if args.json:
+        print_json(res)
+    else:
+        print(f"{args.output}: {len(data)} bytes in {len(frames)} frames "
+              f"({m.params.payload_bps:.0f} bit/s while carrying; the audio holds {cap.mean_bps:.0f} bit/s on average)")
+    return 0
+
+
+def _detect_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("input", metavar="IN.wav")
+    _add_common(p)
+
+
+def _detect(args) -> int:
+    from codec.audiomark import AudioModem
+    import soundfile as sf
+    if not os.path.exists(args.input):
+        raise InputError(f"{args.input}: no such file; give a WAV (or FLAC) file")
+    try:
+        f = sf.SoundFile(args.input)
+    except Exception as e:
+        raise MediaError(f"{args.input}: cannot read the audio ({e}); convert it to WAV first") from None
+    sr = f.samplerate
+    m = AudioModem(sr, _key(args))
+    block = sr * 4
+    found = []
+    with f, Progress(f.frames / sr, "detecting", " s") as prog:
+        def blocks():
+            for b in f.blocks(blocksize=block, dtype="float32", always_2d=True):
+                prog.update(len(b) / sr)
+                yield b
+        for fr in m.detect_blocks(blocks()):
+            found.append(fr)
+            if not args.json:
+                print(f"{fr.start_sample / sr:9.3f} s  {fr.payload.hex()}  sync {fr.sync_score:.3f}  "
+                      f"error {fr.error_estimate:.3f}", flush=True)
+    if args.json:
+        print_json({"input": args.input, "sample_rate": sr, "frames": [fr.as_dict(sr) for fr in found],
+                    "payload_hex": b"".join(fr.payload for fr in found).hex()})
+    elif not found:
+        print(f"{args.input}: no watermark frame found (unmarked, another key, or too damaged)")
+    return 0 if found else 1
+
+
+def _capacity_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("input", metavar="IN.wav")
+    _add_common(p)
+
+
+def _capacity(args) -> int:
+    from codec.audiomark import AudioModem
+    x, sr, _ = _read(args.input)
+    m = AudioModem(sr, _key(args))
+    with Progress(None, "analysing"):
+        cap = m.capacity(x)
+    if args.json:
+        print_json(cap.as_dict())
+    else:
+        print(f"{args.input}: {cap.mean_bps:.0f} bit/s on average; {sum(cap.usable)} of {len(cap.usable)} frames "
+              f"of {cap.frame_samples * 1000 // sr} ms carry {cap.payload_bytes} bytes each")
+        for a, b in cap.zero_stretches_ms():
+            print(f"  nothing from {a / 1000:.2f} s to {b / 1000:.2f} s")
+        print("  bit/s per second: " + " ".join(f"{v:.0f}" for v in cap.per_second_bps))
+    return 0
+
+
+COMMANDS = [
+    Command(name="mark embed", help="hide bytes in a WAV file's sound (the audio watermark)",
+            add_arguments=_embed_args, run=_embed, side="encoder",
+            description="Hide bytes in IN.wav's sound and write OUT.wav. The payload is cut into frames of the "
+                        "modem (28 bytes each, 0.96 s) placed in the frame slots that can carry data "
+                        "(see `cuecast mark capacity`)."),
+    Command(name="mark detect", help="find audio watermark frames in a WAV file",
+            add_arguments=_detect_args, run=_detect, side="decoder",
+            description="Find every watermark frame in IN.wav: its time, payload, sync score (1 = perfect, "
+                        "0 = unmarked) and error estimate (share of raw bits the code corrected). "
+                        "Exit status 1 when nothing is found."),
+    Command(name="mark capacity", help="how many bits per second a WAV file's sound can carry",
+            add_arguments=_capacity_args, run=_capacity, side="any",
+            description="The capacity profile: bit/s for each second, the frame slots that carry nothing."),
+]
