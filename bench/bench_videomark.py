@@ -43,6 +43,7 @@ PRESET = "veryfast"
 FALSE_HOUR_FRAMES = 90_000         # one hour at 25 fps
 FALSE_CHUNKS = 6
 GATE_BYPASS_FRAMES = 20_000
+HARDEST = "1080p H.264 2 Mbit/s, second generation 2 Mbit/s"   # shown in the band picture, timed in speed()
 
 
 def _payloads(n: int) -> list[bytes]:
@@ -78,7 +79,19 @@ ATTACKS = [
     ("1080p50 → 25 fps, 2 Mbit/s", "1080p50", [("fps=25", ["-b:v", "2M"])]),
 ]
 
-SOURCES = {"720p25": (1280, 720, 25), "1080p25": (1920, 1080, 25), "1080p50": (1920, 1080, 50)}
+# the other broadcast frame rates, and attacks harsher than the chain (to show the margin)
+EXTRA = [
+    ("720p30 H.264 2 Mbit/s", "720p30", [(None, ["-b:v", "2M"])]),
+    ("720p60 → 30 fps, 2 Mbit/s", "720p60", [("fps=30", ["-b:v", "2M"])]),
+    ("stress: 720p H.264 1 Mbit/s", "720p25", [(None, ["-b:v", "1M"])]),
+    ("stress: 1080p H.264 1 Mbit/s", "1080p25", [(None, ["-b:v", "1M"])]),
+    ("stress: 1080p H.264 CRF 35", "1080p25", [(None, ["-crf", "35"])]),
+    ("stress: 1080p → 1024x576 at 1.5 Mbit/s", "1080p25", [("scale=1024:576", ["-b:v", "1500k"])]),
+    ("stress: 720p 2 Mbit/s, three generations", "720p25", [(None, ["-b:v", "2M"])] * 3),
+]
+
+SOURCES = {"720p25": (1280, 720, 25), "1080p25": (1920, 1080, 25), "1080p50": (1920, 1080, 50),
+           "720p30": (1280, 720, 30), "720p60": (1280, 720, 60)}
 
 
 def _score(path, payloads, key=KEY):
@@ -107,17 +120,20 @@ def robustness(results: pathlib.Path, work: pathlib.Path) -> list[dict]:
         rep = embed_file(src, mk, lambda k: payloads[k], key=KEY, preset=PRESET)
         marked[name], embed_reports[name] = mk, rep
         expected[name] = rep.packets
-    rows = []
-    for name, srcname, steps in [("none (the marked file itself)", s, []) for s in SOURCES] + ATTACKS:
+    rows, attacked = [], {}
+    plan = [("none (the marked file itself)", s, [], "marked") for s in SOURCES]
+    plan += [(*a, "chain") for a in ATTACKS] + [(*a, "stress" if a[0].startswith("stress") else "rates") for a in EXTRA]
+    for name, srcname, steps, part in plan:
         path = marked[srcname]
         for j, (vf, rc) in enumerate(steps):
             path = _x264(path, work / f"att_{len(rows)}_{j}.mp4", *rc, vf=vf)
+        attacked[name] = path
         info = probe(path)
         frames, got, wrong, conf, errs = _score(path, payloads)
         wk = sum(1 for _ in filter(None, (p for _i, p in scan_file(path, WRONG_KEY, info))))
         exp = expected[srcname]
         rows.append({
-            "attack": name, "source": srcname, "read_at": f"{info.width}x{info.height}@{info.fps_num}/{info.fps_den}",
+            "attack": name, "part": part, "source": srcname, "read_at": f"{info.width}x{info.height}@{info.fps_num}/{info.fps_den}",
             "frames": frames, "packets_sent": exp, "packets_found": len(got),
             "loss_pct": round(100 * (1 - len(got) / exp), 2), "wrong_packets": wrong, "wrong_key_packets": wk,
             "mean_confidence": round(float(np.mean(conf)), 3) if conf else None,
@@ -139,15 +155,21 @@ def robustness(results: pathlib.Path, work: pathlib.Path) -> list[dict]:
           "repeated on 2 frames. Loss = packets sent that no frame returned intact.", "",
           "| attack | source | read at | frames | sent | found | loss % | wrong | wrong key | mean conf. | max byte err. | payload kbit/s |",
           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    titles = {"marked": "**The marked files**", "chain": "**The chain the carrier must survive**",
+              "rates": "**30 and 60 fps**", "stress": "**Harsher than the chain (margin)**"}
+    part = None
     for r in rows:
+        if r["part"] != part:
+            part = r["part"]
+            md.append(f"| {titles[part]} | | | | | | | | | | | |")
         md.append(f"| {r['attack']} | {r['source']} | {r['read_at']} | {r['frames']} | {r['packets_sent']} | "
                   f"{r['packets_found']} | {r['loss_pct']} | {r['wrong_packets']} | {r['wrong_key_packets']} | "
                   f"{r['mean_confidence']} | {r['max_byte_errors']} | {r['payload_kbit_s']} |")
     md += ["", "Command: `.venv/bin/python -m bench videomark`"]
     (results / "videomark_robustness.md").write_text("\n".join(md) + "\n")
     _plot_loss(results, rows)
-    _plot_band(results, work, marked)
-    return rows
+    _plot_band(results, work, marked, attacked.get(HARDEST))
+    return rows, attacked
 
 
 def _plot_loss(results, rows):
@@ -171,13 +193,12 @@ def _plot_loss(results, rows):
     plt.close(fig)
 
 
-def _plot_band(results, work, marked):
+def _plot_band(results, work, marked, hardest):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     src, mk = work / "src_1080p25.mp4", marked["1080p25"]
-    att = sorted(work.glob("att_7_1.mp4"))  # 1080p 2 Mbit/s, second generation
-    paths = [("source", src), ("marked", mk)] + ([("2 Mbit/s twice", att[0])] if att else [])
+    paths = [("source", src), ("marked", mk)] + ([("after 2 Mbit/s twice", hardest)] if hardest else [])
     fig, axes = plt.subplots(len(paths), 1, figsize=(10, 1.3 * len(paths)))
     for ax, (label, p) in zip(np.atleast_1d(axes), paths):
         for i, (y, _u, _v) in enumerate(read_frames(p, top_lines=48)):
@@ -234,7 +255,7 @@ def false_packets(results: pathlib.Path, work: pathlib.Path) -> dict:
     return out
 
 
-def speed(results: pathlib.Path, work: pathlib.Path) -> dict:
+def speed(results: pathlib.Path, work: pathlib.Path, attacked: dict) -> dict:
     modem = VideoModem(1920, 1080, 25, 1, KEY)
     fr = [y.copy() for (y, _u, _v), _ in zip(synth.frames(1920, 1080, 50, 25, seed=3), range(50))]
     pay = _payloads(50)
@@ -242,9 +263,9 @@ def speed(results: pathlib.Path, work: pathlib.Path) -> dict:
     for i, y in enumerate(fr):
         modem.embed_frame(y, pay[i], counter=i, inplace=True)
     emb = (time.perf_counter() - t) / len(fr)
-    att = work / "att_7_1.mp4"  # the 1080p two-generation file: detection with corrections
+    att = attacked.get(HARDEST)  # detection with corrections to make
     ys = [y.copy() for (y, _u, _v), _ in zip(read_frames(att, top_lines=modem.band_lines + 2), range(200))] \
-        if att.exists() else fr
+        if att else fr
     t = time.perf_counter()
     for y in ys:
         modem.detect_frame(y)
@@ -289,6 +310,6 @@ def main(results_dir: pathlib.Path) -> None:
     results_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="bench-videomark-") as d:
         work = pathlib.Path(d)
-        robustness(results_dir, work)
-        speed(results_dir, work)
+        _rows, attacked = robustness(results_dir, work)
+        speed(results_dir, work, attacked)
         false_packets(results_dir, work)

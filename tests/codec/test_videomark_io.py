@@ -47,8 +47,10 @@ def test_the_output_keeps_frames_rate_size_and_the_audio(marked):
     a, b = probe(src), probe(out)
     assert (b.width, b.height, b.fps_num, b.fps_den, b.codec) == (a.width, a.height, a.fps_num, a.fps_den, a.codec)
     assert sum(1 for _ in read_frames(out)) == 50
-    with av.open(str(out)) as c:
-        assert [s.type for s in c.streams] == ["video", "audio"]
+    def timing(path):
+        with av.open(str(path)) as c:
+            return [(s.type, s.start_time * s.time_base, s.duration * s.time_base, s.frames) for s in c.streams]
+    assert timing(out) == timing(src)          # video and audio: same start, duration and frame count
     # the re-encode mirrors the input's bit rate (within what one-pass rate control holds)
     assert 0.5 < b.bit_rate / a.bit_rate < 2.0
 
