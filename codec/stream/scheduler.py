@@ -144,9 +144,12 @@ def to_bytes(outs: Sequence[Out]) -> bytes:
 
 @dataclass
 class JoinStats:
-    mean_ms: float
+    mean_ms: float              #: wall-clock wait from joining to cueing
     p95_ms: float
     max_ms: float
+    speech_missed_mean_ms: float  #: speech time left uncued after joining (pauses not counted)
+    speech_missed_p95_ms: float
+    speech_missed_max_ms: float
     n: int
 
 
@@ -155,7 +158,9 @@ def join_times(outs: Sequence[Out], speech: Sequence[tuple[int, int]], step_ms: 
 
     It cues from the first window it receives completely (a data packet whose
     sending starts at or after tau), at max(end of receipt, window time) --
-    the moment it has data for what is being said.
+    the moment it has data for what is being said. Wall-clock waits that span
+    a pause overstate what a viewer misses, so the speech time missed is
+    given too.
     """
     import numpy as np
     data = sorted(((o.start_ms, o.end_ms, o.window_ms) for o in outs if o.pkt.ptype in packet.LAYERS))
@@ -163,16 +168,29 @@ def join_times(outs: Sequence[Out], speech: Sequence[tuple[int, int]], step_ms: 
     ready = np.array([max(d[1], d[2]) for d in data])
     # a later-starting packet can be ready earlier (interleaving): best from each index on
     best = np.minimum.accumulate(ready[::-1])[::-1] if len(ready) else ready
-    waits = []
-    for a, b in speech:
+    sp = sorted(speech)
+    sa = np.array([a for a, _ in sp])
+    sb = np.array([b for _, b in sp])
+    cum = np.concatenate([[0], np.cumsum(sb - sa)])
+
+    def speech_before(t):  # speech time in [0, t)
+        i = int(np.searchsorted(sa, t, "right"))
+        if i == 0:
+            return 0.0
+        return float(cum[i - 1] + min(t, sb[i - 1]) - sa[i - 1])
+
+    waits, missed = [], []
+    for a, b in sp:
         for tau in range(a, b, step_ms):
             i = int(np.searchsorted(starts, tau, "left"))
             if i < len(best):
                 waits.append(best[i] - tau)
+                missed.append(speech_before(best[i]) - speech_before(tau))
     if not waits:
-        return JoinStats(0.0, 0.0, 0.0, 0)
-    w = np.array(waits, float)
-    return JoinStats(float(w.mean()), float(np.percentile(w, 95)), float(w.max()), len(w))
+        return JoinStats(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0)
+    w, m = np.array(waits, float), np.array(missed, float)
+    return JoinStats(float(w.mean()), float(np.percentile(w, 95)), float(w.max()),
+                     float(m.mean()), float(np.percentile(m, 95)), float(m.max()), len(w))
 
 
 def p_packets(track, pcfg) -> list[tuple[Packet, int]]:

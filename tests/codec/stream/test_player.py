@@ -1,0 +1,55 @@
+import numpy as np
+import pytest
+
+from codec.errors import StreamError
+from codec.stream import corpus, player
+
+
+@pytest.fixture(scope="module")
+def track(french_score):
+    sc = french_score
+    sc2 = type(sc)(timing=sc.timing, duration_ms=min(sc.duration_ms, 20000),
+                   phonemes=[p for p in sc.phonemes if p.end_ms < 20000],
+                   keys=[k for k in sc.keys if k.placement_offset_ms < 20000])
+    return corpus.synthetic_track(sc2, 50, seed=2)
+
+
+def test_finer_quantizers_cost_more_and_err_less(track):
+    r1, e1 = player.measure(track, player.PConfig(quality=28))
+    r2, e2 = player.measure(track, player.PConfig(quality=16))
+    assert r2 > r1 and e2 < e1
+
+
+def test_a_slow_track_is_coded_within_its_quantizer_step():
+    t = np.arange(500) / 50
+    x = np.stack([np.sin(2 * np.pi * 0.3 * t + j) for j in range(player.N_PARAMS)], 1)
+    cfg = player.PConfig(quality=16, d=(4, 4, 4, 4))
+    enc = player.encode_track(x, cfg)
+    y = player.decode_track(enc, len(x))
+    assert np.abs(x - y).max() < player.steps(16)[0]
+    assert all(len(p) <= 255 for _, p in enc)
+
+
+def test_windows_too_large_for_a_packet_are_split(track):
+    x = track[:300]
+    enc = player.encode_track(x, player.PConfig(quality=0, d=1, window_frames=100))
+    assert all(len(p) <= 255 for _, p in enc)
+    firsts = [a for a, _ in enc]
+    assert firsts == sorted(firsts) and len(enc) > len(x) // 100
+    y = player.decode_track(enc, len(x))
+    assert np.abs(x - y).mean() < 0.01
+
+
+def test_a_lost_window_holds_the_last_frame(track):
+    enc = player.encode_track(track, player.PConfig())
+    enc[3] = (enc[3][0], None)
+    y = player.decode_track(enc, len(track))
+    a, b = enc[3][0], enc[4][0]
+    assert np.all(y[a:b] == y[a - 1])
+
+
+def test_bad_tracks_are_refused():
+    with pytest.raises(StreamError):
+        player.encode_track(np.zeros((10, 5)), player.PConfig())
+    with pytest.raises(StreamError):
+        player.encode_track(np.full((10, player.N_PARAMS), np.nan), player.PConfig())

@@ -1,0 +1,50 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+from codec.stream import corpus
+
+
+def _run(*args):
+    return subprocess.run([sys.executable, "-m", "cuecast", *args], capture_output=True, text=True, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def score_file(tmp_path_factory):
+    p = tmp_path_factory.mktemp("stream") / "score.json"
+    corpus.french_score(20, seed=21).save(str(p))
+    return p
+
+
+def test_pack_then_unpack_gives_the_score_back(score_file, tmp_path):
+    cs = tmp_path / "score.cs"
+    r = _run("stream", "pack", str(score_file), "-o", str(cs), "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["bytes"] == cs.stat().st_size
+    r = _run("stream", "unpack", str(cs), "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    src = json.loads(score_file.read_text("utf-8"))
+    assert out["report"]["lost"] == 0
+    assert [p["symbol"] for p in out["score"]["phonemes"]] == [p["symbol"] for p in src["phonemes"]]
+    assert [(k["shape"], k["placement"]) for k in out["score"]["keys"]] == \
+        [(k["shape"], k["placement"]) for k in src["keys"]]
+
+
+def test_stats_prints_the_four_figures(score_file):
+    r = _run("stream", "stats", str(score_file), "--json")
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    assert {"k_bits_per_s", "syllables_per_s", "p_bits_per_s", "p_mae_mm"} <= set(d)
+    assert 20 < d["k_bits_per_s"] < 150 and 3 < d["syllables_per_s"] < 8
+
+
+def test_a_bad_stream_file_is_an_error_without_traceback(tmp_path):
+    r = _run("stream", "unpack", str(tmp_path / "missing.cs"))
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "missing.cs" in r.stderr
+    bad = tmp_path / "bad.json"
+    bad.write_text("{}", "utf-8")
+    r = _run("stream", "pack", str(bad), "-o", str(tmp_path / "x.cs"))
+    assert r.returncode == 2 and "Traceback" not in r.stderr
