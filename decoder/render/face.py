@@ -95,8 +95,8 @@ def _face_spline():
     return RBFInterpolator(cp[:, :2], cp[:, 2], kernel="thin_plate_spline", smoothing=2.0)
 
 
-def head_surface(d: np.ndarray) -> np.ndarray:
-    """Unit directions -> head skin (renderer frame): skull, with the face spline in front."""
+def _base_surface(d: np.ndarray) -> np.ndarray:
+    """Unit directions -> skull, with the face spline in front."""
     p = _skull(d)
     x, y, z = p[:, 0], p[:, 1], p[:, 2]
     zf = _face_spline()(np.stack([x, y], 1))
@@ -105,6 +105,28 @@ def head_surface(d: np.ndarray) -> np.ndarray:
     w = smoothstep(1.05, 0.55, ex) * smoothstep(0.0, 0.45, d[:, 2])
     z = np.where(d[:, 2] > 0, (1 - w) * z + w * np.maximum(zf, z - 8), z)
     return np.stack([x, y, z], 1)
+
+
+@lru_cache(maxsize=1)
+def _marker_warp():
+    """A smooth 3-D displacement that carries the base surface onto every face marker.
+
+    Each rest marker pulls its nearest point of the base surface onto itself
+    (the jaw line markers sit under the jaw, where the skull alone falls
+    short); Gaussian radial basis functions spread the pull over ~2 cm."""
+    from scipy.interpolate import RBFInterpolator
+    d, _, _ = uv_sphere(160, 128, front_bias=0.45)
+    base = _base_surface(d)
+    ids = [i for i, n in enumerate(faceskel.MARKERS) if not n.startswith(("throat", "larynx", "sternal"))]
+    m = REST[ids]
+    q = base[np.argmin(((m[:, None, :] - base[None, :, :]) ** 2).sum(-1), axis=1)]
+    return RBFInterpolator(q, m - q, kernel="gaussian", epsilon=1.0 / 16.0, degree=-1, smoothing=1e-3)
+
+
+def head_surface(d: np.ndarray) -> np.ndarray:
+    """Unit directions -> head skin (renderer frame): skull, face spline, pulled onto the rest markers."""
+    p = _base_surface(d)
+    return p + _marker_warp()(p)
 
 
 def _hairline(p):
@@ -134,8 +156,13 @@ def neck_template(n_around: int = 40, n_up: int = 14) -> Mesh:
     rx = 55 + 18 * smoothstep(0.6, 1.0, tt)
     rz = 55 + 6 * smoothstep(0.6, 1.0, tt)
     x = rx * np.sin(aa)
-    z = 4 - 14 * tt + rz * np.cos(aa)
+    z = 4 - 14 * tt + rz * np.cos(aa) * np.where(np.cos(aa) > 0, 1.08, 1.0)
     pos = np.stack([x, y, z], -1).reshape(-1, 3)
+    # pull the tube onto the throat markers (the larynx and the throat placement sit on them)
+    from scipy.interpolate import RBFInterpolator
+    m = REST[list(faceskel.THROAT)]
+    q = pos[np.argmin(((m[:, None, :] - pos[None, :, :]) ** 2).sum(-1), axis=1)]
+    pos = pos + RBFInterpolator(q, m - q, kernel="gaussian", epsilon=1.0 / 22.0, degree=-1, smoothing=1e-3)(pos)
     return make_mesh(pos, grid_triangles(n_up, n_around + 1)[:, ::-1])
 
 

@@ -36,7 +36,7 @@ def uv_sphere(n_lon: int, n_lat: int, front_bias: float = 0.0) -> tuple[np.ndarr
     front (+z) than behind.
     """
     u = np.linspace(0, 1, n_lon + 1)
-    u = u - front_bias * np.sin(2 * np.pi * u) / (2 * np.pi)
+    u = u + front_bias * np.sin(2 * np.pi * u) / (2 * np.pi)   # denser around u = 1/2 (the front)
     lon = 2 * np.pi * u + np.pi   # the seam at the back
     lat = np.linspace(-np.pi / 2, np.pi / 2, n_lat + 1)
     lo, la = np.meshgrid(lon, lat)  # (n_lat+1, n_lon+1)
@@ -60,7 +60,14 @@ def vertex_normals(pos: np.ndarray, tri: np.ndarray) -> np.ndarray:
     n = np.zeros_like(pos)
     for k in range(3):
         np.add.at(n, tri[:, k], fn)
-    n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-12
+    ln = np.linalg.norm(n, axis=1, keepdims=True)
+    lone = np.where(ln[:, 0] < 1e-9)[0]              # only in degenerate triangles (a pole's seam)
+    if len(lone):
+        d = ((pos[lone, None, :] - pos[None, :, :]) ** 2).sum(-1)
+        d[:, lone] = np.inf
+        near = np.argmin(d, axis=1)                  # take the nearest proper vertex's normal
+        n[lone], ln[lone] = n[near], ln[near]
+    n /= ln + 1e-12
     return n.astype(np.float32)
 
 
@@ -73,13 +80,23 @@ class FastNormals:
         rows = self.tri.T.ravel()
         cols = np.tile(np.arange(len(tri)), 3)
         self.m = sparse.csr_matrix((np.ones(len(rows), np.float32), (rows, cols)), shape=(n_vertices, len(tri)))
+        #: for a vertex whose triangles are all degenerate (a pole's seam), a neighbour's normal
+        self.fill = None
 
     def __call__(self, pos: np.ndarray) -> np.ndarray:
         t = self.tri
         p0 = pos[t[:, 0]]
         fn = np.cross(pos[t[:, 1]] - p0, pos[t[:, 2]] - p0)
         n = self.m @ fn
-        n /= np.sqrt((n * n).sum(1, keepdims=True)) + 1e-12
+        ln = np.sqrt((n * n).sum(1, keepdims=True))
+        if self.fill is None:
+            lone = np.where(ln[:, 0] < 1e-9)[0]
+            d = ((pos[lone, None, :] - pos[None, :, :]) ** 2).sum(-1)
+            d[:, lone] = np.inf
+            self.fill = (lone, np.argmin(d, axis=1)) if len(lone) else (lone, lone)
+        lone, near = self.fill
+        n[lone], ln[lone] = n[near], ln[near]
+        n /= ln + 1e-12
         return n.astype(np.float32)
 
 

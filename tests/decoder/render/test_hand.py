@@ -1,0 +1,32 @@
+import numpy as np
+
+from codec.cuer import handskel, shapes
+from decoder.render import drive, hand
+from decoder.render.face import to_render
+
+
+def test_capsules_cover_the_fingers_and_the_palm_frame_is_right_handed():
+    pts = drive.hand_points(5, 2)
+    hf = hand.hand_frame(pts)
+    assert hf.capsules.shape[1] == 12
+    assert 10 < hf.n_hand < len(hf.capsules)
+    assert np.linalg.det(hf.palm[:3, :3]) > 0
+
+
+def test_the_fingertip_capsule_ends_at_the_fingertip():
+    pts = drive.hand_points(1, 2)
+    hf = hand.hand_frame(pts)
+    tip = to_render(pts[handskel.POINTS.index("index_tip")])
+    # the rounded end of a distal capsule: end point + its radius along the finger
+    ends = hf.capsules[:, 3:6] + (hf.capsules[:, 3:6] - hf.capsules[:, 0:3]) / \
+        np.linalg.norm(hf.capsules[:, 3:6] - hf.capsules[:, 0:3], axis=1, keepdims=True) * hf.capsules[:, 7:8]
+    assert np.linalg.norm(ends - tip, axis=1).min() < 3.0
+
+
+def test_the_elbow_hangs_below_the_hand_and_keeps_the_arm_lengths():
+    for s, p in ((1, 2), (5, 1), (3, 5), (0, 0)):
+        pts = to_render(drive.hand_points(s, p))
+        wrist = pts[handskel.POINTS.index("wrist")]
+        e = hand._elbow(wrist, pts[handskel.POINTS.index("forearm")])
+        assert e[1] < wrist[1], (s, p)
+        assert abs(np.linalg.norm(e - hand.SHOULDER) - hand.UPPER_ARM_MM) < 80
