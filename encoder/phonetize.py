@@ -388,6 +388,14 @@ def _in_context(w: str, iso: tuple[str, ...], nxt: str | None,
     return iso
 
 
+def _for_espeak(word: str) -> str:
+    """The spelling espeak-ng reads right: the pronoun y after a hyphen (allons-y) it reads as
+    the letter's name (i grec)."""
+    if len(word) > 2 and word[-2:] in ("-y", "-Y"):
+        return word[:-1] + "i"
+    return word
+
+
 def _is_proper(word: str, first_in_group: bool) -> bool:
     return not first_in_group and word[:1].isupper() and not word.isupper()
 
@@ -412,7 +420,7 @@ class Phonetizer:
         todo = sorted({w for w in words if w not in self._iso})
         if not todo:
             return
-        for w, raw in zip(todo, _espeak(todo)):
+        for w, raw in zip(todo, _espeak([_for_espeak(w) for w in todo])):
             phones, switched = _parse_word(raw.replace("|", " "))
             self._iso[w] = (tuple(fix_word(w, phones)), switched)
 
@@ -430,7 +438,7 @@ class Phonetizer:
         """Words of each breath group, pronounced in context (liaisons decided)."""
         groups = [list(g) for g in groups]
         self._citation(w for g in groups for w in g)
-        lines = [" ".join(g) for g in groups]
+        lines = [" ".join(_for_espeak(w) for w in g) for g in groups]
         ctx = _espeak([ln for ln in lines if ln])
         it = iter(ctx)
         out: list[list[Pron]] = []

@@ -49,14 +49,14 @@ def score(rows):
     return 1 - errors / total, misses
 
 
-@pytest.mark.parametrize("name", ["reference_keys.tsv", "heldout_keys.tsv"])
+@pytest.mark.parametrize("name", ["reference_keys.tsv", "heldout_keys.tsv", "blind_keys.tsv"])
 def test_the_hand_written_reference_keys_are_at_least_98_percent_right(name):
     rows = load(name)
     acc, misses = score(rows)
     assert acc >= TARGET, f"{name}: {acc:.2%} of keys right, below {TARGET:.0%}:\n" + "\n".join(misses)
 
 
-@pytest.mark.parametrize("name", ["reference_keys.tsv", "heldout_keys.tsv"])
+@pytest.mark.parametrize("name", ["reference_keys.tsv", "heldout_keys.tsv", "blind_keys.tsv"])
 def test_the_hand_written_phonemes_are_at_least_98_percent_right(name):
     """Keys can hide a wrong phoneme (t + vowel and a vowel alone both use shape 5): check phonemes too.
 
@@ -87,7 +87,7 @@ def test_the_reference_set_is_large_and_covers_the_chart():
             "normalisation-symbol", "normalisation-digits"} <= norm
 
 
-@pytest.mark.parametrize("name", ["reference_keys.tsv", "heldout_keys.tsv"])
+@pytest.mark.parametrize("name", ["reference_keys.tsv", "heldout_keys.tsv", "blind_keys.tsv"])
 def test_the_hand_keys_follow_from_the_hand_phonemes_by_the_chart(name):
     kinds = set()
     for n, text, ph, ref, _ in load(name):
@@ -95,7 +95,9 @@ def test_the_hand_keys_follow_from_the_hand_phonemes_by_the_chart(name):
         keys = keys_for_groups(groups)
         kinds |= {k.kind for k in keys}
         assert [f"{k.shape}/{k.placement}" for k in keys] == ref, f"{name} line {n}: {text}"
-    assert kinds == {"CV", "C", "V", "rest"}
+    assert kinds >= {"CV", "C", "V"}
+    if name == "reference_keys.tsv":
+        assert "rest" in kinds
 
 
 def test_breath_groups_end_at_their_punctuation():

@@ -115,3 +115,8 @@ def test_a_lexicon_word_after_an_elided_article_is_found():
     assert lex.lookup("l'Insee") == ("l", "i", "n", "s", "e")
     assert lex.lookup("jusqu'insee") == ("ʒ", "y", "s", "k", "i", "n", "s", "e")
     assert lex.lookup("x'insee") is None
+
+
+def test_the_pronoun_y_after_a_hyphen_is_i_not_the_letter():
+    assert group(["Allons-y"])[0][1] == "alɔ̃zi"
+    assert group(["vas-y"])[0][1] == "vazi"
