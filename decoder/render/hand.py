@@ -133,3 +133,63 @@ def hand_frame(points) -> HandFrame:
     m[:3, 3] = wrist + yv * centre_y - 2.0 * z - 6.0 * x
     nm = np.linalg.inv(m[:3, :3]).T
     return HandFrame(caps, n_hand, m.astype(np.float32), nm.astype(np.float32))
+
+
+# --------------------------------------------------------------------------
+# from the 50 markers (what the models give) back to joint centres
+
+class MarkerSkeleton:
+    """The hand's joint centres from its 50 skin markers (``handskel.MARKERS`` order, mm).
+
+    input: (50, 3) markers, e.g. ``codec.cuer.models.load().generate(params)[:50]``;
+    output: (26, 3) joint centres in ``handskel.POINTS`` order, for ``hand_frame``.
+
+    The palm's pose comes from the 11 back-of-hand markers (Kabsch onto the
+    skeleton's own, which ride on the rigid palm); the joint angles from the
+    markers' segment directions (``handmodel.measure_angles``), mapped onto
+    the skeleton's angles by a per-angle linear fit made once from poses of
+    the skeleton itself (the skin slides over the knuckles, so measured and
+    true angles differ by a few degrees); then ``handskel.forward``.
+    """
+
+    def __init__(self, n_fit: int = 1500, seed: int = 7):
+        from codec.cuer import handmodel, shapes
+        from codec.cuer.geometry import kabsch  # noqa: F401  (imported where used)
+        self._measure = handmodel.measure_angles
+        rest = handskel.forward(handskel.NEUTRAL)["markers"]
+        self.back0 = rest[list(handskel.BACK)]
+        rng = np.random.default_rng(seed)
+        lo, hi = handskel.LIMITS[:, 0], handskel.LIMITS[:, 1]
+        a = np.concatenate([rng.uniform(lo, hi, (n_fit // 2, 23)),
+                            shapes.realize(rng.integers(0, 9, n_fit - n_fit // 2), rng, sd=0.12)])
+        m = handskel.forward(a)["markers"]
+        meas = self._measure(m)
+        # true = c0 + c1 * measured, per angle (least squares); the thumb's five angles, whose
+        # skeleton turns about its own oblique axes, from a quadratic in its five measured angles
+        x = np.stack([np.ones_like(meas), meas], -1)
+        self.coef = np.array([np.linalg.lstsq(x[:, j], a[:, j], rcond=None)[0] for j in range(23)])
+        self.thumb = np.linalg.lstsq(self._thumb_design(meas), a[:, 2:7], rcond=None)[0]
+
+    @staticmethod
+    def _thumb_design(meas):
+        t = meas[:, 2:7]
+        iu = np.triu_indices(5)
+        quad = (t[:, :, None] * t[:, None, :])[:, iu[0], iu[1]]
+        return np.concatenate([np.ones((len(t), 1)), t, quad, np.sin(t), np.cos(t)], 1)
+
+    def angles_and_pose(self, markers):
+        from codec.cuer.geometry import kabsch
+        m = np.asarray(markers, float)
+        r, t = kabsch(self.back0, m[list(handskel.BACK)])
+        local = (m - t) @ r
+        meas = self._measure(local)
+        ang = self.coef[:, 0] + self.coef[:, 1] * meas
+        ang[2:7] = self._thumb_design(meas[None])[0] @ self.thumb
+        ang = handskel.clip(ang)
+        pose = np.eye(4)
+        pose[:3, :3], pose[:3, 3] = r, t
+        return ang, pose
+
+    def __call__(self, markers) -> np.ndarray:
+        ang, pose = self.angles_and_pose(markers)
+        return handskel.forward(ang, pose)["points"]

@@ -244,6 +244,7 @@ class Renderer:
         self.camera = camera or Camera()
         self.lights = lights or Lights()
         self.rig = FaceRig()
+        self._skeleton = None
         from .scene import MATERIALS
         self._mat = {n: (tuple(float(c) for c in material(n)[0]), material(n)[1], material(n)[2]) for n in MATERIALS}
         self._palette = np.array([material("hand")[0], material("shirt")[0], material("hand")[0],
@@ -456,6 +457,23 @@ class Renderer:
         raw = src.read(components=4, alignment=1)
         img = np.frombuffer(raw, np.uint8).reshape(self.height, self.width, 4)[::-1]
         return _unpremultiply(img)
+
+    def render_markers(self, markers, camera: Camera | None = None, lights: Lights | None = None) -> np.ndarray:
+        """One frame from the models' 113 markers (50 hand then 63 face, ``Models.generate``).
+
+        The hand's joint centres are fitted to its 50 markers (``hand.MarkerSkeleton``);
+        a hand whose markers are not all finite is not drawn."""
+        m = np.asarray(markers, float)
+        if m.shape != (113, 3):
+            raise ValueError(f"markers must be (113, 3): 50 hand then 63 face, got {m.shape}")
+        hand = m[:50]
+        pts = None
+        if np.all(np.isfinite(hand)):
+            if self._skeleton is None:
+                from .hand import MarkerSkeleton
+                self._skeleton = MarkerSkeleton()
+            pts = self._skeleton(hand)
+        return self.render(m[50:], pts, camera=camera, lights=lights)
 
     def _brow_caps(self, brows):
         rows = []

@@ -30,3 +30,31 @@ def test_the_elbow_hangs_below_the_hand_and_keeps_the_arm_lengths():
         e = hand._elbow(wrist, pts[handskel.POINTS.index("forearm")])
         assert e[1] < wrist[1], (s, p)
         assert abs(np.linalg.norm(e - hand.SHOULDER) - hand.UPPER_ARM_MM) < 80
+
+
+def test_the_joint_centres_are_recovered_from_the_50_markers():
+    from codec.cuer import shapes
+    rng = np.random.default_rng(11)
+    ms = hand.MarkerSkeleton()
+    errs = []
+    for s in range(1, 9):
+        for p in (1, 2, 4):
+            t = drive.hand_target(s, p, angles=shapes.realize([s], rng)[0])
+            fk = handskel.forward(t.angles)
+            pts = drive.place(t.angles, t.rot, t.tip, drive.REF_TIP[s])
+            trans = pts[0] - t.rot @ fk["points"][0]
+            markers = fk["markers"] @ t.rot.T + trans
+            errs.append(np.linalg.norm(ms(markers) - pts, axis=1))
+    e = np.array(errs)
+    assert e.mean() < 2.5 and e.max() < 9.0
+
+
+def test_a_frame_from_the_models_markers(renderer):
+    from codec.cuer import models
+    try:
+        m = models.load()
+    except Exception as e:  # the shipped models are another part's
+        import pytest
+        pytest.skip(f"no trained models: {e}")
+    img = renderer.render_markers(m.generate(np.zeros(29)))
+    assert img.shape == (160, 160, 4) and (img[..., 3] > 0).mean() > 0.25
