@@ -86,3 +86,23 @@ def test_help_and_python_dash_m_encoder_work():
     r = subprocess.run([sys.executable, "-m", "encoder", "cues", "--help"], capture_output=True, text=True,
                        timeout=60)
     assert r.returncode == 0 and "--subs" in r.stdout and "--lexicon" in r.stdout and "--json" in r.stdout
+
+
+def test_the_demo_prints_the_cues_of_the_bundled_sample(capsys):
+    from cuecast import demo
+    assert demo.main() == 0
+    out = capsys.readouterr().out
+    assert "#2" in out and "[music] [Musique]" in out and "runs on into the next cue" in out
+    assert out.strip().splitlines()[-1].startswith("20 cues,")
+
+
+def test_the_bundled_sample_has_the_imperfections_it_is_for():
+    from encoder.frontend import analyze_subtitles
+    from cuecast.demo import SAMPLE
+    an = analyze_subtitles(str(SAMPLE))
+    w = " ".join(an.warnings)
+    assert "overlaps" in w and "zero duration" in w and "no blank line" in w and "empty cue" in w
+    kinds = {e.kind for c in an.cues for e in c.events}
+    assert kinds == {"music", "non-speech"}
+    assert any(c.joins_next for c in an.cues)
+    assert sum(1 for c in an.cues if c.keys) >= 15
