@@ -417,7 +417,7 @@ def speed(work: pathlib.Path, minutes: int = 90) -> dict:
             "total_cpu_s": round(c2 - c0, 1), "total_wall_s": round(w2 - w0, 1),
             "generation_s": round(gen_s, 1), "onset_median_ms": float(np.median(e)),
             "onset_p95_ms": float(np.percentile(e, 95)),
-            "ffmpeg_decode_s_per_90min": dec}
+            "decode_cpu_s_per_90min": dec}
 
 
 def _decode_cost(work: pathlib.Path, P: Programme) -> float | None:
@@ -429,10 +429,13 @@ def _decode_cost(work: pathlib.Path, P: Programme) -> float | None:
     sf.write(wav, P.samples[:n], P.sample_rate)
     aac = work / "ten.m4a"
     run_ffmpeg(["-i", str(wav), "-ac", "2", "-ar", "48000", "-c:a", "aac", "-b:a", "128k", str(aac)], "bench")
-    t = time.monotonic()
+    import resource
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    c0 = time.process_time()
     x, _ = etiming.load_audio(str(aac))
-    dt = time.monotonic() - t
-    return round(dt * (90 * 60) / (n / P.sample_rate), 1)
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime) + (time.process_time() - c0)
+    return round(cpu * (90 * 60) / (n / P.sample_rate), 1)
 
 
 def _md_table(rows: list[dict]) -> str:
@@ -481,8 +484,9 @@ def main(results_dir: pathlib.Path) -> None:
           f"audio decoded at 16 kHz: front end {sp['frontend_cpu_s']} s + timing {sp['timing_cpu_s']} s "
           f"= **{sp['total_cpu_s']} s CPU** ({sp['total_wall_s']} s wall on a shared machine); "
           f"{sp['aligned_to_audio']} of {sp['cues']} cues aligned, onset median {sp['onset_median_ms']:.0f} ms, "
-          f"p95 {sp['onset_p95_ms']:.0f} ms. Decoding the audio from 48 kHz stereo AAC with ffmpeg adds "
-          f"about {sp['ffmpeg_decode_s_per_90min']} s (measured on 10 minutes).", "",
+          f"p95 {sp['onset_p95_ms']:.0f} ms. Decoding the audio from 48 kHz stereo AAC with ffmpeg "
+          f"(`cuecast score --media`) adds about {sp['decode_cpu_s_per_90min']} s CPU "
+          f"(measured on 10 minutes).", "",
           "![errors](timing_errors.png)", ""]
     (results_dir / "timing.md").write_text("\n".join(md), encoding="utf-8")
     (results_dir / "vad.md").write_text("# Voice activity detectors (bench/bench_timing.py)\n\n"

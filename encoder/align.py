@@ -10,9 +10,12 @@ output: ``Alignment``: each phoneme's start and end in programme ms, the
         it is not, ``phonemes`` None and a note saying why (the timing stage
         then falls back to the duration model inside the speech found).
 
-Method: the cue's text is spoken by espeak-ng with a reference voice
-(``REFERENCE_VOICE`` at ``REFERENCE_RATE``, at espeak's native 22 050 Hz)
-whose phoneme times are known from its events. Both signals become 20 ms
+Method: the cue's text is spoken by espeak-ng with reference voices
+(``REFERENCE_VOICES``: a male and a female vocal tract, at
+``REFERENCE_RATE``, at espeak's native 22 050 Hz) whose phoneme times are
+known from its events; the second voice is warped onto the first one's
+timeline phoneme by phoneme, and each frame cost takes the closer voice (a
+merged cue often has two speakers). Both signals become 20 ms
 frames of MFCCs (c1-c12 + deltas over a 40-band mel filterbank, 100-7000 Hz),
 normalized per dimension over their speech frames (cepstral mean and
 variance normalization: it removes most of a stationary bed and of the
@@ -29,13 +32,18 @@ Every reference frame weighs one cell whatever the local rate (the
 asymmetric pattern), so a match is not cheaper for being compressed or
 stretched.
 
-i a reference frame, j a programme frame; H and V are small in the
-reference's pauses (a speaker pauses as long as they like between phrases)
-and large inside speech (condensed subtitles: the programme says words the
-reference does not). The frame cost C is the Euclidean distance of the
+i a reference frame, j a programme frame. In the reference's pauses H and
+V are nil (a speaker pauses as long as they like between phrases). Inside
+reference speech a held frame is an insertion, priced by the programme alone:
+``H_GAP`` over a programme pause (the subtitle lost a full stop), ``H_EXTRA``
+over programme speech (condensed subtitles: the programme says words the
+reference does not), both relative to the median frame cost; a skipped
+reference frame costs ``V_SPEECH`` more than its cell. The frame cost C is the Euclidean distance of the
 normalized features over their dimension count, plus ``VAD_WEIGHT`` times
 the disagreement of reference speech/pause with the programme's voice
-activity. The held step is computed for a whole row at once with a
+activity; in the reference's pauses (espeak's digital silence says nothing
+about a bed) the spectral term is a constant, ``PAUSE_COST`` times the
+median speech cost. The held step is computed for a whole row at once with a
 cumulative minimum, so each reference frame costs a few vector operations.
 
 A reference phoneme's start maps to the programme frame where the path
@@ -76,7 +84,11 @@ PRE_MS = 700
 POST_MS = 700
 VAD_WEIGHT = 0.8
 #: penalties of the held (H) and skipped (V) steps, in units of frame cost
-H_SPEECH, H_PAUSE = 0.6, 0.0
+H_PAUSE = 0.0
+#: a held programme frame inside reference speech, relative to the median cost: over a gap, over words
+H_GAP, H_EXTRA = 0.3, 0.3
+#: a twice-slower or twice-faster step inside reference speech, relative to the median cost
+RATE_STEP = 0.5
 V_SPEECH, V_PAUSE = 0.6, 0.0
 MAX_COST_RATIO = 0.80
 #: the spectral cost of a reference pause frame, relative to the median speech frame cost
@@ -245,8 +257,13 @@ def reference(text: str) -> Reference:
 DIAG, SLOW, FAST, SKIP, HOLD, START = range(6)
 
 
-def subsequence_dtw(C: np.ndarray, hpen: np.ndarray, vpen: np.ndarray) -> tuple[np.ndarray, float]:
+def subsequence_dtw(C: np.ndarray, G: np.ndarray, vpen: np.ndarray,
+                    spen: np.ndarray | None = None) -> tuple[np.ndarray, float]:
     """Best path matching every row of C (reference) to a stretch of its columns.
+
+    ``G[i, j]`` is the cost of holding row i over column j (a programme frame
+    the reference does not have), ``vpen[i]`` the penalty of skipping row i,
+    ``spen[i]`` that of a twice-slower or twice-faster step into row i.
 
     Returns ``entry`` (for each row, the first column the path visits in it)
     and the path's total cost.
@@ -259,7 +276,7 @@ def subsequence_dtw(C: np.ndarray, hpen: np.ndarray, vpen: np.ndarray) -> tuple[
     # row 0: start anywhere
     E = C[0].copy()
     B[0] = START
-    D1 = _hold(E, C[0] + hpen[0], B[0])
+    D1 = _hold(E, G[0], B[0])
     best = np.empty(m)
     cand = np.empty(m)
     for i in range(1, n):
@@ -269,16 +286,17 @@ def subsequence_dtw(C: np.ndarray, hpen: np.ndarray, vpen: np.ndarray) -> tuple[
         best[1:] = D1[:-1]                       # DIAG
         brow[:] = DIAG
         cand[:2] = inf
-        np.add(D1[:-2], 0.5 * (c[1:-1] - c[2:]), out=cand[2:])   # SLOW: mean of the two cells
+        sp = 0.0 if spen is None else spen[i]
+        np.add(D1[:-2], 0.5 * (c[1:-1] - c[2:]) + sp, out=cand[2:])   # SLOW: mean of the two cells
         _take(best, cand, brow, SLOW)
         if i >= 2:
             cand[0] = inf
-            np.add(D2[:-1], C[i - 1, 1:], out=cand[1:])  # FAST
+            np.add(D2[:-1], C[i - 1, 1:] + sp, out=cand[1:])  # FAST
             _take(best, cand, brow, FAST)
         np.add(D1, vpen[i], out=cand)            # SKIP
         _take(best, cand, brow, SKIP)
         E = c + best
-        D2, D1 = D1, _hold(E, c + hpen[i], brow)
+        D2, D1 = D1, _hold(E, G[i], brow)
     j = int(np.argmin(D1))
     total = float(D1[j])
     entry = np.zeros(n, np.int64)
@@ -376,9 +394,15 @@ def _match(ref: Reference, P: np.ndarray, pp: np.ndarray) -> tuple[np.ndarray, f
         # the voice activity tells a pause from speech there
         C[~ref.speech] = PAUSE_COST * float(np.median(C[ref.speech]))
     C += VAD_WEIGHT * np.abs(ref.speech[:, None].astype(np.float32) - pp[None, :])
-    hpen = np.where(ref.speech, H_SPEECH, H_PAUSE)
+    # held programme frames: in a reference pause, the pause's own cost; inside reference
+    # speech, an insertion, priced by what the programme has there: a gap (the subtitle
+    # dropped a full stop) or words (the subtitle dropped words)
+    med = float(np.median(C[ref.speech])) if ref.speech.any() else 1.0
+    ins = np.where(pp < 0.5, H_GAP, H_EXTRA) * med
+    G = np.where(ref.speech[:, None], ins[None, :], C + H_PAUSE)
     vpen = np.where(ref.speech, V_SPEECH, V_PAUSE)
-    entry, _ = subsequence_dtw(C, hpen, vpen)
+    spen = np.where(ref.speech, RATE_STEP * med, 0.0)
+    entry, _ = subsequence_dtw(C, G, vpen, spen)
     rows = np.arange(n)
     on = C[rows, entry]
     path_cost = on[ref.speech].mean() if ref.speech.any() else on.mean()

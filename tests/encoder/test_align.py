@@ -77,7 +77,7 @@ def test_subsequence_dtw_finds_a_shifted_copy_and_holds_in_pauses():
     hpen = np.full(30, 5.0)
     hpen[14] = 0.0  # a pause row in the reference
     C[14, 35:45] = 0.0
-    entry, total = align.subsequence_dtw(C, hpen, np.full(30, 5.0))
+    entry, total = align.subsequence_dtw(C, C + hpen[:, None], np.full(30, 5.0))
     assert list(entry[:15]) == list(range(20, 35))
     assert list(entry[15:]) == list(range(45, 60))
 
