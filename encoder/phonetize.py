@@ -327,6 +327,11 @@ def fix_word(spelling: str, phones: Sequence[str]) -> list[str]:
         for i in range(len(p) - 1):
             if p[i] == "o" and p[i + 1] != "z" and any(q in VOWELS for q in p[i + 1:]):
                 p[i] = "ɔ"
+    # verbs in silent -ent: espeak closes the o of the last syllable (notent not, approchent apʁoʃ)
+    if low.endswith("ent") and not _O_PROTECT.search(low) and p and p[-1] not in VOWELS:
+        last = max((i for i, q in enumerate(p) if q in VOWELS), default=-1)
+        if last >= 0 and p[last] == "o" and p[last + 1] != "z":
+            p[last] = "ɔ"
     # quatre-vingt-deux: espeak says the t of vingt
     if low.startswith("quatre-vingt-"):
         for i in range(len(p) - 1):

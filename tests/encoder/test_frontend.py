@@ -188,12 +188,13 @@ def film(n, seed=12):
 def test_a_film_of_1500_cues_is_analysed_within_a_generous_bound(tmp_path):
     p = tmp_path / "film.srt"
     p.write_text(srt(film(1500)), encoding="utf-8")
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     an = analyze_subtitles(str(p), Lexicon())  # a fresh phonetizer: nothing cached
-    dt = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     assert len(an.cues) == 1500 and sum(len(c.keys) for c in an.cues) > 20000
-    # target 2 s (issue 2); the bound leaves room for a shared, loaded machine
-    assert dt < 6.0, f"1500 cues took {dt:.2f} s"
+    # target 2 s (issue 2), about 0.8 s of CPU here. The bound is on this process's CPU time
+    # (espeak-ng runs in it): wall time on a shared 2-core machine says more about the others.
+    assert cpu < 4.0, f"1500 cues took {cpu:.2f} s of CPU ({wall:.2f} s wall)"
 
 
 def test_words_in_another_script_are_flagged_not_spelled_out():

@@ -92,6 +92,8 @@ def test_fix_word_rules_by_themselves():
     assert fix_word("hôtel", ["o", "t", "ɛ", "l"]) == ["o", "t", "ɛ", "l"]        # ô kept
     assert fix_word("immeuble", ["i", "m", "ø", "b", "l"]) == ["i", "m", "œ", "b", "l"]
     assert fix_word("neutre", ["n", "ø", "t", "ʁ"]) == ["n", "ø", "t", "ʁ"]
+    assert fix_word("notent", ["n", "o", "t"]) == ["n", "ɔ", "t"]
+    assert fix_word("posent", ["p", "o", "z"]) == ["p", "o", "z"]
 
 
 def test_words_are_phonetized_in_one_batch():
