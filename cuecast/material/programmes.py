@@ -109,11 +109,11 @@ def _register(p: Programme) -> Programme:
 
 _register(Programme(
     name="journal", title="Le journal", description="a newsreader over a music bed",
-    duration_ms=42000, bed_style="pop", seed=11,
+    duration_ms=36000, bed_style="pop", seed=11,
     palette=((14, 30, 70), (70, 120, 190)),
     lower_third={"Paul Lefèvre": "Journal de 20 h"},
-    chapters=((0, "Titres"), (17000, "Régions"), (30000, "Sport")),
-    music=(Music(0, 4000, 0.0, "[Musique]"), Music(4000, 37500, -22.0), Music(37500, 42000, 0.0)),
+    chapters=((0, "Titres"), (14500, "Régions"), (21500, "Sport")),
+    music=(Music(0, 4000, 0.0, "[Musique]"), Music(4000, 30000, -22.0), Music(30000, 36000, 0.0)),
     credit="Sous-titrage : Atelier cuecast",
     lines=(
         Line("Paul Lefèvre", "Bonsoir à tous, et bienvenue dans votre journal.", _NEWS, 165, 45, at_ms=4300),
@@ -128,10 +128,10 @@ _register(Programme(
 
 _register(Programme(
     name="dialogue", title="Sur le quai", description="a two-voice dialogue",
-    duration_ms=36000, bed_style="piano", seed=23, subtitle_track=True, srt_crlf_bom=True,
+    duration_ms=30000, bed_style="piano", seed=23, subtitle_track=True, srt_crlf_bom=True,
     palette=((80, 40, 20), (200, 150, 90)),
     lower_third={"Marie": "la voyageuse", "Julien": "son frère"},
-    music=(Music(0, 2500, -6.0, "[Musique douce]"), Music(2500, 33000, -30.0), Music(33000, 36000, -6.0)),
+    music=(Music(0, 2500, -6.0, "[Musique douce]"), Music(2500, 26000, -30.0), Music(26000, 30000, -6.0)),
     lines=(
         Line("Marie", "Tu as vu l'heure ? On va rater le train.", "fr+f3", 150, 62, at_ms=2600, pan=-0.3),
         Line("Julien", "Mais non, il part dans vingt minutes.", "fr+m1", 185, 38, gap_ms=350, pan=0.3),
@@ -171,20 +171,26 @@ _register(Programme(
 _register(Programme(
     name="journal-ts", title="Le journal (diffusion)",
     description="the newsreader in MPEG-TS: MP2 audio, an English second audio track, a subtitle track",
-    duration_ms=32000, bed_style="pop", seed=41, container="ts", second_language="eng", subtitle_track=True,
+    duration_ms=30000, bed_style="pop", seed=41, container="ts", second_language="eng", subtitle_track=True,
     palette=((40, 20, 60), (150, 100, 190)),
     lower_third={"Claire Martin": "Édition de la nuit"},
-    music=(Music(0, 3000, 0.0, "[Musique]"), Music(3000, 29000, -22.0), Music(29000, 32000, 0.0)),
+    music=(Music(0, 3000, 0.0, "[Musique]"), Music(3000, 26000, -22.0), Music(26000, 30000, 0.0)),
     lines=(
         Line("Claire Martin", "Bonsoir. Voici les titres de cette édition de la nuit.", "fr+f4", 160, 55, at_ms=3200),
         Line("Claire Martin", "Le parlement a adopté cet après-midi la réforme des transports.", "fr+f4", 175, 55),
         Line("Claire Martin", "À Marseille, le festival de jazz ouvre ses portes jeudi.", "fr+f4", 170, 55, gap_ms=800),
+        Line("Claire Martin", "La météo : du soleil sur tout le pays, quelques averses en Bretagne.", "fr+f4", 165,
+             55, gap_ms=800),
+        Line("Claire Martin", "En football, Lyon s'impose face à Nantes, deux buts à un.", "fr+f4", 170, 55),
         Line("Claire Martin", "Bonne nuit, et à demain.", "fr+f4", 150, 55, gap_ms=900),
         Line("Claire Martin", "Good evening. Here are the headlines of tonight's edition.", "en+f4", 165, 55,
              at_ms=3200, track=1),
         Line("Claire Martin", "Parliament passed the transport reform this afternoon.", "en+f4", 170, 55, track=1),
         Line("Claire Martin", "In Marseille, the jazz festival opens on Thursday.", "en+f4", 170, 55, gap_ms=800,
              track=1),
+        Line("Claire Martin", "The weather: sunshine across the country, a few showers in Brittany.", "en+f4", 165,
+             55, gap_ms=800, track=1),
+        Line("Claire Martin", "In football, Lyon beat Nantes two goals to one.", "en+f4", 170, 55, track=1),
         Line("Claire Martin", "Good night, and see you tomorrow.", "en+f4", 150, 55, gap_ms=900, track=1),
     ),
 ))
@@ -284,7 +290,7 @@ class Cue:
 
 
 def _wrap(text: str, width: int = 38) -> str:
-    return "\n".join(textwrap.wrap(text, width)) if len(text) > width else text
+    return "\n".join(textwrap.wrap(text, width, break_on_hyphens=False)) if len(text) > width else text
 
 
 def subtitles(p: Programme, utts: list[Utterance], seed: int | None = None) -> list[Cue]:
@@ -335,18 +341,20 @@ def srt_text(cues: list[Cue]) -> str:
 # --- the picture -------------------------------------------------------------------------------
 
 def _font(size: int):
+    """DejaVu Sans (it ships with matplotlib and has every French letter), else Pillow's default."""
     from PIL import ImageFont
     try:
+        from matplotlib import font_manager
+        return ImageFont.truetype(font_manager.findfont("DejaVu Sans", fallback_to_default=True), size)
+    except Exception:
         return ImageFont.load_default(size=size)
-    except TypeError:                      # old Pillow without scalable default font
-        return ImageFont.load_default()
 
 
 def _texture(h: int, w: int, palette, rng: np.random.Generator) -> np.ndarray:
-    from scipy.ndimage import zoom
-    small = rng.random((h // 16 + 2, w // 16 + 2))
-    low = zoom(small, 16, order=3)[:h, :w]
-    fine = rng.random((h, w)) * 0.12
+    from scipy.ndimage import gaussian_filter
+    low = gaussian_filter(rng.random((h, w)), 12, mode="wrap")
+    low = (low - low.min()) / (np.ptp(low) or 1.0)
+    fine = rng.random((h, w)) * 0.04
     yy, xx = np.mgrid[0:h, 0:w]
     stripes = 0.15 * np.sin(xx / 23.0 + yy / 41.0) + 0.1 * np.sin(yy / 9.0)
     v = np.clip(0.45 * low + fine + stripes + 0.25, 0, 1)[..., None]
@@ -377,7 +385,7 @@ def pictures(p: Programme, utts: list[Utterance], size: tuple[int, int], fps: in
     tex = _texture(h + 2 * margin, w + 2 * margin, p.palette, rng)
     thirds = {spk: _lower_third(w, h, spk, cap, p.palette[1]) for spk, cap in p.lower_third.items()}
     third_y = h - h // 5 - max(40, h // 7)
-    r = max(8, h // 8)
+    r = max(8, h // 4)
     yy, xx = np.mgrid[-r:r, -r:r]
     light = np.clip(1 - np.sqrt(xx ** 2 + yy ** 2) / r, 0, 1) ** 2 * 90
     clock_font = _font(max(10, h // 30))
