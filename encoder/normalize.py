@@ -189,11 +189,14 @@ SYMBOLS = {"&": "et", "@": "arobase", "+": "plus", "=": "égale", "×": "fois", 
            "_": " ", "\\": " ", "|": " ", "^": " ", "<": " ", ">": " ", "«": " ", "»": " ",
            "“": " ", "”": " ", "\"": " ", "(": " ", ")": " ", "[": " ", "]": " ", "{": " ", "}": " "}
 
+MONTHS = ["janvier", "février", "mars", "avril", "mai", "juin", "juillet", "août", "septembre",
+          "octobre", "novembre", "décembre"]
+
 _SP = r"[ \u00a0\u202f\u2009]"          # spaces that may sit inside numbers and before units
 _NUM = r"\d{1,3}(?:" + _SP + r"\d{3})+|\d+"   # 1 500 000 or 1500
 
 
-_KEEP_GLUED = re.compile(r"\d+(?:er|re|ère|ere|e|ème|eme|è|nd|nde|es|èmes|h\d*|"
+_KEEP_GLUED = re.compile(r"\d+(?:ers|res|ères|er|re|ère|ere|e|ème|eme|è|nd|nde|es|èmes|h\d*|"
                          + "|".join(re.escape(u) for u in sorted(UNITS, key=len, reverse=True) if u[0].isalpha())
                          + r")")
 
@@ -229,7 +232,7 @@ class Normalizer:
             # regnal numbers: Louis XIV, Jean-Paul II
             (re.compile(r"\b([A-ZÀ-Ý][\wà-ÿ-]+)" + _SP + r"(" + _ROMAN_RE + r")\b"), self._regnal, "expanded-number"),
             # arabic ordinals: 1er, 1re, 1ère, 2e, 3ème, 2nd, 2nde, 4ᵉ
-            (re.compile(r"(?<![\d,.])(\d+)(er|re|ère|ere|e|ème|eme|è|nd|nde|ᵉ|ᵉʳ|ʳᵉ|es|èmes)(?![\wà-ÿ])"), self._ordinal, "expanded-number"),
+            (re.compile(r"(?<![\d,.])(\d+)(ers|res|ères|er|re|ère|ere|e|ème|eme|è|nd|nde|ᵉ|ᵉʳ|ʳᵉ|es|èmes)(?![\wà-ÿ])"), self._ordinal, "expanded-number"),
             # currencies before the amount: $3.50, € 12
             (re.compile(r"(" + cur + r")" + _SP + r"?(" + _NUM + r")(?:[,.](\d{1,2}))?(?!\d)" + r"(?:" + _SP + r"?(M|Md|Mds)\b)?"), self._currency_before, "expanded-number"),
             # amounts: 12 €, 3,50 $, 1 500 €, 12 M€, 3 millions d'euros is already words
@@ -254,6 +257,9 @@ class Normalizer:
         self.flags = []
         t = text.replace("\u2019", "'").replace("\u02bc", "'").replace("`", "'")
         t = re.sub(r"\.\.\.+", "…", t)
+        # dotted acronyms: S.N.C.F. -> SNCF (their dots are not pauses)
+        t = re.sub(r"\b((?:[A-Z]\.){2,})", lambda m: m.group(1).replace(".", "") + " ", t)
+        t = self._dates(t)
         t = self._abbreviations(t)
         # digits glued to letters: A380 -> A 380, 3D -> 3 D, covid-19 -> covid 19
         # (ordinals like 3e, units like 5km and times like 8h are matched first)
@@ -290,6 +296,19 @@ class Normalizer:
             self.flags.append({"word": tok, "reason": "abbreviation", "as": full})
             return m.group(0).replace(tok, full)
         return re.sub(r"(?<![\wà-ÿ.])(n°|N°|(?:[A-Za-zÀ-ÿ]+\.?)(?:-?[A-Za-zÀ-ÿ]+\.)*)(?![\wà-ÿ])", sub, t)
+
+    def _dates(self, t: str) -> str:
+        """12/05/2024 -> douze mai deux mille vingt-quatre (day first, as in France; a year is
+        needed: 24/7 and 3/1 are not dates)."""
+        def sub(m: re.Match) -> str:
+            d, mo, y = int(m.group(1)), int(m.group(2)), m.group(3)
+            if not (1 <= d <= 31 and 1 <= mo <= 12):
+                return m.group(0)
+            year = int(y) + (2000 if len(y) == 2 else 0)
+            out = f"{'premier' if d == 1 else cardinal(d)} {MONTHS[mo - 1]} {cardinal(year)}"
+            self.flags.append({"word": m.group(0), "reason": "expanded-number", "as": out})
+            return out
+        return re.sub(r"(?<![\d/])(\d{1,2})/(\d{1,2})/(\d{4}|\d{2})(?![\d/])", sub, t)
 
     def _split_digits_in_words(self, t: str) -> str:
         if not any(ch.isdigit() for ch in t):
@@ -348,10 +367,10 @@ class Normalizer:
 
     def _ordinal(self, m: re.Match) -> str:
         n, suf = int(m.group(1)), m.group(2)
-        plural = suf in ("es", "èmes")
+        plural = suf in ("es", "èmes", "ers", "res", "ères")
         if suf in ("nd", "nde"):
             return "second" if suf == "nd" else "seconde"
-        w = ordinal(n, feminine=suf in ("re", "ère", "ere", "ʳᵉ"))
+        w = ordinal(n, feminine=suf in ("re", "ère", "ere", "ʳᵉ", "res", "ères"))
         return w + ("s" if plural else "")
 
     def _money(self, amount: str, cents: str | None, scale: str | None, cur: str) -> str:
@@ -406,6 +425,11 @@ class Normalizer:
         return cardinal(int(m.group(1).replace(".", "")))
 
     def _integer(self, m: re.Match) -> str:
+        digits = re.sub(_SP, "", m.group(2))
+        zeros = len(digits) - len(digits.lstrip("0"))
+        if zeros and len(digits) > 1:  # 01 23 45 (a phone number), 007: the zeros are said
+            rest = digits.lstrip("0")
+            return " ".join(["zéro"] * zeros + ([cardinal(int(rest))] if rest else []))
         s = cardinal(_int(m.group(2)))
         return ("moins " + s) if m.group(1) else s
 

@@ -70,6 +70,13 @@ def test_feminine_and_ordinals():
     ("50 km/h", "cinquante kilomètres heure"),
     ("5 kg", "cinq kilos"),
     ("toi & moi", "toi et moi"),
+    # dates, phone numbers, dotted acronyms, plural ordinals
+    ("le 12/05/2024", "le douze mai deux mille vingt-quatre"),
+    ("le 1/3/24", "le premier mars deux mille vingt-quatre"),
+    ("24/7", "vingt-quatre sept"),
+    ("Appelez le 01 23 45.", "Appelez le zéro un vingt-trois quarante-cinq."),
+    ("la S.N.C.F. annonce", "la SNCF annonce"),
+    ("les 1ers jours", "les premiers jours"),
     # digits in words, ranges
     ("A380", "A trois cent quatre-vingts"),
     ("TF1 et M6", "TF un et M six"),
