@@ -81,6 +81,8 @@ ATTACKS = [
 
 # the other broadcast frame rates, and attacks harsher than the chain (to show the margin)
 EXTRA = [
+    ("1080p → 720p (bilinear, 2 Mbit/s) → 1080p (lanczos, 2 Mbit/s)", "1080p25",
+     [("scale=1280:720:flags=bilinear", ["-b:v", "2M"]), ("scale=1920:1080:flags=lanczos", ["-b:v", "2M"])]),
     ("720p30 H.264 2 Mbit/s", "720p30", [(None, ["-b:v", "2M"])]),
     ("720p60 → 30 fps, 2 Mbit/s", "720p60", [("fps=30", ["-b:v", "2M"])]),
     ("stress: 720p H.264 1 Mbit/s", "720p25", [(None, ["-b:v", "1M"])]),
@@ -122,7 +124,10 @@ def robustness(results: pathlib.Path, work: pathlib.Path) -> list[dict]:
         expected[name] = rep.packets
     rows, attacked = [], {}
     plan = [("none (the marked file itself)", s, [], "marked") for s in SOURCES]
-    plan += [(*a, "chain") for a in ATTACKS] + [(*a, "stress" if a[0].startswith("stress") else "rates") for a in EXTRA]
+    plan += [(*a, "chain") for a in ATTACKS]
+    for a in EXTRA:
+        part = "stress" if a[0].startswith("stress") else "rates" if ("fps" in a[0] or "p30" in a[0]) else "scalers"
+        plan.append((*a, part))
     for name, srcname, steps, part in plan:
         path = marked[srcname]
         for j, (vf, rc) in enumerate(steps):
@@ -156,7 +161,7 @@ def robustness(results: pathlib.Path, work: pathlib.Path) -> list[dict]:
           "| attack | source | read at | frames | sent | found | loss % | wrong | wrong key | mean conf. | max byte err. | payload kbit/s |",
           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     titles = {"marked": "**The marked files**", "chain": "**The chain the carrier must survive**",
-              "rates": "**30 and 60 fps**", "stress": "**Harsher than the chain (margin)**"}
+              "rates": "**30 and 60 fps**", "scalers": "**Other scalers**", "stress": "**Harsher than the chain (margin)**"}
     part = None
     for r in rows:
         if r["part"] != part:
@@ -259,22 +264,23 @@ def speed(results: pathlib.Path, work: pathlib.Path, attacked: dict) -> dict:
     modem = VideoModem(1920, 1080, 25, 1, KEY)
     fr = [y.copy() for (y, _u, _v), _ in zip(synth.frames(1920, 1080, 50, 25, seed=3), range(50))]
     pay = _payloads(50)
-    t = time.perf_counter()
+    # CPU time of this process (the machine is shared: wall time would count other people's jobs)
+    t = time.process_time()
     for i, y in enumerate(fr):
         modem.embed_frame(y, pay[i], counter=i, inplace=True)
-    emb = (time.perf_counter() - t) / len(fr)
+    emb = (time.process_time() - t) / len(fr)
     att = attacked.get(HARDEST)  # detection with corrections to make
     ys = [y.copy() for (y, _u, _v), _ in zip(read_frames(att, top_lines=modem.band_lines + 2), range(200))] \
         if att else fr
-    t = time.perf_counter()
+    t = time.process_time()
     for y in ys:
         modem.detect_frame(y)
-    det = (time.perf_counter() - t) / len(ys)
+    det = (time.process_time() - t) / len(ys)
     unm = [y for y, _u, _v in synth.frames(1920, 64, 200, 25, seed=9)]
-    t = time.perf_counter()
+    t = time.process_time()
     for y in unm:
         modem.detect_frame(y)
-    det_un = (time.perf_counter() - t) / len(unm)
+    det_un = (time.process_time() - t) / len(unm)
     # whole-file jobs, ffmpeg included
     src = work / "src_1080p25.mp4"
     rep = embed_file(src, work / "speed_marked.mp4", b"".join(_payloads(8)), key=KEY, preset=PRESET)
@@ -301,7 +307,9 @@ def speed(results: pathlib.Path, work: pathlib.Path, attacked: dict) -> dict:
           f"{round(1 / out['embed_file_seconds_per_second_of_1080p25'], 2)} (modem {100 * out['embed_file_modem_share']:.1f} % of it) |",
           f"| detect_file, ffmpeg decode included | {out['detect_file_seconds_per_second_of_1080p25']} s per s | "
           f"{round(1 / out['detect_file_seconds_per_second_of_1080p25'], 2)} (modem {100 * out['detect_file_modem_share']:.1f} % of it) |",
-          "", "Command: `.venv/bin/python -m bench videomark`"]
+          "", "Modem rows: CPU time of the benchmark process on one core (numpy, no threads). File rows: wall "
+          f"time on a shared 2-core machine (load average {os.getloadavg()[0]:.1f} at the end), so ffmpeg's share "
+          "is an upper bound.", "", "Command: `.venv/bin/python -m bench videomark`"]
     (results / "videomark_speed.md").write_text("\n".join(md) + "\n")
     return out
 

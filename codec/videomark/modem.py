@@ -53,20 +53,21 @@ def _crc_salt(key: bytes) -> bytes:
     return rng.seed_bytes(key, P.STREAM_CRC_SALT, size=16)
 
 
-def _sample_weights(n: int, parts: int) -> np.ndarray:
-    """(n, parts) averaging weights: pixel k counts for part i when its centre lies
-    in the middle SAMPLE_FROM..SAMPLE_TO of part i; every part gets at least its
-    nearest pixel."""
+def _sample_spans(n: int, parts: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per part, the span [start, end) of the pixels whose centre lies in the middle
+    SAMPLE_FROM..SAMPLE_TO of that part (at least the part's nearest pixel)."""
     pos = (np.arange(n) + 0.5) * parts / n
     idx = np.floor(pos).astype(np.int64)
     frac = pos - idx
-    w = np.zeros((n, parts), np.float32)
     ok = (frac >= P.SAMPLE_FROM) & (frac <= P.SAMPLE_TO) & (idx < parts)
-    w[np.nonzero(ok)[0], idx[ok]] = 1.0
-    for i in np.nonzero(w.sum(axis=0) == 0)[0]:
-        k = min(n - 1, int((i + 0.5) * n / parts))
-        w[k, i] = 1.0
-    return w / w.sum(axis=0, keepdims=True)
+    start = np.empty(parts, np.int64)
+    end = np.empty(parts, np.int64)
+    for i in range(parts):
+        k = np.nonzero(ok & (idx == i))[0]
+        if len(k) == 0:
+            k = np.array([min(n - 1, int((i + 0.5) * n / parts))])
+        start[i], end[i] = k[0], k[-1] + 1
+    return start, end
 
 
 class VideoModem:
@@ -106,7 +107,8 @@ class VideoModem:
             if len(sel) == 0:
                 sel = np.array([min(ny - 1, int((r + 0.5) * P.ROW_LINES * self.height / P.NOMINAL_HEIGHT))])
             self._row_lines.append(sel)
-        self._wx = _sample_weights(self.width, P.SYMBOLS_PER_ROW)
+        self._x0, self._x1 = _sample_spans(self.width, P.SYMBOLS_PER_ROW)
+        self._xn = (self._x1 - self._x0).astype(np.float32)
         self._runin = runin_pattern(self.key)
         self._white = _whitening(self.key)
         self._salt = _crc_salt(self.key)
@@ -162,7 +164,10 @@ class VideoModem:
         ``y`` may be the whole plane or only its top ``band_lines`` lines."""
         out = np.empty((P.N_ROWS, P.SYMBOLS_PER_ROW), np.float32)
         for r, sel in enumerate(self._row_lines):
-            out[r] = y[sel].mean(axis=0, dtype=np.float32) @ self._wx
+            # running sums over the row's centre lines: no BLAS, one pass over 2 × 1920 pixels
+            cs = np.zeros(self.width + 1, np.float64)
+            np.cumsum(y[sel].sum(axis=0, dtype=np.int64), out=cs[1:])
+            out[r] = (cs[self._x1] - cs[self._x0]) / (self._xn * len(sel))
         return out
 
     def detect_frame(self, y: np.ndarray, frame: int | None = None) -> DetectedPacket | None:
