@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field, replace
-from typing import Sequence
+from typing import Callable, Sequence
 
 from codec import chart
 from codec.keys import Key, Word, keys_for_group, keys_for_groups
@@ -195,9 +195,17 @@ class SubtitleAnalysis:
         return s
 
 
+#: breath groups phonetized per espeak batch (progress is reported between batches)
+BATCH_GROUPS = 2000
+
+
 def analyze_subtitles(path: str, lexicon: "Lexicon | str | None" = None, *,
-                      encoding: str | None = None, max_bytes: int = MAX_BYTES) -> SubtitleAnalysis:
-    """Read, clean, normalise and phonetize a subtitle file; keys for every cue."""
+                      encoding: str | None = None, max_bytes: int = MAX_BYTES,
+                      progress: "Callable[[int, int], None] | None" = None) -> SubtitleAnalysis:
+    """Read, clean, normalise and phonetize a subtitle file; keys for every cue.
+
+    ``progress(done, total)`` is called as breath groups are phonetized.
+    """
     ph = _phonetizer(lexicon)
     cues, warnings = read_subtitles(path, encoding=encoding, max_bytes=max_bytes)
     cleans = [clean_cue_text(c.text) for c in cues]
@@ -212,7 +220,11 @@ def analyze_subtitles(path: str, lexicon: "Lexicon | str | None" = None, *,
             pc[-1].pause = "…" if cl.ends_ellipsis else ""
         pending.append(pc)
     flat = [p for pc in pending for p in pc]
-    prons = ph.phonetize_groups([p.tokens for p in flat])
+    prons = []
+    for b in range(0, len(flat), BATCH_GROUPS):
+        prons.extend(ph.phonetize_groups([p.tokens for p in flat[b:b + BATCH_GROUPS]]))
+        if progress is not None:
+            progress(len(prons), len(flat))
     it = iter(prons)
     groups = [[_group(p, next(it)) for p in pc] for pc in pending]
 

@@ -72,9 +72,11 @@ def run(args: argparse.Namespace) -> int:
                 print(f"  ? {f['word']}: {f['reason']}" + (f" -> {f['as']}" if "as" in f else ""))
         return 0
 
-    with Progress(None, f"cues {args.subs}") as prog:
-        an = frontend.analyze_subtitles(args.subs, args.lexicon, encoding=args.encoding)
-        prog.update(len(an.cues))
+    with Progress(None, f"cues {args.subs}", unit=" groups") as prog:
+        def step(done: int, total: int) -> None:
+            prog.total = total
+            prog.update(done - prog.done)
+        an = frontend.analyze_subtitles(args.subs, args.lexicon, encoding=args.encoding, progress=step)
     if args.json:
         out = {"cues": [{"index": c.index, "start_ms": c.start_ms, "end_ms": c.end_ms, "text": c.text,
                          "keys": [_key_json(k) for k in c.keys], "joins_next": c.joins_next,

@@ -201,3 +201,19 @@ def test_words_in_another_script_are_flagged_not_spelled_out():
     [g] = analyze_text("Il a dit 東京 hier")
     assert [w.text for w in g.words] == ["Il", "a", "dit", "hier"]
     assert {"word": "東京", "reason": "foreign-script", "as": ""} in g.flags
+
+
+def test_progress_is_reported_while_phonetizing(tmp_path):
+    p = tmp_path / "film.srt"
+    p.write_text(srt(film(300, seed=5)), encoding="utf-8")
+    seen = []
+    import encoder.frontend as fe
+    old = fe.BATCH_GROUPS
+    fe.BATCH_GROUPS = 100
+    try:
+        an = analyze_subtitles(str(p), progress=lambda done, total: seen.append((done, total)))
+    finally:
+        fe.BATCH_GROUPS = old
+    total = sum(len(c.groups) for c in an.cues)
+    assert len(seen) >= 3 and seen[-1] == (total, total)
+    assert [d for d, _ in seen] == sorted(d for d, _ in seen)
