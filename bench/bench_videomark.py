@@ -178,21 +178,31 @@ def robustness(results: pathlib.Path, work: pathlib.Path) -> list[dict]:
 
 
 def _plot_loss(results, rows):
+    """Loss per attack, and the margin: the worst codeword's byte errors (RS fixes 8, or 16 with erasures)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(9, 0.45 * len(rows) + 1.2))
-    names = [r["attack"] for r in rows][::-1]
-    loss = [r["loss_pct"] for r in rows][::-1]
-    errs = [r["max_byte_errors"] or 0 for r in rows][::-1]
-    ax.barh(names, loss, color=["tab:red" if v > 1 else "tab:green" for v in loss])
-    for i, (v, e) in enumerate(zip(loss, errs)):
-        ax.text(max(v, 0) + 0.02, i, f"{v:.2f} %  (max {e}/16 byte errors)", va="center", fontsize=8)
-    ax.axvline(1.0, color="k", ls="--", lw=0.8)
-    ax.set_xlim(0, max(2.0, max(loss) * 1.3))
-    ax.set_xlabel("packet loss (%) — target ≤ 1 %")
-    ax.set_title("Video carrier after the broadcast chain")
-    ax.tick_params(axis="y", labelsize=8)
+    rows = rows[::-1]
+    names = [f"{r['attack']}  [{r['source']}]" for r in rows]
+    loss = [r["loss_pct"] for r in rows]
+    worst = [r["max_byte_errors"] or 0 for r in rows]
+    fig, (a1, a2) = plt.subplots(1, 2, sharey=True, figsize=(12, 0.32 * len(rows) + 1.5),
+                                 gridspec_kw={"width_ratios": [1, 1]})
+    yy = np.arange(len(rows))
+    a1.barh(yy, loss, color=["tab:red" if v > 1 else "tab:green" for v in loss])
+    a1.axvline(1.0, color="k", ls="--", lw=0.8)
+    a1.set_xlim(0, max(2.0, max(loss) * 1.2))
+    a1.set_xlabel("packet loss (%) — target ≤ 1 %")
+    a1.set_yticks(yy, names, fontsize=7)
+    for i, v in enumerate(loss):
+        a1.text(v + 0.02, i, f"{v:.2f}", va="center", fontsize=7)
+    a2.barh(yy, worst, color="tab:blue")
+    a2.axvline(8, color="tab:orange", ls="--", lw=0.8, label="RS limit, errors only (8)")
+    a2.axvline(16, color="tab:red", ls="--", lw=0.8, label="limit with erasures (16)")
+    a2.set_xlim(0, 17)
+    a2.set_xlabel("worst frame: codeword bytes corrected (of 56)")
+    a2.legend(fontsize=7, loc="lower right")
+    fig.suptitle("Video carrier after the broadcast chain (generated hard content, libx264 veryfast)", fontsize=10)
     fig.tight_layout()
     fig.savefig(results / "videomark_robustness.png", dpi=110)
     plt.close(fig)

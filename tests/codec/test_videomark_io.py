@@ -91,3 +91,22 @@ def test_media_errors_name_the_file(tmp_path):
         detect_file(tmp_path / "missing.mp4")
     with pytest.raises(WatermarkError, match="overwrite"):
         embed_file(bad, bad, b"")
+
+
+def test_reassemble_keeps_counter_order_drops_repeats_and_follows_the_wrap():
+    from codec.videomark import DetectedPacket
+    def pk(c, data):
+        return DetectedPacket(data, c, 1.0, 0, 200.0)
+    seq = [pk(65534, b"a"), pk(65534, b"a"), pk(65535, b"b"), pk(0, b"c"), pk(1, b"d"), pk(0, b"c")]
+    assert reassemble(seq) == b"abcd"
+
+
+def test_payload_sources_bytes_once_function_and_iterable():
+    from codec.videomark.io import _payload_fn
+    once = _payload_fn(b"x" * 40, loop=False)
+    assert [once(k) for k in range(3)] == [b"x" * 32, b"x" * 8, None]
+    looped = _payload_fn(b"ab", loop=True)
+    assert looped(5) == b"ab"
+    it = _payload_fn(iter([b"1", b"2"]), loop=False)
+    assert [it(0), it(1), it(2)] == [b"1", b"2", None]
+    assert _payload_fn(lambda k: bytes([k]), loop=False)(7) == b"\x07"
