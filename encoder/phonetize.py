@@ -490,14 +490,15 @@ class Phonetizer:
             if switched:
                 flags.append({"word": w, "reason": "language-switch"})
             liaison = ""
-            if aligned and parts[i] is not None:
-                cphones, _ = _parse_word(parts[i])
-                cphones = tuple(fix_word(w, cphones))
-                if len(cphones) == len(iso) + 1 and cphones[:-1] == iso and cphones[-1] not in VOWELS:
-                    liaison = cphones[-1]
-                elif cphones and len(cphones) >= len(iso) - 1:
-                    iso = cphones  # espeak's form in context (rien: ʁjɛ̃ in context, ʁiɛ̃ alone)
             nxt = words[i + 1] if i + 1 < len(words) else None
+            if aligned and parts[i] is not None:
+                cphones = tuple(fix_word(w, _parse_word(parts[i])[0]))
+                # one consonant more than alone, before another word: the liaison
+                if nxt is not None and len(cphones) == len(iso) + 1 and cphones[-1] not in VOWELS \
+                        and (not iso or iso[-1] != cphones[-1]):
+                    liaison, cphones = cphones[-1], cphones[:-1]
+                if cphones and len(cphones) >= len(iso) - 1:
+                    iso = cphones  # espeak's form in context (rien: ʁjɛ̃ in context, ʁiɛ̃ alone)
             if nxt is None:
                 liaison = ""
             elif liaison and not _liaison_allowed(w, i == 0):
