@@ -1,0 +1,421 @@
+"""Audio watermark modem: robustness matrix, quality, false packets, lock time, speed, capacity.
+
+Material (generated, ``cuecast.material.music``; cached as WAV under
+``results_dir/audiomark-material``): French espeak-ng speech over music beds
+of four styles (pop, ambient, piano, rock; 12-20 dB under the speech, pauses
+between sentences), a speech-and-silence stretch (digital silence between
+sentences), and music alone (ambient, rock), all at -23 LUFS, 48 kHz stereo.
+
+Robustness: every usable frame slot carries a random 28-byte payload; each
+attack of ``bench.audiomark_attacks.broadcast_chain`` (ffmpeg's encoders)
+is applied; a frame is counted found when its payload comes back. Frame loss
+= 1 - found / embedded (after a cut, only frames wholly after the cut
+count). Raw BER is the detector's own estimate (the share of coded bits the
+Viterbi decoder overruled, over found frames). False frames = payloads not
+embedded.
+
+Quality: ViSQOL (audio mode, visqol-python) marked vs original and AAC
+128k vs original on 10 s excerpts; the noise-to-mask ratio of the mark
+(marked - original) per critical band and frame, two masking models
+(psychoacoustic model 2 and Johnston), long and short blocks; the same NMR
+of AAC 128k's coding noise for scale; segmental SNR.
+
+False packets: the detector run on unmarked audio (the material's own
+pieces, varied by gain, reversal, resampling, mixing, plus coloured noise,
+tone clusters and hum), ``CUECAST_BENCH_FALSE_HOURS`` hours of it (default
+10), and on marked audio with a wrong key.
+
+Environment: CUECAST_BENCH_FALSE_HOURS (float), CUECAST_BENCH_AUDIOMARK_POINTS
+(comma list of operating points, default "default,quiet").
+
+Writes: audiomark_robustness.{md,csv,json}, audiomark_quality.{md,csv},
+audiomark_false.md, audiomark_lock.md, audiomark_speed.md,
+audiomark_capacity.{md,json,png}, audiomark_loss.png, audiomark.json.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import pathlib
+import time
+
+import numpy as np
+import soundfile as sf
+
+from bench import audiomark_attacks as A
+from codec.audiomark import AudioModem, Params
+from codec.audiomark.psycho import nmr, segmental_snr
+
+SR = 48000
+KEY = b"bench key for the audio mark, not secret"
+WRONG_KEY = b"another broadcaster's key"
+
+SOM_MS = 45000
+PIECES = [("som-pop", "som", "pop", 1), ("som-ambient", "som", "ambient", 2), ("som-piano", "som", "piano", 3),
+          ("som-rock", "som", "rock", 4), ("speech-silence", "silence", None, 5),
+          ("music-ambient", "music", "ambient", 6), ("music-rock", "music", "rock", 7)]
+
+#: operating points: the default (meets the robustness targets) and a quieter one
+POINTS = {
+    "default": Params(),
+    "quiet": Params(strength_db=-21.0, sync_strength_db=-21.0),
+}
+
+
+def _material(cache: pathlib.Path) -> dict[str, np.ndarray]:
+    from cuecast.material import music as mu
+    cache.mkdir(parents=True, exist_ok=True)
+    out = {}
+    for name, kind, style, seed in PIECES:
+        path = cache / f"{name}.wav"
+        if path.exists():
+            x, _ = sf.read(path, dtype="float64", always_2d=True)
+        else:
+            if kind == "som":
+                x = mu.speech_over_music(SOM_MS, SR, style, seed)
+            elif kind == "silence":
+                x = mu.speech_and_silence(SOM_MS, SR, seed)
+            else:
+                x = mu.music(30000, SR, style, seed)
+            sf.write(path, x, SR, subtype="FLOAT")
+        out[name] = x
+    return out
+
+
+def _embed_random(m: AudioModem, x: np.ndarray, seed: int):
+    cap = m.capacity(x)
+    rng = np.random.default_rng(seed)
+    slots = [s for s, u in zip(cap.slot_starts, cap.usable) if u]
+    frames = [(s, rng.bytes(m.params.payload_bytes)) for s in slots]
+    y = m.embed_frames(x, frames) if frames else x.copy()
+    return y, frames, cap
+
+
+# ------------------------------------------------------------------ robustness
+
+def robustness(material, point: str, params: Params, attacks: dict, pieces: list[str]) -> list[dict]:
+    m = AudioModem(SR, KEY, params)
+    rows = []
+    marked = {}
+    for i, name in enumerate(pieces):
+        marked[name] = _embed_random(m, material[name], 100 + i)
+    for an, att in attacks.items():
+        emb = found = false = 0
+        errs, dur = [], 0.0
+        for i, name in enumerate(pieces):
+            y, frames, cap = marked[name]
+            rng = np.random.default_rng(1000 + i)
+            z = att(y, SR, rng)
+            cut = len(y) - len(z) if an == "cut-start" else 0
+            det = m.detect(z)
+            want = {pl for s, pl in frames if s >= cut}
+            allp = {pl for _, pl in frames}
+            got = {f.payload for f in det}
+            emb += len(want)
+            found += len(want & got)
+            false += len(got - allp)
+            errs += [f.error_estimate for f in det if f.payload in allp]
+            dur += len(z) / SR
+        loss = 1 - found / emb if emb else float("nan")
+        rows.append({"point": point, "attack": an, "embedded_frames": emb, "found_frames": found,
+                     "frame_loss_pct": round(100 * loss, 2), "false_frames": false,
+                     "raw_ber_est_pct": round(100 * float(np.mean(errs)), 2) if errs else None,
+                     "payload_bps_embedded": round(8 * params.payload_bytes * emb / dur, 1),
+                     "payload_bps_delivered": round(8 * params.payload_bytes * found / dur, 1)})
+        print(f"  {point:8s} {an:20s} loss {rows[-1]['frame_loss_pct']:6.2f} %  "
+              f"ber~{rows[-1]['raw_ber_est_pct']} %  false {false}", flush=True)
+    return rows
+
+
+# ------------------------------------------------------------------ quality
+
+def quality(material, point: str, params: Params, pieces: list[str], excerpt_s: int = 10) -> list[dict]:
+    m = AudioModem(SR, KEY, params)
+    try:
+        from visqol import VisqolApi
+        api = VisqolApi()
+        api.create(mode="audio")
+    except Exception as e:  # visqol-python is a dev extra
+        print(f"  ViSQOL unavailable ({e})")
+        api = None
+    aac = A.codec("aac", "128k", "m4a")
+    rows = []
+    for i, name in enumerate(pieces):
+        x = material[name]
+        y, frames, _ = _embed_random(m, x, 200 + i)
+        z = aac(x, SR, None)[:len(x)]
+        xm, ym, zm = x.mean(axis=1), y.mean(axis=1), z.mean(axis=1)
+        row = {"point": point, "piece": name}
+        for model in ("model2", "johnston"):
+            r = nmr(xm, ym - xm, SR, model)
+            ra = nmr(xm, zm - xm, SR, model)
+            row[f"mark_masked_{model}_pct"] = round(100 * r.masked_share, 2)
+            row[f"mark_masked_short_{model}_pct"] = round(100 * r.masked_share_short, 2)
+            row[f"mark_p99_nmr_{model}_db"] = round(r.worst_db, 1)
+            row[f"aac128_masked_{model}_pct"] = round(100 * ra.masked_share, 2)
+        row["segsnr_mark_db"], row["segsnr_mark_median_db"] = (round(v, 1) for v in segmental_snr(xm, ym, SR))
+        row["segsnr_aac128_db"] = round(segmental_snr(xm, zm, SR)[0], 1)
+        silent = np.abs(xm) == 0
+        row["added_to_silence_max"] = float(np.max(np.abs(ym - xm)[silent])) if silent.any() else None
+        if api is not None:
+            a, b = 5 * SR, (5 + excerpt_s) * SR
+            row["visqol_mark"] = round(float(api.measure_from_arrays(xm[a:b], ym[a:b], SR).moslqo), 3)
+            row["visqol_aac128"] = round(float(api.measure_from_arrays(xm[a:b], zm[a:b], SR).moslqo), 3)
+        rows.append(row)
+        print(f"  {point:8s} {name:16s} " + " ".join(f"{k}={v}" for k, v in row.items()
+                                                     if k.startswith(("visqol", "mark_masked_model2", "segsnr_mark_db"))),
+              flush=True)
+    return rows
+
+
+# ------------------------------------------------------------------ false packets
+
+def _unmarked_stream(material, hours: float, seed: int = 0):
+    """Yield (name, 60 s stereo signal) of varied unmarked audio until `hours` are reached."""
+    from scipy.signal import lfilter, resample_poly
+    rng = np.random.default_rng(seed)
+    base = list(material.values())
+    n = 60 * SR
+    total = int(hours * 3600 / 60)
+    for i in range(total):
+        kind = i % 6
+        if kind == 0:    # a piece, gain and offset
+            x = np.roll(base[rng.integers(len(base))], int(rng.integers(0, SR * 20)), axis=0)
+            x = x * 10 ** (rng.uniform(-15, 6) / 20)
+        elif kind == 1:  # reversed piece
+            x = base[rng.integers(len(base))][::-1].copy()
+        elif kind == 2:  # resampled (pitch and tempo changed)
+            up = int(rng.integers(90, 111))
+            x = resample_poly(base[rng.integers(len(base))], up, 100, axis=0)
+        elif kind == 3:  # two pieces mixed
+            a, b = rng.integers(len(base), size=2)
+            x = 0.7 * base[a] + 0.7 * np.roll(base[b], int(rng.integers(0, SR * 10)), axis=0)
+        elif kind == 4:  # coloured noise
+            w = rng.standard_normal((n, 2))
+            p = rng.uniform(0.0, 0.99)
+            x = lfilter([1.0], [1.0, -p], w, axis=0)
+            x *= 0.05 / np.std(x)
+        else:            # tone clusters with vibrato and hum
+            t = np.arange(n) / SR
+            x1 = sum(np.sin(2 * np.pi * f * t + 3 * np.sin(2 * np.pi * rng.uniform(0.1, 6) * t))
+                     for f in rng.uniform(60, 5000, int(rng.integers(1, 12))))
+            x1 = 0.05 * x1 + 0.01 * np.sin(2 * np.pi * 50 * t)
+            x = np.stack([x1, x1 * rng.uniform(0.5, 1)], axis=1)
+        if len(x) < n:
+            x = np.concatenate([x, x[:n - len(x)]])
+        yield f"unmarked-{i}-k{kind}", x[:n]
+
+
+def false_packets(material, params: Params, hours: float) -> dict:
+    m = AudioModem(SR, KEY, params)
+    t0 = time.process_time()
+    n_sig = dur = false = 0
+    for name, x in _unmarked_stream(material, hours):
+        found = m.detect(x)
+        false += len(found)
+        n_sig += 1
+        dur += len(x) / SR
+    cpu = time.process_time() - t0
+    # a wrong key on marked audio
+    other = AudioModem(SR, WRONG_KEY, params)
+    wrong = wdur = 0
+    for name in list(material)[:4]:
+        y, _, _ = _embed_random(other, material[name], 7)
+        wrong += len(m.detect(y))
+        wdur += len(y) / SR
+    return {"unmarked_hours": round(dur / 3600, 3), "unmarked_signals": n_sig, "false_frames": false,
+            "detect_cpu_s": round(cpu, 1), "search_speed_x_realtime": round(dur / cpu, 1),
+            "wrong_key_hours": round(wdur / 3600, 3), "wrong_key_false_frames": wrong}
+
+
+# ------------------------------------------------------------------ lock and speed
+
+def lock_time(material, params: Params, pieces, n_starts: int = 40) -> dict:
+    m = AudioModem(SR, KEY, params)
+    rng = np.random.default_rng(9)
+    aac = A.codec("aac", "128k", "m4a")
+    res = {}
+    for label, attack in (("clean", None), ("aac-128k", aac)):
+        times = []
+        misses = 0
+        for i, name in enumerate(pieces):
+            y, frames, _ = _embed_random(m, material[name], 300 + i)
+            z = attack(y, SR, None) if attack else y
+            for _ in range(n_starts // len(pieces)):
+                s = int(rng.integers(0, len(z) - 6 * SR))
+                det = m.detect(z[s:s + 6 * SR])
+                if not det:
+                    misses += 1
+                    continue
+                f = det[0]
+                times.append((f.start_sample + params.frame_samples) / SR)
+        t = np.array(times)
+        res[label] = {"starts": len(times) + misses, "no_lock_in_6s": misses,
+                      "median_s": round(float(np.median(t)), 3), "p95_s": round(float(np.percentile(t, 95)), 3),
+                      "max_s": round(float(t.max()), 3), "within_2s_pct": round(100 * float(np.mean(t <= 2.0)), 1)}
+    return res
+
+
+def speed(material, params: Params, name: str) -> dict:
+    m = AudioModem(SR, KEY, params)
+    x = material[name]
+    dur = len(x) / SR
+    t0 = time.process_time()
+    y, frames, _ = _embed_random(m, x, 1)
+    t_emb = time.process_time() - t0
+    t0 = time.process_time()
+    m.detect(y)
+    t_det = time.process_time() - t0
+    t0 = time.process_time()
+    m.detect(x)
+    t_unm = time.process_time() - t0
+    return {"piece": name, "seconds": dur, "embed_x_realtime": round(dur / t_emb, 1),
+            "detect_marked_x_realtime": round(dur / t_det, 1), "detect_unmarked_x_realtime": round(dur / t_unm, 1),
+            "note": "CPU time of this process (process_time), i.e. at most one core's worth"}
+
+
+# ------------------------------------------------------------------ capacity
+
+def capacity(material, params: Params) -> dict:
+    m = AudioModem(SR, KEY, params)
+    out = {}
+    for name, x in material.items():
+        c = m.capacity(x)
+        out[name] = {"mean_bps": round(c.mean_bps, 1), "usable": int(sum(c.usable)), "frames": len(c.usable),
+                     "zero_stretches_ms": c.zero_stretches_ms(), "per_second_bps": c.per_second_bps}
+    return out
+
+
+# ------------------------------------------------------------------ writing
+
+def _md_table(rows: list[dict], cols: list[str]) -> str:
+    out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for r in rows:
+        out.append("| " + " | ".join("" if r.get(c) is None else str(r.get(c)) for c in cols) + " |")
+    return "\n".join(out) + "\n"
+
+
+def _csv(path: pathlib.Path, rows: list[dict]) -> None:
+    if not rows:
+        return
+    cols = list(dict.fromkeys(k for r in rows for k in r))
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, cols)
+        w.writeheader()
+        w.writerows(rows)
+
+
+def main(results_dir: pathlib.Path) -> None:
+    results_dir = pathlib.Path(results_dir)
+    hours = float(os.environ.get("CUECAST_BENCH_FALSE_HOURS", "10"))
+    points = [p for p in os.environ.get("CUECAST_BENCH_AUDIOMARK_POINTS", "default,quiet").split(",") if p]
+    t0 = time.monotonic()
+    material = _material(results_dir / "audiomark-material")
+    som = [n for n in material if n.startswith("som-")]
+    print(f"material ready ({time.monotonic() - t0:.0f} s)", flush=True)
+    summary = {"commit_params": {p: POINTS[p].__dict__ for p in points}}
+
+    cap = capacity(material, POINTS["default"])
+    summary["capacity"] = {k: {kk: vv for kk, vv in v.items() if kk != "per_second_bps"} for k, v in cap.items()}
+    som_bps = float(np.mean([cap[n]["mean_bps"] for n in som]))
+    summary["capacity_speech_over_music_mean_bps"] = round(som_bps, 1)
+    with open(results_dir / "audiomark_capacity.json", "w") as f:
+        json.dump(cap, f, indent=1)
+    lines = ["# Audio mark: capacity profile (default point)\n",
+             f"Mean over the speech-over-music pieces: **{som_bps:.1f} bit/s**.\n",
+             _md_table([{"piece": k, **{kk: vv for kk, vv in v.items() if kk != 'per_second_bps'}}
+                        for k, v in cap.items()], ["piece", "mean_bps", "usable", "frames", "zero_stretches_ms"])]
+    (results_dir / "audiomark_capacity.md").write_text("\n".join(lines))
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        fig, ax = plt.subplots(len(cap), 1, figsize=(9, 1.3 * len(cap)), sharex=True)
+        for a, (k, v) in zip(np.atleast_1d(ax), cap.items()):
+            a.step(np.arange(len(v["per_second_bps"])), v["per_second_bps"], where="post")
+            a.set_ylabel(k, rotation=0, ha="right", fontsize=8)
+            a.set_ylim(0, 260)
+        np.atleast_1d(ax)[-1].set_xlabel("s")
+        fig.suptitle("payload bit/s each second")
+        fig.tight_layout()
+        fig.savefig(results_dir / "audiomark_capacity.png", dpi=100)
+        plt.close(fig)
+    except Exception as e:
+        print(f"  no capacity plot ({e})")
+
+    attacks = A.broadcast_chain()
+    rob = []
+    for p in points:
+        rob += robustness(material, p, POINTS[p], attacks, som)
+    side = {k: attacks[k] for k in ("none", "aac-96k", "aac-128k+mp2-192k", "noise-30dB", "mono")}
+    rob_other = []
+    for name in ("speech-silence", "music-ambient", "music-rock"):
+        for r in robustness(material, "default", POINTS["default"], side, [name]):
+            rob_other.append({"piece": name, **r})
+    _csv(results_dir / "audiomark_robustness.csv", rob + rob_other)
+    with open(results_dir / "audiomark_robustness.json", "w") as f:
+        json.dump({"speech_over_music": rob, "other": rob_other}, f, indent=1)
+    cols = ["point", "attack", "payload_bps_embedded", "payload_bps_delivered", "frame_loss_pct",
+            "raw_ber_est_pct", "false_frames", "embedded_frames"]
+    md = ["# Audio mark: robustness matrix\n",
+          f"Speech over music, {len(som)} pieces x {SOM_MS // 1000} s, random payloads in every usable frame; "
+          "HE-AAC is absent (this ffmpeg has no libfdk_aac). `python -m bench audiomark`.\n",
+          _md_table(rob, cols), "\n## Other material (default point)\n",
+          _md_table(rob_other, ["piece"] + cols)]
+    (results_dir / "audiomark_robustness.md").write_text("\n".join(md))
+    summary["robustness"] = rob
+    summary["robustness_other"] = rob_other
+    try:
+        import matplotlib.pyplot as plt
+        fig, ax = plt.subplots(figsize=(10, 4))
+        names = list(attacks)
+        w = 0.8 / len(points)
+        for j, p in enumerate(points):
+            vals = [next(r["frame_loss_pct"] for r in rob if r["point"] == p and r["attack"] == a) for a in names]
+            ax.bar(np.arange(len(names)) + j * w, vals, w, label=p)
+        ax.axhline(1.0, color="k", lw=0.8, ls="--")
+        ax.set_xticks(np.arange(len(names)) + w / 2, names, rotation=40, ha="right", fontsize=8)
+        ax.set_ylabel("frame loss %")
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(results_dir / "audiomark_loss.png", dpi=100)
+        plt.close(fig)
+    except Exception as e:
+        print(f"  no loss plot ({e})")
+
+    qual = []
+    for p in points:
+        qual += quality(material, p, POINTS[p], som + ["speech-silence", "music-ambient", "music-rock"])
+    _csv(results_dir / "audiomark_quality.csv", qual)
+    qcols = ["point", "piece", "visqol_mark", "visqol_aac128", "mark_masked_model2_pct",
+             "mark_masked_short_model2_pct", "mark_p99_nmr_model2_db", "aac128_masked_model2_pct",
+             "mark_masked_johnston_pct", "aac128_masked_johnston_pct", "segsnr_mark_db", "segsnr_aac128_db",
+             "added_to_silence_max"]
+    (results_dir / "audiomark_quality.md").write_text(
+        "# Audio mark: quality\n\nViSQOL audio mode on 10 s excerpts (5-15 s); NMR: share of band-frames "
+        "(25 critical bands x frames where the host is not silent) with the mark below the masking threshold, "
+        "long (1024) and short (256) blocks; the same for AAC 128k's coding noise.\n\n" + _md_table(qual, qcols))
+    summary["quality"] = qual
+
+    lock = lock_time(material, POINTS["default"], som)
+    summary["lock"] = lock
+    (results_dir / "audiomark_lock.md").write_text(
+        "# Audio mark: lock time from an arbitrary start\n\nTime from the start of a 6 s excerpt at a random "
+        "position to the end of the first frame decoded.\n\n"
+        + _md_table([{"signal": k, **v} for k, v in lock.items()],
+                    ["signal", "starts", "no_lock_in_6s", "median_s", "p95_s", "max_s", "within_2s_pct"]))
+
+    sp = speed(material, POINTS["default"], "som-pop")
+    summary["speed"] = sp
+    (results_dir / "audiomark_speed.md").write_text(
+        "# Audio mark: speed (one process, CPU time)\n\n" + _md_table([sp], list(sp)))
+
+    fp = false_packets(material, POINTS["default"], hours)
+    summary["false_packets"] = fp
+    (results_dir / "audiomark_false.md").write_text(
+        "# Audio mark: false packets\n\n" + _md_table([fp], list(fp)))
+    with open(results_dir / "audiomark.json", "w") as f:
+        json.dump(summary, f, indent=1, default=float)
+    print(f"audiomark bench done in {time.monotonic() - t0:.0f} s", flush=True)
