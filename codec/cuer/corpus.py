@@ -104,24 +104,29 @@ def record(perf: performer.Performance, rng: np.random.Generator, *, hand=True, 
                 s = rng.integers(0, n)
                 L = int(rng.uniform(0.04, 0.4) * rate)
                 hide[s:s + L, j] = True
+    swapped = np.zeros(clean.shape[:2], bool)
     if swaps:
         # two neighbouring markers exchange labels for a few frames
         k = rng.poisson(SWAP_RATE_PER_S * n / perf.rate_hz)
         ref = clean[n // 2]
         for _ in range(k):
-            j = rng.integers(0, clean.shape[1])
+            cand = np.nonzero(np.isfinite(ref).all(-1))[0]
+            j = int(cand[rng.integers(0, len(cand))])
             dd = np.linalg.norm(ref - ref[j], axis=-1)
             dd[j] = np.inf
+            dd[~np.isfinite(dd)] = np.inf
             i = int(np.argsort(dd)[rng.integers(0, 3)])
             s = rng.integers(0, n)
             L = int(rng.integers(3, 30))
             a, b = m[s:s + L, j].copy(), m[s:s + L, i].copy()
             m[s:s + L, j], m[s:s + L, i] = b, a
+            swapped[s:s + L, [i, j]] = True
     m[hide] = np.nan
     clean = np.where(np.isfinite(clean), clean, np.nan)
     truth = {"markers": clean.astype(np.float32), "angles": perf.angles.astype(np.float32),
              "palm": perf.palm.astype(np.float32), "articulation": perf.articulation.astype(np.float32),
-             "head": perf.head.astype(np.float32), "head_share": np.array(perf.head_share)}
+             "head": perf.head.astype(np.float32), "head_share": np.array(perf.head_share),
+             "swapped": swapped & ~hide}
     return Recording(name, m.astype(np.float32), labels, perf.rate_hz, truth, perf.phonemes, perf.keys)
 
 

@@ -144,7 +144,7 @@ def articulate(articulation) -> np.ndarray:
     x = np.where(lom, x + 0.4 * lo[..., None] * prof, x)
     # the mandible: rotation about the TMJ axis, plus protrusion, weighted per marker
     p = np.stack([x, y, z], -1)
-    rj = ry(-jaw)   # opening turns the chin down and back: a negative turn about y
+    rj = ry(jaw)    # opening turns the chin down and back (+x toward -z)
     pj = np.einsum("...ij,...nj->...ni", rj, p - _TMJ) + _TMJ
     pj[..., 0] += prot[..., None]
     w = _JAWW[:, None]

@@ -15,7 +15,18 @@ longer counts.
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
+
+
+def single_thread():
+    """BLAS on one thread: these are many small products, and threads only fight over shared cores."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover
+        return contextlib.nullcontext()
+    return threadpool_limits(1, user_api="blas")
 
 
 def fit(fun, obs, x0, sigma, iters: int = 14, robust_after: int = 6, reject_mm: float = 5.0,
@@ -25,10 +36,11 @@ def fit(fun, obs, x0, sigma, iters: int = 14, robust_after: int = 6, reject_mm: 
     x0 = np.asarray(x0, float)
     out = np.empty_like(x0)
     wout = np.empty(obs.shape[:2])
-    for s in range(0, len(obs), batch):
-        sl = slice(s, s + batch)
-        out[sl], wout[sl] = _fit_batch(fun, obs[sl], x0[sl], np.asarray(sigma, float), iters, robust_after,
-                                       reject_mm, reject_ratio, prior, eps, jac)
+    with single_thread():
+        for s in range(0, len(obs), batch):
+            sl = slice(s, s + batch)
+            out[sl], wout[sl] = _fit_batch(fun, obs[sl], x0[sl], np.asarray(sigma, float), iters, robust_after,
+                                           reject_mm, reject_ratio, prior, eps, jac)
     return out, wout
 
 

@@ -259,6 +259,24 @@ def hand_frame(ref_back):
     return r, o
 
 
+MIN_FRAMES_PER_MARKER = 30
+
+
+def _regress(P, Y, reg):
+    """Least squares P @ X ~ Y, one marker at a time on the frames where it is seen."""
+    X = np.zeros((P.shape[1], Y.shape[1]))
+    seen = np.isfinite(Y)
+    for j in range(0, Y.shape[1], 3):
+        rows = seen[:, j]
+        if rows.sum() < MIN_FRAMES_PER_MARKER:
+            from ..errors import ModelError
+            raise ModelError(f"hand marker {handskel.MARKERS[j // 3]} is seen in only {int(rows.sum())} usable "
+                             f"training frames; record more (at least {MIN_FRAMES_PER_MARKER}) with it visible")
+        Pj = P[rows]
+        X[:, j:j + 3] = np.linalg.solve(Pj.T @ Pj + reg * len(Pj), Pj.T @ Y[rows, j:j + 3])
+    return X
+
+
 def _prune(local, min_mm: float = 2.0, chunk: int = 2000):
     """Vector quantization: keep frames at least min_mm RMS apart (leader algorithm)."""
     x = local.reshape(len(local), -1)
@@ -312,7 +330,13 @@ def train(train_markers, motion_markers=None, n_motion: int = N_MOTION, n_shape:
     mc = m[usable]
     r, t = kabsch(ref_back, mc[:, list(handskel.BACK)])
     local = np.einsum("nji,nkj->nki", r, mc - t[:, None, :])
-    filled = np.where(np.isfinite(local), local, np.nanmean(local, 0))
+    if len(local) < 50:
+        from ..errors import ModelError
+        raise ModelError(f"only {len(local)} training frames show every marker the hand angles need; "
+                         "record more hand data (corpus 1: every shape transition, cameras all around)")
+    with np.errstate(all="ignore"):
+        fill = np.nan_to_num(np.nanmean(local, 0))
+    filled = np.where(np.isfinite(local), local, fill)
     keep = _prune(filled, prune_mm)
     local = local[keep]
     ang = measure_angles(local)
@@ -328,11 +352,7 @@ def train(train_markers, motion_markers=None, n_motion: int = N_MOTION, n_shape:
         Y = local.reshape(len(local), -1)
         reg = ridge * np.diag(np.r_[0.0, np.ones(P.shape[1] - 1)])
         Xang = np.zeros((P.shape[1], Y.shape[1]))
-        seen = np.isfinite(Y)
-        for j in range(0, Y.shape[1], 3):        # one marker at a time: the frames where it is seen
-            rows = seen[:, j]
-            Pj = P[rows]
-            Xang[:, j:j + 3] = np.linalg.solve(Pj.T @ Pj + reg * len(Pj), Pj.T @ Y[rows, j:j + 3])
+        Xang = _regress(P, Y, reg)
         return mean_A, eigv_A, s_a, Xang, P, Y
 
     mean_A, eigv_A, s_a, Xang, P, Y = _fit_shape(local, ang)
@@ -353,11 +373,7 @@ def train(train_markers, motion_markers=None, n_motion: int = N_MOTION, n_shape:
         P = _design(pred @ E)
         Y = local_good.reshape(len(local_good), -1)
         reg = ridge * np.diag(np.r_[0.0, np.ones(P.shape[1] - 1)])
-        seen = np.isfinite(Y)
-        for j in range(0, Y.shape[1], 3):
-            rows = seen[:, j]
-            Pj = P[rows]
-            Xang[:, j:j + 3] = np.linalg.solve(Pj.T @ Pj + reg * len(Pj), Pj.T @ Y[rows, j:j + 3])
+        Xang = _regress(P, Y, reg)
         ang_good = pred
         arrays["Xang"] = Xang
     # variance of the hand-frame markers explained with the first k shape components

@@ -104,8 +104,10 @@ def train_from_recordings(hand_recs, face_recs, motion_recs, log=None, meta=None
         raise ModelError("no hand markers in the training recordings (labels hand:<name>); nothing to train the hand model on")
     if fm is None or not np.isfinite(fm).any():
         raise ModelError("no face markers in the training recordings (labels face:<name>); nothing to train the face model on")
-    hand = train_hand(hm, mh, log=log)
-    face = train_face(fm, mf, log=log)
+    from .fitting import single_thread
+    with single_thread():
+        hand = train_hand(hm, mh, log=log)
+        face = train_face(fm, mf, log=log)
     info = dict(meta or {})
     info.update(n_hand_frames=int(len(hm)), n_face_frames=int(len(fm)),
                 n_hand_train=int(hand.a["n_train"]), n_face_train=int(face.a["n_train"]))

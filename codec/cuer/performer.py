@@ -245,7 +245,7 @@ def perform(groups: list[list[str]], rng: np.random.Generator, rate: int = RATE_
             # side targets are short and often undershot
             world_pt = world_pt + rng.uniform(0.05, 0.3) * (prev_tip - world_pt)
         shares.append(share)
-        noise = rotvec_to_matrix(rng.normal(0, 0.07, 3))
+        noise = rotvec_to_matrix(rng.normal(0, 0.035, 3))   # the forearm ties orientation to position
         Rp = Rh @ _orient(int(p)) @ noise
         ref = "index" if chart.REFERENCE_FINGER[int(shp[k])] == 1 else "middle"
         tip_local = handskel.forward(ang_k[k])["markers"][handskel.tip_of(ref)]
