@@ -87,9 +87,10 @@ def test_the_marked_audio_is_the_samples_given_in_their_place(programme):
     expected = int(round((probe(src).audio[0].start_exact - probe(out).audio[0].start_exact) * 48000))
     n = min(len(got), len(want)) - 2000
     g, w = got[:n, 0].astype(np.float64), want[:n, 0].astype(np.float64)
-    lags = list(range(-1000, 1001))
-    score = [np.dot(g[max(0, k):n + min(0, k)], w[max(0, -k):n - max(0, k)]) for k in lags]
-    best = lags[int(np.argmax(score))]
+    from scipy.signal import correlate
+    full = correlate(g, w, mode="full", method="fft")          # full[n - 1 + k] = sum g[i + k] w[i]
+    window = full[n - 1 - 1000:n + 1000]
+    best = int(np.argmax(window)) - 1000
     assert abs(best - expected) <= 8, (best, expected)          # within 0.17 ms
     g = g[max(0, best):n + min(0, best)]
     w = w[max(0, -best):n - max(0, best)]
