@@ -278,7 +278,8 @@ def score_programme(P: Programme, srt_dir: pathlib.Path, name: str, audio: bool 
 def _stats(e: np.ndarray) -> dict:
     if len(e) == 0:
         return {"n": 0, "median_ms": None, "p95_ms": None, "mean_ms": None, "within_50ms": None}
-    return {"n": int(len(e)), "median_ms": float(np.median(e)), "p95_ms": float(np.percentile(e, 95)),
+    return {"n": int(len(e)), "median_ms": round(float(np.median(e)), 1),
+            "p95_ms": round(float(np.percentile(e, 95)), 1),
             "mean_ms": round(float(np.mean(e)), 1), "within_50ms": round(float(np.mean(e <= 50)), 3)}
 
 
@@ -387,7 +388,8 @@ def vad_compare(work: pathlib.Path) -> list[dict]:
                          "speech_missed": round(float(np.mean(miss)), 3),
                          "false_alarm": round(float(np.mean(fa)), 3),
                          "cpu_s_per_hour": round(cpu / secs * 3600, 1),
-                         "align_median_ms": float(np.median(e)), "align_p95_ms": float(np.percentile(e, 95))})
+                         "align_median_ms": round(float(np.median(e)), 1),
+                         "align_p95_ms": round(float(np.percentile(e, 95)), 1)})
             print(f"  vad {bed:<6} {backend:<7} frame error {rows[-1]['frame_error']:.3f} "
                   f"align p95 {rows[-1]['align_p95_ms']:.0f} ms", flush=True)
     return rows
@@ -415,8 +417,8 @@ def speed(work: pathlib.Path, minutes: int = 90) -> dict:
             "keys": len(score.keys), "aligned_to_audio": rep.n_audio,
             "frontend_cpu_s": round(c1 - c0, 1), "timing_cpu_s": round(c2 - c1, 1),
             "total_cpu_s": round(c2 - c0, 1), "total_wall_s": round(w2 - w0, 1),
-            "generation_s": round(gen_s, 1), "onset_median_ms": float(np.median(e)),
-            "onset_p95_ms": float(np.percentile(e, 95)),
+            "generation_s": round(gen_s, 1), "onset_median_ms": round(float(np.median(e)), 1),
+            "onset_p95_ms": round(float(np.percentile(e, 95)), 1),
             "decode_cpu_s_per_90min": dec}
 
 
