@@ -8,10 +8,11 @@ on a 10 ms grid (every time within 5 ms of the original).
 What is coded, in this order (``docs/stream.md`` has every bit):
 
 (the phasing model, ``score.timing``, travels in the packet header)
-1. the phonemes: symbols by a bigram table trained on French, with NEWGROUP
+1. the phonemes: symbols by a trigram table trained on French, with NEWGROUP
    (a new breath group: group step, pause before it) and END symbols; for each
    phoneme its gap to the previous one (0 inside a group) and its duration
-   (10 ms units) by a per-phoneme table;
+   (10 ms units) by a table per phoneme and tempo (how long the window's last
+   three phonemes were against their means);
 2. a hint on the key that opens the next window (gap, kind; duration for
    ``attina``), so the last key's offsets are predicted as well as the others;
 3. the non-speech events (kind, start, duration; not their text);
@@ -46,7 +47,9 @@ TICK_MS = 10                      #: time resolution of the K layer
 PHONEMES: tuple[str, ...] = tuple(chart.inventory())
 NEWGROUP = len(PHONEMES)          #: symbol 36
 END = NEWGROUP + 1                #: symbol 37
-CTX_START = END                   #: bigram context at the start of a window
+CTX_START = END                   #: trigram context at the start of a window (both symbols)
+N_TEMPO = 5                       #: tempo classes of the duration tables
+TEMPO_BOUNDS = (75, 90, 110, 130)  #: percent of the phonemes' mean durations
 N_SYMBOLS = END + 1
 DUR_DIRECT = 40                   #: durations 0..39 ticks coded directly, then an escape
 MAX_PHONEMES = 255
@@ -102,8 +105,9 @@ class KWindow:
 
 @dataclass(frozen=True)
 class Tables:
-    bigram: tuple[FreqTable, ...]      # per context symbol (0..37)
-    durations: tuple[FreqTable, ...]   # per phoneme
+    trigram: tuple[FreqTable, ...]     # per context pair: index c2 * 38 + c1
+    durations: tuple[FreqTable, ...]   # per phoneme and tempo: index s * N_TEMPO + tempo
+    mean16: tuple[int, ...]            # per phoneme: mean duration in 1/16 tick
     contexts: dict[str, tuple[int, ...]]
 
     def fresh_contexts(self) -> dict[str, list[BitContext]]:
@@ -119,14 +123,15 @@ def _read(name: str) -> list[list[str]]:
 def tables() -> Tables:
     """The trained tables shipped in codec/data (see ``codec.stream.train_tables``)."""
     try:
-        big = {r[0]: [int(x) for x in r[1:]] for r in _read("stream_k_bigram.tsv")}
-        dur = {r[0]: [int(x) for x in r[1:]] for r in _read("stream_k_durations.tsv")}
+        names = [*PHONEMES, "NEWGROUP", "START"]
+        tri = {(r[0], r[1]): [int(x) for x in r[2:]] for r in _read("stream_k_trigram.tsv")}
+        dur = {(r[0], int(r[1])): (int(r[2]), [int(x) for x in r[3:]]) for r in _read("stream_k_durations.tsv")}
         ctx: dict[str, list[int]] = {k: [2048] * n for k, n in CONTEXTS.items()}
         for r in _read("stream_k_contexts.tsv"):
             ctx[r[0]][int(r[1])] = int(r[2])
-        ctx_names = [*PHONEMES, "NEWGROUP", "START"]
-        return Tables(tuple(FreqTable(big[c]) for c in ctx_names),
-                      tuple(FreqTable(dur[p]) for p in PHONEMES),
+        return Tables(tuple(FreqTable(tri[(a, b)]) for a in names for b in names),
+                      tuple(FreqTable(dur[(p, t)][1]) for p in PHONEMES for t in range(N_TEMPO)),
+                      tuple(dur[(p, 0)][0] for p in PHONEMES),
                       {k: tuple(v) for k, v in ctx.items()})
     except (OSError, KeyError, IndexError, ValueError) as e:
         from ..errors import ModelError
@@ -134,10 +139,11 @@ def tables() -> Tables:
                          f"reinstall cuecast or run `python -m codec.stream.train_tables`") from None
 
 
-def default_tables() -> Tables:
+def default_tables(mean16: Sequence[int] | None = None) -> Tables:
     """Flat tables (the trainer's starting point)."""
-    return Tables(tuple(FreqTable([1] * N_SYMBOLS) for _ in range(N_SYMBOLS)),
-                  tuple(FreqTable([1] * (DUR_DIRECT + 1)) for _ in PHONEMES),
+    return Tables(tuple(FreqTable([1] * N_SYMBOLS) for _ in range(N_SYMBOLS * N_SYMBOLS)),
+                  tuple(FreqTable([1] * (DUR_DIRECT + 1)) for _ in range(len(PHONEMES) * N_TEMPO)),
+                  tuple(mean16 or [16 * 8] * len(PHONEMES)),
                   {k: (2048,) * n for k, n in CONTEXTS.items()})
 
 
@@ -375,6 +381,7 @@ def _code(c, win: KWindow, diff: int | None) -> None:
     src = win.phonemes if enc else None
     out: list[PhonemeTime] = []
     ctx = CTX_START
+    ctx2 = CTX_START
     group = 0
     prev_end: int | None = None
     pending_pause: int | None = None
@@ -386,7 +393,7 @@ def _code(c, win: KWindow, diff: int | None) -> None:
                 sym = NEWGROUP if p.group != group else PHONEMES.index(chart.normalize(p.symbol))
             else:
                 sym = END
-        s = c.symbol(c.t.bigram[ctx], sym if enc else None, "bigram" + str(ctx))
+        s = c.symbol(c.t.trigram[ctx2 * N_SYMBOLS + ctx], sym if enc else None, f"tri{ctx2}_{ctx}")
         if s == END:
             if ctx == NEWGROUP:
                 raise StreamError(f"K packet at {win.t_ms} ms: a breath group with no phoneme")
@@ -398,7 +405,7 @@ def _code(c, win: KWindow, diff: int | None) -> None:
             group += step
             if out:  # the pause from the previous phoneme (none before the window's first)
                 pending_pause = c.sint("pause", (tick(src[i].start_ms) - prev_end) if enc else None)
-            ctx = NEWGROUP
+            ctx2, ctx = ctx, NEWGROUP
             continue
         if len(out) >= MAX_PHONEMES:
             raise StreamError(f"K packet at {win.t_ms} ms: more than {MAX_PHONEMES} phonemes")
@@ -412,12 +419,14 @@ def _code(c, win: KWindow, diff: int | None) -> None:
         pending_pause = None
         if enc:
             d = tick(src[i].end_ms) - tick(src[i].start_ms)
-        dv = c.symbol(c.t.durations[s], min(d, DUR_DIRECT) if enc else None, "dur" + sym_s)
+        tempo = _tempo(out, c.t.mean16)
+        dv = c.symbol(c.t.durations[s * N_TEMPO + tempo], min(d, DUR_DIRECT) if enc else None,
+                      f"dur{s}_{tempo}")
         if dv == DUR_DIRECT:
             dv += c.uint("dur_m", (d - DUR_DIRECT) if enc else None)
         out.append(PhonemeTime(sym_s, start * TICK_MS, (start + dv) * TICK_MS, group))
         prev_end = start + dv
-        ctx = s
+        ctx2, ctx = ctx, s
         i += 1
     if enc and len(out) != len(src):
         raise StreamError("internal: phoneme count mismatch")
@@ -525,6 +534,20 @@ def _code(c, win: KWindow, diff: int | None) -> None:
         win.keys = keys
 
 
+def _tempo(out: Sequence[PhonemeTime], mean16: Sequence[int]) -> int:
+    """Tempo class from the window's last three phonemes: their durations against their means."""
+    if not out:
+        return N_TEMPO // 2
+    last = out[-3:]
+    num = 1600 * sum((p.end_ms - p.start_ms) // TICK_MS for p in last)
+    den = sum(mean16[PHONEMES.index(p.symbol)] for p in last)
+    r = num // max(1, den)
+    for t, b in enumerate(TEMPO_BOUNDS):
+        if r < b:
+            return t
+    return N_TEMPO - 1
+
+
 def _norm_key(k: KeyGesture) -> KeyGesture:
     ph = [chart.normalize(p) for p in k.phonemes]
     if ph != list(k.phonemes):
@@ -592,7 +615,7 @@ def _edit_script(pred: list[tuple], act: list[tuple]) -> list[tuple[str, int]]:
 
 # --- a score <-> its windows ---------------------------------------------------------
 
-DEFAULT_WINDOW_MS = 1000
+DEFAULT_WINDOW_MS = 1250
 #: an empty K packet at least this often, so a decoder always knows the programme time
 KEEPALIVE_MS = 30000
 
