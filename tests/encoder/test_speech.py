@@ -74,8 +74,17 @@ def test_concurrent_calls_are_serialized_and_give_the_same_phonemes():
         assert [p[0] for p in o.phonemes] == [p[0] for p in ref.phonemes]
         assert abs(len(o.samples) - len(ref.samples)) < 480
         # interleaved callbacks would mix two signals: the envelope would not match
-        m = min(len(o.samples), len(ref.samples))
-        assert np.corrcoef(np.abs(o.samples[:m]), np.abs(ref.samples[:m]))[0, 1] > 0.5
+        assert np.corrcoef(envelope(o.samples, len(ref.samples)), envelope(ref.samples, len(ref.samples)))[0, 1] > 0.8
+
+
+def envelope(x, n):
+    """RMS in 20 ms frames over the first n samples (zero-padded)."""
+    y = np.zeros(n, np.float64)
+    k = min(n, len(x))
+    y[:k] = x[:k]
+    f = 960
+    m = n // f
+    return np.sqrt((y[: m * f].reshape(m, f) ** 2).mean(1))
 
 
 @pytest.mark.parametrize("kw", [{"text": "  "}, {"text": "a", "rate": 20}, {"text": "a", "pitch": 300},
