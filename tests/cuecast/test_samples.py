@@ -112,3 +112,9 @@ def test_the_magazine_has_music_digital_silence_and_speech():
     music_only = x[1000 * 48:7000 * 48]
     assert np.sqrt(np.mean(music_only ** 2)) > 0.02
     assert utts[0].start_ms >= 8000 and any(u.start_ms > b for u in utts)
+
+
+def test_an_unknown_programme_is_one_line_of_error_not_a_traceback(capsys):
+    assert main(["samples", "--only", "telematin", "-o", "unused"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "telematin" in err and "journal" in err and "Traceback" not in err

@@ -128,7 +128,8 @@ def test_replacing_the_video_keeps_sync_and_copies_the_audio(tmp_path, ext):
     assert np.mean(top) > 200
 
 
-def test_an_interrupted_write_leaves_nothing_under_the_final_name(tmp_path):
+@pytest.mark.parametrize("interruption", [RuntimeError, KeyboardInterrupt])
+def test_an_interrupted_write_leaves_nothing_under_the_final_name(tmp_path, interruption):
     src = tmp_path / "prog.mp4"
     sync_programme(src, duration_ms=2000, subtitles_track=False, chapters=False)
     a = read_audio(src)
@@ -137,9 +138,9 @@ def test_an_interrupted_write_leaves_nothing_under_the_final_name(tmp_path):
     def blocks():
         yield a.samples[:20000]
         yield a.samples[20000:40000]
-        raise RuntimeError("the marker failed half-way")
+        raise interruption("the marker failed half-way")
 
-    with pytest.raises(RuntimeError, match="half-way"):
+    with pytest.raises(interruption, match="half-way"):
         write_programme(src, out, audio=blocks())
     assert not out.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["prog.mp4"]
