@@ -62,10 +62,15 @@ def _ids(names):
 
 
 def _skull(d):
-    p = d * SKULL_R + SKULL_C
+    """An egg: the ellipsoid, its lower half longer and carried forward into a jaw and a chin."""
+    r = SKULL_R * np.where(d[:, 1:2] < 0, (1.0, 1.06, 1.0), (1.0, 1.0, 1.0))
+    p = d * r + SKULL_C
     x, y, z = p[:, 0], p[:, 1], p[:, 2]
     low = smoothstep(-10, -100, y)
-    x = x * (1 - 0.18 * low)
+    x = x * (1 - 0.16 * low)
+    fwd = smoothstep(-0.5, 0.3, d[:, 2])
+    z = z + 34.0 * smoothstep(-15, -95, y) * fwd
+    y = y - 6.0 * smoothstep(-60, -100, y) * fwd
     return np.stack([x, y, z], 1)
 
 
@@ -138,31 +143,39 @@ def _hairline(p):
     return line, side
 
 
-def head_template(n_lon: int = 60, n_lat: int = 50) -> Mesh:
+def head_template(n_lon: int = 68, n_lat: int = 56) -> Mesh:
     """The head skin, with more meridians over the face; the skin hidden under the hair is left out."""
-    d, _, tri = uv_sphere(n_lon, n_lat, front_bias=0.45)
+    d, _, tri = uv_sphere(n_lon, n_lat, front_bias=0.35)
     p = head_surface(d)
     line, _ = _hairline(p)
-    hidden = p[:, 1] > line + 14
+    hidden = p[:, 1] > line + 30
     return make_mesh(p, tri[~hidden[tri].all(1)])
 
 
-def neck_template(n_around: int = 40, n_up: int = 14) -> Mesh:
-    """Neck: a tapered tube from inside the jaw down into the torso; throat in front."""
-    t = np.linspace(0, 1, n_up)
-    ang = np.linspace(0, 2 * np.pi, n_around + 1)
-    tt, aa = np.meshgrid(t, ang, indexing="ij")
-    y = -50 - 150 * tt
-    rx = 55 + 18 * smoothstep(0.6, 1.0, tt)
-    rz = 55 + 6 * smoothstep(0.6, 1.0, tt)
-    x = rx * np.sin(aa)
-    z = 4 - 14 * tt + rz * np.cos(aa) * np.where(np.cos(aa) > 0, 1.08, 1.0)
-    pos = np.stack([x, y, z], -1).reshape(-1, 3)
-    # pull the tube onto the throat markers (the larynx and the throat placement sit on them)
-    from scipy.interpolate import RBFInterpolator
-    m = REST[list(faceskel.THROAT)]
-    q = pos[np.argmin(((m[:, None, :] - pos[None, :, :]) ** 2).sum(-1), axis=1)]
-    pos = pos + RBFInterpolator(q, m - q, kernel="gaussian", epsilon=1.0 / 22.0, degree=-1, smoothing=1e-3)(pos)
+def neck_template(n_around: int = 48, n_up: int = 26) -> Mesh:
+    """Neck: a tube from inside the jaw down into the torso, its front through the throat markers.
+
+    The front profile passes under the chin, over the larynx and down to the
+    sternal notch (the rest throat markers), the back stays straight; the seam
+    is at the back."""
+    m = {n: REST[IDX[n]] for n in ("throat_up_c", "larynx", "throat_low_c", "sternal_notch")}
+    ys = np.array([-60.0, -100.0, m["throat_up_c"][1], m["larynx"][1], m["throat_low_c"][1],
+                   m["sternal_notch"][1], -235.0])
+    fz = np.array([66.0, 66.0, m["throat_up_c"][2], m["larynx"][2] + 1.0, m["throat_low_c"][2],
+                   m["sternal_notch"][2], 30.0])
+    y = np.linspace(-60.0, -235.0, n_up)
+    front = np.interp(-y, -ys, fz)
+    back = -52.0 + 6.0 * smoothstep(-180, -235, y)
+    rx = 53.0 + 20.0 * smoothstep(-170, -235, y)
+    ang = np.linspace(0, 2 * np.pi, n_around + 1) + np.pi
+    yy, aa = np.meshgrid(y, ang, indexing="ij")
+    zc = ((front + back) / 2)[:, None]
+    rz = ((front - back) / 2)[:, None]
+    x = rx[:, None] * np.sin(aa)
+    z = zc + rz * np.cos(aa)
+    # the larynx: a soft bump in the throat
+    z = z + 3.0 * np.exp(-0.5 * (((yy - m["larynx"][1]) / 9.0) ** 2 + (x / 8.0) ** 2))
+    pos = np.stack([x, yy, z], -1).reshape(-1, 3)
     return make_mesh(pos, grid_triangles(n_up, n_around + 1)[:, ::-1])
 
 
@@ -187,10 +200,11 @@ def hair_template(n_lon: int = 48, n_lat: int = 40) -> Mesh:
     y = p[:, 1]
     line, side = _hairline(p)
     # below the hairline the shell sinks under the skin: the depth test draws a smooth hairline
-    thick = -4 + 6.5 * smoothstep(line - 3, line + 3, y) + 9 * smoothstep(line, line + 45, y) \
+    # it comes out of the skin a little above the hairline, which the skin's shader draws (smooth)
+    thick = -4 + 6.0 * smoothstep(line + 1, line + 9, y) + 9 * smoothstep(line, line + 45, y) \
         + 6 * smoothstep(0.3, 0.8, side)
     p = p + n * thick[:, None]
-    keep = y > line - 12
+    keep = y > line - 25
     return make_mesh(p, tri[keep[tri].all(1)])
 
 

@@ -99,12 +99,20 @@ def hand_frame(points) -> HandFrame:
         pb = g(f"{fb}_mcp") + 0.22 * (g(f"{fb}_pip") - g(f"{fb}_mcp"))
         inner.append(_row(pa - 2.0 * z, pb - 2.0 * z, 6.5, 6.5, z, MAT_SKIN))
     t = [g(f"thumb_{k}") for k in ("cmc", "mcp", "ip", "tip")]
-    rows.append(_row(t[0], t[1], _R_THUMB[0], _R_THUMB[1], z, MAT_SKIN))
-    rows.append(_row(t[1], t[2], _R_THUMB[1], _R_THUMB[2], z, MAT_SKIN))
+    # the thumb is turned about its own axis against the fingers: its nail faces away from the palm,
+    # between the back of the hand and the radial side
+    ax = t[3] - t[1]
+    ax /= np.linalg.norm(ax) + 1e-9
+    radial = yv - (yv @ ax) * ax
+    tz = 0.45 * z + 0.9 * radial / (np.linalg.norm(radial) + 1e-9)
+    tz -= (tz @ ax) * ax
+    tz /= np.linalg.norm(tz) + 1e-9
+    rows.append(_row(t[0], t[1], _R_THUMB[0], _R_THUMB[1], tz, MAT_SKIN))
+    rows.append(_row(t[1], t[2], _R_THUMB[1], _R_THUMB[2], tz, MAT_PHALANX))
     d = t[3] - t[2]
     L = np.linalg.norm(d)
     rows.append(_row(t[2], t[2] + d * max(0.2, (L - 0.7 * _R_THUMB[3]) / max(L, 1e-6)),
-                     _R_THUMB[2], _R_THUMB[3], z, MAT_NAIL))
+                     _R_THUMB[2], _R_THUMB[3], tz, MAT_NAIL))
     # the first web space, between the thumb and the index: it makes the thumb read as a thumb
     imcp, icmc = g("index_mcp"), g("index_cmc")
     inner.append(_row(t[0] + 0.45 * (t[1] - t[0]), icmc + 0.45 * (imcp - icmc) - 3.0 * z, 13.0, 12.0, z, MAT_SKIN))

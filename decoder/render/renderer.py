@@ -99,7 +99,7 @@ uniform int u_mode;            // 0 plain, 1 face skin, 2 eye, 3 mouth, 4 capsul
 uniform vec3 u_palette[5];     // capsule materials: skin, shirt, last phalanx, brow, middle phalanx
 uniform vec3 u_teeth; uniform vec3 u_tongue; uniform vec3 u_nail; uniform vec3 u_iris;
 uniform vec4 u_mouthp;         // upper teeth edge y, lower teeth edge y, opening, -
-uniform vec3 u_gaze; uniform vec3 u_skin; uniform float u_lid;
+uniform vec3 u_gaze; uniform vec3 u_skin; uniform float u_lid; uniform vec3 u_hair;
 in vec3 v_pos; in vec3 v_nrm; in vec3 v_local; in vec4 v_aux; in vec3 v_lit;
 out vec4 f_color;
 """ + _LIGHTING + """
@@ -119,6 +119,13 @@ void main() {
         base *= 1.0 - 0.55 * nost * step(95.0, q.z);
         float sock = exp(-0.5 * pow((length(vec2(abs(q.x) - 31.0, (q.y - 19.0) * 1.25)) - 14.5) / 3.5, 2.0)) * step(12.0, q.y);
         base *= 1.0 - 0.12 * sock;
+        // the hairline (face.py _hairline): the skin above it is hair-coloured, the shell gives the volume
+        float side = abs(atan(q.x, q.z)) / 3.14159265;
+        float line = 58.0 - 30.0 * smoothstep(0.15, 0.40, side) - 70.0 * smoothstep(0.5, 0.9, side)
+                   - 6.0 * exp(-0.5 * pow((q.x - 12.0) / 14.0, 2.0)) * step(side, 0.2);
+        float hair = smoothstep(line - 1.2, line + 1.2, q.y);
+        base = mix(base, u_hair, hair);
+        spec = mix(spec, 0.18, hair); shin = mix(shin, 16.0, hair);
         float lipline = exp(-0.5 * pow((abs(q.x) - 27.0) / 2.5, 2.0)) * exp(-0.5 * pow((q.y + 42.0) / 5.0, 2.0));
         base *= 1.0 - 0.25 * lipline;
     } else if (u_mode == 2) {
@@ -414,6 +421,7 @@ class Renderer:
         pm["u_gaze"].value = (0.0, 0.0, 1.0)
         pm["u_iris"].value = self._mat["iris"][0]
         pm["u_skin"].value = self._mat["skin"][0]
+        pm["u_hair"].value = self._mat["hair"][0]
         pm["u_lid"].value = 0.0
         for c in EYES:
             draw_static("eye", pose @ _translate(*c), "sclera", mode=2)
