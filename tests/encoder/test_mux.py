@@ -190,3 +190,24 @@ def test_a_subtitle_track_inside_a_programme_is_extracted_to_srt(tmp_path):
         mute = tmp_path / "nosubs.mp4"
         sync_programme(mute, duration_ms=1000, second_audio=False, subtitles_track=False, chapters=False)
         extract_subtitles(mute, tmp_path / "x.srt")
+
+
+def test_both_carriers_at_once_stream_through_without_deadlock(tmp_path):
+    src = tmp_path / "prog.ts"
+    sync_programme(src, duration_ms=4000, subtitles_track=False)
+    from codec.probe import audio_blocks
+
+    def frames():
+        for f in video_frames(src, pix_fmt="yuv420p"):
+            f = f.copy()
+            f[:2] = 16
+            yield f
+
+    out = tmp_path / "marked.ts"
+    report = write_programme(src, out, audio=(b * 0.9 for b in audio_blocks(src, 4800)), video=frames(),
+                             timeout=120)
+    assert report.video_frames == 100 and report.audio_samples >= 4000 * 48
+    actions = [s["action"] for s in report.streams]
+    assert actions == ["re-encoded (marked video)", "re-encoded (marked audio)", "copied"]
+    assert packets(out)[2] == packets(src)[2]
+    assert np.max(np.abs(sync_offsets(out) - sync_offsets(src))) < 2.0
