@@ -69,7 +69,7 @@ def hand_features(lm: np.ndarray) -> dict:
     a = lm[THUMB[3]] - lm[THUMB[1]]
     b = lm[INDEX[0]] - lm[WRIST]
     th_ang = np.degrees(np.arccos(np.clip(a @ b / (np.linalg.norm(a) * np.linalg.norm(b) + 1e-9), -1, 1)))
-    thumb = max(_soft(th_far, 0.45, 0.85), 0.0) * _soft(th_ang, 15.0, 40.0) ** 0.5
+    thumb = _soft(th_far, 0.45, 0.65) * _soft(th_ang, 15.0, 40.0) ** 0.5   # out: tip over half a palm from the index knuckle
     d1 = lm[INDEX[3]] - lm[INDEX[0]]
     d2 = lm[MIDDLE[3]] - lm[MIDDLE[0]]
     ang = np.degrees(np.arccos(np.clip(d1 @ d2 / (np.linalg.norm(d1) * np.linalg.norm(d2) + 1e-9), -1, 1)))
