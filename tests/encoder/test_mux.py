@@ -211,3 +211,18 @@ def test_both_carriers_at_once_stream_through_without_deadlock(tmp_path):
     assert actions == ["re-encoded (marked video)", "re-encoded (marked audio)", "copied"]
     assert packets(out)[2] == packets(src)[2]
     assert np.max(np.abs(sync_offsets(out) - sync_offsets(src))) < 2.0
+
+
+@pytest.mark.parametrize("ext, codec, bitrate", [("mov", "pcm_s16le", None), ("mkv", "ac3", "192k"),
+                                                 ("mkv", "eac3", "224k")])
+def test_other_broadcast_codecs_are_written_back_as_they_came(tmp_path, ext, codec, bitrate):
+    src = tmp_path / f"prog.{ext}"
+    sync_programme(src, duration_ms=4000, audio_codec=codec, audio_bitrate=bitrate, subtitles_track=False)
+    out = tmp_path / f"marked.{ext}"
+    report = write_programme(src, out, audio=read_audio(src).samples * 0.5)
+    i, o = probe(src, scan=True).audio[0], probe(out, scan=True).audio[0]
+    assert (o.codec, o.sample_rate, o.channels, o.layout) == (i.codec, i.sample_rate, i.channels, i.layout)
+    if bitrate:
+        assert abs(o.bit_rate - i.bit_rate) <= 0.05 * i.bit_rate
+    assert packets(out)[0] == packets(src)[0]
+    assert np.max(np.abs(sync_offsets(out) - sync_offsets(src))) < 2.0
