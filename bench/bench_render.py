@@ -57,17 +57,22 @@ def _speed_child(out_path: str) -> None:
     idx = np.arange(0, perf.n_frames, 120 // 25)          # 25 fps
     m = models.load()
     params = m.fit(perf.markers[idx])                     # what the stream's P layer carries
+    from decoder.render.cpu import CpuRenderer
     rows = []
-    for size in ((360, 360), (720, 720)):
-        for aa in ("fxaa", "msaa", "none"):
-            if size[0] == 720 and aa == "none":
-                continue
+    configs = [("gl", (360, 360), "fxaa"), ("gl", (360, 360), "msaa"), ("gl", (360, 360), "none"),
+               ("gl", (720, 720), "fxaa"), ("gl", (720, 720), "msaa"), ("cpu", (360, 360), "ssaa4"),
+               ("cpu", (360, 360), "none")]
+    for backend, size, aa in configs:
+        if backend == "gl":
             r = Renderer(size, aa=aa)
+        else:
+            r = CpuRenderer(size, supersample=2 if aa == "ssaa4" else 1)
+        if True:  # noqa: SIM108 (one block per configuration)
             r._skeleton = MarkerSkeleton()
             r.render_markers(m.generate(params[0]))       # warm-up
             parts = {"models": 0.0, "skeleton": 0.0, "face_rig": 0.0, "draw": 0.0}
             wall0, cpu0 = time.perf_counter(), time.process_time()
-            for p in params:
+            for p in (params if backend == "gl" else params[::3]):
                 c0 = time.process_time()
                 mk = m.generate(p)
                 c1 = time.process_time()
@@ -84,10 +89,10 @@ def _speed_child(out_path: str) -> None:
             t0 = time.process_time()
             for p in params[:40]:
                 r.rig(m.generate(p)[50:])
-            parts["face_rig"] = (time.process_time() - t0) / min(40, len(params)) * len(params)
+            n = len(params) if backend == "gl" else len(params[::3])
+            parts["face_rig"] = (time.process_time() - t0) / min(40, len(params)) * n
             parts["draw"] -= parts["face_rig"]
-            n = len(params)
-            rows.append({"size": f"{size[0]}x{size[1]}", "aa": aa, "frames": n,
+            rows.append({"backend": backend, "size": f"{size[0]}x{size[1]}", "aa": aa, "frames": n,
                          "cpu_ms_per_frame": round(1000 * cpu / n, 2), "fps_cpu": round(n / cpu, 1),
                          "wall_ms_per_frame": round(1000 * wall / n, 2), "fps_wall": round(n / wall, 1),
                          **{f"{k}_ms": round(1000 * v / n, 2) for k, v in parts.items()}})
@@ -111,7 +116,7 @@ def speed(results: pathlib.Path) -> dict:
     with open(results / "speed.md", "w") as f:
         f.write(f"# Renderer speed, one core ({res['gl'].get('renderer', res['gl'])})\n\n")
         f.write("Whole decoder frame: 29 parameters -> models (113 markers) -> hand skeleton -> face rig "
-                "-> GL -> RGBA. CPU time per frame (the process is pinned to one CPU, llvmpipe without "
+                "-> drawing (gl: moderngl/EGL; cpu: the numpy + Pillow fallback) -> RGBA. CPU time per frame (the process is pinned to one CPU, llvmpipe without "
                 "threads); wall time on this shared machine for reference.\n\n")
         f.write("| " + " | ".join(cols) + " |\n|" + "---|" * len(cols) + "\n")
         for r in rows:
@@ -275,7 +280,7 @@ def main(results_dir: pathlib.Path) -> None:
     results.mkdir(parents=True, exist_ok=True)
     s = speed(results)
     for r in s["rows"]:
-        print(f"render {r['size']} {r['aa']}: {r['cpu_ms_per_frame']} ms/frame CPU ({r['fps_cpu']} fps), "
+        print(f"render {r['backend']} {r['size']} {r['aa']}: {r['cpu_ms_per_frame']} ms/frame CPU ({r['fps_cpu']} fps), "
               f"wall {r['wall_ms_per_frame']} ms")
     leg = legibility(results)
     if leg is not None:

@@ -45,6 +45,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fps", type=int, default=25, help="frames per second (default 25)")
     p.add_argument("--aa", choices=("fxaa", "msaa", "none"), default="fxaa",
                    help="anti-aliasing: FXAA pass (default, fast on a CPU), 4x multisampling, or none")
+    p.add_argument("--backend", choices=("auto", "gl", "cpu"), default=None,
+                   help="draw with OpenGL (EGL), on the CPU (no OpenGL needed; flat-shaded, slower), or "
+                        "auto: OpenGL when it works (default; also CUECAST_RENDER_BACKEND)")
     add_json(p)
 
 
@@ -79,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     from codec.errors import InputError
     from decoder.render import sheets
     from decoder.render.gl import GLUnavailable
-    from decoder.render.renderer import Renderer
+    from decoder.render.renderer import make_renderer
 
     try:
         if args.contact_sheet or args.mouth_sheet:
@@ -88,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
             if not os.path.isdir(folder):
                 raise InputError(f"{out}: the folder {folder} does not exist")
             cell = args.size if args.size != (360, 360) else (240, 240)
-            r = Renderer(cell, aa=args.aa)
+            r = make_renderer(cell, aa=args.aa, backend=args.backend)
             img = sheets.contact_sheet(r) if args.contact_sheet else sheets.mouth_sheet(r)
             try:
                 sheets.save_png(img, out)
@@ -103,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
         from decoder.render.drive import ScoreDriver
         from decoder.render.video import open_writer
         drv = ScoreDriver(score)
-        r = Renderer(args.size, aa=args.aa)
+        r = make_renderer(args.size, aa=args.aa, backend=args.backend)
         n = max(1, drv.duration_ms * args.fps // 1000)
         t0 = time.monotonic()
         quiet = getattr(args, "quiet", False)
@@ -119,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
     except GLUnavailable as e:
         raise InputError(f"no OpenGL here to draw with ({e}); install Mesa's libEGL (libegl1) or run on a "
                          f"machine with a GPU driver") from None
-    summary = {"output": args.output, "frames": n, "fps": args.fps, "size": list(args.size),
+    summary = {"output": args.output, "backend": "cpu" if type(r).__name__ == "CpuRenderer" else "gl", "frames": n, "fps": args.fps, "size": list(args.size),
                "duration_ms": drv.duration_ms, "keys": len(score.keys), "source": source,
                "render_s": round(el, 2), "frames_per_s": round(n / el, 1) if el > 0 else None}
     if args.json:

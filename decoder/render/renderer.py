@@ -519,3 +519,24 @@ def composite(rgba: np.ndarray, background=BACKGROUND) -> np.ndarray:
     a = rgba[..., 3:4].astype(np.float32) / 255.0
     bg = np.asarray(background, np.float32)
     return (rgba[..., :3].astype(np.float32) * a + bg * (1 - a) + 0.5).astype(np.uint8)
+
+
+def make_renderer(size=(360, 360), aa: str = "fxaa", backend: str | None = None, **kw):
+    """The GL renderer where OpenGL works, else the CPU fallback (``cpu.CpuRenderer``).
+
+    backend: "gl", "cpu" or "auto" (default: ``CUECAST_RENDER_BACKEND``, else auto).
+    """
+    import logging
+    from .gl import requested_backend
+    want = backend or requested_backend()
+    if want == "cpu":
+        from .cpu import CpuRenderer
+        return CpuRenderer(size, **kw)
+    try:
+        return Renderer(size, aa=aa, **kw)
+    except GLUnavailable as e:
+        if want == "gl":
+            raise
+        logging.getLogger(__name__).warning("no OpenGL here (%s): drawing on the CPU (flat-shaded, slower)", e)
+        from .cpu import CpuRenderer
+        return CpuRenderer(size, **kw)
