@@ -136,36 +136,43 @@ def write_programme(src: str | os.PathLike, out: str | os.PathLike, *,
         v_in = n_input
         n_input += 1
 
-    maps: list[str] = []
-    report = MuxReport(output=str(out), format=fmt)
-    o = 0
-    for s in info.streams:
-        if is_mp4_chapter_track(info, s):
-            continue
-        if a_src is not None and s.index == a_src.index:
-            maps += ["-map", f"{a_in}:a:0", *audio_args(s, ast, o, src), *place_filter(s, o, "asetpts"),
-                     f"-map_metadata:s:{o}", f"0:s:{s.index}", f"-disposition:{o}", disposition_flags(s)]
-            action = "re-encoded (marked audio)"
-        elif v_src is not None and s.index == v_src.index:
-            maps += ["-map", f"{v_in}:v:0", *video_args(s, vst, o, src), *place_filter(s, o, "setpts"),
-                     f"-map_metadata:s:{o}", f"0:s:{s.index}", f"-disposition:{o}", disposition_flags(s)]
-            if vst.frame_rate:
-                maps += [f"-r:{o}", f"{vst.frame_rate.numerator}/{vst.frame_rate.denominator}"]
-            action = "re-encoded (marked video)"
-        else:
-            maps += ["-map", f"0:{s.index}", f"-c:{o}", "copy", f"-map_metadata:s:{o}", f"0:s:{s.index}"]
-            action = "copied"
-        report.streams.append({"output_index": o, "input_index": s.index, "kind": s.kind,
-                               "codec": s.codec, "action": action})
-        o += 1
-    # -copyts: the copied streams keep their timestamps exactly; the piped streams are placed
-    # at their original stream's start (a setpts filter), so sync holds to the sample
-    globals_ = ["-copyts", "-map_metadata", "0", "-map_chapters", "0", "-copy_unknown", "-max_muxing_queue_size", "4096"]
-    if fmt == "mpegts":
-        # the input's timestamps already hold the transport stream's mux delay: add none again
-        globals_ += ["-muxdelay", "0", "-muxpreload", "0"]
-    if fmt in ("mp4", "mov"):
-        globals_ += ["-movflags", "+faststart"] if has_faststart(src) else []
+    try:
+        maps: list[str] = []
+        report = MuxReport(output=str(out), format=fmt)
+        o = 0
+        for s in info.streams:
+            if is_mp4_chapter_track(info, s):
+                continue
+            if a_src is not None and s.index == a_src.index:
+                maps += ["-map", f"{a_in}:a:0", *audio_args(s, ast, o, src), *place_filter(s, o, "asetpts"),
+                         f"-map_metadata:s:{o}", f"0:s:{s.index}", f"-disposition:{o}", disposition_flags(s)]
+                action = "re-encoded (marked audio)"
+            elif v_src is not None and s.index == v_src.index:
+                maps += ["-map", f"{v_in}:v:0", *video_args(s, vst, o, src), *place_filter(s, o, "setpts"),
+                         f"-map_metadata:s:{o}", f"0:s:{s.index}", f"-disposition:{o}", disposition_flags(s)]
+                if vst.frame_rate:
+                    maps += [f"-r:{o}", f"{vst.frame_rate.numerator}/{vst.frame_rate.denominator}"]
+                action = "re-encoded (marked video)"
+            else:
+                maps += ["-map", f"0:{s.index}", f"-c:{o}", "copy", f"-map_metadata:s:{o}", f"0:s:{s.index}"]
+                action = "copied"
+            report.streams.append({"output_index": o, "input_index": s.index, "kind": s.kind,
+                                   "codec": s.codec, "action": action})
+            o += 1
+        # -copyts: the copied streams keep their timestamps exactly; the piped streams are placed
+        # at their original stream's start (a setpts filter), so sync holds to the sample
+        globals_ = ["-copyts", "-map_metadata", "0", "-map_chapters", "0", "-copy_unknown", "-max_muxing_queue_size", "4096"]
+        if fmt == "mpegts":
+            # the input's timestamps already hold the transport stream's mux delay: add none again
+            globals_ += ["-muxdelay", "0", "-muxpreload", "0"]
+        if fmt in ("mp4", "mov"):
+            globals_ += ["-movflags", "+faststart"] if has_faststart(src) else []
+    except BaseException:
+        for f in feeders:                         # nothing started yet: close the pipes we made
+            f.f.close()
+        for fd in child_fds:
+            os.close(fd)
+        raise
 
     part_ctx = atomic_output(out)
     with part_ctx as part:
