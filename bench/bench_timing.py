@@ -9,6 +9,10 @@ over a music-like bed (chords, bass, drums) or a noise bed at a
 speech-to-bed ratio drawn per programme; subtitles derived from it with
 start and end shifted by up to +-400 ms, consecutive utterances merged into
 one cue, and (``condense``) words dropped from the subtitle text.
+Two conditions go further from what the test voices share with the
+aligner's espeak-ng references: ``varied+room`` (piecewise tempo warps of
+0.8-1.25x, spectral tilt, a synthetic room) and ``AAC 96k`` (the mix through
+AAC at 96 kb/s and back, read as ``cuecast score --media`` reads it).
 
 The unit tests reuse ``make_programme`` on short programmes.
 
@@ -174,12 +178,58 @@ def noise_bed(n: int, rng: np.random.Generator, sr: int = SR) -> np.ndarray:
     return x * wander.astype(np.float32)
 
 
+# --- what makes the test speech unlike espeak's ----------------------------------
+
+def tempo_warp(x: np.ndarray, rng: np.random.Generator):
+    """Piecewise tempo change (0.8-1.25x over 250-700 ms pieces); returns y and the input->output map."""
+    n = len(x)
+    bounds = [0]
+    while bounds[-1] < n:
+        bounds.append(min(n, bounds[-1] + int(rng.uniform(0.25, 0.7) * SR)))
+    b = np.asarray(bounds, np.float64)
+    rates = rng.uniform(0.8, 1.25, len(b) - 1)
+    ob = np.concatenate([[0.0], np.cumsum(np.diff(b) / rates)])
+    t_in = np.interp(np.arange(int(ob[-1])), ob, b)
+    y = np.interp(t_in, np.arange(n), x).astype(np.float32)
+
+    def fwd(s: float) -> float:
+        return float(np.interp(s, b, ob))
+    return y, fwd
+
+
+def tilt(x: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """A first-order spectral tilt: from dull (low-pass) to bright (pre-emphasis)."""
+    from scipy.signal import lfilter
+    a = rng.uniform(-0.6, 0.7)
+    y = lfilter([1.0, -a], [1.0], x) if a > 0 else lfilter([1.0 + a], [1.0, a], x)
+    return (y * np.sqrt(np.mean(x ** 2) / (np.mean(y ** 2) + 1e-12))).astype(np.float32)
+
+
+def room(x: np.ndarray, rng: np.random.Generator, sr: int) -> np.ndarray:
+    """A synthetic room: direct sound, then an exponentially decaying noise tail."""
+    from scipy.signal import fftconvolve
+    rt60 = rng.uniform(0.3, 0.7)
+    t = np.arange(int(rt60 * sr)) / sr
+    h = rng.standard_normal(len(t)) * np.exp(-6.9 * t / rt60)
+    h[: int(0.003 * sr)] = 0
+    h *= 0.5 / np.sqrt(np.sum(h ** 2))  # direct-to-reverberant about +6 dB
+    h[0] = 1.0
+    return fftconvolve(x, h)[: len(x)].astype(np.float32)
+
+
 # --- programmes --------------------------------------------------------------
 
 def make_programme(seed: int, duration_s: float = 30, bed: str = "music", snr_db: float | None = None,
                    shift_ms: int = 400, merge_prob: float = 0.3, condense_prob: float = 0.0,
-                   sentences: list[str] | None = None, sr: int = SR) -> Programme:
-    """A programme with ground truth (see the module doc)."""
+                   sentences: list[str] | None = None, sr: int = SR, vary: bool = False) -> Programme:
+    """A programme with ground truth (see the module doc).
+
+    ``vary``: break what the test voices share with the aligner's espeak-ng
+    references -- each utterance's tempo is warped piecewise (250-700 ms
+    pieces at 0.8-1.25x, the truth warped with it), its spectrum tilted, and
+    the speech track goes through a synthetic room (reverberation time
+    0.3-0.7 s).
+    """
     from encoder import speech
     SR = sr  # noqa: N806 -- the whole programme at this rate
     rng = np.random.default_rng(seed)
@@ -200,13 +250,21 @@ def make_programme(seed: int, duration_s: float = 30, bed: str = "music", snr_db
         a0 = ph[0][1]
         b0 = ph[-1][2]
         x = sp.samples[a0:b0]
+        fwd = None
+        if vary:
+            x, fwd = tempo_warp(x, rng)
+            x = tilt(x, rng)
         if pos + len(x) > n_total - SR // 2:
             break
         gain = 10 ** (rng.uniform(-4, 2) / 20)  # speakers' levels vary
         speech_track[pos:pos + len(x)] += gain * x
+        if fwd is not None:
+            ph = [(s, int(fwd(a - a0)) + a0, int(fwd(b - a0)) + a0) for s, a, b in ph]
         phon = [(s, (pos + a - a0) * 1000 // SR, (pos + b - a0) * 1000 // SR) for s, a, b in ph]
         utts.append(Utterance(text, voice, rate, phon[0][1], phon[-1][2], phon))
         pos += len(x) + int(rng.uniform(0.3, 2.5) * SR)
+    if vary:
+        speech_track = room(speech_track, rng, SR)
     # mix: speech at about -23 dBFS while active, the bed below it by snr_db
     active = np.concatenate([speech_track[u.start_ms * SR // 1000:u.end_ms * SR // 1000] for u in utts]) \
         if utts else speech_track
@@ -284,26 +342,44 @@ def _stats(e: np.ndarray) -> dict:
 
 
 CONDITIONS = [
-    # name, bed, snr (None: drawn per programme), merge, condense, seeds
-    ("music", "music", None, 0.3, 0.0, (101, 102, 103)),
-    ("noise", "noise", None, 0.3, 0.0, (201, 202, 203)),
-    ("clean", "none", None, 0.3, 0.0, (301,)),
-    ("condensed", "music", None, 0.3, 0.6, (401, 402)),
-    ("music 0 dB", "music", 0.0, 0.3, 0.0, (501, 502)),
-    ("music 5 dB", "music", 5.0, 0.3, 0.0, (511, 512)),
-    ("noise 5 dB", "noise", 5.0, 0.3, 0.0, (521, 522)),
+    # name, bed, snr (None: drawn per programme), merge, condense, vary, AAC round trip, seeds
+    ("music", "music", None, 0.3, 0.0, False, False, (101, 102, 103)),
+    ("noise", "noise", None, 0.3, 0.0, False, False, (201, 202, 203)),
+    ("clean", "none", None, 0.3, 0.0, False, False, (301,)),
+    ("condensed", "music", None, 0.3, 0.6, False, False, (401, 402)),
+    ("varied+room", "music", 10.0, 0.3, 0.0, True, False, (701, 702, 703)),
+    ("AAC 96k", "music", None, 0.3, 0.0, False, True, (801, 802)),
+    ("music 0 dB", "music", 0.0, 0.3, 0.0, False, False, (501, 502)),
+    ("music 5 dB", "music", 5.0, 0.3, 0.0, False, False, (511, 512)),
+    ("noise 5 dB", "noise", 5.0, 0.3, 0.0, False, False, (521, 522)),
 ]
+#: the conditions pooled into the headline figure
+POOLED = ("music", "noise", "clean", "condensed", "varied+room", "AAC 96k")
 PROGRAMME_S = 60
+
+
+def aac_round_trip(P: Programme, work: pathlib.Path) -> Programme:
+    """The programme's audio through AAC at 96 kb/s stereo and back (16 kHz mono, as `--media` reads it)."""
+    import soundfile as sf
+    from codec.media import run_ffmpeg
+    from encoder import timing as etiming
+    wav, aac = work / "rt.wav", work / "rt.m4a"
+    sf.write(wav, P.samples, P.sample_rate)
+    run_ffmpeg(["-i", str(wav), "-ac", "2", "-c:a", "aac", "-b:a", "96k", str(aac)], "bench: AAC encode")
+    x, sr = etiming.load_audio(str(aac))
+    return Programme(x, sr, P.utterances, P.cues, P.bed, P.snr_db, dict(P.info, aac=True))
 
 
 def accuracy(results_dir: pathlib.Path, work: pathlib.Path) -> tuple[list[dict], dict]:
     rows, pooled_a, pooled_d, hist = [], [], [], {}
-    for name, bed, snr, merge, condense, seeds in CONDITIONS:
+    for name, bed, snr, merge, condense, vary, aac, seeds in CONDITIONS:
         ea_all, ed_all, n_cues, n_fb = [], [], 0, 0
         snrs = []
         for seed in seeds:
             P = make_programme(seed, PROGRAMME_S, bed=bed, snr_db=snr, merge_prob=merge,
-                               condense_prob=condense)
+                               condense_prob=condense, vary=vary)
+            if aac:
+                P = aac_round_trip(P, work)
             snrs.append(P.snr_db)
             sa, rep = score_programme(P, work, f"p{seed}")
             sd, _ = score_programme(P, work, f"p{seed}", audio=False)
@@ -314,7 +390,7 @@ def accuracy(results_dir: pathlib.Path, work: pathlib.Path) -> tuple[list[dict],
             n_fb += len(rep.cues) - rep.n_audio
         ea, ed = np.concatenate(ea_all), np.concatenate(ed_all)
         hist[name] = (ea, ed)
-        if name in ("music", "noise", "clean", "condensed"):
+        if name in POOLED:
             pooled_a.append(ea)
             pooled_d.append(ed)
         a, d = _stats(ea), _stats(ed)
@@ -329,8 +405,8 @@ def accuracy(results_dir: pathlib.Path, work: pathlib.Path) -> tuple[list[dict],
               f"{n_fb}/{n_cues} fallbacks", flush=True)
     pa, pd = np.concatenate(pooled_a), np.concatenate(pooled_d)
     headline = {"audio": _stats(pa), "duration": _stats(pd),
-                "material": "music, noise, clean and condensed conditions pooled (SNR drawn 6-18 dB music, "
-                            "8-22 dB noise), 60 s programmes"}
+                "material": "conditions " + ", ".join(POOLED) + " pooled (SNR drawn 6-18 dB music, "
+                            "8-22 dB noise; varied+room at 10 dB), 60 s programmes"}
     _plot_errors(results_dir / "timing_errors.png", hist)
     return rows, headline
 
@@ -475,7 +551,7 @@ def main(results_dir: pathlib.Path) -> None:
         w.writerows(vrows)
     a, d = headline["audio"], headline["duration"]
     md = ["# Timing: phoneme-onset error (`make bench`, bench/bench_timing.py)", "",
-          f"Pooled ({headline['material']}):", "",
+          f"Pooled: {headline['material']}.", "",
           "| method | phonemes | median (ms) | 95th pct (ms) | within 50 ms |", "|---|---|---|---|---|",
           f"| audio alignment | {a['n']} | {a['median_ms']:.0f} | {a['p95_ms']:.0f} | {a['within_50ms']:.1%} |",
           f"| duration model alone | {d['n']} | {d['median_ms']:.0f} | {d['p95_ms']:.0f} | {d['within_50ms']:.1%} |",
