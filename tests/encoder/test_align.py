@@ -9,7 +9,7 @@ from encoder import align
 
 @pytest.fixture(scope="module")
 def music():
-    P = make_programme(21, 22, bed="music", snr_db=8)
+    P = make_programme(21, 22, bed="music", snr_db=8, vary=True)
     return P, align.ProgrammeAudio(P.samples, P.sample_rate)
 
 
