@@ -22,8 +22,11 @@ How a key is read, from the chart alone (``shared/reference/lpc-chart.md``):
   anatomical anchors taken from the face mesh: the cuer's right mouth corner,
   the chin, the right cheekbone, the throat below the chin, and the side
   (beside the right jaw, off the face).
-When the hand is not found in the whole picture, the detector looks again in
-the picture's lower-left two thirds, enlarged (where a right hand cues).
+The detector looks at the picture upright and turned by +-20 and +-40 degrees
+(mediapipe's landmarks depend on how upright a hand is) and keeps the shape
+most looks agree on, and the least turned look that gives it for the
+placement; when no look finds a hand, it looks again at the picture's
+lower-left two thirds, enlarged (where a right hand cues).
 """
 
 from __future__ import annotations
@@ -133,6 +136,31 @@ def classify_placement(tip: np.ndarray, face: np.ndarray) -> tuple[int, float, l
     return order[0], d[order[1]] - d[order[0]], t.tolist()
 
 
+#: the picture is also shown turned by these angles (degrees): mediapipe's landmarks depend on how
+#: upright the hand is, and the shape most looks agree on is kept
+ROTATIONS = (0, 20, -20, 40, -40)
+
+
+def _looks(hands, img: np.ndarray) -> list:
+    """(angle, (21, 2) landmarks in the picture's pixels) for each rotation in which a hand is found."""
+    from PIL import Image
+    h, w = img.shape[:2]
+    im = Image.fromarray(img)
+    bg = tuple(int(v) for v in img[0, 0])
+    out = []
+    for ang in ROTATIONS:
+        r = hands.process(np.asarray(im.rotate(ang, resample=Image.BICUBIC, fillcolor=bg)) if ang else img)
+        if not r.multi_hand_landmarks:
+            continue
+        lm = np.array([[p.x * w, p.y * h] for p in r.multi_hand_landmarks[0].landmark])
+        # back into the unturned picture (PIL turns counter-clockwise about the centre)
+        t = np.radians(ang)
+        c, s = np.cos(t), np.sin(t)
+        d = lm - (w / 2, h / 2)
+        out.append((ang, np.c_[c * d[:, 0] - s * d[:, 1], s * d[:, 0] + c * d[:, 1]] + (w / 2, h / 2)))
+    return out
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     manifest, out_path = argv[0], argv[1]
@@ -151,18 +179,21 @@ def main(argv=None) -> int:
         if rf.multi_face_landmarks:
             face = np.array([[p.x * w, p.y * h] for p in rf.multi_face_landmarks[0].landmark])
             res["face_found"] = True
-        lm = None
-        rh = hands.process(img)
-        if rh.multi_hand_landmarks:
-            lm = np.array([[p.x * w, p.y * h] for p in rh.multi_hand_landmarks[0].landmark])
-        else:
+        looks = _looks(hands, img)
+        if not looks:
             # a second look, closer: the lower-left two thirds, enlarged twice (where a right hand cues)
             y0, x1 = h // 3, 2 * w // 3
             crop = np.array(Image.fromarray(img[y0:, :x1]).resize((2 * x1, 2 * (h - y0)), Image.BICUBIC))
-            rh = hands.process(crop)
-            if rh.multi_hand_landmarks:
-                lm = np.array([[p.x * x1, y0 + p.y * (h - y0)] for p in rh.multi_hand_landmarks[0].landmark])
-                res["second_look"] = True
+            looks = [(a, np.c_[l[:, 0] / 2, y0 + l[:, 1] / 2]) for a, l in _looks(hands, crop)]
+            res["second_look"] = bool(looks)
+        lm = None
+        if looks:
+            votes = [(a, l, classify_shape(hand_features(l))[0]) for a, l in looks]
+            shapes = [v[2] for v in votes]
+            # the shape most looks agree on; between equals, the one seen least rotated
+            best = max(set(shapes), key=lambda s: (shapes.count(s), -min(abs(v[0]) for v in votes if v[2] == s)))
+            a, lm, _ = min((v for v in votes if v[2] == best), key=lambda v: abs(v[0]))
+            res["votes"] = {str(v[0]): v[2] for v in votes}
         if lm is not None:
             res["hand_found"] = True
             f = hand_features(lm)
