@@ -1,0 +1,77 @@
+"""How good is a synthesis: the recognizer on the synthesized markers, and the kinematics.
+
+input:  Tracks at 120 Hz (the recognizer's rate), the models, a recognizer
+        (``codec.cuer.recognize``, trained on the labelled targets of corpus
+        3 recordings: it never sees the synthesizer);
+output: the intended keys, the keys recognized at their targets, shape and
+        placement accuracy, the largest marker speed and acceleration and
+        how they compare with the corpus's 99.9th percentiles.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..cuer import RATE_HZ
+from .kinematics import marker_kinematics
+
+#: corpus 3 sentences the default recognizer is trained on (their labelled targets)
+RECOGNIZER_SENTENCES = tuple(range(0, 24))
+_RECOGNIZER: dict = {}
+
+
+def recognizer(key: bytes | None = None, sentences=RECOGNIZER_SENTENCES):
+    """The recognizer of codec.cuer.recognize: the shipped one if it has ``load()``, else trained
+    on the labelled targets of corpus 3 recordings (kept for the process)."""
+    from ..cuer import recognize
+    if hasattr(recognize, "load"):
+        try:
+            return recognize.load()
+        except Exception:           # no shipped recognizer yet: train one below
+            pass
+    from .. import rng as crng
+    from ..cuer import corpus
+    key = crng.DEFAULT_KEY if key is None else key
+    ck = (key, tuple(sentences))
+    if ck not in _RECOGNIZER:
+        _RECOGNIZER[ck] = recognize.train(corpus.corpus3(sentences, key))
+    return _RECOGNIZER[ck]
+
+
+def recognize_keys(tracks, markers, rec) -> tuple[list[list[int]], list[list[int]], np.ndarray, np.ndarray]:
+    """(intended, recognized) [shape, placement] at each key's target, and the probabilities per frame."""
+    if tracks.fps != RATE_HZ:
+        raise ValueError(f"recognition runs on {RATE_HZ} Hz tracks, these are {tracks.fps} fps")
+    ps, pp = rec.probabilities(markers, stride=1)[:2]
+    intended, found = [], []
+    n = len(markers)
+    for k in tracks.keys:
+        i = int(round(k.placement_target_ms * RATE_HZ / 1000))
+        j = int(round(k.shape_target_ms * RATE_HZ / 1000))
+        if not (0 <= i < n and 0 <= j < n):
+            continue
+        intended.append([int(k.shape), int(k.placement)])
+        found.append([int(ps[j].argmax()), int(pp[i].argmax())])
+    return intended, found, ps, pp
+
+
+def report(tracks, models, rec, corpus_meta: dict | None = None) -> dict:
+    """The `cuecast synth --json` figures for 120 Hz tracks."""
+    m = tracks.markers(models)
+    intended, found, _, _ = recognize_keys(tracks, m, rec)
+    sp, ac = marker_kinematics(m, tracks.fps)
+    n = max(len(intended), 1)
+    out = {
+        "keys_intended": intended,
+        "keys_recognized": found,
+        "shape_accuracy": sum(a[0] == b[0] for a, b in zip(intended, found)) / n,
+        "placement_accuracy": sum(a[1] == b[1] for a, b in zip(intended, found)) / n,
+        "max_speed_mm_s": float(sp.max()) if len(sp) else 0.0,
+        "max_accel_mm_s2": float(ac.max()) if len(ac) else 0.0,
+    }
+    if corpus_meta:
+        for k in ("corpus_speed_p999_mm_s", "corpus_accel_p999_mm_s2"):
+            if k in corpus_meta:
+                out[k] = corpus_meta[k]
+    out["dikeys_replaced"] = [list(r) for r in tracks.replacements]
+    return out

@@ -1,0 +1,60 @@
+"""Anticipatory smoothing (Bailly 2002; the paper's §V A and Fig. 10).
+
+input:  concatenated unit tracks, each unit's position in time (which unit a
+        frame belongs to, and how far into it, 0..1) and the jump at the end
+        of every unit (start of the next unit minus end of this one);
+output: the tracks with the jump taken up gradually *within the preceding
+        unit*, so that its final target coincides with the onset of the
+        current one. The start of each unit is left as it is: a unit's start
+        is the recorded realization of the key both units share.
+
+The paper interpolates linearly; ``ramp="smooth"`` (the default) lets the
+correction in and out with zero slope (3 s^2 - 2 s^3), so that the joined
+track has no speed jump at the join either.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+RAMPS = ("linear", "smooth")
+
+
+def ramp(s, kind: str = "smooth") -> np.ndarray:
+    s = np.clip(np.asarray(s, float), 0.0, 1.0)
+    if kind == "linear":
+        return s
+    if kind == "smooth":
+        return s * s * (3.0 - 2.0 * s)
+    raise ValueError(f"unknown ramp {kind!r}; use one of {', '.join(RAMPS)}")
+
+
+def anticipatory(values: np.ndarray, segment: np.ndarray, progress: np.ndarray, end_jumps: np.ndarray,
+                 start_jumps: np.ndarray | None = None, kind: str = "smooth") -> np.ndarray:
+    """values (n, d) + ramp(progress) * end_jumps[segment] (+ (1 - ramp) * start_jumps[segment])."""
+    w = ramp(progress, kind)
+    out = values + w[:, None] * end_jumps[segment]
+    if start_jumps is not None:
+        out = out + (1.0 - w)[:, None] * start_jumps[segment]
+    return out
+
+
+def join_values(starts: np.ndarray, ends: np.ndarray, start_is_right) -> np.ndarray:
+    """The value each join takes: the next unit's start (the paper), or the previous unit's end where
+    the next unit's first key (phoneme) is itself a replacement and the previous unit's is not."""
+    v = starts[1:].copy()
+    ok = np.asarray(start_is_right, bool)
+    for i in range(len(v)):
+        if not ok[i + 1]:
+            v[i] = ends[i]
+    return v
+
+
+def jumps(starts: np.ndarray, ends: np.ndarray, start_is_right) -> tuple[np.ndarray, np.ndarray]:
+    """(end jumps, start jumps) per unit so that every join lands on its join value."""
+    v = join_values(starts, ends, start_is_right)
+    ej = np.zeros_like(ends)
+    sj = np.zeros_like(starts)
+    ej[:-1] = v - ends[:-1]
+    sj[1:] = v - starts[1:]
+    return ej, sj

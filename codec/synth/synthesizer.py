@@ -1,0 +1,178 @@
+"""Score -> parameter tracks: dikeys for the hand and head, diphones for the lips.
+
+    Synthesizer(models, dictionary).synthesize(score, fps) -> Tracks
+
+input:  a ``codec.score.Score`` (keys with shape and placement onset/target
+        times; phonemes with times), an output frame rate (120 for analysis,
+        25/30/50/60 for video);
+output: ``Tracks``: (n, 29) parameters at frames i * 1000 / fps ms, in the
+        order of ``codec.cuer.PARAM_SLICES`` (pmH 5, paH 12, pmF 5, paF 7),
+        the units used (and which were replacements), and the markers
+        through the models on demand.
+
+Steps: the key sequence gets the rest key at both ends (the hand starts and
+ends at rest); each successive pair of keys takes a dikey (select.py), each
+successive pair of phonemes (with silences) a diphone; every unit is warped
+(warp.py) so that its first target, the middle of its transition and its
+second target fall on the score's previous target, onset and target (hand
+shape on the shape times, hand and head motion on the placement times;
+diphones: middle of a phoneme, boundary, middle of the next); the units are
+concatenated at the targets and, unless ``smooth=False``, smoothed by the
+anticipatory procedure (smooth.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import chart
+from ..cuer import N_PARAMS, PARAM_SLICES
+from ..errors import InputError
+from ..score import KeyGesture, Score
+from . import dictionary as D
+from .select import Selector
+from .smooth import anticipatory, jumps
+from .warp import anchors, monotone_map, resample_grid
+
+#: the hand leaves rest this long before the first key's onset, and rests this long after the end
+LEAD_REST_MS = 350
+TAIL_MS = 400
+SHAPE_COLS = np.r_[5:17]
+MOTION_COLS = np.r_[0:5, 17:22]
+FACE_COLS = np.r_[22:29]
+
+
+@dataclass
+class Tracks:
+    fps: int
+    params: np.ndarray                       # (n, 29) float64
+    keys: list[KeyGesture] = field(default_factory=list)       # the key sequence synthesized (rests included)
+    dikeys: list[tuple[str, str]] = field(default_factory=list)    # (wanted, used) codes per dikey
+    diphones: list[tuple[str, str]] = field(default_factory=list)  # (wanted, used) per diphone
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.params)
+
+    @property
+    def times_ms(self) -> np.ndarray:
+        """Frame times rounded to the ms (frame i at i * 1000 / fps)."""
+        return (np.arange(self.n_frames) * 1000 + self.fps // 2) // self.fps
+
+    def part(self, name: str) -> np.ndarray:
+        return self.params[:, PARAM_SLICES[name]]
+
+    def markers(self, models) -> np.ndarray:
+        """(n, 113, 3) markers: hand (50) then face (63), mm."""
+        from ..cuer.fitting import single_thread
+        with single_thread():
+            return models.generate(self.params)
+
+    @property
+    def replacements(self) -> list[tuple[str, str]]:
+        return [(w, u) for w, u in self.dikeys if w != u]
+
+
+def key_sequence(score: Score) -> list[KeyGesture]:
+    """The score's keys with a rest key before the first and after the last (if missing)."""
+    ks = [k for k in score.keys]
+    if not ks:
+        return []
+    out = list(ks)
+    first = ks[0]
+    if first.kind != "rest":
+        on = min(first.shape_onset_ms, first.placement_onset_ms)
+        t = max(0, on - LEAD_REST_MS)
+        out.insert(0, KeyGesture(chart.REST, chart.REST, "rest", [], "", -1, first.group, 0, t, on, 0, t, on))
+    last = out[-1]
+    if last.kind != "rest":
+        t0 = max(last.shape_offset_ms, last.placement_offset_ms, last.placement_target_ms + 100)
+        out.append(KeyGesture(chart.REST, chart.REST, "rest", [], "", -1, last.group,
+                              last.shape_offset_ms, t0 + 200, t0 + 400, last.placement_offset_ms, t0 + 200, t0 + 400))
+    return out
+
+
+class Synthesizer:
+    """Settings in the constructor, data to the method (see the module doc)."""
+
+    def __init__(self, models=None, dictionary: D.Dictionary | None = None, ramp: str = "smooth",
+                 onset_weight: float = 0.5):
+        if dictionary is None:
+            dictionary = D.load()
+        self.models = models
+        self.d = dictionary
+        self.sel = Selector(dictionary)
+        self.ramp = ramp
+        self.onset_weight = float(onset_weight)
+
+    def synthesize(self, score: Score, fps: int = 120, smooth: bool = True, end_ms: int | None = None) -> Tracks:
+        if not isinstance(fps, (int, np.integer)) or fps <= 0 or fps > 1000:
+            raise InputError(f"frame rate {fps!r}: give a whole number of frames per second (25, 30, 50, 60, 120)")
+        keys = key_sequence(score)
+        last_ph = score.phonemes[-1].end_ms if score.phonemes else 0
+        if end_ms is None:
+            end_ms = max([score.duration_ms, last_ph + TAIL_MS] + [k.placement_target_ms + TAIL_MS for k in keys[-1:]]
+                         + [k.shape_target_ms + TAIL_MS for k in keys[-1:]])
+        n = int(end_ms) * int(fps) // 1000 + 1
+        t = np.arange(n, dtype=float) * (1000.0 / fps)
+        params = np.zeros((n, N_PARAMS))
+        dk_log: list[tuple[str, str]] = []
+        if len(keys) >= 2:
+            wanted = [((a.shape, a.placement), (b.shape, b.placement)) for a, b in zip(keys, keys[1:])]
+            durs = [max(1, b.placement_target_ms - a.placement_target_ms) for a, b in zip(keys, keys[1:])]
+            choices = self.sel.dikeys(wanted, durs)
+            units = [self.d.dikeys[c.unit] for c in choices]
+            dk_log = [(D.key_code(*c.wanted[0]) + "-" + D.key_code(*c.wanted[1]),
+                       D.key_code(*c.used[0]) + "-" + D.key_code(*c.used[1])) for c in choices]
+            for cols, which in ((SHAPE_COLS, "shape"), (MOTION_COLS, "placement")):
+                tg = [float(getattr(k, f"{which}_target_ms")) for k in keys]
+                on = [float(getattr(k, f"{which}_onset_ms")) for k in keys]
+                segs = [(u.take, u.shape_ms if which == "shape" else u.place_ms, (tg[i], on[i + 1], tg[i + 1]),
+                         c.used[0] == c.wanted[0]) for i, (u, c) in enumerate(zip(units, choices))]
+                params[:, cols] = self._concatenate(segs, cols, t, smooth)
+        elif len(keys) == 1:
+            params[:, np.r_[0:22]] = self.d.placement_rest_row()[np.r_[0:22]]
+        # face: diphones between phoneme middles
+        dp_log: list[tuple[str, str]] = []
+        ph = [(chart.normalize(p.symbol), p.start_ms, p.end_ms, p.group) for p in score.phonemes]
+        if ph:
+            cs = D.phone_centres(ph, float(end_ms))
+            wanted = [(a[0], b[0]) for a, b in zip(cs, cs[1:])]
+            durs = [max(1.0, b[2] - a[2]) for a, b in zip(cs, cs[1:])]
+            choices = self.sel.diphones(wanted, durs)
+            segs = []
+            for (a, b), c in zip(zip(cs, cs[1:]), choices):
+                u = self.d.diphones[c.unit]
+                segs.append((u.take, u.times_ms, (a[2], (a[3] + b[1]) / 2, b[2]), c.used[0] == c.wanted[0]))
+            params[:, FACE_COLS] = self._concatenate(segs, FACE_COLS, t, smooth)
+            dp_log = [(f"{c.wanted[0]}{c.wanted[1]}", f"{c.used[0]}{c.used[1]}") for c in choices]
+        else:
+            params[:, FACE_COLS] = self.d.neutral_face()
+        return Tracks(int(fps), params, keys, dk_log, dp_log)
+
+    def _concatenate(self, segs, cols, t, smooth: bool) -> np.ndarray:
+        """Warp each unit onto its score span, put them end to end at the targets, smooth the joins."""
+        k = len(segs)
+        bounds = np.array([s[2][0] for s in segs] + [segs[-1][2][2]], float)
+        # keep the score's spans increasing (targets at the same ms: one ms apart)
+        for i in range(1, len(bounds)):
+            bounds[i] = max(bounds[i], bounds[i - 1] + 1.0)
+        seg = np.clip(np.searchsorted(bounds, t, side="right") - 1, 0, k - 1)
+        prog = np.clip((t - bounds[seg]) / (bounds[seg + 1] - bounds[seg]), 0.0, 1.0)
+        out = np.empty((len(t), len(cols)))
+        starts = np.empty((k, len(cols)))
+        ends = np.empty((k, len(cols)))
+        for i, (take, u_ms, s_ms, _) in enumerate(segs):
+            tk = self.d.takes[take].params[:, cols]
+            ua, sa = anchors(u_ms, (bounds[i], s_ms[1], bounds[i + 1]), self.onset_weight)
+            sel = seg == i
+            if np.any(sel):
+                out[sel] = resample_grid(tk, monotone_map(ua, sa, t[sel]))
+            se = resample_grid(tk, np.array([ua[0], ua[-1]]))
+            starts[i], ends[i] = se[0], se[1]
+        if smooth:
+            ej, sj = jumps(starts, ends, [s[3] for s in segs])
+            out = anticipatory(out, seg, prog, ej, sj, self.ramp)
+        return out
