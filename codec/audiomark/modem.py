@@ -1,16 +1,21 @@
-"""The audio modem: bytes in frames of its own, hidden under the masking threshold.
+"""The audio modem: bytes in frames of its own, hidden in the programme's sound.
 
-Method: spread-transform dither modulation (STDM) on MDCT coefficients
-normalised by a relative masking threshold (:class:`~.psycho.ShapingModel`),
-the same mark added to every channel (so a downmix keeps it), computed on the
-mid signal at the modem's internal rate.
+Method: spread-transform dither modulation (STDM) on MDCT coefficients of
+0.2-4.3 kHz, each normalised by the local spread energy S (a smoothed
+masking-model quantity both sides compute, so gain and loudness changes
+cancel), with spreading vectors tilted towards low frequencies; the same
+mark is added to every channel (a downmix keeps it), computed on the mid
+signal at the modem's internal rate (48 kHz; 44.1 kHz programmes are
+resampled for analysis and the mark resampled back).
 
-    embed:  mid -> MCLT -> threshold M -> v = Re(X)/sqrt(M)
-            per bit: p = <v_I, u>, move p to the lattice of the bit, v += (q - p) u
-            mark = IMDCT((v' - v) sqrt(M)) overlap-added, resampled, added to each channel
-    detect: mid -> sync search over every sample shift (8 transforms + phase
-            rotation for the fine shifts) and hop phase -> candidate frames
-            -> exact transform -> soft bits -> Viterbi -> CRC -> DetectedFrame
+    embed:  mid -> MCLT -> S, mask M -> v = Re(X)/sqrt(S)
+            per bit: p = <v_I, u>, q = nearest point of the bit's lattice,
+            v += (q - p) a / <a, u> with a = W u (W: 0 in silence, < 1 before onsets)
+            mark = IMDCT((v' - v) sqrt(S)) overlap-added, resampled, added to each channel
+    detect: mid -> sync search over every sample shift (4 transforms, phase
+            rotation and interpolation for the shifts between) and hop phase
+            -> candidate frames -> exact transform -> soft bits weighted by the
+            sync pilots -> Viterbi -> keyed CRC-32 -> DetectedFrame
 
 Both sides derive every random choice from one key by named streams
 (``codec.rng.generator(key, "audiomark/...")``).
@@ -41,10 +46,6 @@ class DetectedFrame:
     payload: bytes
     sync_score: float        # mean soft value along the sync word (1 = perfect, ~0 = unmarked)
     error_estimate: float    # share of raw coded bits that disagreed with the decoded frame
-
-    @property
-    def start_ms(self) -> int:
-        return -1  # set by the caller who knows the rate; kept for symmetry
 
     def as_dict(self, sample_rate: int) -> dict:
         return {"start_sample": self.start_sample, "time_ms": self.start_sample * 1000 // sample_rate,
@@ -263,7 +264,20 @@ class AudioModem:
         W = self._slot_weights(S, M)
         ok_s, ok_d = self._active(W)
         share = (ok_s.sum() + ok_d.sum()) / (ok_s.size + ok_d.size)
-        return bool(share >= p.usable_share), (X, S, W, ok_s, ok_d)
+        return bool(share >= p.usable_share and self._loud_enough(X)), (X, S, W, ok_s, ok_d)
+
+    def _loud_enough(self, X: np.ndarray) -> bool:
+        """Is the quietest fifth of the slot (in ~107 ms blocks) at least quiet_db in the band?
+
+        The band power of a hop is sum |X|^2 / 2N (white noise of variance s^2
+        gives s^2 n_bins / N). Below this level, noise a broadcast chain adds
+        at 30 dB under the programme buries the mark: such slots carry nothing.
+        """
+        p = self.params
+        band = slice(p.bin_lo, p.bin_lo + p.n_bins)
+        bp = (X[:, band].real ** 2 + X[:, band].imag ** 2).sum(axis=1) / (2 * p.hop)
+        blocks = np.convolve(bp, np.ones(10) / 10, "valid")
+        return bool(np.percentile(blocks, 20) >= 10 ** (p.quiet_db / 10))
 
     def _completeness(self, e: np.ndarray) -> np.ndarray:
         """How far a bit can be moved to its lattice point (1 = all the way) given its active energy e."""
@@ -322,12 +336,12 @@ class AudioModem:
         N, F = p.hop, p.frame_hops
         mark48 = np.zeros(len(x48))
         for s, data in slots:
-            ok, (X, M, W, ok_s, ok_d) = self._slot_usable(x48, s)
+            ok, (X, S, W, ok_s, ok_d) = self._slot_usable(x48, s)
             if check and not ok:
                 raise WatermarkError(f"the frame slot at {s * p.frame_samples / p.sample_rate:.2f} s is too quiet "
                                      f"to carry data (see `cuecast mark capacity`)")
             raw = self.frame_bits(data).reshape(F, p.data_bits_per_hop)
-            dC = self._modulate(X.real, M, W, raw, ok_s, ok_d)
+            dC = self._modulate(X.real, S, W, raw)
             t0 = 1 + s * F
             mark48 += mdct.imdct_ola(dC, N, len(x48), start=t0)
         mark = self._from_internal(mark48, len(np.asarray(audio)))
@@ -335,11 +349,11 @@ class AudioModem:
         out = a.astype(np.float64) + (mark[:, None] if a.ndim == 2 else mark)
         return np.clip(out, -1.0, 1.0).astype(a.dtype if a.dtype.kind == "f" else np.float32)
 
-    def _modulate(self, C, M, W, raw, ok_s, ok_d) -> np.ndarray:
-        """dC for one frame: input host MDCT C (F, N), threshold M, weights W, raw bits (F, nb)."""
+    def _modulate(self, C, S, W, raw) -> np.ndarray:
+        """dC for one frame: input host MDCT C (F, K), scale S, weights W, raw bits (F, nb); output the change."""
         p = self.params
         F = p.frame_hops
-        sc = np.sqrt(M)
+        sc = np.sqrt(S)
         dC = np.zeros_like(C)
         # sync
         sb = self.sync_bins

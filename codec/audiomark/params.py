@@ -56,6 +56,9 @@ class Params:
     # if that fraction, averaged over its bits, reaches usable_share
     min_active: float = 0.5
     usable_share: float = 0.95
+    # and only if the quietest fifth of it (107 ms blocks) reaches this band level (dBFS, 0.2-4.3 kHz):
+    # the embedder's rule for "quiet passages carry nothing" (programmes at -23 LUFS)
+    quiet_db: float = -49.0
     # detection: normalised sync score (mean soft value along the sync word)
     sync_threshold: float = 0.30
     pilot_hops: int = 3           # data reliability from the sync bits of +-3 hops
