@@ -77,22 +77,36 @@ def frame_times_ms(n: int, rate: int = RATE_HZ) -> np.ndarray:
     return (np.arange(n) * 1000 + rate // 2) // rate
 
 
-def _warped(t, T, M, V):
-    """Minimum-jerk moves between values V[k] held at times T[k], half-way at M[k] (k >= 1)."""
+def _warped(t, T, M, V, H=None):
+    """Values V[k] held around times T[k] (from T[k]-H[k] to T[k]+H[k]); between two holds a
+    minimum-jerk move whose half-way point is M[k] (k >= 1), where key k starts to dominate."""
     t = np.asarray(t, float)
+    H = np.zeros(len(T)) if H is None else np.asarray(H, float)
+    arr, dep = T - H, T + H
     out = np.empty((len(t),) + V.shape[1:])
+    # segment k: moving from V[k-1] (left at dep[k-1]) to V[k] (reached at arr[k])
     k = np.searchsorted(T, t, side="right")          # T[k-1] <= t < T[k]
     out[k == 0] = V[0]
     out[k == len(T)] = V[-1]
     mid = (k > 0) & (k < len(T))
     kk = k[mid]
-    t0, t1, m = T[kk - 1], T[kk], M[kk]
+    t0, t1, m = dep[kk - 1], arr[kk], M[kk]
     tt = t[mid]
     s = np.where(tt < m, 0.5 * (tt - t0) / np.maximum(m - t0, 1e-9), 0.5 + 0.5 * (tt - m) / np.maximum(t1 - m, 1e-9))
-    s = minimum_jerk(s)
+    s = minimum_jerk(np.clip(s, 0.0, 1.0))
     s = s.reshape(s.shape + (1,) * (V.ndim - 1))
     out[mid] = V[kk - 1] + s * (V[kk] - V[kk - 1])
     return out, k, s
+
+
+def _holds(T, M, share: float = 0.35):
+    """Half-width of the hold around each target: centred on it, within the moves on either side."""
+    T, M = np.asarray(T, float), np.asarray(M, float)
+    before = np.r_[np.inf, T[1:] - M[1:]]
+    after = np.r_[M[1:] - T[:-1], np.inf]
+    h = share * np.minimum(before, after)
+    h[~np.isfinite(h)] = 60.0
+    return np.clip(h, 0.0, 120.0)
 
 
 def _smooth_noise(rng, n, dims, rate, amp, fmin=0.1, fmax=0.6, n_sin=4):
@@ -253,10 +267,11 @@ def perform(groups: list[list[str]], rng: np.random.Generator, rate: int = RATE_
         palm_t[k] = world_pt - Rp @ tip_local
         prev_tip = world_pt
 
-    ang, _, _ = _warped(t, Ts, Ms, ang_k)
+    Hs, Hp = _holds(Ts, Ms), _holds(Tp, Mp)
+    ang, _, _ = _warped(t, Ts, Ms, ang_k, Hs)
     ang = ang + _smooth_noise(rng, n, 23, rate, 0.012, 1.0, 4.0)
     ang = handskel.clip(ang)
-    pos, kseg, s = _warped(t, Tp, Mp, palm_t)
+    pos, kseg, s = _warped(t, Tp, Mp, palm_t, Hp)
     # arch the path away from the face (toward the camera, +x) in proportion to the distance
     kk = np.clip(kseg, 1, nk - 1)
     dist = np.linalg.norm(palm_t[kk] - palm_t[kk - 1], axis=-1)
@@ -267,7 +282,6 @@ def perform(groups: list[list[str]], rng: np.random.Generator, rate: int = RATE_
     rv_k = matrix_to_rotvec(palm_R)
     # interpolate rotations relative to the previous key (no wrap-around)
     rot = np.empty((n, 3, 3))
-    rel, _, _ = _warped(t, Tp, Mp, np.zeros((nk, 3)))  # placeholder shape
     Rk = palm_R
     for k in range(nk + 1):
         sel = kseg == k
@@ -282,8 +296,8 @@ def perform(groups: list[list[str]], rng: np.random.Generator, rate: int = RATE_
             sk = ss[sel]
             rot[sel] = Rk[k - 1] @ rotvec_to_matrix(sk[:, None] * d)
     palm = pose(rot, pos)
-    ho, _, _ = _warped(t, Tp, Mp, head_off)
-    hn, _, _ = _warped(t, Tp, Mp, nod)
+    ho, _, _ = _warped(t, Tp, Mp, head_off, Hp)
+    hn, _, _ = _warped(t, Tp, Mp, nod, Hp)
     head = pose(rotvec_to_matrix(drift_r + hn), drift_t + ho)
 
     art = _viseme_track(ptimes, t, rng, n)

@@ -23,7 +23,7 @@ _FOLD = (1.35, 0.0, 1.65, 0.85)
 _T_FOLD = (0.75, 0.55, 0.75, 0.0, 0.7)       # folded across the palm, over the folded fingers
 _T_PINCH = (0.45, 0.7, 0.45, 0.05, 0.45)     # holding the folded index (shape 3)
 _T_EXT = (-0.35, 0.05, 0.0, 0.0, 0.05)       # out to the side (shapes 5, 6, 7)
-_T_FLAT = (0.55, 0.15, 0.35, 0.0, 0.25)      # against the side of the palm (shape 4)
+_T_FLAT = (0.7, 0.45, 0.6, 0.0, 0.5)         # folded into the palm under the fingers (shape 4)
 
 
 def _target(thumb, fingers, spreads=(0.0, 0.0, 0.0, 0.0), wrist=(0.0, 0.0)):
