@@ -269,11 +269,13 @@ def embed_file(src: str | os.PathLike, dst: str | os.PathLike, payload_source: P
     rep = repeat or default_repeat(info.fps_num, info.fps_den)
     fn = _payload_fn(payload_source, loop)
     vargs = list(encoder_args) if encoder_args is not None else encoder_args_for(info, preset)
-    itsoff = ["-itsoffset", f"{info.start_ms / 1000:.3f}"] if info.start_ms else []
-    enc = _FFmpeg([*itsoff, "-f", "rawvideo", "-pix_fmt", "yuv420p", "-s", f"{info.width}x{info.height}",
+    # timestamps as in the input (-copyts); the raw pipe starts at 0, so the video is moved to
+    # the input's video start (setpts: -itsoffset does not apply to a raw pipe under -copyts)
+    start = ["-filter:v:0", f"setpts=PTS+{info.start_ms}/1000/TB"] if info.start_ms else []
+    enc = _FFmpeg(["-copyts", "-f", "rawvideo", "-pix_fmt", "yuv420p", "-s", f"{info.width}x{info.height}",
                    "-r", f"{info.fps_num}/{info.fps_den}", "-i", "-", "-i", src,
                    "-map", "0:v:0", "-map", "1:a?", "-map", "1:s?", "-map_metadata", "1",
-                   "-c", "copy", *vargs, "-fps_mode", "passthrough", dst],
+                   "-c", "copy", *start, *vargs, "-fps_mode", "passthrough", dst],
                   f"{dst}: encoding", stdin=subprocess.PIPE)
     frames = packets = nbytes = 0
     modem_s = 0.0

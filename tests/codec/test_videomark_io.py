@@ -110,3 +110,18 @@ def test_payload_sources_bytes_once_function_and_iterable():
     it = _payload_fn(iter([b"1", b"2"]), loop=False)
     assert [it(0), it(1), it(2)] == [b"1", b"2", None]
     assert _payload_fn(lambda k: bytes([k]), loop=False)(7) == b"\x07"
+
+
+def test_a_transport_stream_keeps_its_audio_video_offset(marked, tmp_path):
+    from codec.media import run_ffmpeg
+    ts, out = tmp_path / "in.ts", tmp_path / "out.ts"
+    run_ffmpeg(["-i", str(marked[0]), "-c", "copy", "-f", "mpegts", str(ts)], "remux to TS")
+    embed_file(ts, out, b"ts", key=KEY, preset="ultrafast")
+
+    def offset(path):
+        with av.open(str(path)) as c:
+            v, a = c.streams.video[0], c.streams.audio[0]
+            return float(v.start_time * v.time_base - a.start_time * a.time_base)
+    assert probe(ts).start_ms > 0
+    assert abs(offset(out) - offset(ts)) < 0.002
+    assert len(detect_file(out, key=KEY)) == 50
