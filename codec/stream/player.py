@@ -13,8 +13,10 @@ Coding, per window and parameter j (``docs/stream.md`` has every bit):
   ``step_j = base_j * 2^((quality - 16) / 4)`` (``base_j`` per model version,
   ``codec/data/stream_p_steps.tsv``);
 - the first index coded as a signed integer, the next by its residual
-  against linear extrapolation of the two before (``2 i[k-1] - i[k-2]``;
-  ``i[k-1]`` for the second), in adaptive contexts per parameter group;
+  against the previous key (order 1) or the linear extrapolation of the two
+  before (order 2: ``2 i[k-1] - i[k-2]``; ``i[k-1]`` for the second), the
+  order chosen per window and group by the encoder, in adaptive contexts per
+  parameter group;
 - the decoder interpolates the frames between key frames with a cubic
   Hermite spline (Catmull-Rom slopes, one-sided at the ends).
 The distortion is whatever function the caller measures with
@@ -39,7 +41,7 @@ N_PARAMS = sum(n for _, n in GROUPS)
 GROUP_OF = np.repeat(np.arange(len(GROUPS)), [n for _, n in GROUPS])
 FPS_CODES = (25, 30, 50, 60, 100, 120, 24, 48)
 MAX_WINDOW_FRAMES = 255
-MAX_D = 8
+MAX_D = 32
 FRAME_MOD = 1 << 16
 N_QUALITY = 32
 
@@ -50,9 +52,10 @@ class PConfig:
     window_frames: int = 25     #: frames per window (packet): 500 ms at 50 Hz
     #: key-frame spacing in frames, one for all groups or one per group
     #: (hand motion, hand shape, head, face)
-    d: int | tuple[int, int, int, int] = (4, 4, 8, 3)
-    quality: int = 24           #: step multiplier 2^((quality - 16) / 4); lower is finer
-    model_version: int = 0
+    d: int | tuple[int, int, int, int] = (1, 1, 2, 1)
+    quality: int = 20           #: step multiplier 2^((quality - 16) / 4); lower is finer
+    #: 1: the shipped cuer models (codec/data/models/cuer.npz); 0: generic unit-scale parameters
+    model_version: int = 1
     source: int = 0             #: 0 synthesized, 1 human motion
 
 
@@ -179,7 +182,9 @@ def encode_window(x: np.ndarray, cfg: PConfig, nxt: np.ndarray | None, frame0: i
         if f_idx is not None:
             idx[0] = f_idx
         last[cols] = idx[-1]
-        _code_indices(e, idx, c, g)
+        order = _best_order(idx, g)
+        e.raw(order - 1)
+        _code_indices(e, idx, c, g, order)
     if out_last is not None:
         out_last.append(last)
     return e.finish()
@@ -192,14 +197,33 @@ for _name, _n in GROUPS:
     _a += _n
 
 
-def _code_indices(e, idx: np.ndarray, c, g: int) -> None:
+def _pred(idx: np.ndarray, k: int, j: int, order: int) -> int:
+    """Prediction of key k of parameter j: the previous key (order 1) or the line through the
+    two before (order 2; order 1 for the second key)."""
+    if order == 1 or k == 1:
+        return int(idx[k - 1, j])
+    return int(2 * idx[k - 1, j] - idx[k - 2, j])
+
+
+def _best_order(idx: np.ndarray, g: int) -> int:
+    """The encoder's choice of predictor for a group (the cheaper on its own contexts)."""
+    if len(idx) < 3:
+        return 1
+    sizes = []
+    for order in (1, 2):
+        e = Encoder()
+        _code_indices(e, idx, _contexts(), g, order)
+        sizes.append(e.w.bit_length)
+    return 1 if sizes[0] <= sizes[1] else 2
+
+
+def _code_indices(e, idx: np.ndarray, c, g: int, order: int = 2) -> None:
     K, P = idx.shape
     z, s, m = c[f"z{g}"][0], c[f"s{g}"][0], c[f"m{g}"]
     for j in range(P):
         e.sint(int(idx[0, j]), c["az"][0], c["as"][0], c["am"])
         for k in range(1, K):
-            pred = idx[k - 1, j] if k == 1 else 2 * idx[k - 1, j] - idx[k - 2, j]
-            e.sint(int(idx[k, j] - pred), z, s, m)
+            e.sint(int(idx[k, j]) - _pred(idx, k, j, order), z, s, m)
 
 
 def decode_window(payload: bytes, model_version_expected: int | None = None) -> tuple[PConfig, int, np.ndarray]:
@@ -227,12 +251,12 @@ def decode_window(payload: bytes, model_version_expected: int | None = None) -> 
         kf = key_frames(n, ds[g], has_next)
         K = len(kf)
         idx = np.zeros((K, len(cols)), np.int64)
+        order = d.raw() + 1
         z, s, m = c[f"z{g}"][0], c[f"s{g}"][0], c[f"m{g}"]
         for j in range(len(cols)):
             idx[0, j] = d.sint(c["az"][0], c["as"][0], c["am"])
             for k in range(1, K):
-                pred = idx[k - 1, j] if k == 1 else 2 * idx[k - 1, j] - idx[k - 2, j]
-                v = pred + d.sint(z, s, m)
+                v = _pred(idx, k, j, order) + d.sint(z, s, m)
                 if abs(v) > limit:
                     raise StreamError("P packet: parameter out of range")
                 idx[k, j] = v
@@ -303,6 +327,16 @@ def rate_bps(payloads: Sequence[bytes], n_frames: int, fps: int, overhead_bytes:
 def parameter_error(ref: np.ndarray, dec: np.ndarray) -> float:
     """Mean absolute parameter error (the default measure while no cuer model is given)."""
     return float(np.nanmean(np.abs(np.asarray(ref) - np.asarray(dec))))
+
+
+def default_distortion() -> tuple[Callable[[np.ndarray, np.ndarray], float], str]:
+    """Mean marker error (mm) through the shipped cuer models, else the parameter error."""
+    try:
+        from ..cuer import models
+        from .pmeasure import marker_error_fn
+        return marker_error_fn(models.load()), "mm"
+    except Exception:  # no trained models installed
+        return parameter_error, "parameter units"
 
 
 def measure(ref: np.ndarray, cfg: PConfig, distortion: Callable[[np.ndarray, np.ndarray], float]

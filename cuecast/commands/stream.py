@@ -102,9 +102,9 @@ def _unpack(a) -> int:
 def _stats_args(p):
     p.add_argument("score", help="gestural score (JSON)")
     p.add_argument("--track", help="model-parameter track (.npz with 'params' (frames, 29) and 'fps') for the P layer")
-    p.add_argument("--quality", type=int, default=24, help="P quantizer (0 finest .. 31 coarsest; default 24)")
-    p.add_argument("--d", type=int, nargs=4, default=[4, 4, 8, 3], metavar=("HM", "HS", "HEAD", "FACE"),
-                   help="P key-frame spacing in frames per group: hand motion, hand shape, head, face (default 4 4 8 3)")
+    p.add_argument("--quality", type=int, default=20, help="P quantizer (0 finest .. 31 coarsest; default 20)")
+    p.add_argument("--d", type=int, nargs=4, default=[1, 1, 2, 1], metavar=("HM", "HS", "HEAD", "FACE"),
+                   help="P key-frame spacing in frames per group: hand motion, hand shape, head, face (default 1 1 2 1)")
     add_json(p)
 
 
@@ -125,16 +125,22 @@ def _stats(a) -> int:
             raise InputError(f"{a.track}: not a parameter track (.npz with params and fps): {e}") from None
         res["p_track"] = a.track
     else:
-        # no track given: a stand-in cuer-like track driven by the score's keys and phonemes
         fps = 50
-        x = corpus.synthetic_track(score, fps, seed=0)
-        res["p_track"] = "synthetic stand-in (codec.stream.corpus.synthetic_track)"
-    cfg = player.PConfig(fps=fps, d=tuple(a.d), quality=a.quality)
-    dist = _marker_distortion()
+        try:  # the synthesizer's track for this score (what the P layer carries)
+            from codec.cuer import models
+            from codec.synth import Synthesizer
+            with Progress(None, "synthesizing"):
+                x = Synthesizer(models.load()).synthesize(score, fps=fps).params
+            res["p_track"] = "codec.synth at 50 fps"
+        except Exception as e:  # no trained models or dictionary installed
+            x = corpus.synthetic_track(score, fps, seed=0)
+            res["p_track"] = f"synthetic stand-in (codec.synth unavailable: {type(e).__name__})"
+    dist, unit = player.default_distortion()
+    cfg = player.PConfig(fps=fps, d=tuple(a.d), quality=a.quality, model_version=1 if unit == "mm" else 0)
     with Progress(None, "P layer"):
-        rate, err = player.measure(x, cfg, dist or player.parameter_error)
+        rate, err = player.measure(x, cfg, dist)
     res["p_bits_per_s"] = rate
-    if dist:
+    if unit == "mm":
         res["p_mae_mm"] = err
     else:
         res["p_mean_abs_param_error"] = err
@@ -144,17 +150,6 @@ def _stats(a) -> int:
     else:
         print(json.dumps(res, indent=1))
     return 0
-
-
-def _marker_distortion():
-    """Mean marker error (mm) through the cuer models, when they are installed."""
-    try:
-        from codec.cuer import models  # type: ignore
-        m = models.load()
-    except Exception:  # not installed yet, or no trained model: parameter error instead
-        return None
-    from codec.stream import pmeasure
-    return pmeasure.marker_error_fn(m)
 
 
 COMMANDS = [

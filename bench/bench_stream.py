@@ -1,0 +1,461 @@
+"""Stream benchmark: K-layer bit rate and round trip, packet loss and bursts, join time,
+MAC cost, P-layer rate-distortion, and a 10^6-input fuzz of the parser.
+
+Writes under results_dir: stream.md (all tables), stream.json, stream_*.csv and
+stream_k_rate.png, stream_loss.png, stream_p_rd.png.
+
+    python -m bench stream                 (CUECAST_BENCH_QUICK=1: a short run)
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import pathlib
+import random
+import tempfile
+import time
+import tracemalloc
+
+import numpy as np
+
+from codec import chart
+from codec.stream import corpus, fuzz, klayer, packet, player, reassembly, scheduler
+
+QUICK = bool(os.environ.get("CUECAST_BENCH_QUICK"))
+HOUR_S = 600 if QUICK else 3600
+FUZZ_N = 20_000 if QUICK else 1_000_000
+AUDIO_BPS = 240      # the audio carrier's payload (issue 3 aims at >= 200 bit/s)
+VIDEO_BPS = 4000     # the video carrier's (issue 9: >= 4 kbit/s)
+
+
+def log(*a):
+    print("  [stream]", *a, flush=True)
+
+
+# --- material --------------------------------------------------------------------------
+
+def _srt_time(ms: int) -> str:
+    h, ms = divmod(ms, 3600000)
+    m, ms = divmod(ms, 60000)
+    s, ms = divmod(ms, 1000)
+    return f"{h:02d}:{m:02d}:{s:02d},{ms:03d}"
+
+
+def subtitle_hour(seconds: int, seed: int, path: pathlib.Path) -> None:
+    """An SRT of generated French subtitles (test split): 1-2 lines, 1.5-6 s, gaps, sound cues."""
+    rng = np.random.default_rng(seed)
+    sents = corpus.sentences(int(seconds / 2.2) + 10, seed, "test")
+    t, i, lines = 800, 0, []
+    for s in sents:
+        if t > seconds * 1000:
+            break
+        if rng.random() < 0.04:
+            d = int(rng.integers(2000, 8000))
+            lines += [str(len(lines) // 4 + 1), f"{_srt_time(t)} --> {_srt_time(t + d)}", "[Musique]", ""]
+            t += d + int(rng.integers(200, 900))
+        n_syl = max(3, len(s) // 3)
+        d = int(n_syl / rng.uniform(4.5, 7.0) * 1000)
+        lines += [str(len(lines) // 4 + 1), f"{_srt_time(t)} --> {_srt_time(t + d)}", s, ""]
+        t += d + int(rng.integers(0, 1200))
+        i += 1
+    path.write_text("\n".join(lines), encoding="utf-8")
+
+
+def real_pipeline_score(srt: pathlib.Path):
+    """The encoder's own scoring (front end, duration model, phasing), when available."""
+    try:
+        from encoder import timing
+    except Exception as e:  # the encoder is another package; the stream does not need it
+        log(f"encoder.timing unavailable ({e}); using codec.stream.corpus timing")
+        return None
+    return timing.score_subtitles(str(srt))[0]
+
+
+# --- K layer -----------------------------------------------------------------------------
+
+def k_round_trip(score, window_ms: int = klayer.DEFAULT_WINDOW_MS) -> dict:
+    t0 = time.monotonic()
+    wins = klayer.split_score(score, window_ms)
+    pls = [klayer.encode(w) for w in wins]
+    t1 = time.monotonic()
+    dec = [klayer.decode(p, w.t_ms, w.timing) for p, w in zip(pls, wins)]
+    out = klayer.join_windows(dec)
+    t2 = time.monotonic()
+    exact_ph = [(p.symbol, p.group) for p in out.phonemes] == [(p.symbol, p.group) for p in score.phonemes]
+    exact_k = [klayer._ident(k) for k in out.keys] == [klayer._ident(k) for k in score.keys]
+    terr = 0
+    for a, b in zip(score.phonemes, out.phonemes):
+        terr = max(terr, abs(a.start_ms - b.start_ms), abs(a.end_ms - b.end_ms))
+    for a, b in zip(score.keys, out.keys):
+        terr = max(terr, *(abs(getattr(a, f) - getattr(b, f)) for f in klayer.FIELDS))
+    dur = score.duration_ms / 1000
+    n_syl = sum(1 for p in score.phonemes if chart.is_vowel(p.symbol))
+    bits = 8 * sum(len(p) for p in pls)
+    return {"seconds": round(dur, 1), "phonemes": len(score.phonemes), "keys": len(score.keys),
+            "windows": len(wins), "k_bits_per_s": bits / dur, "bits_per_syllable": bits / max(1, n_syl),
+            "syllables_per_s": corpus.syllables_per_second(score),
+            "exact_phonemes": exact_ph, "exact_keys": exact_k, "max_time_error_ms": terr,
+            "encode_x_realtime": dur / max(1e-9, t1 - t0), "decode_x_realtime": dur / max(1e-9, t2 - t1)}
+
+
+def k_chunks(score, chunk_ms: int = 60000) -> list[tuple[float, float]]:
+    """(syllables/s, bit/s) per chunk of programme, for the rate plot."""
+    wins = klayer.split_score(score)
+    sizes = [(w.t_ms, 8 * len(klayer.encode(w))) for w in wins]
+    out = []
+    for a in range(0, score.duration_ms, chunk_ms):
+        ph = [p for p in score.phonemes if a <= p.start_ms < a + chunk_ms]
+        if len(ph) < 50:
+            continue
+        bits = sum(b for t, b in sizes if a <= t < a + chunk_ms)
+        sub = type(score)(phonemes=ph)
+        out.append((corpus.syllables_per_second(sub), bits * 1000 / chunk_ms))
+    return out
+
+
+# --- loss ----------------------------------------------------------------------------------
+
+def loss_run(outs, drop, seed: int) -> dict:
+    rnd = random.Random(seed)
+    keep = [o for o in outs if not drop(o, rnd)]
+    r = reassembly.Reassembler()
+    for o in keep:
+        r.push(o.data, o.end_ms)
+    r.score()
+    rep = r.report
+    n = sum(o.pkt.ptype == packet.T_K for o in outs)
+    dropped = sum(o.pkt.ptype == packet.T_K for o in outs) - sum(o.pkt.ptype == packet.T_K for o in keep)
+    return {"data_packets": n, "dropped": dropped, "dropped_all": len(outs) - len(keep), "good": rep.good,
+            "repaired": rep.repaired, "repaired_in_time": rep.repaired - rep.repaired_late, "lost": rep.lost,
+            "residual_loss_pct": 100.0 * rep.lost / max(1, n)}
+
+
+def bursts(outs, burst_ms: int, every_ms: int, seed: int):
+    rng = np.random.default_rng(seed)
+    end = max(o.end_ms for o in outs)
+    starts, t = [], 0
+    while t < end:
+        t += int(rng.exponential(every_ms))
+        starts.append(t)
+    st = np.array(starts)
+
+    def hit(o, _rnd):
+        i = np.searchsorted(st, o.end_ms)  # bursts starting before the packet ends
+        return i > 0 and st[i - 1] + burst_ms > o.start_ms
+
+    return hit
+
+
+# --- fuzz -----------------------------------------------------------------------------------
+
+def run_fuzz(n: int) -> dict:
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+    seeds = fuzz.seed_packets()
+    stats = {"inputs": 0, "max_ms": 0.0, "errors": []}
+    batch = 100
+
+    def timed(b: bytes) -> None:
+        t = time.perf_counter()
+        try:
+            fuzz.one(b)
+        except Exception as e:  # anything but StreamError escaping is a bug: record it
+            if len(stats["errors"]) < 20:
+                stats["errors"].append(f"{type(e).__name__}: {e} on {b[:40].hex()}")
+        stats["max_ms"] = max(stats["max_ms"], 1000 * (time.perf_counter() - t))
+        stats["inputs"] += 1
+
+    common = dict(deadline=None, database=None, suppress_health_check=list(HealthCheck), derandomize=True)
+
+    @settings(max_examples=max(1, int(0.70 * n) // batch), **common)
+    @given(st.lists(st.binary(max_size=300), min_size=batch, max_size=batch))
+    def raw(bs):
+        for b in bs:
+            timed(b)
+
+    @settings(max_examples=max(1, int(0.25 * n) // batch), **common)
+    @given(st.lists(st.tuples(st.integers(0, 7), st.integers(0, 3), st.binary(max_size=255)),
+                    min_size=batch, max_size=batch))
+    def framed(bs):
+        for t, f, p in bs:
+            timed(fuzz.framed(t, f, p))
+
+    @settings(max_examples=max(1, int(0.05 * n) // batch), **common)
+    @given(st.lists(st.tuples(st.integers(0, len(seeds) - 1),
+                              st.lists(st.tuples(st.integers(0, 300), st.integers(0, 255)), min_size=1, max_size=6)),
+                    min_size=batch, max_size=batch))
+    def mutated(bs):
+        for si, muts in bs:
+            b = bytearray(seeds[si])
+            for i, v in muts:
+                b[i % len(b)] = v
+            timed(fuzz.refresh_crc(bytes(b)))
+
+    t0 = time.monotonic()
+    for fn in (raw, framed, mutated):
+        fn()
+        log(f"fuzz {fn.__name__}: {stats['inputs']} inputs so far, {time.monotonic() - t0:.0f} s")
+    # bounded allocation: peak traced memory per input over a sample of every kind
+    rnd = random.Random(1)
+    peak = 0
+    tracemalloc.start()
+    for i in range(3000):
+        k = i % 3
+        if k == 0:
+            b = bytes(rnd.randrange(256) for _ in range(rnd.randrange(300)))
+        elif k == 1:
+            b = fuzz.framed(rnd.randrange(8), rnd.randrange(4), bytes(rnd.randrange(256) for _ in range(255)))
+        else:
+            bb = bytearray(rnd.choice(seeds))
+            bb[rnd.randrange(len(bb))] = rnd.randrange(256)
+            b = fuzz.refresh_crc(bytes(bb))
+        tracemalloc.reset_peak()
+        base = tracemalloc.get_traced_memory()[0]
+        try:
+            fuzz.one(b)
+        except Exception:
+            pass
+        peak = max(peak, tracemalloc.get_traced_memory()[1] - base)
+    tracemalloc.stop()
+    return {"inputs": stats["inputs"], "seconds": round(time.monotonic() - t0, 1),
+            "max_ms_per_input": round(stats["max_ms"], 2), "unexpected_exceptions": stats["errors"],
+            "peak_alloc_bytes": peak, "alloc_bound_bytes": fuzz.MAX_ALLOC}
+
+
+# --- main -----------------------------------------------------------------------------------
+
+def _write_csv(path: pathlib.Path, rows: list[dict]) -> None:
+    if not rows:
+        return
+    with open(path, "w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
+def _md_table(rows: list[dict], cols: list[str]) -> list[str]:
+    def fmt(v):
+        return f"{v:.1f}" if isinstance(v, float) else str(v)
+    out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    out += ["| " + " | ".join(fmt(r.get(c, "")) for c in cols) + " |" for r in rows]
+    return out
+
+
+def main(results_dir: pathlib.Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    results_dir = pathlib.Path(results_dir)
+    results_dir.mkdir(parents=True, exist_ok=True)
+    res: dict = {"quick": QUICK}
+    md = ["# Stream benchmark", "", f"`python -m bench stream` ({'quick run' if QUICK else 'full run'}). "
+          f"Carriers modelled at {AUDIO_BPS} bit/s (audio) and {VIDEO_BPS} bit/s (video).", ""]
+
+    # --- material
+    t0 = time.monotonic()
+    with tempfile.TemporaryDirectory() as td:
+        srt = pathlib.Path(td) / "hour.srt"
+        subtitle_hour(HOUR_S, 31, srt)
+        hour_real = real_pipeline_score(srt)
+    log(f"material: generated subtitles scored in {time.monotonic() - t0:.0f} s")
+    hour_syn = corpus.french_score(HOUR_S, seed=41, split="test")
+    hour_att = corpus.french_score(HOUR_S // 6, seed=42, split="test", timing="attina")
+    samples = []
+    here = pathlib.Path(__file__).resolve().parent.parent / "samples"
+    for p in sorted(here.glob("*.srt")):
+        sc = real_pipeline_score(p)
+        if sc is not None:
+            samples.append((p.name, sc))
+
+    # --- K layer
+    krows = []
+    for name, sc in ([("generated subtitles, encoder timing (duration model)", hour_real)] if hour_real else []) + \
+            [("generated subtitles, noisy synthetic timing, gibert2005", hour_syn),
+             ("generated subtitles, noisy synthetic timing, attina", hour_att)] + \
+            [(f"sample {n} (encoder timing)", s) for n, s in samples]:
+        r = k_round_trip(sc)
+        r["material"] = name
+        krows.append(r)
+        log(f"K {name}: {r['k_bits_per_s']:.1f} bit/s at {r['syllables_per_s']:.2f} syl/s, "
+            f"exact {r['exact_keys'] and r['exact_phonemes']}, max time error {r['max_time_error_ms']} ms")
+    res["k_layer"] = krows
+    _write_csv(results_dir / "stream_k.csv", krows)
+    md += ["## K layer: bit rate and round trip", "",
+           "Payload bits of the K packets over programme time (pauses and gaps included); "
+           "round trip score -> packets -> score.", ""]
+    md += _md_table(krows, ["material", "seconds", "syllables_per_s", "k_bits_per_s", "bits_per_syllable",
+                            "exact_keys", "exact_phonemes", "max_time_error_ms", "encode_x_realtime"])
+    md.append("")
+
+    # rate against syllable rate
+    pts = k_chunks(hour_real or hour_syn)
+    fast = corpus.french_score(min(HOUR_S, 900), seed=43, split="test", syl_rate=(6.5, 8.0))
+    slow = corpus.french_score(min(HOUR_S, 900), seed=44, split="test", syl_rate=(3.0, 4.5))
+    pts_syn = k_chunks(hour_syn) + k_chunks(fast) + k_chunks(slow)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    if hour_real:
+        ax.scatter(*zip(*pts), s=12, label="encoder timing (duration model)")
+    ax.scatter(*zip(*pts_syn), s=12, marker="x", label="noisy synthetic timing, 3-8 syl/s")
+    ax.axhline(100, color="r", lw=0.8, ls="--", label="100 bit/s target")
+    ax.set_xlabel("syllables per second (per minute of programme)")
+    ax.set_ylabel("K layer payload (bit/s)")
+    ax.legend(fontsize=8)
+    ax.set_title("K layer bit rate against speaking rate")
+    fig.tight_layout()
+    fig.savefig(results_dir / "stream_k_rate.png", dpi=120)
+    plt.close(fig)
+
+    # --- on-air rate, MAC cost, loss, bursts
+    src = hour_real or hour_syn
+    part = type(src)(timing=src.timing, duration_ms=min(src.duration_ms, 900000),
+                     phonemes=[p for p in src.phonemes if p.end_ms < 900000],
+                     keys=[k for k in src.keys if max(k.shape_offset_ms, k.placement_offset_ms) < 900000
+                           and (k.first_phoneme < 0 or src.phonemes[k.first_phoneme].end_ms < 900000)],
+                     events=[e for e in src.events if e.end_ms < 900000])
+    dur = part.duration_ms / 1000
+    configs = [(8, 2, 1), (8, 1, 2), (4, 1, 1), (8, 0, 1)]
+    air, lrows = [], []
+    key = b"bench-broadcaster-key-0123456789"
+    for k, m, D in configs:
+        for carrier, bps in (("audio", AUDIO_BPS), ("video", VIDEO_BPS)):
+            cfg = scheduler.StreamConfig(fec_k=k, fec_m=m, interleave=D)
+            outs = scheduler.build(part, cfg, bps)
+            bits = {t: 8 * sum(len(o.data) for o in outs if o.pkt.ptype == t) / dur for t in packet.TYPE_NAMES}
+            mac_outs = scheduler.build(part, scheduler.StreamConfig(fec_k=k, fec_m=m, interleave=D, mac_key=key), bps)
+            mac_bits = 8 * sum(len(o.data) for o in mac_outs) / dur - sum(bits.values())
+            if carrier == "audio":
+                air.append({"fec": f"{k}+{m}, interleave {D}", "k_packets_bit_s": bits[packet.T_K],
+                            "parity_bit_s": bits[packet.T_PARITY], "total_bit_s": sum(bits.values()),
+                            "mac_extra_bit_s": mac_bits,
+                            "late_packets_audio": sum(o.late for o in outs)})
+            for cond, drop in (("5 % random", lambda o, rnd: rnd.random() < 0.05),
+                               ("300 ms bursts, one per 10 s", None)):
+                reps = []
+                for seed in range(3 if QUICK else 5):
+                    d = drop if drop is not None else bursts(outs, 300, 10000, seed)
+                    reps.append(loss_run(outs, d, seed))
+                row = {"fec": f"{k}+{m}, interleave {D}", "carrier": f"{carrier} {bps} bit/s", "condition": cond}
+                for f in ("data_packets", "dropped", "dropped_all", "good", "repaired", "repaired_in_time", "lost"):
+                    row[f] = int(sum(r[f] for r in reps))
+                row["residual_loss_pct"] = 100.0 * row["lost"] / max(1, row["data_packets"])
+                row["dropped_pct"] = 100.0 * row["dropped"] / max(1, row["data_packets"])
+                lrows.append(row)
+                log(f"loss {row['fec']} {carrier} {cond}: dropped {row['dropped_pct']:.1f} % -> lost "
+                    f"{row['residual_loss_pct']:.2f} %, repaired {row['repaired']} ({row['repaired_in_time']} in time)")
+    res["on_air"] = air
+    res["loss"] = lrows
+    _write_csv(results_dir / "stream_air.csv", air)
+    _write_csv(results_dir / "stream_loss.csv", lrows)
+    md += ["## On air (first 15 min of the generated subtitles)", "",
+           "Packets: 7 bytes of header and CRC each; parity packets carry RS parity over each FEC group; "
+           "the MAC (BLAKE2b, 8-byte tag) rides in the parity packets (in a MAC packet without FEC).", ""]
+    md += _md_table(air, ["fec", "k_packets_bit_s", "parity_bit_s", "total_bit_s", "mac_extra_bit_s",
+                          "late_packets_audio"])
+    md += ["", "## Packet loss and bursts", "",
+           "Data packets dropped (random, or every packet a 300 ms burst overlaps on the carrier), what the "
+           "FEC restored (and how many before their window's time), and what was lost and reported. "
+           f"Sums over {3 if QUICK else 5} seeds.", ""]
+    md += _md_table(lrows, ["fec", "carrier", "condition", "data_packets", "dropped_pct", "repaired",
+                            "repaired_in_time", "lost", "residual_loss_pct"])
+    md.append("")
+    fig, ax = plt.subplots(figsize=(7, 4))
+    labels = [f"{r['fec']}\n{r['carrier'].split()[0]}, {r['condition'].split(',')[0]}" for r in lrows]
+    ax.bar(range(len(lrows)), [r["dropped_pct"] for r in lrows], label="dropped", color="#bbb")
+    ax.bar(range(len(lrows)), [r["residual_loss_pct"] for r in lrows], label="lost after FEC", color="#c33")
+    ax.set_xticks(range(len(lrows)))
+    ax.set_xticklabels(labels, rotation=90, fontsize=6)
+    ax.set_ylabel("% of K data packets")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(results_dir / "stream_loss.png", dpi=120)
+    plt.close(fig)
+
+    # --- join time
+    speech = []
+    grp: dict[int, list] = {}
+    for p in part.phonemes:
+        grp.setdefault(p.group, []).append(p)
+    speech = [(v[0].start_ms, v[-1].end_ms) for v in grp.values()]
+    jrows = []
+    for bps in (AUDIO_BPS, 300, 400, 1000, VIDEO_BPS):
+        j = scheduler.join_times(scheduler.build(part, scheduler.StreamConfig(), bps), speech)
+        jrows.append({"carrier_bit_s": bps, "wait_mean_ms": j.mean_ms, "wait_p95_ms": j.p95_ms,
+                      "speech_missed_mean_ms": j.speech_missed_mean_ms,
+                      "speech_missed_p95_ms": j.speech_missed_p95_ms,
+                      "speech_missed_max_ms": j.speech_missed_max_ms, "joins": j.n})
+    res["join"] = jrows
+    _write_csv(results_dir / "stream_join.csv", jrows)
+    md += ["## Joining mid-stream", "",
+           f"Default settings (window {klayer.DEFAULT_WINDOW_MS} ms, look-ahead 1000 ms, FEC 8+2). A decoder "
+           "joins at a random moment of speech and cues from the first window it receives whole; "
+           "'speech missed' is the speech time until then (pauses not counted).", ""]
+    md += _md_table(jrows, ["carrier_bit_s", "wait_mean_ms", "wait_p95_ms", "speech_missed_mean_ms",
+                            "speech_missed_p95_ms", "speech_missed_max_ms"])
+    md.append("")
+
+    # --- P layer
+    dist, dist_name = player.parameter_error, "mean abs parameter error"
+    try:
+        from codec.cuer import models  # type: ignore
+        from codec.stream import pmeasure
+        dist, dist_name = pmeasure.marker_error_fn(models.load()), "mean marker error (mm)"
+    except Exception as e:
+        log(f"no cuer model ({type(e).__name__}): P distortion in parameter units")
+    psc = type(src)(timing=src.timing, duration_ms=min(src.duration_ms, 60000 if QUICK else 120000),
+                    phonemes=[p for p in src.phonemes if p.end_ms < 120000],
+                    keys=[k for k in src.keys if k.placement_target_ms < 120000])
+    track = corpus.synthetic_track(psc, 50, seed=3)
+    prows = []
+    for d in ((2, 2, 4, 2), (3, 3, 6, 2), (4, 4, 8, 3), (5, 5, 8, 4), (6, 6, 8, 5)):
+        for q in (12, 16, 20, 24, 28, 31):
+            r, e = player.measure(track, player.PConfig(d=d, quality=q), dist)
+            prows.append({"d": "/".join(map(str, d)), "quality": q, "p_bits_per_s": r, "distortion": e})
+    front = []
+    for r in sorted(prows, key=lambda r: r["p_bits_per_s"]):
+        if not front or r["distortion"] < front[-1]["distortion"]:
+            front.append(r)
+    res["p_layer"] = {"distortion": dist_name, "track": "codec.stream.corpus.synthetic_track (stand-in)",
+                      "grid": prows}
+    _write_csv(results_dir / "stream_p_rd.csv", prows)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for d in sorted({r["d"] for r in prows}):
+        rr = [r for r in prows if r["d"] == d]
+        ax.plot([r["p_bits_per_s"] for r in rr], [r["distortion"] for r in rr], "o-", ms=3, label=f"D {d}")
+    ax.plot([r["p_bits_per_s"] for r in front], [r["distortion"] for r in front], "k--", lw=0.8, label="best")
+    ax.axvline(2000, color="r", lw=0.8, ls="--")
+    ax.set_xlabel("P layer bit/s (payload + packet header)")
+    ax.set_ylabel(dist_name)
+    ax.set_title("P layer rate-distortion")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(results_dir / "stream_p_rd.png", dpi=120)
+    plt.close(fig)
+    md += ["## P layer rate-distortion", "",
+           f"Track: a stand-in cuer-like parameter track (29 parameters, 50 Hz) driven by the score; distortion: "
+           f"{dist_name}. D = key-frame spacing (hand motion/hand shape/head/face), quality = quantizer.", ""]
+    md += _md_table(front, ["d", "quality", "p_bits_per_s", "distortion"])
+    md.append("")
+
+    # --- fuzz
+    log(f"fuzz: {FUZZ_N} inputs")
+    fz = run_fuzz(FUZZ_N)
+    res["fuzz"] = fz
+    md += ["## Parser fuzz", "",
+           f"{fz['inputs']} inputs (hypothesis: 70 % any bytes, 25 % well-framed packets with any payload, "
+           f"5 % mutated real packets with their CRC fixed) in {fz['seconds']} s; "
+           f"slowest input {fz['max_ms_per_input']} ms; peak allocation per input {fz['peak_alloc_bytes']} bytes "
+           f"(bound {fz['alloc_bound_bytes']}); exceptions other than StreamError: "
+           f"{len(fz['unexpected_exceptions'])}.", ""]
+    for e in fz["unexpected_exceptions"]:
+        md.append(f"- {e}")
+
+    (results_dir / "stream.json").write_text(json.dumps(res, indent=1, default=str), encoding="utf-8")
+    (results_dir / "stream.md").write_text("\n".join(md) + "\n", encoding="utf-8")
+    log(f"wrote {results_dir / 'stream.md'}")
+
+
+if __name__ == "__main__":
+    main(pathlib.Path(__file__).resolve().parent / "results")
