@@ -270,8 +270,10 @@ def embed_file(src: str | os.PathLike, dst: str | os.PathLike, payload_source: P
     fn = _payload_fn(payload_source, loop)
     vargs = list(encoder_args) if encoder_args is not None else encoder_args_for(info, preset)
     # timestamps as in the input (-copyts); the raw pipe starts at 0, so the video is moved to
-    # the input's video start (setpts: -itsoffset does not apply to a raw pipe under -copyts)
-    start = ["-filter:v:0", f"setpts=PTS+{info.start_ms}/1000/TB"] if info.start_ms else []
+    # the input's video start on a 90 kHz time base (a raw pipe at 25 fps ticks in 40 ms; and
+    # -itsoffset does not apply to a raw pipe under -copyts)
+    start = ["-filter:v:0", f"settb=1/90000,setpts=PTS+{info.start_ms * 90}",
+             "-enc_time_base:v:0", "1/90000"] if info.start_ms else []
     enc = _FFmpeg(["-copyts", "-f", "rawvideo", "-pix_fmt", "yuv420p", "-s", f"{info.width}x{info.height}",
                    "-r", f"{info.fps_num}/{info.fps_den}", "-i", "-", "-i", src,
                    "-map", "0:v:0", "-map", "1:a?", "-map", "1:s?", "-map_metadata", "1",
