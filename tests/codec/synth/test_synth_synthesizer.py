@@ -1,0 +1,97 @@
+import hashlib
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from codec import phasing
+from codec.errors import InputError
+from codec.keys import keys_for_phonemes
+from codec.score import PhonemeTime, Score
+from codec.synth import Synthesizer, dictionary as D
+from codec.synth.synthesizer import key_sequence
+
+
+def bonjour_score(start=900, durs=(90, 180, 110, 170, 160)):
+    syms = ["b", "ɔ̃", "ʒ", "u", "ʁ"]
+    ph, t = [], start
+    for s, d in zip(syms, durs):
+        ph.append(PhonemeTime(s, t, t + d, 0))
+        t += d
+    return Score(phonemes=ph, keys=phasing.phase(keys_for_phonemes(syms), ph, "gibert2005"), duration_ms=t + 600)
+
+
+def test_the_key_sequence_starts_and_ends_at_rest():
+    ks = key_sequence(bonjour_score())
+    assert (ks[0].shape, ks[0].placement) == (0, 0) and (ks[-1].shape, ks[-1].placement) == (0, 0)
+    assert [(k.shape, k.placement) for k in ks[1:-1]] == [(4, 2), (1, 3), (3, 1)]
+
+
+def test_each_target_lands_on_its_placement_at_the_scores_time(small_dictionary, places):
+    sc = bonjour_score()
+    tr = Synthesizer(None, small_dictionary).synthesize(sc, fps=1000)
+    assert tr.params.shape[1] == 29
+    for k in key_sequence(sc):
+        got = tr.params[k.placement_target_ms, 0:3]
+        assert np.linalg.norm(got - places[k.placement]) < 1.0, (k.shape, k.placement)
+
+
+def test_smoothing_removes_the_jump_a_replacement_leaves_and_raw_concatenation_keeps_it(small_dictionary, places):
+    d = small_dictionary.without([((0, 0), (4, 2))])          # the paper's Fig. 10 situation
+    sc = bonjour_score()
+    syn = Synthesizer(None, d)
+    raw = syn.synthesize(sc, fps=1000, smooth=False)
+    smo = syn.synthesize(sc, fps=1000, smooth=True)
+    assert ("00-24", "00-34") in smo.replacements
+    jump = lambda tr: np.abs(np.diff(tr.params[:, 0:3], axis=0)).max()
+    assert jump(raw) > 20.0 and jump(smo) < 3.0
+    k24 = key_sequence(sc)[1]
+    # raw: the replacement heads for the chin; smoothed: the hand is at the mouth at 24's target
+    i = k24.placement_target_ms - 1
+    assert np.linalg.norm(raw.params[i, 0:3] - places[3]) < np.linalg.norm(raw.params[i, 0:3] - places[2])
+    assert np.linalg.norm(smo.params[i + 1, 0:3] - places[2]) < 1.0
+
+
+def test_video_frame_rates_sample_the_same_motion(small_dictionary):
+    sc = bonjour_score()
+    syn = Synthesizer(None, small_dictionary)
+    ref = syn.synthesize(sc, fps=1000)
+    for fps in (25, 30, 50, 60, 120):
+        tr = syn.synthesize(sc, fps=fps)
+        assert tr.fps == fps and abs(tr.n_frames / fps - ref.n_frames / 1000) < 2.0 / fps
+        for f in range(0, tr.n_frames, fps // 5 if fps % 5 == 0 else fps):
+            ms = f * 1000 // fps
+            if f * 1000 % fps == 0:
+                np.testing.assert_allclose(tr.params[f], ref.params[ms], atol=1e-9)
+
+
+def test_a_frame_rate_that_is_not_a_whole_number_is_refused(small_dictionary):
+    with pytest.raises(InputError):
+        Synthesizer(None, small_dictionary).synthesize(bonjour_score(), fps=29.97)
+
+
+_CHILD = r"""
+import hashlib, sys
+from codec.cuer import models
+from codec.synth import Synthesizer, dictionary as D
+from codec.score import Score
+d = D.load(sys.argv[1])
+sc = Score.load(sys.argv[2])
+tr = Synthesizer(models.load(), d).synthesize(sc, fps=120)
+print(hashlib.sha256(tr.params.tobytes()).hexdigest(), hashlib.sha256(tr.markers(models.load()).tobytes()).hexdigest())
+"""
+
+
+def test_two_processes_with_different_blas_threads_give_the_same_bytes(small_dictionary, tmp_path):
+    small_dictionary.save(tmp_path / "u.npz")
+    bonjour_score().save(str(tmp_path / "s.json"))
+    out = []
+    for threads in ("1", "2"):
+        env = dict(os.environ, OPENBLAS_NUM_THREADS=threads, OMP_NUM_THREADS=threads, MKL_NUM_THREADS=threads)
+        r = subprocess.run([sys.executable, "-c", _CHILD, str(tmp_path / "u.npz"), str(tmp_path / "s.json")],
+                           env=env, capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr
+        out.append(r.stdout.split())
+    assert out[0] == out[1] and len(out[0]) == 2
