@@ -94,7 +94,6 @@ class VideoModem:
         self.embed_lines = P.embed_lines(self.height)
         pos_y = (np.arange(self.embed_lines) + 0.5) * P.NOMINAL_HEIGHT / (P.ROW_LINES * self.height)
         self._line_row = np.minimum(np.floor(pos_y).astype(np.int64), P.N_ROWS - 1)
-        self._embed_lines = np.arange(self.embed_lines)
         self._col_sym = np.minimum(np.floor((np.arange(self.width) + 0.5) * P.SYMBOLS_PER_ROW / self.width)
                                    .astype(np.int64), P.SYMBOLS_PER_ROW - 1)
         # detection: the centre lines of each row, the centre columns of each symbol
@@ -154,8 +153,7 @@ class VideoModem:
         self._counter = (int(counter) + 1) & 0xFFFF
         bits = self.packet_bits(payload, counter)
         out = y if inplace else y.copy()
-        lines = self._embed_lines
-        out[lines, :] = self._levels[bits[self._line_row[lines]][:, self._col_sym]]
+        out[:self.embed_lines] = self._levels[bits[self._line_row][:, self._col_sym]]
         return out
 
     def symbol_means(self, y: np.ndarray) -> np.ndarray:
