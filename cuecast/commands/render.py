@@ -116,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
             for i in range(n):
                 t_ms = (i * 1000 + args.fps // 2) // args.fps
                 face, hand = drv.frame(t_ms)
-                w.write(r.render(face, hand))
+                w.write(r.render(face, hand, blink=drv.blink(t_ms)))
                 bar.update(1)
         el = time.monotonic() - t0
     except GLUnavailable as e:

@@ -7,8 +7,8 @@ Same rigs, meshes, camera and lights as the GL path, but flat-shaded
 triangles drawn back to front (painter's algorithm, sorted by depth) with
 Pillow at twice the size and reduced (2x2 supersampling). What it lacks:
 per-pixel lighting, the procedural teeth and tongue (the mouth is a dark
-cavity), the nails and the knuckle creases, the hand's outline, and exact
-occlusion where surfaces cross (sorting is per triangle).
+cavity), the nails and the knuckle creases, the hand's outline, blinks, and
+exact occlusion where surfaces cross (sorting is per triangle).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from .face import EYES, FaceRig
-from .hand import MAT_BROW, MAT_NAIL, MAT_PHALANX, MAT_SHIRT, hand_frame
+from .hand import MAT_BROW, MAT_SHIRT, hand_frame
 from .meshes import capsule_template, palm_template
 from .scene import Camera, Lights, material
 
@@ -99,7 +99,7 @@ class CpuRenderer:
         return pos.reshape(-1, 3), tri
 
     def render(self, face_markers=None, hand_points=None, camera: Camera | None = None,
-               lights: Lights | None = None) -> np.ndarray:
+               lights: Lights | None = None, blink: float = 0.0) -> np.ndarray:
         from PIL import Image, ImageDraw
         from .face import neutral_markers
         cam = camera or self.camera

@@ -26,11 +26,10 @@ import numpy as np
 
 from codec import chart
 from codec.cuer import faceskel, handskel, shapes
-from codec.cuer.geometry import minimum_jerk, pose
+from codec.cuer.geometry import minimum_jerk
 
 #: fingertip used to point at the placement: handskel point name per shape
 REF_TIP = {s: ("index" if chart.REFERENCE_FINGER[s] == 1 else "middle") for s in range(0, 9)}
-PT = {n: i for i, n in enumerate(handskel.POINTS)}
 
 #: where the reference fingertip's marker stands off the placement point (the performer's choice:
 #: the finger touches the skin, its tip marker stands off it), codec head frame, mm
@@ -45,16 +44,6 @@ def orientation(placement: int) -> np.ndarray:
     """
     from codec.cuer.performer import _orient
     return _orient(int(placement))
-
-
-def _frame(fingers, dorsal) -> np.ndarray:
-    x = np.asarray(fingers, float)
-    x /= np.linalg.norm(x)
-    z = np.asarray(dorsal, float)
-    z = z - (z @ x) * x
-    z /= np.linalg.norm(z)
-    y = np.cross(z, x)
-    return np.stack([x, y, z], -1)
 
 
 @dataclass(frozen=True)
@@ -205,6 +194,19 @@ class ScoreDriver:
     def frame(self, t_ms: int) -> tuple[np.ndarray, np.ndarray]:
         a, r, p, name = self._hand_state(int(t_ms))
         return self._face(int(t_ms)), place(a, r, p, name)
+
+    @staticmethod
+    def blink(t_ms: int) -> float:
+        """Eyelid closure at t: a 160 ms blink every 2.6 to 4.4 s (a fixed, irregular rhythm)."""
+        period = (2600, 4400, 3100, 3700)
+        t = int(t_ms) % sum(period)
+        start = 0
+        for p in period:
+            if t < start + p:
+                s = (t - start - (p - 160)) / 160.0
+                return float(np.sin(np.pi * s)) if 0.0 <= s <= 1.0 else 0.0
+            start += p
+        return 0.0
 
     @property
     def duration_ms(self) -> int:

@@ -162,7 +162,6 @@ class MarkerSkeleton:
 
     def __init__(self, n_fit: int = 1500, seed: int = 7):
         from codec.cuer import handmodel, shapes
-        from codec.cuer.geometry import kabsch  # noqa: F401  (imported where used)
         self._measure = handmodel.measure_angles
         rest = handskel.forward(handskel.NEUTRAL)["markers"]
         self.back0 = rest[list(handskel.BACK)]

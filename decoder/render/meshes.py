@@ -12,10 +12,9 @@ The skin of the head and neck is a dense template (a few thousand vertices)
 deformed by the markers with normalized Gaussian radial basis functions
 (``MarkerSkin``): a vertex moves with the markers near it, never across the
 mouth slit (upper-lip vertices ignore lower-lip and jaw markers and the
-other way round). The lips, the mouth interior, the teeth and the tongue are
-rebuilt every frame from the lip markers (``lip_meshes``). The hand is drawn
-as tapered capsules between joints (phalanges, forearm) and a rounded palm
-slab, instanced on the GPU.
+other way round). The face's own templates and the lips are in ``face.py``;
+the hand is drawn as tapered capsules between joints (``capsule_template``,
+instanced on the GPU) and a rounded palm slab (``palm_template``).
 """
 
 from __future__ import annotations

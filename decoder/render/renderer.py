@@ -24,7 +24,7 @@ import numpy as np
 
 from .face import EYES, FaceRig
 from .gl import GLUnavailable, shared_context
-from .hand import MAT_BROW, MAT_NAIL, MAT_SHIRT, MAT_SKIN, hand_frame
+from .hand import MAT_BROW, hand_frame
 from .meshes import capsule_template, palm_template
 from .scene import BACKGROUND, Camera, Lights, material
 
@@ -306,7 +306,6 @@ class Renderer:
             self.p_caps, [(self._cap_vbo, "4f", "in_d"),
                           (self._cap_inst, "3f 3f 2f 3f 1f/i", "i_p0", "i_p1", "i_r", "i_up", "i_mat")],
             self._cap_ibo)
-        self.n_triangles_static = sum(len(m.tri) for m in (rig.torso, rig.hair, rig.ear, rig.ear, rig.eye, rig.eye))
 
     # --- GL resources ---------------------------------------------------------
     def _vao_static(self, mesh):
@@ -339,8 +338,10 @@ class Renderer:
 
     # --- drawing --------------------------------------------------------------
     def render(self, face_markers=None, hand_points=None, camera: Camera | None = None,
-               lights: Lights | None = None) -> np.ndarray:
-        """One frame: (63,3) face markers, hand joint centres (or None: no hand). -> (H,W,4) uint8."""
+               lights: Lights | None = None, blink: float = 0.0) -> np.ndarray:
+        """One frame: (63,3) face markers, hand joint centres (or None: no hand). -> (H,W,4) uint8.
+
+        blink: 0 (eyes open) to 1 (shut); the markers carry no eyelids, so the caller's clock does."""
         from .face import neutral_markers
         cam = camera or self.camera
         li = lights or self.lights
@@ -422,7 +423,7 @@ class Renderer:
         pm["u_iris"].value = self._mat["iris"][0]
         pm["u_skin"].value = self._mat["skin"][0]
         pm["u_hair"].value = self._mat["hair"][0]
-        pm["u_lid"].value = 0.0
+        pm["u_lid"].value = float(np.clip(blink, 0.0, 1.0)) * 0.95
         for c in EYES:
             draw_static("eye", pose @ _translate(*c), "sclera", mode=2)
         pm["u_teeth"].value = self._mat["teeth"][0]
@@ -488,9 +489,7 @@ class Renderer:
         for side in brows:
             for a, b, r0, r1 in ((side[0], side[1], 2.2, 3.0), (side[1], side[2], 3.0, 2.6)):
                 rows.append(np.concatenate([a, b, [r0, r1], [0, 0, 1], [MAT_BROW]]))
-        out = np.array(rows, np.float32)
-        # flatten the brows against the forehead: push their axis onto the skin
-        return out
+        return np.array(rows, np.float32)
 
     def info(self) -> dict:
         return {"size": [self.width, self.height], "aa": self.aa, "samples": self.samples,

@@ -60,3 +60,11 @@ def test_the_lips_follow_the_phonemes():
     gap_b = d.frame(640)[0][up, 2] - d.frame(640)[0][lo, 2]
     gap_o = d.frame(770)[0][up, 2] - d.frame(770)[0][lo, 2]
     assert gap_b < 2.5 < gap_o
+
+
+def test_blinks_are_short_and_come_every_few_seconds():
+    b = np.array([drive.ScoreDriver.blink(t) for t in range(0, 20000, 10)])
+    shut = b > 0.5
+    starts = np.flatnonzero(shut[1:] & ~shut[:-1])
+    assert 4 <= len(starts) <= 8
+    assert shut.mean() < 0.05

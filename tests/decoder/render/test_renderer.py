@@ -68,3 +68,13 @@ def test_composite_puts_the_picture_on_a_plain_colour():
     assert tuple(out[0, 0]) == (200, 100, 50)
     assert tuple(out[1, 1]) == (0, 0, 0)
     assert 95 <= out[0, 1, 0] <= 105
+
+
+def test_a_blink_closes_the_eyes(renderer):
+    from decoder.render.face import EYES, to_render
+    open_ = renderer.render(None, None).astype(int)
+    shut = renderer.render(None, None, blink=1.0).astype(int)
+    diff = np.abs(open_ - shut).sum(-1) > 40
+    ys, xs = np.nonzero(diff)
+    assert 10 < diff.sum() < 400                    # only the eyes change
+    assert ys.max() - ys.min() < 30
