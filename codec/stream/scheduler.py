@@ -193,11 +193,15 @@ def join_times(outs: Sequence[Out], speech: Sequence[tuple[int, int]], step_ms: 
                      float(m.mean()), float(np.percentile(m, 95)), float(m.max()), len(w))
 
 
+#: P payloads stay below this so that a packet fits a parity row with its MAC tag (2 + 8 + 245 <= 255)
+MAX_P_PAYLOAD = packet.MAX_PAYLOAD - 2 - packet.MAC_BYTES - packet.OVERHEAD
+
+
 def p_packets(track, pcfg) -> list[tuple[Packet, int]]:
     """A parameter track -> (P packet, window time ms), sequence numbers from 0."""
     from . import player
     out = []
-    for i, (f0, payload) in enumerate(player.encode_track(track, pcfg)):
+    for i, (f0, payload) in enumerate(player.encode_track(track, pcfg, MAX_P_PAYLOAD)):
         t = f0 * 1000 // pcfg.fps
         out.append((Packet(packet.T_P, i % packet.SEQ_MOD, packet.time_field(t), payload, pcfg.source & 3), t))
     return out

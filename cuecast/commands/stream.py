@@ -37,16 +37,28 @@ def _config(a):
 def _pack_args(p):
     p.add_argument("score", help="gestural score (JSON, from `cuecast score`)")
     p.add_argument("-o", "--output", required=True, help="stream file to write (.cs: packets back to back)")
+    p.add_argument("--with-p", action="store_true",
+                   help="add the P layer: the synthesizer's parameter track for the score (codec.synth)")
+    p.add_argument("--track", help="add the P layer from this track instead (.npz with 'params' (frames, 29), "
+                   "'fps'; e.g. fitted to a human interpreter's motion capture)")
     _stream_args(p)
     add_json(p)
 
 
 def _pack(a) -> int:
     from codec.stream import packet, scheduler
+    from codec.stream import player
     score = Score.load(a.score)
     cfg = _config(a)
+    track, pcfg = None, None
+    if a.track:
+        track, fps = _load_track(a.track)
+        pcfg = player.PConfig(fps=fps, source=1)
+    elif a.with_p:
+        track, fps = _synthesize(score), 50
+        pcfg = player.PConfig(fps=fps)
     with Progress(None, "packing"):
-        outs = scheduler.build(score, cfg, a.rate)
+        outs = scheduler.build_all(score, track, cfg, pcfg, a.rate)
     data = scheduler.to_bytes(outs)
     out = pathlib.Path(a.output)
     tmp = out.with_name(out.name + ".part")
@@ -58,6 +70,7 @@ def _pack(a) -> int:
     dur = max(1, score.duration_ms) / 1000
     res = {"output": str(out), "packets": len(outs), "bytes": len(data),
            "k_packets": sum(o.pkt.ptype == packet.T_K for o in outs),
+           "p_packets": sum(o.pkt.ptype == packet.T_P for o in outs),
            "parity_packets": sum(o.pkt.ptype == packet.T_PARITY for o in outs),
            "bits_per_s": 8 * len(data) / dur, "late_packets": sum(o.late for o in outs)}
     if a.json:
@@ -73,6 +86,7 @@ def _unpack_args(p):
     p.add_argument("-o", "--output", help="write the decoded score here (JSON)")
     p.add_argument("--key", help="key file: check the packet groups' MAC")
     p.add_argument("--require-mac", action="store_true", help="drop packets whose group's MAC does not verify")
+    p.add_argument("--track-out", help="write the P layer's decoded track here (.npz: params, fps)")
     add_json(p)
 
 
@@ -87,6 +101,14 @@ def _unpack(a) -> int:
     score = r.score()
     if a.output:
         score.save(a.output)
+    if a.track_out:
+        import numpy as np
+        from codec.stream import player
+        ps = [p for _, p in r.windows(packet_mod().T_P) if p is not None]
+        if not ps:
+            raise InputError(f"{a.stream}: no P layer in this stream (pack it with --with-p or --track)")
+        fps = player.decode_window(ps[0].payload)[0].fps
+        np.savez(a.track_out, params=reassembly.p_track_from(r), fps=fps)
     rep = r.report.to_json()
     if a.json:
         print_json({"report": rep, "score": score.to_json()})
@@ -97,6 +119,31 @@ def _unpack(a) -> int:
         if not a.output:
             print("(give -o score.json to keep the score, or --json to print it)")
     return 0
+
+
+def packet_mod():
+    from codec.stream import packet
+    return packet
+
+
+def _load_track(path):
+    import numpy as np
+    try:
+        z = np.load(path)
+        return np.asarray(z["params"], float), int(z["fps"])
+    except (OSError, KeyError, ValueError) as e:
+        raise InputError(f"{path}: not a parameter track (.npz with params (frames, 29) and fps): {e}") from None
+
+
+def _synthesize(score):
+    try:
+        from codec.cuer import models
+        from codec.synth import Synthesizer
+        m = models.load()
+    except Exception as e:
+        raise InputError(f"the P layer needs the cuer models and the synthesizer ({e}); run `make models`") from None
+    with Progress(None, "synthesizing"):
+        return Synthesizer(m).synthesize(score, fps=50).params
 
 
 def _stats_args(p):
@@ -118,11 +165,7 @@ def _stats(a) -> int:
     res = {"k_bits_per_s": bits / dur, "syllables_per_s": corpus.syllables_per_second(score),
            "p_bits_per_s": None, "p_mae_mm": None}
     if a.track:
-        try:
-            z = np.load(a.track)
-            x, fps = np.asarray(z["params"], float), int(z["fps"])
-        except (OSError, KeyError, ValueError) as e:
-            raise InputError(f"{a.track}: not a parameter track (.npz with params and fps): {e}") from None
+        x, fps = _load_track(a.track)
         res["p_track"] = a.track
     else:
         fps = 50

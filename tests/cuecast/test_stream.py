@@ -48,3 +48,19 @@ def test_a_bad_stream_file_is_an_error_without_traceback(tmp_path):
     bad.write_text("{}", "utf-8")
     r = _run("stream", "pack", str(bad), "-o", str(tmp_path / "x.cs"))
     assert r.returncode == 2 and "Traceback" not in r.stderr
+
+
+def test_the_p_layer_travels_with_the_k_layer(score_file, tmp_path):
+    pytest.importorskip("codec.synth")
+    cs = tmp_path / "both.cs"
+    r = _run("stream", "pack", str(score_file), "-o", str(cs), "--with-p", "--rate", "6000", "--json")
+    if r.returncode == 2 and "synthesizer" in r.stderr:
+        pytest.skip(r.stderr)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["p_packets"] > 0
+    out = tmp_path / "track.npz"
+    r = _run("stream", "unpack", str(cs), "--track-out", str(out))
+    assert r.returncode == 0, r.stderr
+    import numpy as np
+    z = np.load(out)
+    assert z["params"].shape[1] == 29 and int(z["fps"]) == 50 and not np.isnan(z["params"]).any()
