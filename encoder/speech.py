@@ -286,7 +286,7 @@ def synthesize(text: str, voice: str = "fr", rate: int = DEFAULT_RATE, pitch: in
         raise InputError(f"pitch {pitch} / range {pitch_range} must be within 0-100")
     if sample_rate < 8000:
         raise InputError(f"sample rate {sample_rate} Hz is too low for speech")
-    flags = espeakCHARS_UTF8 | espeakENDPAUSE
+    flags = espeakCHARS_UTF8 | espeakENDPAUSE | espeakPHONEMES
     with _LOCK:
         eng = _engine()
         wav, events = eng.synth(text, _voice_name(voice), int(rate), int(pitch), int(pitch_range),

@@ -92,3 +92,8 @@ def envelope(x, n):
 def test_bad_arguments_raise_input_errors(kw):
     with pytest.raises(InputError):
         speech.synthesize(**kw)
+
+
+def test_phoneme_mnemonics_in_double_brackets_are_spoken_as_phonemes():
+    s = speech.synthesize("[[bO~Zu:R]]")
+    assert [p[0] for p in s.spoken()] == ["b", "ɔ̃", "ʒ", "u", "ʁ"]
