@@ -57,7 +57,7 @@ class CpuRenderer:
         self.camera = camera or Camera()
         self.lights = lights or Lights()
         self.ss = int(supersample)
-        self.rig = FaceRig()
+        self.rig = FaceRig.shared()
         self.aa = "ssaa%d" % (self.ss * self.ss) if self.ss > 1 else "none"
         self._skeleton = None
         self._cap, self._cap_tri = capsule_template(10, 2)

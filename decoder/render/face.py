@@ -268,6 +268,11 @@ class FaceRig:
     N_LIP = 24     # samples along each lip
     N_CROSS = 6    # samples across each lip
 
+    @classmethod
+    def shared(cls) -> "FaceRig":
+        """One rig per process: building the templates takes about a second, and a rig keeps no state."""
+        return _shared_rig()
+
     def __init__(self):
         head = head_template()
         self.head = head
@@ -385,6 +390,11 @@ class FaceRig:
                          mouth=mouth.astype(np.float32), mouth_local=mouth_l.astype(np.float32),
                          brows=brows.astype(np.float32), teeth_upper_y=self.teeth_upper_y,
                          teeth_lower_y=float(local[IDX["inner_lo_c"], 1] + 0.5), opening=opening)
+
+
+@lru_cache(maxsize=1)
+def _shared_rig() -> FaceRig:
+    return FaceRig()
 
 
 def neutral_markers() -> np.ndarray:

@@ -250,7 +250,7 @@ class Renderer:
             raise ValueError(f"render size {self.width}x{self.height} is too small (16x16 at least)")
         self.camera = camera or Camera()
         self.lights = lights or Lights()
-        self.rig = FaceRig()
+        self.rig = FaceRig.shared()
         self._skeleton = None
         from .scene import MATERIALS
         self._mat = {n: (tuple(float(c) for c in material(n)[0]), material(n)[1], material(n)[2]) for n in MATERIALS}

@@ -16,4 +16,4 @@ def renderer():
 @pytest.fixture(scope="session")
 def rig():
     from decoder.render.face import FaceRig
-    return FaceRig()
+    return FaceRig.shared()
