@@ -1,0 +1,511 @@
+"""The encoder's main job: a programme and its subtitles in, the marked programme out.
+
+    encode(src, out, subs=None, options=EncodeOptions()) -> (report dict, the score sent)
+
+input:  a programme (anything ffmpeg reads, with an audio track), its
+        subtitles (an SRT/WebVTT file, or None: the programme's own subtitle
+        track), the options (carriers, timing model, key, stream settings);
+output: OUT, written atomically by ``encoder.mux.write_programme`` (only the
+        marked streams re-encoded, everything else copied), and a report:
+        cues, keys, bits sent per layer and carrier, packets late or never
+        sent and the cues they belong to, time per stage.
+
+Stages:
+
+    probe ─► subtitles (file or track) ─► score (encoder.timing, aligned on the
+    programme's own audio) ─► [video carrier: synthesizer ─► P track]
+    ─► stream: K layer for the audio; K again and P for the video
+    ─► capacity profile of the audio (codec.audiomark, slot by slot)
+    ─► look-ahead placement of the packets into the slots each carrier offers
+    ─► marked audio (chunk by chunk) and marked pictures ─► write_programme
+
+Carrier framing (what the decoder undoes, ``decoder.pipeline``): each carrier
+carries the stream's packets back to back as one byte stream cut into its own
+frames — an audio frame (one 0.96 s slot, up to 28 bytes) or a video packet
+(up to 32 bytes per frame, 2 frames above 30 fps). A receiver concatenates the
+payloads in time order (audio) or counter order (video); a lost frame costs
+the packets it held, which the stream's FEC restores. Every video frame is
+marked (empty payload when there is nothing to send), so a receiver that sees
+no mark in the first seconds knows there is no video carrier.
+
+Placement (``place``) is the stream scheduler's rule on a carrier whose
+capacity comes in slots: each packet ends in the last slot that finishes by
+its deadline (window time minus the look-ahead) and before the next packet,
+then a forward pass keeps packets from overlapping and from starting before
+the first slot. A packet whose last byte lands in a slot ending after its
+deadline is late; after its window's own time it is undelivered (its cues
+miss their start); with no capacity left it is never sent.
+"""
+
+from __future__ import annotations
+
+import bisect
+import os
+import tempfile
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Callable, Iterator, Sequence
+
+import numpy as np
+
+from codec import rng
+from codec.errors import InputError, MediaError, WatermarkError
+from codec.score import Score
+from codec.stream import klayer, packet
+from codec.stream.scheduler import Out, StreamConfig, k_packets, p_packets, protect
+
+CARRIERS = ("audio", "video")
+#: frame rates the P layer can carry (``docs/stream.md``, P payload)
+P_RATES = (25, 30, 50, 60, 100, 120, 24, 48)
+#: audio slots analysed per chunk, and slots of context on each side (the analysis is local)
+CHUNK_SLOTS = 32
+MARGIN_SLOTS = 1
+
+
+@dataclass(frozen=True)
+class EncodeOptions:
+    carriers: tuple[str, ...] = ("audio",)
+    timing: str = "gibert2005"
+    key: bytes = rng.DEFAULT_KEY
+    stream: StreamConfig = StreamConfig()
+    audio_stream: int = 0
+    video_stream: int = 0
+    subtitle_stream: int = 0
+    vad: str | None = None
+    lexicon: object = None
+    audio_settings: object = None       # encoder.mux.AudioSettings
+    video_settings: object = None       # encoder.mux.VideoSettings (e.g. preset="veryfast")
+
+    def check(self) -> None:
+        bad = [c for c in self.carriers if c not in CARRIERS]
+        if bad or not self.carriers:
+            raise InputError(f"--carriers {','.join(self.carriers)}: give audio, video or audio,video")
+        if "audio" not in self.carriers:
+            raise InputError("--carriers: the audio carrier is always on (it carries the key layer); "
+                             "give audio or audio,video")
+
+
+# --- placement on a slotted carrier ------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Slot:
+    start_ms: int
+    end_ms: int
+    capacity: int            # bytes
+
+
+@dataclass
+class Placed:
+    out: Out
+    arrival_ms: int | None   # end of the slot that carries its last byte; None: never sent
+    first_slot: int = -1
+    last_slot: int = -1
+
+    @property
+    def late(self) -> bool:
+        return self.arrival_ms is None or self.arrival_ms > self.out.deadline_ms
+
+    @property
+    def undelivered(self) -> bool:
+        """Arrives after its window's time (or never): the cues of the window start uncued."""
+        return self.arrival_ms is None or self.arrival_ms > self.out.window_ms
+
+
+def place(outs: Sequence[Out], slots: Sequence[Slot]) -> tuple[list[bytes], list[Placed]]:
+    """Packets (transmission order) into slots -> (payload per slot, placement per packet)."""
+    cum = [0]
+    for s in slots:
+        cum.append(cum[-1] + s.capacity)
+    total = cum[-1]
+    ends = [s.end_ms for s in slots]
+    lens = [len(o.data) for o in outs]
+
+    def room_by(t: int) -> int:          # bytes of the slots that finish by t
+        return cum[bisect.bisect_right(ends, t)]
+
+    n = len(outs)
+    e = [0] * n
+    nxt = total
+    for i in range(n - 1, -1, -1):       # backward: as late as the deadline and the next packet allow
+        e[i] = min(room_by(outs[i].deadline_ms), nxt)
+        nxt = e[i] - lens[i]
+    pos = 0
+    placed: list[Placed] = []
+    buf = bytearray(total)
+    used = np.zeros(total, bool)
+    for i, o in enumerate(outs):          # forward: no overlap, nothing before the first slot
+        s = max(e[i] - lens[i], pos)
+        if s + lens[i] > total:
+            placed.append(Placed(o, None))
+            continue
+        buf[s:s + lens[i]] = o.data
+        used[s:s + lens[i]] = True
+        pos = s + lens[i]
+        j0 = bisect.bisect_right(cum, s) - 1
+        j1 = bisect.bisect_right(cum, pos - 1) - 1
+        placed.append(Placed(o, slots[j1].end_ms, j0, j1))
+    frames = []
+    for j in range(len(slots)):
+        a, b = cum[j], cum[j + 1]
+        frames.append(bytes(np.frombuffer(bytes(buf[a:b]), np.uint8)[used[a:b]]))
+    return frames, placed
+
+
+def merge_by_deadline(a: list[Out], b: list[Out]) -> list[Out]:
+    """Two layers' packet lists (each in transmission order) -> one, by deadline, groups kept whole."""
+    out, i, j = [], 0, 0
+    while i < len(a) or j < len(b):
+        if j >= len(b) or (i < len(a) and a[i].deadline_ms <= b[j].deadline_ms):
+            out.append(a[i])
+            i += 1
+        else:
+            out.append(b[j])
+            j += 1
+    return out
+
+
+# --- the audio carrier, chunk by chunk ----------------------------------------------------------
+
+class _Samples:
+    """A sliding window over a stream of (n, ch) blocks: ``get(a, b)`` for increasing ranges."""
+
+    def __init__(self, blocks: Iterator[np.ndarray], channels: int):
+        self.it = iter(blocks)
+        self.buf = np.zeros((0, channels), np.float32)
+        self.base = 0
+        self.done = False
+
+    def get(self, a: int, b: int) -> np.ndarray:
+        while not self.done and self.base + len(self.buf) < b:
+            try:
+                self.buf = np.concatenate([self.buf, next(self.it)])
+            except StopIteration:
+                self.done = True
+        return self.buf[max(0, a - self.base):max(0, b - self.base)]
+
+    def drop_before(self, a: int) -> None:
+        k = a - self.base
+        if k > 0:
+            self.buf = self.buf[k:]
+            self.base = a
+
+    @property
+    def known_end(self) -> int | None:
+        return self.base + len(self.buf) if self.done else None
+
+
+def _slot_native(modem) -> int | None:
+    """Native samples per slot when slots fall on whole samples and resampling periods, else None."""
+    fs = modem.params.frame_samples * modem.sample_rate
+    if fs % modem.params.sample_rate:
+        return None
+    L = fs // modem.params.sample_rate
+    return L if L % modem._down == 0 else None
+
+
+def audio_capacity(blocks: Iterator[np.ndarray], channels: int, modem,
+                   progress: Callable[[int], None] | None = None) -> tuple[list[int], list[bool], int]:
+    """(slot start samples, usable, total samples) of a whole track, analysed chunk by chunk."""
+    L = _slot_native(modem)
+    src = _Samples(blocks, channels)
+    if L is None:                                    # odd rates: the whole track at once
+        x = src.get(0, 1 << 62)
+        prof = modem.capacity(x)
+        return prof.slot_starts, prof.usable, len(x)
+    starts, usable = [], []
+    c = 0
+    while True:
+        a = max(0, (c * CHUNK_SLOTS - MARGIN_SLOTS) * L)
+        b = ((c + 1) * CHUNK_SLOTS + MARGIN_SLOTS) * L
+        seg = src.get(a, b)
+        if len(seg) == 0:
+            break
+        prof = modem.capacity(seg)
+        first = a // L
+        for j, (s, u) in enumerate(zip(prof.slot_starts, prof.usable)):
+            g = first + j
+            if c * CHUNK_SLOTS <= g < (c + 1) * CHUNK_SLOTS:
+                starts.append(g * L)
+                usable.append(bool(u))
+        if progress:
+            progress(min(len(seg), CHUNK_SLOTS * L))
+        end = src.known_end
+        if end is not None and b >= end:
+            break
+        src.drop_before((c + 1) * CHUNK_SLOTS * L - MARGIN_SLOTS * L)
+        c += 1
+    end = src.base + len(src.buf)
+    return starts, usable, end
+
+
+def marked_audio(blocks: Iterator[np.ndarray], channels: int, modem, frames: dict[int, bytes]
+                 ) -> Iterator[np.ndarray]:
+    """The track with ``frames`` ({slot start sample: payload}) embedded, as float32 blocks.
+
+    Marks are additive and local: each chunk of slots is embedded with a slot of
+    context on either side and the marks overlap-added, which gives the
+    whole-track embedding without holding the track in memory.
+    """
+    L = _slot_native(modem)
+    src = _Samples(blocks, channels)
+    if L is None:
+        x = src.get(0, 1 << 62)
+        fr = sorted(frames.items())
+        yield modem.embed_frames(x, fr).astype(np.float32) if fr else x
+        return
+    acc = np.zeros((0,), np.float64)           # marks for samples [emitted, emitted + len(acc))
+    emitted = 0
+    c = 0
+    while True:
+        a = max(0, (c * CHUNK_SLOTS - MARGIN_SLOTS) * L)
+        b = ((c + 1) * CHUNK_SLOTS + MARGIN_SLOTS) * L
+        seg = src.get(a, b)
+        lo, hi = c * CHUNK_SLOTS * L, (c + 1) * CHUNK_SLOTS * L
+        mine = [(s - a, d) for s, d in frames.items() if lo <= s < hi and d and s - a + L <= len(seg)]
+        seg_end = a + len(seg)
+        if len(acc) < seg_end - emitted:
+            acc = np.concatenate([acc, np.zeros(seg_end - emitted - len(acc))])
+        if mine:
+            try:
+                y = modem.embed_frames(seg, sorted(mine))
+            except WatermarkError:                   # a slot the local analysis finds too quiet: skip it
+                prof = modem.capacity(seg)
+                ok = {s for s, u in zip(prof.slot_starts, prof.usable) if u}
+                y = modem.embed_frames(seg, sorted(f for f in mine if f[0] in ok))
+            mark = (y.astype(np.float64) - seg.astype(np.float64)).mean(axis=1) if y.ndim == 2 else \
+                y.astype(np.float64) - seg
+            acc[a - emitted:seg_end - emitted] += mark
+        end = src.known_end
+        last = end is not None and b >= end
+        upto = seg_end if last else max(emitted, hi - MARGIN_SLOTS * L)
+        if upto > emitted:
+            x = src.get(emitted, upto).astype(np.float64)
+            out = np.clip(x + acc[:upto - emitted, None], -1.0, 1.0).astype(np.float32)
+            yield out
+            acc = acc[upto - emitted:]
+            emitted = upto
+            src.drop_before(emitted)
+        if last or len(seg) == 0:
+            break
+        c += 1
+
+
+# --- the job ---------------------------------------------------------------------------------
+
+def _cues_of(score: Score, spans: list[tuple[int, int]]) -> list[int]:
+    out = []
+    for c in score.cues:
+        if any(c.start_ms < b and a < c.end_ms for a, b in spans):
+            out.append(c.index)
+    return out
+
+
+def _k_spans(score: Score, cfg: StreamConfig) -> list[tuple[int, int]]:
+    """Programme time each K window covers (its time to the next window's)."""
+    wins = klayer.split_score(score, cfg.window_ms)
+    t = [w.t_ms for w in wins]
+    return [(a, b) for a, b in zip(t, t[1:] + [max(score.duration_ms, t[-1] + cfg.window_ms) if t else 0])]
+
+
+def build_streams(score: Score, track: np.ndarray | None, cfg: StreamConfig, p_fps: int):
+    """(K outs, P outs or None): data, parity and MAC packets in transmission order."""
+    from codec.stream.player import PConfig
+    k = protect(packet.T_K, k_packets(klayer.split_score(score, cfg.window_ms)), cfg)
+    p = None
+    if track is not None:
+        p = protect(packet.T_P, p_packets(track, PConfig(fps=p_fps, window_frames=p_fps // 2 or 1)), cfg)
+    return k, p
+
+
+def p_rate_for(fps_num: int, fps_den: int) -> int:
+    """The P layer's frame rate for a picture rate: the nearest one the format has, at most 60."""
+    f = fps_num / fps_den
+    return min((r for r in P_RATES if r <= 60), key=lambda r: (abs(r - f), r))
+
+
+def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLike | None = None,
+           options: EncodeOptions = EncodeOptions(),
+           progress: Callable[[str, float, float | None], None] | None = None) -> tuple[dict, Score]:
+    """Mark SRC with the cues of SUBS (or of its subtitle track) into OUT; returns (report, score sent).
+
+    ``progress(stage, done, total)`` is called as the stages advance (seconds of programme).
+    """
+    from codec.audiomark import AudioModem
+    from encoder import mux, timing
+    from encoder.mux import probe
+
+    options.check()
+    src, out = Path(src), Path(out)
+    times: dict[str, float] = {}
+    t0 = time.monotonic()
+    say = progress or (lambda *a: None)
+
+    # probe
+    info = probe(src, scan=True)
+    a_info = info.audio_stream(options.audio_stream)
+    use_video = "video" in options.carriers
+    v_info = info.video_stream(options.video_stream) if use_video else None
+    if src.resolve() == out.resolve():
+        raise MediaError(f"{out}: is the input itself; cuecast never modifies its input — write to another file")
+    if not a_info.sample_rate or a_info.sample_rate < 32000:
+        raise MediaError(f"{src}: audio track {options.audio_stream} runs at {a_info.sample_rate} Hz; the audio "
+                         f"carrier needs at least 32 kHz — resample the programme to 44.1 or 48 kHz")
+    dur_ms = max(info.duration_ms or 0, a_info.duration_ms or 0, a_info.end_ms or 0)
+    times["probe"] = time.monotonic() - t0
+
+    # subtitles and score
+    t = time.monotonic()
+    with tempfile.TemporaryDirectory(prefix="cuecast-encode-") as td:
+        if subs is None:
+            if not info.subtitles:
+                raise InputError(f"{src}: has no subtitle track; give the subtitles with --subs FILE")
+            subs_path = mux.extract_subtitles(src, Path(td) / "track.srt", options.subtitle_stream, info)
+            subs_name = f"{src} (subtitle track {options.subtitle_stream})"
+        else:
+            subs_path = Path(subs)
+            subs_name = str(subs)
+            if not subs_path.is_file():
+                raise InputError(f"{subs}: no such subtitle file; give an SRT or WebVTT file")
+        from encoder import frontend
+        analysis = frontend.analyze_subtitles(str(subs_path), options.lexicon)
+        audio16, sr16 = timing.load_audio(str(src), options.audio_stream)
+        score, trep = timing.score_analysis(analysis, audio16, sr16, options.timing, options.vad)
+        del audio16
+    score = replace(score, duration_ms=max(score.duration_ms, dur_ms))
+    if not score.keys:
+        raise InputError(f"{subs_name}: no French words to cue in these subtitles")
+    times["score"] = time.monotonic() - t
+    say("score", 1, 1)
+
+    cfg = options.stream
+    # P track (video carrier)
+    track, p_fps = None, 25
+    if use_video:
+        t = time.monotonic()
+        from codec.cuer import models as cmodels
+        from codec.synth import Synthesizer
+        p_fps = p_rate_for(v_info.frame_rate.numerator, v_info.frame_rate.denominator) \
+            if v_info.frame_rate else 25
+        track = Synthesizer(cmodels.load()).synthesize(score, fps=p_fps, end_ms=max(score.duration_ms, 1)).params
+        times["synthesize"] = time.monotonic() - t
+    k_outs, p_outs = build_streams(score, track, cfg, p_fps)
+
+    # audio capacity
+    t = time.monotonic()
+    modem = AudioModem(a_info.sample_rate, options.key)
+    ch = a_info.channels
+    done = [0]
+
+    def cap_progress(n):
+        done[0] += n
+        say("capacity", done[0] / a_info.sample_rate, dur_ms / 1000)
+
+    starts, usable, n_samples = audio_capacity(
+        mux.audio_blocks(src, 1 << 16, options.audio_stream, info=info), ch, modem, cap_progress)
+    sr = a_info.sample_rate
+    fl = int(round(modem.params.frame_samples * sr / modem.params.sample_rate))
+    a_slots_idx = [i for i, u in enumerate(usable) if u]
+    a_slots = [Slot(starts[i] * 1000 // sr, (starts[i] + fl) * 1000 // sr, modem.params.payload_bytes)
+               for i in a_slots_idx]
+    a_frames, a_placed = place(k_outs, a_slots)
+    audio_frames = {starts[i]: f for i, f in zip(a_slots_idx, a_frames) if f}
+    times["capacity"] = time.monotonic() - t
+
+    # video slots
+    v_placed: list[Placed] = []
+    v_payloads: list[bytes] = []
+    repeat = 1
+    vmodem = None
+    if use_video:
+        from codec.videomark import VideoModem
+        from codec.videomark.io import default_repeat
+        rate = v_info.frame_rate
+        repeat = default_repeat(rate.numerator, rate.denominator)
+        n_frames = v_info.frames or int(dur_ms * rate.numerator // (1000 * rate.denominator))
+        vmodem = VideoModem(v_info.width, v_info.height, rate.numerator, rate.denominator, options.key)
+        cap = vmodem.capacity_bytes_per_frame
+        n_pk = -(-n_frames // repeat)
+        fms = lambda f: f * 1000 * rate.denominator // rate.numerator
+        v_slots = [Slot(fms(k * repeat), fms((k + 1) * repeat), cap) for k in range(n_pk)]
+        v_outs = merge_by_deadline(k_outs, p_outs or [])
+        v_payloads, v_placed = place(v_outs, v_slots)
+
+    # write
+    t = time.monotonic()
+    a_blocks = marked_audio(mux.audio_blocks(src, 1 << 16, options.audio_stream, info=info), ch, modem,
+                            audio_frames)
+    video = None
+    if use_video:
+        h = v_info.height
+
+        def frames():
+            for i, f in enumerate(mux.video_frames(src, options.video_stream, "yuv420p", info=info)):
+                k = i // repeat
+                payload = v_payloads[k] if k < len(v_payloads) else b""
+                g = f.copy()
+                g[:h] = vmodem.embed_frame(f[:h], payload, counter=k & 0xFFFF)
+                yield g
+        video = frames()
+
+    total_s = dur_ms / 1000
+
+    def mux_progress(kind, n):
+        if kind == "audio":
+            say("writing", n / sr, total_s)
+
+    rep = mux.write_programme(src, out, audio=a_blocks, audio_stream=options.audio_stream,
+                              audio_settings=options.audio_settings, video=video,
+                              video_stream=options.video_stream, video_settings=options.video_settings,
+                              info=info, progress=mux_progress)
+    times["mark_and_write"] = time.monotonic() - t
+    times["total"] = time.monotonic() - t0
+
+    # report
+    spans = _k_spans(score, cfg)
+    k_win_arrival: dict[int, int | None] = {}
+    for pl in a_placed + v_placed:
+        if pl.out.pkt.ptype == packet.T_K:
+            w = pl.out.window_ms
+            prev = k_win_arrival.get(w, "none")
+            a = pl.arrival_ms
+            if prev == "none" or prev is None or (a is not None and a < prev):
+                k_win_arrival[w] = a
+    bad_spans = [(a, b) for a, b in spans if k_win_arrival.get(a) is None or k_win_arrival[a] > a]
+    late_spans = [(a, b) for a, b in spans if (a, b) not in bad_spans and k_win_arrival[a] > a - cfg.lookahead_ms]
+
+    def layer_stats(placed: list[Placed], layer: int) -> dict:
+        mine = [p for p in placed if p.out.layer == layer]
+        return {"packets": len(mine), "bytes": sum(len(p.out.data) for p in mine if p.arrival_ms is not None),
+                "bits_per_s": round(8 * sum(len(p.out.data) for p in mine if p.arrival_ms is not None)
+                                    / max(total_s, 1e-3), 1),
+                "late": sum(p.late and p.arrival_ms is not None for p in mine),
+                "after_window_time": sum(p.undelivered and p.arrival_ms is not None for p in mine),
+                "never_sent": sum(p.arrival_ms is None for p in mine)}
+
+    carriers = {"audio": {"sample_rate": sr, "slots": len(usable), "usable_slots": len(a_slots),
+                          "capacity_bps": round(8 * modem.params.payload_bytes * len(a_slots) / max(total_s, 1e-3), 1),
+                          "frames_sent": len(audio_frames), "K": layer_stats(a_placed, packet.T_K)}}
+    if use_video:
+        carriers["video"] = {"frames": v_info.frames, "repeat": repeat,
+                             "capacity_bps": vmodem.bitrate_bps if hasattr(vmodem, "bitrate_bps") else None,
+                             "K": layer_stats(v_placed, packet.T_K), "P": layer_stats(v_placed, packet.T_P)}
+    report = {
+        "input": str(src), "output": str(out), "subtitles": subs_name, "duration_ms": dur_ms,
+        "carriers": list(options.carriers), "timing": options.timing,
+        "cues": len(score.cues), "cues_aligned_on_audio": trep.n_audio,
+        "phonemes": len(score.phonemes), "keys": len(score.keys),
+        "speech_keys": sum(k.kind != "rest" for k in score.keys),
+        "k_windows": len(spans), "p_fps": p_fps if use_video else None,
+        "layers": carriers,
+        "cues_undelivered": _cues_of(score, bad_spans),
+        "cues_late": _cues_of(score, late_spans),
+        "windows_undelivered_ms": [a for a, _ in bad_spans],
+        "mux": rep.to_json(),
+        "seconds": {k: round(v, 3) for k, v in times.items()},
+        "x_realtime": round(total_s / times["total"], 2) if times["total"] > 0 else None,
+    }
+    if bad_spans and not use_video:
+        report["advice"] = ("the audio carrier could not deliver every K window in time; "
+                            "add the video carrier (--carriers audio,video), which carries K again")
+    return report, score
