@@ -133,7 +133,7 @@ def fig9(an, path):
             for e in ("onset", "target", "offset"):
                 data.append(an.phasing[k][a][e] or [0.0])
                 labels.append(f"{a[:3]} {e}")
-        ax.boxplot(data, vert=False, showfliers=False)
+        ax.boxplot(data, orientation="horizontal", showfliers=False)
         ax.set_yticks(range(1, len(labels) + 1), labels, fontsize=8)
         ax.axvline(0, c="k", lw=0.8)
         ax.set_title(f"{k} (n = {len(an.phasing[k]['shape']['onset'])})", fontsize=9)
