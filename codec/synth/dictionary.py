@@ -58,6 +58,26 @@ FIT_ITERS_HAND = 10
 FIT_ITERS_FACE = 8
 
 
+def models_fingerprint(models) -> str:
+    """A hash of the models' arrays: a dictionary holds parameters of one model version only."""
+    import hashlib
+    h = hashlib.sha256()
+    for part in (models.hand.a, models.face.a):
+        for k in sorted(part):
+            h.update(k.encode())
+            h.update(np.ascontiguousarray(part[k], np.float64).tobytes())
+    return h.hexdigest()[:16]
+
+
+def check_models(dictionary: "Dictionary", models) -> None:
+    """ModelError unless the dictionary was built with these models."""
+    want = dictionary.meta.get("models_fingerprint")
+    if want and models is not None and models_fingerprint(models) != want:
+        raise ModelError("the synthesis dictionary was built with other hand/face models than the ones loaded "
+                         f"(fingerprint {want}, models {models_fingerprint(models)}); run `cuecast synth build` "
+                         "after `cuecast models train`")
+
+
 def symbols() -> list[str]:
     """Phoneme inventory of the dictionary's tables (index 0 is silence)."""
     return [SILENCE] + sorted(chart.inventory())
@@ -144,6 +164,15 @@ class Dictionary:
             for s, p, ts, tp in tk.keys:
                 acc.setdefault(p, []).append(sample_row(tk.params, tp)[PARAM_SLICES["pmH"]])
         self.placement_mean = {p: np.mean(v, 0) for p, v in sorted(acc.items())}
+
+    def syllable_rate(self) -> float:
+        """Syllables (vowels) per second of phoneme time in the cued recordings: the corpus cuer's tempo."""
+        n, ms = 0, 0
+        for tk in self.takes:
+            if tk.has_hand:
+                n += sum(1 for p in tk.phonemes if chart.is_vowel(p[0]))
+                ms += sum(p[2] - p[1] for p in tk.phonemes)
+        return 1000.0 * n / ms if ms else 0.0
 
     def placement_rest_row(self) -> np.ndarray:
         """Mean parameters at the recorded rest targets (a score with a single key holds there)."""
@@ -361,6 +390,7 @@ def build(models, cued: Iterable, face_only: Iterable = (), progress: Callable[[
     if not any(t.has_hand and len(t.keys) > 1 for t in takes):
         raise ModelError("no cued recordings with labelled key targets: nothing to cut dikeys from")
     info = dict(meta or {})
+    info["models_fingerprint"] = models_fingerprint(models)
     info.update(corpus_kinematics(models, [t for t in takes if t.has_hand]))
     return Dictionary(takes, info)
 
@@ -394,8 +424,7 @@ def build_reference(key: bytes | None = None, sentences=None, models=None, progr
     key = crng.DEFAULT_KEY if key is None else key
     models = cmodels.load() if models is None else models
     idx = list(range(len(corpus.sentences()))) if sentences is None else [int(i) for i in sentences]
-    meta = {"source": "reference cuer", "sentences": idx,
-            "models_key_hash": models.meta.get("key_hash", ""),
+    meta = {"source": "reference cuer", "sentences": idx, "models_fingerprint": models_fingerprint(models),
             "key_hash": crng.seed_bytes(key, "synth-dictionary", size=8).hex()}
     face_takes = [fit_take(models, r, False) for r in corpus.corpus2(key)]
     if progress:

@@ -20,9 +20,10 @@ RECOGNIZER_SENTENCES = tuple(range(0, 24))
 _RECOGNIZER: dict = {}
 
 
-def recognizer(key: bytes | None = None, sentences=RECOGNIZER_SENTENCES):
+def recognizer(key: bytes | None = None, sentences=None, models=None):
     """The recognizer of codec.cuer.recognize: the shipped one if it has ``load()``, else trained
-    on the labelled targets of corpus 3 recordings (kept for the process)."""
+    on the labelled targets of corpus 3 recordings, the hand regularized by the models as the
+    recognizer's own analysis does (kept for the process)."""
     from ..cuer import recognize
     if hasattr(recognize, "load"):
         try:
@@ -32,9 +33,13 @@ def recognizer(key: bytes | None = None, sentences=RECOGNIZER_SENTENCES):
     from .. import rng as crng
     from ..cuer import corpus
     key = crng.DEFAULT_KEY if key is None else key
+    sentences = RECOGNIZER_SENTENCES if sentences is None else sentences
+    if models is None:
+        from ..cuer import models as cmodels
+        models = cmodels.load()
     ck = (key, tuple(sentences))
     if ck not in _RECOGNIZER:
-        _RECOGNIZER[ck] = recognize.train(corpus.corpus3(sentences, key))
+        _RECOGNIZER[ck] = recognize.train(corpus.corpus3(sentences, key), models)
     return _RECOGNIZER[ck]
 
 

@@ -7,7 +7,7 @@ output: one unit per pair, and what was replaced.
 Replacement (the paper, §V A): when the dictionary has no dikey for a key
 pair, the second key's placement is replaced by the closest placement that
 has one (closest as recorded: the mean hand motion at the targets). Where
-that is not enough, the first key's placement too (at twice the price), and
+that is not enough, the first key's placement too (at ten times the price), and
 as a last resort the shapes. Diphones missing from the dictionary take the
 nearest pair of phonemes by articulatory class (same lip/jaw gesture first).
 
@@ -33,7 +33,7 @@ BEAM = 12
 DURATION_WEIGHT = 4.0
 JOIN_WEIGHT = 1.0
 #: prices of replacing a key's parts (placement distances are added in parameter s.d.)
-FIRST_PLACEMENT_FACTOR = 2.0
+FIRST_PLACEMENT_FACTOR = 10.0
 SHAPE_PRICE = (60.0, 120.0)            # first shape, second shape
 HAND_COLS = np.r_[0:22]                # hand motion, hand shape, head motion
 
@@ -160,25 +160,23 @@ class Selector:
                 cache[i] = ends(i)
             return cache[i]
 
-        cost = [tc for _, tc in beams[0]]
-        back: list[list[int]] = []
+        cost = np.array([tc for _, tc in beams[0]])
+        back: list[np.ndarray] = []
+        prev_end = np.stack([e(v)[1] for v, _ in beams[0]])
         for t in range(1, len(beams)):
-            new, bk = [], []
-            for u, tc in beams[t]:
-                start = e(u)[0]
-                best, arg = math.inf, 0
-                for j, (v, _) in enumerate(beams[t - 1]):
-                    diff = (e(v)[1] - start) / sd
-                    c = cost[j] + JOIN_WEIGHT * math.sqrt(float(np.sum(diff * diff)) / len(sd))
-                    if c < best:
-                        best, arg = c, j
-                new.append(best + tc)
-                bk.append(arg)
-            cost, back = new, back + [bk]
+            starts = np.stack([e(u)[0] for u, _ in beams[t]])
+            diff = (prev_end[None, :, :] - starts[:, None, :]) / sd          # (new, old, d)
+            join = np.sqrt(np.sum(diff * diff, -1) / len(sd))
+            total = cost[None, :] + JOIN_WEIGHT * join
+            arg = np.argmin(total, 1)                                         # first minimum: lowest index
+            cost = total[np.arange(len(arg)), arg] + np.array([tc for _, tc in beams[t]])
+            back.append(arg)
+            prev_end = np.stack([e(u)[1] for u, _ in beams[t]])
+        cost = cost.tolist()
         j = min(range(len(cost)), key=lambda k: (cost[k], k))
         path = [j]
         for bk in reversed(back):
-            j = bk[j]
+            j = int(bk[j])
             path.append(j)
         path.reverse()
         return [beams[t][j][0] for t, j in enumerate(path)]

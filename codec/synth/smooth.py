@@ -39,20 +39,27 @@ def anticipatory(values: np.ndarray, segment: np.ndarray, progress: np.ndarray, 
     return out
 
 
-def join_values(starts: np.ndarray, ends: np.ndarray, start_is_right) -> np.ndarray:
-    """The value each join takes: the next unit's start (the paper), or the previous unit's end where
-    the next unit's first key (phoneme) is itself a replacement and the previous unit's is not."""
+def join_values(starts: np.ndarray, ends: np.ndarray, start_is_right, end_is_right=None, targets=None) -> np.ndarray:
+    """The value each join takes: the next unit's start (the paper); where the next unit's first
+    key (phoneme) is itself a replacement, the previous unit's end if that one is right, else
+    ``targets[i]`` (a recorded realization of the key from elsewhere) when given."""
     v = starts[1:].copy()
     ok = np.asarray(start_is_right, bool)
+    end_ok = np.ones(len(ends), bool) if end_is_right is None else np.asarray(end_is_right, bool)
     for i in range(len(v)):
-        if not ok[i + 1]:
+        if ok[i + 1]:
+            continue
+        if end_ok[i]:
             v[i] = ends[i]
+        elif targets is not None and targets[i] is not None:
+            v[i] = targets[i]
     return v
 
 
-def jumps(starts: np.ndarray, ends: np.ndarray, start_is_right) -> tuple[np.ndarray, np.ndarray]:
+def jumps(starts: np.ndarray, ends: np.ndarray, start_is_right, end_is_right=None,
+          targets=None) -> tuple[np.ndarray, np.ndarray]:
     """(end jumps, start jumps) per unit so that every join lands on its join value."""
-    v = join_values(starts, ends, start_is_right)
+    v = join_values(starts, ends, start_is_right, end_is_right, targets)
     ej = np.zeros_like(ends)
     sj = np.zeros_like(starts)
     ej[:-1] = v - ends[:-1]

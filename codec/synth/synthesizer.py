@@ -33,12 +33,14 @@ from ..errors import InputError
 from ..score import KeyGesture, Score
 from . import dictionary as D
 from .select import Selector
-from .smooth import anticipatory, jumps
+from .smooth import anticipatory, jumps, ramp
 from .warp import anchors, monotone_map, resample_grid
 
 #: the hand leaves rest this long before the first key's onset, and rests this long after the end
 LEAD_REST_MS = 350
 TAIL_MS = 400
+#: half-width of the cross-fade at every join (at most a quarter of either unit)
+JOIN_FADE_MS = 40.0
 SHAPE_COLS = np.r_[5:17]
 MOTION_COLS = np.r_[0:5, 17:22]
 FACE_COLS = np.r_[22:29]
@@ -101,6 +103,7 @@ class Synthesizer:
                  onset_weight: float = 0.5):
         if dictionary is None:
             dictionary = D.load()
+        D.check_models(dictionary, models)
         self.models = models
         self.d = dictionary
         self.sel = Selector(dictionary)
@@ -130,8 +133,16 @@ class Synthesizer:
                 tg = [float(getattr(k, f"{which}_target_ms")) for k in keys]
                 on = [float(getattr(k, f"{which}_onset_ms")) for k in keys]
                 segs = [(u.take, u.shape_ms if which == "shape" else u.place_ms, (tg[i], on[i + 1], tg[i + 1]),
-                         c.used[0] == c.wanted[0]) for i, (u, c) in enumerate(zip(units, choices))]
-                params[:, cols] = self._concatenate(segs, cols, t, smooth)
+                         c.used[0] == c.wanted[0], c.used[1] == c.wanted[1]) for i, (u, c) in enumerate(zip(units, choices))]
+                # a key that neither of its units realizes: its recorded realization from another dikey
+                targets = []
+                for i in range(1, len(units)):
+                    if segs[i][3] or segs[i - 1][4]:
+                        targets.append(None)
+                        continue
+                    r = self._realization(choices[i].wanted[0], which)
+                    targets.append(None if r is None else resample_grid(self.d.takes[r[0]].params[:, cols], np.array([r[1]]))[0])
+                params[:, cols] = self._concatenate(segs, cols, t, smooth, targets)
         elif len(keys) == 1:
             params[:, np.r_[0:22]] = self.d.placement_rest_row()[np.r_[0:22]]
         # face: diphones between phoneme middles
@@ -145,15 +156,34 @@ class Synthesizer:
             segs = []
             for (a, b), c in zip(zip(cs, cs[1:]), choices):
                 u = self.d.diphones[c.unit]
-                segs.append((u.take, u.times_ms, (a[2], (a[3] + b[1]) / 2, b[2]), c.used[0] == c.wanted[0]))
+                segs.append((u.take, u.times_ms, (a[2], (a[3] + b[1]) / 2, b[2]), c.used[0] == c.wanted[0],
+                             c.used[1] == c.wanted[1]))
             params[:, FACE_COLS] = self._concatenate(segs, FACE_COLS, t, smooth)
             dp_log = [(f"{c.wanted[0]}{c.wanted[1]}", f"{c.used[0]}{c.used[1]}") for c in choices]
         else:
             params[:, FACE_COLS] = self.d.neutral_face()
         return Tracks(int(fps), params, keys, dk_log, dp_log)
 
-    def _concatenate(self, segs, cols, t, smooth: bool) -> np.ndarray:
-        """Warp each unit onto its score span, put them end to end at the targets, smooth the joins."""
+    def _realization(self, key, which: str):
+        """(take, ms) of a recorded target of `key`: the start of the first dikey leaving it, else the
+        end of the first one reaching it; None if the dictionary never has it."""
+        key = tuple(key)
+        for (a, b), idx in sorted(self.d.by_keys.items()):
+            if a == key:
+                u = self.d.dikeys[idx[0]]
+                return u.take, (u.shape_ms if which == "shape" else u.place_ms)[0]
+        for (a, b), idx in sorted(self.d.by_keys.items()):
+            if b == key:
+                u = self.d.dikeys[idx[0]]
+                return u.take, (u.shape_ms if which == "shape" else u.place_ms)[2]
+        return None
+
+    def _concatenate(self, segs, cols, t, smooth: bool, targets=None) -> np.ndarray:
+        """Warp each unit onto its score span, put them end to end at the targets, smooth the joins.
+
+        Smoothing is the anticipatory correction (smooth.py), then a short cross-fade of
+        JOIN_FADE_MS on either side of every join between the two units, each read on past its
+        end in its own take: the join value is kept, the speed no longer jumps there."""
         k = len(segs)
         bounds = np.array([s[2][0] for s in segs] + [segs[-1][2][2]], float)
         # keep the score's spans increasing (targets at the same ms: one ms apart)
@@ -164,7 +194,8 @@ class Synthesizer:
         out = np.empty((len(t), len(cols)))
         starts = np.empty((k, len(cols)))
         ends = np.empty((k, len(cols)))
-        for i, (take, u_ms, s_ms, _) in enumerate(segs):
+        warps = []
+        for i, (take, u_ms, s_ms, _, _) in enumerate(segs):
             tk = self.d.takes[take].params[:, cols]
             ua, sa = anchors(u_ms, (bounds[i], s_ms[1], bounds[i + 1]), self.onset_weight)
             sel = seg == i
@@ -172,7 +203,32 @@ class Synthesizer:
                 out[sel] = resample_grid(tk, monotone_map(ua, sa, t[sel]))
             se = resample_grid(tk, np.array([ua[0], ua[-1]]))
             starts[i], ends[i] = se[0], se[1]
-        if smooth:
-            ej, sj = jumps(starts, ends, [s[3] for s in segs])
-            out = anticipatory(out, seg, prog, ej, sj, self.ramp)
+            warps.append((tk, ua, sa))
+        if not smooth:
+            return out
+        ej, sj = jumps(starts, ends, [s[3] for s in segs], [s[4] for s in segs], targets)
+        out = anticipatory(out, seg, prog, ej, sj, self.ramp)
+        for i in range(1, k):
+            b = bounds[i]
+            w = min(JOIN_FADE_MS, 0.25 * (b - bounds[i - 1]), 0.25 * (bounds[i + 1] - b))
+            if w < 1.0:
+                continue
+            lo, hi = np.searchsorted(t, b - w, side="right"), np.searchsorted(t, b + w, side="left")
+            if hi <= lo:
+                continue
+            tt = t[lo:hi]
+            tp, up, sp = warps[i - 1]
+            tn, un, sn = warps[i]
+            slope_p = (up[-1] - up[-2]) / (sp[-1] - sp[-2])
+            slope_n = (un[1] - un[0]) / (sn[1] - sn[0])
+            before = tt < b
+            prev = out[lo:hi].copy()
+            nxt = out[lo:hi].copy()
+            after = ~before
+            if np.any(after):          # the previous unit read on past its end, fully corrected
+                prev[after] = resample_grid(tp, up[-1] + (tt[after] - b) * slope_p) + ej[i - 1]
+            if np.any(before):         # the next unit read from before its start, with its start correction
+                nxt[before] = resample_grid(tn, un[0] + (tt[before] - b) * slope_n) + sj[i]
+            c = ramp((tt - (b - w)) / (2.0 * w), "smooth")[:, None]
+            out[lo:hi] = (1.0 - c) * prev + c * nxt
         return out

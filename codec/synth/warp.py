@@ -26,10 +26,11 @@ def resample_grid(params: np.ndarray, t_ms) -> np.ndarray:
     x = np.clip(np.asarray(t_ms, float) / STEP_MS, 0.0, n - 1.0)
     i = np.minimum(np.floor(x).astype(np.int64), n - 2)
     f = (x - i)[:, None]
-    p0 = p[np.maximum(i - 1, 0)]
     p1 = p[i]
     p2 = p[i + 1]
-    p3 = p[np.minimum(i + 2, n - 1)]
+    # beyond the ends the track continues in a straight line
+    p0 = np.where((i > 0)[:, None], p[np.maximum(i - 1, 0)], 2.0 * p1 - p2)
+    p3 = np.where((i + 2 < n)[:, None], p[np.minimum(i + 2, n - 1)], 2.0 * p2 - p1)
     f2 = f * f
     f3 = f2 * f
     return 0.5 * ((2.0 * p1) + (p2 - p0) * f + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * f2

@@ -32,6 +32,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fps", type=int, default=120, help="frame rate of the output (default 120; 25/30/50/60 for video)")
     p.add_argument("--timing", choices=("gibert2005", "attina"), default="gibert2005",
                    help="phasing of the hand for TEXT (default: the paper's Table II)")
+    p.add_argument("--tempo", type=int, default=100, metavar="PCT",
+                   help="for TEXT: durations in percent of the duration model's (default 100; 180 is about "
+                        "the reference cuer's cued-speech tempo)")
     p.add_argument("--raw", action="store_true", help="no anticipatory smoothing (raw concatenation)")
     p.add_argument("--dictionary", metavar="FILE", help="unit dictionary (default: the shipped one)")
     b = p.add_argument_group("cuecast synth build")
@@ -41,8 +44,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_json(p)
 
 
-def score_for_text(text: str, timing: str = "gibert2005", start_ms: int = 600):
-    """TEXT -> gestural score: front end, the duration model, phasing (as `cuecast score` without audio)."""
+def score_for_text(text: str, timing: str = "gibert2005", start_ms: int = 600, tempo: int = 100):
+    """TEXT -> gestural score: front end, the duration model, phasing (as `cuecast score` without audio).
+
+    tempo: the duration model's durations in percent (200 = twice as slow)."""
     from codec import phasing
     from codec.score import Score
     from encoder import durations, frontend
@@ -51,7 +56,7 @@ def score_for_text(text: str, timing: str = "gibert2005", start_ms: int = 600):
     if not groups:
         raise InputError(f"{text!r}: no French words to cue in it")
     us = durations.units([g.words for g in groups], [durations.pause_for_text(g.pause_after) for g in groups])
-    ph = durations.lay_out(us, start_ms, start_ms + durations.natural_ms(us))
+    ph = durations.lay_out(us, start_ms, start_ms + durations.natural_ms(us) * int(tempo) // 100)
     keys = frontend.keys_for(groups)
     gestures = phasing.phase(keys, ph, timing)
     end = max([ph[-1].end_ms] + [k.placement_offset_ms for k in gestures]) + 600
@@ -144,7 +149,9 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"{args.score}: no such score file")
         score = Score.load(args.score)
     else:
-        score = score_for_text(" ".join(args.text), args.timing)
+        if not 20 <= args.tempo <= 500:
+            raise InputError(f"--tempo {args.tempo}: give a percentage between 20 and 500")
+        score = score_for_text(" ".join(args.text), args.timing, tempo=args.tempo)
     if not score.keys:
         raise InputError(f"{args.score or 'TEXT'}: the score has no keys to synthesize")
     models = cmodels.load()
