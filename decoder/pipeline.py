@@ -1,0 +1,356 @@
+"""The decoder's main job: a marked programme in, the programme with its virtual cuer out.
+
+    decode(src, out, options=DecodeOptions()) -> (report dict, decoded Score)
+
+input:  a programme marked by ``cuecast encode`` (possibly transcoded, cut or
+        rescaled since), the key it was marked with;
+output: OUT (``decoder.mux.composite``: the cuer drawn in a corner, audio and
+        every other stream copied, atomic), and a report: per carrier the
+        frames found and packets read, per layer the packets good, repaired
+        and lost, the layers seen, the keys decoded, the gaps with no cues;
+        optionally the decoded score (JSON) and the cuer's markers (C3D).
+
+Stages:
+
+    probe ─► audio carrier: codec.audiomark detect (streaming, every frame)
+          ─► video carrier: codec.videomark scan (stops after the first
+             seconds when no frame carries a mark: the encoder marks every frame)
+    ─► per carrier: frame payloads in order ─► one byte stream ─► packets,
+       each with the time its last byte arrived
+    ─► packets of both carriers by arrival ─► one Reassembler per layer
+       (K again on the video is a duplicate the reassembler drops)
+    ─► K layer ─► score; P layer ─► parameter track, or without it the
+       synthesizer on the K layer's score (codec.synth: the encoder's own)
+    ─► models ─► 113 markers per frame ─► renderer ─► composite
+
+Programme time 0 of the stream is the first sample of the audio track the
+encoder read; frame k of the picture is at (video start − audio start) +
+k / fps of that clock.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable, Iterator
+
+import numpy as np
+
+from codec import rng
+from codec.errors import InputError, MediaError, WatermarkError
+from codec.score import Score
+from codec.stream import packet
+from codec.stream.reassembly import Reassembler, p_track_from
+
+#: frames scanned for a video mark before deciding there is no video carrier
+VIDEO_PROBE_FRAMES = 250
+#: a stretch this long with no key gesture is reported as a gap
+GAP_MS = 2000
+
+
+@dataclass(frozen=True)
+class DecodeOptions:
+    key: bytes = rng.DEFAULT_KEY
+    corner: str = "bottom-right"
+    size: str = "30%"
+    audio_stream: int = 0
+    video_stream: int = 0
+    carriers: tuple[str, ...] = ("audio", "video")
+    backend: str | None = None
+    aa: str = "fxaa"
+    video_settings: object = None          # decoder.mux video settings (default x264 veryfast)
+    render: bool = True                    # False: extract and reassemble only (no OUT)
+
+
+@dataclass
+class Received:
+    """One carrier's haul: (arrival ms, packet) and what it cost."""
+    carrier: str
+    frames: int = 0               # carrier frames that checked
+    scanned: int = 0              # frames (video) or seconds (audio) looked at
+    packets: list[tuple[int, packet.Packet]] = field(default_factory=list)
+    damaged: int = 0              # byte runs between packets that did not parse
+    seconds: float = 0.0
+
+    def to_json(self) -> dict:
+        return {"frames": self.frames, "scanned": self.scanned, "packets": len(self.packets),
+                "damaged_runs": self.damaged, "seconds": round(self.seconds, 3)}
+
+
+def split_timed(chunks: Iterable[tuple[int, bytes]]) -> tuple[list[tuple[int, packet.Packet]], int]:
+    """Carrier payloads [(time ms, bytes)] in order -> packets with the time of their last byte."""
+    times, data = [], bytearray()
+    bounds = []
+    for t, b in chunks:
+        if b:
+            data += b
+            bounds.append(len(data))
+            times.append(t)
+    out, damaged = [], 0
+    import bisect
+    for off, p in packet.split(bytes(data)):
+        if p is None:
+            damaged += 1
+            continue
+        end = off + packet.OVERHEAD + len(p.payload)
+        j = bisect.bisect_left(bounds, end)
+        out.append((times[min(j, len(times) - 1)], p))
+    return out, damaged
+
+
+def read_audio_carrier(src, info, opts: DecodeOptions, progress=None) -> Received:
+    from codec.audiomark import AudioModem
+    from codec.probe import audio_blocks
+    t0 = time.monotonic()
+    a = info.audio_stream(opts.audio_stream)
+    modem = AudioModem(a.sample_rate, opts.key)
+    r = Received("audio")
+    seen = [0]
+
+    def blocks():
+        for b in audio_blocks(src, 1 << 16, opts.audio_stream, info=info):
+            seen[0] += len(b)
+            if progress:
+                progress("audio", seen[0] / a.sample_rate)
+            yield b
+
+    chunks = []
+    fl = modem.params.frame_samples * a.sample_rate // modem.params.sample_rate
+    for f in modem.detect_blocks(blocks()):
+        chunks.append(((f.start_sample + fl) * 1000 // a.sample_rate, f.payload))
+    r.frames = len(chunks)
+    r.scanned = seen[0] // a.sample_rate
+    r.packets, r.damaged = split_timed(chunks)
+    r.seconds = time.monotonic() - t0
+    return r
+
+
+def read_video_carrier(src, info, opts: DecodeOptions, progress=None) -> Received:
+    from codec.videomark.io import probe as vprobe, scan_file
+    t0 = time.monotonic()
+    r = Received("video")
+    vi = vprobe(src)
+    seen: dict[int, tuple[int, bytes]] = {}
+    base, last = 0, None
+    for i, p in scan_file(src, opts.key, vi):
+        r.scanned = i + 1
+        if progress and i % 25 == 0:
+            progress("video", i * vi.fps_den / vi.fps_num)
+        if p is None:
+            if not seen and i + 1 >= VIDEO_PROBE_FRAMES:
+                break                         # no video carrier: the encoder marks every frame
+            continue
+        c = p.counter
+        if last is not None and c < last and last - c > 0x8000:
+            base += 0x10000
+        last = c
+        k = base + c
+        if k not in seen:
+            t = (i + 1) * 1000 * vi.fps_den // vi.fps_num + vi.start_ms
+            seen[k] = (t, p.payload)
+    r.frames = len(seen)
+    v_start = vi.start_ms
+    a_start = info.audio_stream(opts.audio_stream).start_ms or 0
+    chunks = [(t - a_start, b) for _, (t, b) in sorted(seen.items())]
+    del v_start
+    r.packets, r.damaged = split_timed(chunks)
+    r.seconds = time.monotonic() - t0
+    return r
+
+
+def reassemble(received: list[Received], key: bytes | None = None) -> dict[int, Reassembler]:
+    """Packets of every carrier, by arrival, into one Reassembler per layer."""
+    layers = {packet.T_K: Reassembler(key), packet.T_P: Reassembler(key)}
+    allp = sorted((t, i, p) for r in received for i, (t, p) in enumerate(r.packets))
+    for t, _, p in allp:
+        layer = p.ptype
+        if p.ptype == packet.T_PARITY:
+            try:
+                layer = packet.parity_info(p)[0]
+            except Exception:
+                continue
+        elif p.ptype == packet.T_MAC:
+            try:
+                layer = packet.mac_info(p)[0]
+            except Exception:
+                continue
+        if layer in layers:
+            layers[layer].push(p.to_bytes(), t)
+    return layers
+
+
+def gaps(score: Score, end_ms: int, min_ms: int = GAP_MS) -> list[list[int]]:
+    """Stretches of at least ``min_ms`` with no key gesture under way."""
+    spans = sorted((min(k.shape_onset_ms, k.placement_onset_ms), max(k.shape_offset_ms, k.placement_offset_ms))
+                   for k in score.keys if k.kind != "rest")
+    out, t = [], 0
+    for a, b in spans:
+        if a - t >= min_ms:
+            out.append([t, a])
+        t = max(t, b)
+    if end_ms - t >= min_ms:
+        out.append([t, end_ms])
+    return out
+
+
+def _layer_report(r: Reassembler, layer: int) -> dict:
+    wins = r.windows(layer)
+    if layer == packet.T_K:
+        r.k_windows()                      # fills lost, undecodable, repaired_late
+    rep = r.report
+    return {"windows": len(wins), "good": rep.good, "repaired": rep.repaired,
+            "repaired_late": rep.repaired_late, "lost": sum(p is None for _, p in wins),
+            "damaged": rep.damaged, "duplicates": rep.duplicates, "undecodable": rep.undecodable}
+
+
+def decode(src: str | os.PathLike, out: str | os.PathLike | None, options: DecodeOptions = DecodeOptions(),
+           score_out: str | os.PathLike | None = None, c3d_out: str | os.PathLike | None = None,
+           progress: Callable[[str, float, float | None], None] | None = None) -> tuple[dict, Score]:
+    """Extract, reassemble, reconstruct the cuer and composite it onto SRC into OUT."""
+    from codec.probe import probe
+    src = Path(src)
+    say = progress or (lambda *a: None)
+    t0 = time.monotonic()
+    times: dict[str, float] = {}
+    info = probe(src, scan=True)
+    dur_ms = info.duration_ms or 0
+    if out is not None:
+        out = Path(out)
+        if src.resolve() == out.resolve():
+            raise MediaError(f"{out}: is the input itself; write the cued programme to another file")
+        v = info.video_stream(options.video_stream)
+    received = []
+    if info.audio and "audio" in options.carriers:
+        received.append(read_audio_carrier(src, info, options, lambda k, s: say("audio carrier", s, dur_ms / 1000)))
+        times["audio_carrier"] = received[-1].seconds
+    if [s for s in info.video if "attached_pic" not in s.disposition] and "video" in options.carriers:
+        received.append(read_video_carrier(src, info, options, lambda k, s: say("video carrier", s, dur_ms / 1000)))
+        times["video_carrier"] = received[-1].seconds
+    if not any(r.packets for r in received):
+        what = " and ".join(r.carrier for r in received) or "no"
+        raise WatermarkError(f"{src}: no cuecast stream in its {what} track(s): the programme is not marked, or "
+                             f"it was marked with another key (give it with --key FILE)")
+    t = time.monotonic()
+    layers = reassemble(received, options.key)
+    rk, rp = layers[packet.T_K], layers[packet.T_P]
+    score = rk.score()
+    if not score.keys and not rk.windows(packet.T_K):
+        raise WatermarkError(f"{src}: the stream found carries no key layer; it cannot be cued")
+    score.duration_ms = max(score.duration_ms, dur_ms)
+    seen = [name for name, r, L in (("K", rk, packet.T_K), ("P", rp, packet.T_P)) if r.windows(L)]
+    times["reassemble"] = time.monotonic() - t
+
+    # the cuer's parameters: the P layer, or the synthesizer on the K layer
+    t = time.monotonic()
+    from codec.cuer import models as cmodels
+    models = cmodels.load()
+    p_wins = [p for _, p in rp.windows(packet.T_P) if p is not None]
+    source = "P layer"
+    if p_wins:
+        from codec.stream import player
+        fps = player.decode_window(p_wins[0].payload)[0].fps
+        params = p_track_from(rp)
+        # frames of lost windows before the first: from the K layer's synthesis
+        if np.isnan(params).any():
+            syn = _synthesize(models, score, fps, len(params))
+            bad = np.isnan(params)
+            params[bad] = syn[bad]
+    else:
+        fps = 25
+        params = _synthesize(models, score, fps, None)
+        source = "resynthesized from the K layer"
+    times["parameters"] = time.monotonic() - t
+
+    report = {
+        "input": str(src), "output": str(out) if out is not None else None, "duration_ms": dur_ms,
+        "carriers": {r.carrier: r.to_json() for r in received},
+        "layers_seen": seen, "cuer_from": source,
+        "K": _layer_report(rk, packet.T_K), "P": _layer_report(rp, packet.T_P) if "P" in seen else None,
+        "phonemes": len(score.phonemes), "keys": len(score.keys),
+        "speech_keys": sum(k.kind != "rest" for k in score.keys),
+        "lost_windows_ms": list(rk.report.lost_windows_ms),
+        "gaps_ms": gaps(score, dur_ms),
+    }
+    if score_out is not None:
+        score.save(score_out)
+    if c3d_out is not None:
+        from codec.cuer import c3d_io
+        from codec.cuer.corpus import MARKERS
+        c3d_io.write(c3d_out, models.generate(params), MARKERS, rate_hz=fps)
+        report["c3d"] = str(c3d_out)
+
+    if out is not None and options.render:
+        t = time.monotonic()
+        from decoder import mux as dmux
+        from decoder.render.renderer import make_renderer
+        place = dmux.placement(v.width, v.height, options.corner, options.size)
+        # the renderer is made where it draws: composite pulls the frames from its feeder thread,
+        # and an OpenGL context belongs to the thread that made it
+        made: list = []
+
+        def renderer():
+            if not made:
+                made.append(make_renderer((place.width, place.height), aa=options.aa, backend=options.backend))
+            return made[0]
+        rate = v.frame_rate
+        if not rate:
+            raise MediaError(f"{src}: its video track has no frame rate ffmpeg can tell; cannot draw onto it")
+        a_start = info.audio_stream(options.audio_stream).start_ms if info.audio else 0
+        offset = (v.start_ms or 0) - (a_start or 0)
+        n = v.frames or int(dur_ms * rate.numerator // (1000 * rate.denominator))
+        stats = {"frames": 0, "render_s": 0.0}
+        frames = _overlay(models, renderer, params, fps, n, rate, offset, stats,
+                          lambda k: say("drawing", k * rate.denominator / rate.numerator, dur_ms / 1000))
+        crep = dmux.composite(src, out, frames, place, video_stream=options.video_stream,
+                              video_settings=options.video_settings, info=info)
+        times["render_and_write"] = time.monotonic() - t
+        report["overlay"] = {"placement": place.to_json(), "frames": crep.frames,
+                             "render_s": round(stats["render_s"], 3),
+                             "render_fps": round(stats["frames"] / stats["render_s"], 1) if stats["render_s"] else None,
+                             "backend": type(made[0]).__name__ if made else None}
+    times["total"] = time.monotonic() - t0
+    report["seconds"] = {k: round(v, 3) for k, v in times.items()}
+    report["x_realtime"] = round(dur_ms / 1000 / times["total"], 2) if times["total"] > 0 else None
+    return report, score
+
+
+def _synthesize(models, score: Score, fps: int, n: int | None) -> np.ndarray:
+    from codec.synth import Synthesizer
+    if not score.keys:
+        from codec.synth import dictionary as D
+        d = D.load()
+        p = np.zeros((n or 1, 29))
+        p[:, :22] = d.placement_rest_row()[:22]
+        p[:, 22:] = d.neutral_face()
+        return p
+    x = Synthesizer(models).synthesize(score, fps=fps, end_ms=max(score.duration_ms, 1)).params
+    if n is not None:
+        if len(x) < n:
+            x = np.concatenate([x, np.repeat(x[-1:], n - len(x), axis=0)])
+        x = x[:n]
+    return x
+
+
+def _overlay(models, renderer, params: np.ndarray, fps: int, n: int, rate, offset_ms: int, stats: dict,
+             progress=None, chunk: int = 100) -> Iterator[np.ndarray]:
+    """RGBA frames for programme frames 0..n-1 (parameters sampled at each frame's time).
+
+    ``renderer()`` gives the renderer (made on first use, in the thread that consumes the frames)."""
+    from codec.cuer.fitting import single_thread
+    for a in range(0, n, chunk):
+        idx = []
+        for k in range(a, min(n, a + chunk)):
+            t_ms = offset_ms + k * 1000 * rate.denominator // rate.numerator
+            idx.append(min(len(params) - 1, max(0, (t_ms * fps + 500) // 1000)))
+        with single_thread():
+            mk = models.generate(params[np.array(idx)])
+        for m in mk:
+            t = time.perf_counter()
+            img = renderer().render_markers(m)
+            stats["render_s"] += time.perf_counter() - t
+            stats["frames"] += 1
+            yield img
+        if progress:
+            progress(a + len(idx))
