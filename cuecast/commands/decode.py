@@ -1,0 +1,78 @@
+"""`cuecast decode`: draw the virtual cuer onto a marked programme.
+
+    cuecast decode PROGRAMME -o OUT.mp4 [--corner bottom-right] [--size 30%] [--score score.json]
+                   [--c3d cuer.c3d] [--key FILE] [--json]
+
+The set-top box's side: the cue stream is pulled out of whatever carriers the
+programme holds (the sound; the top lines of the picture), checked and
+repaired (CRC, Reed-Solomon across packets), the cuer rebuilt from the
+parameter layer or, without it, resynthesized from the key layer, drawn and
+composited into a corner of the picture. Sound and every other stream are
+copied. --score writes the decoded gestural score, --c3d the cuer's 113
+markers per frame.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from cuecast.cli import Command
+from cuecast.cliutil import add_json, print_json
+from cuecast.commands.encode import StageBar
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("programme", metavar="PROGRAMME", help="a programme marked by `cuecast encode`")
+    p.add_argument("-o", "--output", metavar="OUT.mp4",
+                   help="the cued programme to write (omit with --score/--c3d/--json to only decode the stream)")
+    p.add_argument("--corner", default="bottom-right",
+                   choices=("bottom-right", "bottom-left", "top-right", "top-left"),
+                   help="where the cuer goes (default bottom-right)")
+    p.add_argument("--size", default="30%", help="the cuer's height as a share of the picture (default 30%%)")
+    p.add_argument("--score", metavar="score.json", help="also write the decoded gestural score")
+    p.add_argument("--c3d", metavar="cuer.c3d", help="also write the cuer's markers (C3D, one frame per sample)")
+    p.add_argument("--key", metavar="FILE", help="the broadcaster's key file (default: the public test key)")
+    p.add_argument("--carriers", default="audio,video", metavar="LIST",
+                   help="carriers to read (default audio,video: whatever is there)")
+    p.add_argument("--backend", choices=("auto", "gl", "cpu"), default=None,
+                   help="draw with OpenGL (EGL) or on the CPU (default auto)")
+    add_json(p)
+
+
+def run(args: argparse.Namespace) -> int:
+    from codec import rng
+    from codec.errors import InputError
+    from decoder.mux import parse_size
+    from decoder.pipeline import DecodeOptions, decode
+
+    if not (args.output or args.score or args.c3d or args.json):
+        raise InputError("give -o OUT.mp4 (the cued programme), or --score/--c3d/--json to only decode")
+    parse_size(args.size)                       # a bad --size fails before any work
+    carriers = tuple(c.strip() for c in args.carriers.split(",") if c.strip())
+    if not carriers or any(c not in ("audio", "video") for c in carriers):
+        raise InputError(f"--carriers {args.carriers}: audio, video or audio,video")
+    for path in (args.output, args.score, args.c3d):
+        if path and not Path(path).resolve().parent.is_dir():
+            raise InputError(f"{path}: the folder {Path(path).resolve().parent} does not exist")
+    opts = DecodeOptions(key=rng.load_key(args.key), corner=args.corner, size=args.size, carriers=carriers,
+                         backend=args.backend)
+    bar = StageBar(not getattr(args, "quiet", False))
+    try:
+        report, score = decode(args.programme, args.output, opts, args.score, args.c3d, progress=bar)
+    finally:
+        bar.close()
+    if args.json:
+        print_json(report)
+        return 0
+    k = report["K"]
+    print(f"{args.output or args.programme}: layers {'+'.join(report['layers_seen'])}, cuer from the "
+          f"{report['cuer_from']}; {report['speech_keys']} keys; key layer: {k['good']} packets good, "
+          f"{k['repaired']} repaired, {k['lost']} lost"
+          + (f"; {len(report['gaps_ms'])} stretch(es) of 2 s or more with no cues" if report["gaps_ms"] else "")
+          + f"; {report['seconds']['total']:.1f} s")
+    return 0
+
+
+COMMANDS = [Command(name="decode", help="draw the virtual cuer onto a marked programme",
+                    description=__doc__, add_arguments=add_arguments, run=run, side="decoder")]

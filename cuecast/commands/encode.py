@@ -1,0 +1,112 @@
+"""`cuecast encode`: mark a programme with the Cued Speech of its subtitles.
+
+    cuecast encode PROGRAMME --subs FILE -o OUT [--carriers audio,video] [--timing gibert2005|attina]
+                   [--key FILE] [--json]
+
+The broadcaster's side: subtitles -> phonemes and keys -> timing aligned on
+the programme's own sound -> (with the video carrier) the synthesized cuer's
+parameters -> the cue stream -> hidden in the audio (key layer) and, with
+--carriers audio,video, in the top lines of the picture (parameter layer and
+the key layer again). Only the marked streams are re-encoded, with the
+input's settings; everything else is copied. The input is never modified and
+OUT appears only when it is complete.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from cuecast.cli import Command
+from cuecast.cliutil import Progress, add_json, print_json
+
+
+class StageBar:
+    """One progress bar per stage: ``say(stage, done, total)``."""
+
+    def __init__(self, enabled: bool):
+        self.enabled, self.stage, self.bar = enabled, None, None
+
+    def __call__(self, stage: str, done: float, total: float | None) -> None:
+        if stage != self.stage:
+            self.close()
+            self.stage = stage
+            self.bar = Progress(total, f"{stage:<14}", enabled=None if self.enabled else False).__enter__()
+        if self.bar is not None:
+            self.bar.update(done - self.bar.done)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.__exit__(None, None, None)
+            self.bar = None
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from codec.stream.scheduler import StreamConfig
+    d = StreamConfig()
+    p.add_argument("programme", metavar="PROGRAMME", help="the programme (MP4, MKV, MPEG-TS, MOV ...)")
+    p.add_argument("--subs", metavar="FILE",
+                   help="its subtitles (SRT or WebVTT); omit to use the programme's own subtitle track")
+    p.add_argument("--subtitle-track", type=int, default=0, metavar="N",
+                   help="without --subs: which subtitle track of the programme (default 0, the first)")
+    p.add_argument("-o", "--output", required=True, metavar="OUT", help="the marked programme to write")
+    p.add_argument("--carriers", default="audio", metavar="LIST",
+                   help="audio (the key layer in the sound; the picture is copied) or audio,video "
+                        "(also the parameter layer and the key layer again in the picture) (default audio)")
+    p.add_argument("--timing", choices=("gibert2005", "attina"), default="gibert2005",
+                   help="phasing of hand and sound: Table II of Gibert et al. 2005 (default) or Attina")
+    p.add_argument("--key", metavar="FILE", help="the broadcaster's key file (default: the public test key)")
+    p.add_argument("--audio-track", type=int, default=0, metavar="N", help="audio track to mark (default 0)")
+    p.add_argument("--video-preset", default=None, metavar="PRESET",
+                   help="x264/x265 preset for the marked picture (default: the encoder's medium; "
+                        "veryfast is 3-4x quicker)")
+    p.add_argument("--lookahead-ms", type=int, default=d.lookahead_ms,
+                   help=f"data for time t is on air by t minus this (default {d.lookahead_ms})")
+    p.add_argument("--fec-m", type=int, default=d.fec_m, help=f"parity packets per 8 (default {d.fec_m})")
+    p.add_argument("--vad", choices=("silero", "energy", "webrtc"), default=None,
+                   help="voice activity detector for the alignment (default: silero)")
+    add_json(p)
+
+
+def run(args: argparse.Namespace) -> int:
+    from codec import rng
+    from codec.errors import InputError
+    from codec.stream.scheduler import StreamConfig
+    from encoder.mux import VideoSettings
+    from encoder.pipeline import EncodeOptions, encode
+
+    carriers = tuple(c.strip() for c in args.carriers.split(",") if c.strip())
+    if not 0 <= args.fec_m <= 8 or args.lookahead_ms < 0:
+        raise InputError("--fec-m must be 0..8 and --lookahead-ms at least 0")
+    out = Path(args.output)
+    if not out.parent.is_dir():
+        raise InputError(f"{out}: the folder {out.parent} does not exist")
+    opts = EncodeOptions(
+        carriers=carriers, timing=args.timing, key=rng.load_key(args.key),
+        stream=StreamConfig(lookahead_ms=args.lookahead_ms, fec_m=args.fec_m),
+        audio_stream=args.audio_track, subtitle_stream=args.subtitle_track, vad=args.vad,
+        video_settings=VideoSettings(preset=args.video_preset) if args.video_preset else None)
+    opts.check()
+    bar = StageBar(not getattr(args, "quiet", False))
+    try:
+        report, _score = encode(args.programme, out, args.subs, opts, progress=bar)
+    finally:
+        bar.close()
+    if args.json:
+        print_json(report)
+        return 0
+    a = report["layers"]["audio"]
+    print(f"{out}: {report['cues']} cues, {report['speech_keys']} keys; audio carrier "
+          f"{a['K']['bits_per_s']:.0f} of {a['capacity_bps']:.0f} bit/s (key layer)"
+          + (f"; video carrier {report['layers']['video']['P']['bits_per_s']:.0f} bit/s (parameters) "
+             f"+ {report['layers']['video']['K']['bits_per_s']:.0f} (keys)" if "video" in report["layers"] else "")
+          + f"; {report['seconds']['total']:.1f} s ({report['x_realtime']}x real time)")
+    if report["cues_undelivered"]:
+        print(f"warning: cues {', '.join(map(str, report['cues_undelivered']))} could not be delivered before "
+              f"they start" + (f" ({report['advice']})" if "advice" in report else ""), file=sys.stderr)
+    return 0
+
+
+COMMANDS = [Command(name="encode", help="mark a programme with the Cued Speech of its subtitles",
+                    description=__doc__, add_arguments=add_arguments, run=run, side="encoder")]
