@@ -224,6 +224,7 @@ async function loadPreview(index) {
     const first = state.score.keys.find((k) => k.kind !== "rest" && k.placement_target_ms >= p.start_ms);
     const t = first ? first.placement_target_ms : p.start_ms;
     showFrameAt(t);
+    document.body.dataset.preview = want;
     st.textContent = `${p.frames} frames at ${p.fps} frames/s, ${clock(p.start_ms)} → ${clock(p.start_ms + p.duration_ms)}`;
   } catch (e) {
     st.textContent = e.message;
@@ -369,7 +370,7 @@ async function start() {
   }
   const total = Math.max(1, state.data.duration_ms);
   getJSON(`/api/peaks?n=${Math.min(200000, Math.max(1000, Math.round(total / 10)))}`)
-    .then((p) => { state.peaks = p; drawTimeline(); })
+    .then((p) => { state.peaks = p; drawTimeline(); document.body.dataset.peaks = "1"; })
     .catch(() => { $("timeline-title").append(" (no audio)"); });
   requestAnimationFrame(tick);
 }
