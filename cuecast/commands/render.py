@@ -41,7 +41,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                       help="draw the mouth for [a] [i] [u] [o] and the closed [p b m]")
     p.add_argument("-o", "--output", metavar="cuer.mp4|frames/",
                    help="the video (.mp4; .mov and .webm keep the alpha; .gif) or a folder of PNG frames")
-    p.add_argument("--size", type=_size, default=(360, 360), metavar="WxH", help="picture size (default 360x360)")
+    p.add_argument("--size", type=_size, default=(360, 360), metavar="WxH",
+                   help="picture size (default 360x360; for the sheets, the size of each cell, default 240x240)")
     p.add_argument("--fps", type=int, default=25, help="frames per second (default 25)")
     p.add_argument("--aa", choices=("fxaa", "msaa", "none"), default="fxaa",
                    help="anti-aliasing: FXAA pass (default, fast on a CPU), 4x multisampling, or none")

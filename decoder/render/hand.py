@@ -25,7 +25,7 @@ FINGERS = handskel.FINGERS
 #: finger radii at MCP, PIP, DIP, tip (mm)
 _R = {"index": (9.8, 9.0, 8.1, 7.1), "middle": (10.0, 9.2, 8.3, 7.3),
       "ring": (9.4, 8.7, 7.8, 6.9), "little": (8.4, 7.6, 6.9, 6.2)}
-_R_THUMB = (15.5, 11.5, 10.0, 8.6)
+_R_THUMB = (15.5, 12.0, 10.8, 9.4)
 #: the right shoulder (renderer frame)
 SHOULDER = np.array([-172.0, -236.0, -30.0])
 FOREARM_MM = 245.0
