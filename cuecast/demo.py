@@ -24,22 +24,22 @@ ROOT = Path(__file__).resolve().parent.parent
 SHORT = "short"
 
 
-def short_programme(name: str = SHORT, seconds: int = 16):
-    """A Programme of about ``seconds`` s (one of cuecast.material.programmes' kind)."""
+def short_programme(name: str = SHORT, seconds: int = 16, lines: int = 3):
+    """A Programme of ``seconds`` s with the first ``lines`` lines (3 need 16 s, 2 need 10 s)."""
     from cuecast.material.programmes import Line, Music, Programme
     voice = "fr+m3"
-    lines = (
+    script = (
         Line("Paul Lefèvre", "Bonsoir à tous, et bienvenue dans votre journal.", voice, 165, 45, at_ms=2200),
         Line("Paul Lefèvre", "Ce soir, la météo reste capricieuse sur une grande partie du pays.", "fr+f3", 175, 50),
         Line("Paul Lefèvre", "Des orages sont attendus dans le sud-ouest dès demain matin.", voice, 150, 45,
              gap_ms=700),
-    )
+    )[:lines]
     d = seconds * 1000
     return Programme(name=name, title="Le flash", description="a short newsreader over a music bed",
                      duration_ms=d, bed_style="pop", seed=7, palette=((14, 30, 70), (70, 120, 190)),
                      lower_third={"Paul Lefèvre": "Flash de 20 h"},
                      music=(Music(0, 2000, 0.0, "[Musique]"), Music(2000, d - 1500, -22.0), Music(d - 1500, d, 0.0)),
-                     lines=lines)
+                     lines=script)
 
 
 def build_sample(name: str, folder: Path, size=(640, 360), progress=None):

@@ -61,6 +61,9 @@ P_RATES = (25, 30, 50, 60, 100, 120, 24, 48)
 #: audio slots analysed per chunk, and slots of context on each side (the analysis is local)
 CHUNK_SLOTS = 32
 MARGIN_SLOTS = 1
+#: K windows of the encoder: 2 s (the stream's default 1.25 s spends a quarter of the audio
+#: carrier's ~200 bit/s on packet headers and parity; measured in bench_mainjob)
+WINDOW_MS = 2000
 
 
 @dataclass(frozen=True)
@@ -68,7 +71,7 @@ class EncodeOptions:
     carriers: tuple[str, ...] = ("audio",)
     timing: str = "gibert2005"
     key: bytes = rng.DEFAULT_KEY
-    stream: StreamConfig = StreamConfig()
+    stream: StreamConfig = StreamConfig(window_ms=WINDOW_MS)
     audio_stream: int = 0
     video_stream: int = 0
     subtitle_stream: int = 0
@@ -301,11 +304,18 @@ def _cues_of(score: Score, spans: list[tuple[int, int]]) -> list[int]:
     return out
 
 
-def _k_spans(score: Score, cfg: StreamConfig) -> list[tuple[int, int]]:
-    """Programme time each K window covers (its time to the next window's)."""
-    wins = klayer.split_score(score, cfg.window_ms)
-    t = [w.t_ms for w in wins]
-    return [(a, b) for a, b in zip(t, t[1:] + [max(score.duration_ms, t[-1] + cfg.window_ms) if t else 0])]
+def _k_windows(score: Score, cfg: StreamConfig) -> list[tuple[int, int | None, int, int]]:
+    """Per K window: (time, when its first gesture starts or None without keys, span of its keys)."""
+    out = []
+    for w in klayer.split_score(score, cfg.window_ms):
+        ks = [k for k in w.keys if k.kind != "rest"]
+        if not ks:
+            out.append((w.t_ms, None, w.t_ms, w.t_ms))
+            continue
+        on = min(min(k.shape_onset_ms, k.placement_onset_ms) for k in ks)
+        off = max(max(k.shape_offset_ms, k.placement_offset_ms) for k in ks)
+        out.append((w.t_ms, on, on, off))
+    return out
 
 
 def build_streams(score: Score, track: np.ndarray | None, cfg: StreamConfig, p_fps: int):
@@ -462,18 +472,25 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
     times["total"] = time.monotonic() - t0
 
     # report
-    spans = _k_spans(score, cfg)
+    wins = _k_windows(score, cfg)
     k_win_arrival: dict[int, int | None] = {}
     for pl in a_placed + v_placed:
         if pl.out.pkt.ptype == packet.T_K:
-            w = pl.out.window_ms
-            prev = k_win_arrival.get(w, "none")
-            a = pl.arrival_ms
-            if prev == "none" or prev is None or (a is not None and a < prev):
+            w, a = pl.out.window_ms, pl.arrival_ms
+            if w not in k_win_arrival or (a is not None and (k_win_arrival[w] is None or a < k_win_arrival[w])):
                 k_win_arrival[w] = a
-    bad_spans = [(a, b) for a, b in spans if k_win_arrival.get(a) is None or k_win_arrival[a] > a]
-    late_spans = [(a, b) for a, b in spans if (a, b) not in bad_spans and k_win_arrival[a] > a - cfg.lookahead_ms]
-
+    # a window is undelivered when its packet arrives after its first gesture starts (or never),
+    # late when it arrives after the look-ahead deadline (the decoder's latency is then not covered)
+    bad_spans, late_spans = [], []
+    for t, need, a, b in wins:
+        got = k_win_arrival.get(t)
+        if need is None:
+            continue
+        if got is None or got > need:
+            bad_spans.append((a, b))
+        elif got > t - cfg.lookahead_ms:
+            late_spans.append((a, b))
+    spans = wins
     def layer_stats(placed: list[Placed], layer: int) -> dict:
         mine = [p for p in placed if p.out.layer == layer]
         return {"packets": len(mine), "bytes": sum(len(p.out.data) for p in mine if p.arrival_ms is not None),
@@ -501,6 +518,7 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
         "cues_undelivered": _cues_of(score, bad_spans),
         "cues_late": _cues_of(score, late_spans),
         "windows_undelivered_ms": [a for a, _ in bad_spans],
+        "windows_late_ms": [a for a, _ in late_spans],
         "mux": rep.to_json(),
         "seconds": {k: round(v, 3) for k, v in times.items()},
         "x_realtime": round(total_s / times["total"], 2) if times["total"] > 0 else None,

@@ -44,6 +44,7 @@ class StageBar:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from codec.stream.scheduler import StreamConfig
+    from encoder.pipeline import WINDOW_MS
     d = StreamConfig()
     p.add_argument("programme", metavar="PROGRAMME", help="the programme (MP4, MKV, MPEG-TS, MOV ...)")
     p.add_argument("--subs", metavar="FILE",
@@ -61,6 +62,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--video-preset", default=None, metavar="PRESET",
                    help="x264/x265 preset for the marked picture (default: the encoder's medium; "
                         "veryfast is 3-4x quicker)")
+    p.add_argument("--window-ms", type=int, default=WINDOW_MS,
+                   help=f"key-layer window per packet (default {WINDOW_MS}; longer costs fewer bits)")
     p.add_argument("--lookahead-ms", type=int, default=d.lookahead_ms,
                    help=f"data for time t is on air by t minus this (default {d.lookahead_ms})")
     p.add_argument("--fec-m", type=int, default=d.fec_m, help=f"parity packets per 8 (default {d.fec_m})")
@@ -77,14 +80,14 @@ def run(args: argparse.Namespace) -> int:
     from encoder.pipeline import EncodeOptions, encode
 
     carriers = tuple(c.strip() for c in args.carriers.split(",") if c.strip())
-    if not 0 <= args.fec_m <= 8 or args.lookahead_ms < 0:
-        raise InputError("--fec-m must be 0..8 and --lookahead-ms at least 0")
+    if not 0 <= args.fec_m <= 8 or args.lookahead_ms < 0 or not 100 <= args.window_ms <= 10000:
+        raise InputError("--fec-m must be 0..8, --lookahead-ms at least 0, --window-ms 100..10000")
     out = Path(args.output)
     if not out.parent.is_dir():
         raise InputError(f"{out}: the folder {out.parent} does not exist")
     opts = EncodeOptions(
         carriers=carriers, timing=args.timing, key=rng.load_key(args.key),
-        stream=StreamConfig(lookahead_ms=args.lookahead_ms, fec_m=args.fec_m),
+        stream=StreamConfig(window_ms=args.window_ms, lookahead_ms=args.lookahead_ms, fec_m=args.fec_m),
         audio_stream=args.audio_track, subtitle_stream=args.subtitle_track, vad=args.vad,
         video_settings=VideoSettings(preset=args.video_preset) if args.video_preset else None)
     opts.check()

@@ -1,0 +1,161 @@
+"""encoder.pipeline: placement into carrier slots, chunked audio marking, the job's failure modes."""
+
+from __future__ import annotations
+
+import hashlib
+import subprocess
+
+import numpy as np
+import pytest
+
+from codec.audiomark import AudioModem
+from codec.errors import InputError, MediaError
+from codec.media import ffmpeg_exe
+from codec.stream import packet
+from codec.stream.packet import Packet
+from codec.stream.scheduler import Out
+from encoder import pipeline
+from encoder.pipeline import EncodeOptions, Slot, audio_capacity, marked_audio, place
+
+
+def _outs(n: int, size: int, every_ms: int, lookahead: int = 1000, seed: int = 0) -> list[Out]:
+    g = np.random.default_rng(seed)
+    outs = []
+    for i in range(n):
+        t = 2000 + i * every_ms
+        p = Packet(packet.T_K, i % 256, packet.time_field(t), g.integers(0, 256, size).astype(np.uint8).tobytes(), 0)
+        outs.append(Out(p, p.to_bytes(), packet.T_K, t, t - lookahead))
+    return outs
+
+
+def _slots(n: int, ms: int = 960, cap: int = 28, skip=()) -> list[Slot]:
+    return [Slot(i * ms, (i + 1) * ms, cap) for i in range(n) if i not in skip]
+
+
+def test_place_sends_every_packet_by_its_deadline_when_the_carrier_has_room():
+    outs = _outs(20, 12, 1250)                 # 19-byte packets every 1.25 s: 122 bit/s
+    frames, placed = place(outs, _slots(40, skip={3, 10, 11}))
+    assert all(p.arrival_ms is not None and p.arrival_ms <= p.out.deadline_ms for p in placed)
+    # the frames, concatenated, are the packets back to back in transmission order
+    assert b"".join(frames) == b"".join(o.data for o in outs)
+    assert all(len(f) <= 28 for f in frames)
+
+
+def test_place_sends_as_late_as_the_deadlines_allow():
+    outs = _outs(3, 20, 1250)
+    frames, placed = place(outs, _slots(40))
+    # nothing is sent long before it is needed: the last packet goes in the slot just before its deadline
+    last = placed[-1]
+    assert last.out.deadline_ms - 960 < last.arrival_ms <= last.out.deadline_ms
+    assert not any(frames[20:])
+
+
+def test_place_reports_late_and_never_sent_packets_when_capacity_runs_out():
+    outs = _outs(30, 40, 500)                  # 40 bytes every 0.5 s: 640 bit/s on a 233 bit/s carrier
+    frames, placed = place(outs, _slots(12))
+    assert any(p.late for p in placed)
+    never = [p for p in placed if p.arrival_ms is None]
+    assert never and all(p.undelivered for p in never)
+    sent = [p.out.data for p in placed if p.arrival_ms is not None]
+    assert b"".join(frames) == b"".join(sent)
+    assert sum(map(len, frames)) <= 12 * 28
+
+
+def test_merge_by_deadline_keeps_each_layer_in_order():
+    a, b = _outs(5, 10, 700, seed=1), _outs(7, 10, 400, seed=2)
+    m = pipeline.merge_by_deadline(a, b)
+    assert [o for o in m if o in a] == a and [o for o in m if o in b] == b
+    assert [o.deadline_ms for o in m] == sorted(o.deadline_ms for o in m)
+
+
+def _programme_audio(seconds: float, sr: int, seed: int = 3) -> np.ndarray:
+    """Band-limited noise with a syllable-like envelope and a quiet stretch: music-bed-like, not white."""
+    g = np.random.default_rng(seed)
+    n = int(seconds * sr)
+    x = g.standard_normal((n, 2)) * 0.1
+    k = np.ones(9) / 9
+    x = np.stack([np.convolve(x[:, c], k, "same") for c in range(2)], 1)
+    t = np.arange(n) / sr
+    env = 0.55 + 0.45 * np.sin(2 * np.pi * 3.7 * t) ** 2
+    env[int(0.4 * n):int(0.5 * n)] = 1e-4            # a near-silent stretch carries nothing
+    return (x * env[:, None]).astype(np.float32)
+
+
+def _blocks(x: np.ndarray, n: int = 30000):
+    for i in range(0, len(x), n):
+        yield x[i:i + n]
+
+
+@pytest.mark.parametrize("sr", [48000, 44100])
+def test_marked_audio_chunk_by_chunk_is_the_whole_track_embedding(sr, monkeypatch):
+    monkeypatch.setattr(pipeline, "CHUNK_SLOTS", 5)
+    x = _programme_audio(14, sr)
+    m = AudioModem(sr)
+    prof = m.capacity(x)
+    starts, usable, n = audio_capacity(_blocks(x), 2, m)
+    assert n == len(x)
+    assert starts == prof.slot_starts and usable == prof.usable
+    assert not all(usable)                           # the quiet stretch is found
+    g = np.random.default_rng(5)
+    frames = {s: g.integers(0, 256, int(g.integers(1, 29))).astype(np.uint8).tobytes()
+              for s, u in zip(starts, usable) if u}
+    y = np.concatenate(list(marked_audio(_blocks(x), 2, m, frames)))
+    ref = m.embed_frames(x, sorted(frames.items()))
+    assert y.shape == x.shape and y.dtype == np.float32
+    mark, err = ref - x, y - ref
+    assert np.sqrt(np.mean(err ** 2)) < 1e-3 * np.sqrt(np.mean(mark ** 2))
+    got = {f.start_sample: f.payload for f in m.detect(y)}
+    assert got == frames
+
+
+def _ffmpeg(*args):
+    subprocess.run([ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y", *args], check=True)
+
+
+SRT = "1\n00:00:00,500 --> 00:00:03,500\nBonjour à tous, il fait beau.\n\n"
+
+
+def test_encode_refuses_a_programme_without_audio_and_writes_nothing(tmp_path):
+    src = tmp_path / "silent-film.mp4"
+    _ffmpeg("-f", "lavfi", "-i", "testsrc=size=160x90:rate=25:duration=2", "-c:v", "libx264", "-preset",
+            "ultrafast", str(src))
+    subs = tmp_path / "s.srt"
+    subs.write_text(SRT, encoding="utf-8")
+    out = tmp_path / "out.mp4"
+    with pytest.raises(MediaError, match="no audio track"):
+        pipeline.encode(src, out, subs)
+    assert set(tmp_path.iterdir()) == {src, subs}
+
+
+def test_encode_options_refuse_unknown_carriers():
+    with pytest.raises(InputError, match="carriers"):
+        EncodeOptions(carriers=("audio", "radio")).check()
+    with pytest.raises(InputError, match="audio carrier"):
+        EncodeOptions(carriers=("video",)).check()
+
+
+def test_an_interrupted_encode_leaves_nothing_under_the_final_name_and_the_input_as_it_was(tmp_path, monkeypatch):
+    src = tmp_path / "prog.mp4"
+    _ffmpeg("-f", "lavfi", "-i", "testsrc=size=160x90:rate=25:duration=5", "-f", "lavfi", "-i",
+            "anoisesrc=color=pink:amplitude=0.2:duration=5:sample_rate=48000", "-ac", "2",
+            "-c:v", "libx264", "-preset", "ultrafast", "-c:a", "aac", "-b:a", "128k", "-shortest", str(src))
+    subs = tmp_path / "s.srt"
+    subs.write_text(SRT, encoding="utf-8")
+    before = hashlib.sha256(src.read_bytes()).hexdigest()
+    out = tmp_path / "prog.cs.mp4"
+
+    def boom(self, audio, frames):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(AudioModem, "embed_frames", boom)
+    with pytest.raises(KeyboardInterrupt):
+        pipeline.encode(src, out, subs, EncodeOptions(vad="energy"))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["prog.mp4", "s.srt"]
+    assert hashlib.sha256(src.read_bytes()).hexdigest() == before
+
+
+def test_p_rate_follows_the_picture():
+    assert pipeline.p_rate_for(25, 1) == 25
+    assert pipeline.p_rate_for(30000, 1001) == 30
+    assert pipeline.p_rate_for(50, 1) == 50
+    assert pipeline.p_rate_for(24000, 1001) == 24
