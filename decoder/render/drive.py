@@ -151,6 +151,8 @@ class ScoreDriver:
         # hand keyframes: rest, then each key's target held from target to offset
         self.rest = hand_target(0, 0)
         self.targets = [hand_target(k.shape, k.placement) for k in keys]
+        done = [max(k.shape_target_ms, k.placement_target_ms) for k in keys]
+        self._done = np.maximum.accumulate(np.array(done, np.int64)) if done else np.zeros(0, np.int64)
 
     def _face(self, t: int) -> np.ndarray:
         ft, fa = self.f_times, self.f_arts
@@ -167,9 +169,13 @@ class ScoreDriver:
 
     def _hand_state(self, t: int):
         """(angles, rot, tip, ref tip name) at t by interpolating between key targets."""
-        prev = (self.rest.angles, self.rest.rot, self.rest.tip, REF_TIP[0], 0)
-        cur_a, cur_r, cur_p, name = prev[0], prev[1], prev[2], prev[3]
-        for k, tgt in zip(self.keys, self.targets):
+        cur_a, cur_r, cur_p, name = self.rest.angles, self.rest.rot, self.rest.tip, REF_TIP[0]
+        # every key up to j has reached both its targets: the hand is at key j's, start there
+        j = int(np.searchsorted(self._done, t, side="right")) - 1
+        if j >= 0:
+            tj = self.targets[j]
+            cur_a, cur_r, cur_p, name = tj.angles, tj.rot, tj.tip, REF_TIP[self.keys[j].shape]
+        for k, tgt in zip(self.keys[j + 1:], self.targets[j + 1:]):
             if t < k.shape_onset_ms and t < k.placement_onset_ms:
                 break
             ws = minimum_jerk((t - k.shape_onset_ms) / max(1, k.shape_target_ms - k.shape_onset_ms))
