@@ -30,6 +30,7 @@ k / fps of that clock.
 
 from __future__ import annotations
 
+import logging
 import os
 import time
 from dataclasses import dataclass, field
@@ -43,6 +44,8 @@ from codec.errors import InputError, MediaError, WatermarkError
 from codec.score import Score
 from codec.stream import packet
 from codec.stream.reassembly import Reassembler, p_track_from
+
+log = logging.getLogger(__name__)
 
 #: frames scanned for a video mark before deciding there is no video carrier
 VIDEO_PROBE_FRAMES = 250
@@ -225,9 +228,15 @@ def decode(src: str | os.PathLike, out: str | os.PathLike | None, options: Decod
     if info.audio and "audio" in options.carriers:
         received.append(read_audio_carrier(src, info, options, lambda k, s: say("audio carrier", s, dur_ms / 1000)))
         times["audio_carrier"] = received[-1].seconds
+    skipped = {}
     if [s for s in info.video if "attached_pic" not in s.disposition] and "video" in options.carriers:
-        received.append(read_video_carrier(src, info, options, lambda k, s: say("video carrier", s, dur_ms / 1000)))
-        times["video_carrier"] = received[-1].seconds
+        try:
+            received.append(read_video_carrier(src, info, options,
+                                               lambda k, s: say("video carrier", s, dur_ms / 1000)))
+            times["video_carrier"] = received[-1].seconds
+        except WatermarkError as e:            # a picture the carrier cannot be in (too small): skip it
+            log.info("video carrier skipped: %s", e)
+            skipped["video"] = str(e)
     if not any(r.packets for r in received):
         what = " and ".join(r.carrier for r in received) or "no"
         raise WatermarkError(f"{src}: no cuecast stream in its {what} track(s): the programme is not marked, or "
@@ -265,7 +274,8 @@ def decode(src: str | os.PathLike, out: str | os.PathLike | None, options: Decod
 
     report = {
         "input": str(src), "output": str(out) if out is not None else None, "duration_ms": dur_ms,
-        "carriers": {r.carrier: r.to_json() for r in received},
+        "carriers": {**{r.carrier: r.to_json() for r in received},
+                     **{c: {"skipped": why} for c, why in skipped.items()}},
         "layers_seen": seen, "cuer_from": source,
         "K": _layer_report(rk, packet.T_K), "P": _layer_report(rp, packet.T_P) if "P" in seen else None,
         "phonemes": len(score.phonemes), "keys": len(score.keys),

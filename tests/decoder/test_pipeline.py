@@ -1,0 +1,151 @@
+"""decoder.pipeline: carrier bytes to timed packets, both carriers into one score, the whole decode."""
+
+from __future__ import annotations
+
+import subprocess
+import wave
+
+import numpy as np
+import pytest
+
+from codec import phasing
+from codec.audiomark import AudioModem
+from codec.errors import WatermarkError
+from codec.media import ffmpeg_exe
+from codec.score import Score
+from codec.stream import packet, scheduler
+from codec.stream.scheduler import StreamConfig
+from decoder import pipeline
+from decoder.pipeline import DecodeOptions, Received, decode, gaps, reassemble, split_timed
+
+
+def _score(text: str, start: int = 900) -> Score:
+    from encoder import durations, frontend
+    groups = frontend.analyze_text(text)
+    keys = frontend.keys_for(groups)
+    pauses = [durations.pause_for_text(g.pause_after or ".") for g in groups]
+    us = durations.units([g.words for g in groups], pauses)
+    ph = durations.lay_out(us, start, start + durations.natural_ms(us))
+    gest = phasing.phase(keys, ph, "gibert2005")
+    end = max([p.end_ms for p in ph] + [k.placement_offset_ms for k in gest]) + 700
+    return Score(timing="gibert2005", duration_ms=int(end), phonemes=ph, keys=gest)
+
+
+TEXT = "Bonjour à tous. Ce soir, la météo reste capricieuse sur une grande partie du pays."
+
+
+@pytest.fixture(scope="module")
+def stream():
+    sc = _score(TEXT)
+    outs = scheduler.build(sc, StreamConfig(), rate_bps=233.0)
+    return sc, outs
+
+
+def _key_tuples(s: Score):
+    return [(k.shape, k.placement, k.kind) for k in s.keys]
+
+
+def _max_time_error(a: Score, b: Score) -> int:
+    f = ("shape_onset_ms", "shape_target_ms", "shape_offset_ms", "placement_onset_ms", "placement_target_ms",
+         "placement_offset_ms")
+    return max(abs(getattr(x, n) - getattr(y, n)) for x, y in zip(a.keys, b.keys) for n in f)
+
+
+def test_split_timed_gives_each_packet_the_time_of_its_last_byte_and_survives_a_lost_frame(stream):
+    _, outs = stream
+    data = scheduler.to_bytes(outs)
+    chunks = [(100 * i, data[j:j + 28]) for i, j in enumerate(range(0, len(data), 28))]
+    pk, damaged = split_timed(chunks)
+    assert [p.to_bytes() for _, p in pk] == [o.data for o in outs] and damaged == 0
+    ends = np.cumsum([len(o.data) for o in outs])
+    assert [t for t, _ in pk] == [100 * ((e - 1) // 28) for e in ends]
+    # one frame lost: the packets it touched go, the others stay, with their times
+    lost = 3
+    pk2, damaged2 = split_timed(chunks[:lost] + chunks[lost + 1:])
+    touched = {i for i, e in enumerate(ends) if (e - len(outs[i].data)) < 28 * (lost + 1) and e > 28 * lost}
+    kept = [o.data for i, o in enumerate(outs) if i not in touched]
+    assert [p.to_bytes() for _, p in pk2] == kept
+    assert damaged2 >= 1
+
+
+def test_both_carriers_give_one_score_and_the_video_fills_what_the_audio_lost(stream):
+    sc, outs = stream
+    data = [o.data for o in outs if o.pkt.ptype in (packet.T_K, packet.T_PARITY)]
+    pk = [(i * 500, packet.parse(d)) for i, d in enumerate(data)]
+    audio = Received("audio", packets=[x for i, x in enumerate(pk) if i % 4 != 1])   # a quarter lost
+    video = Received("video", packets=[(t + 40, p) for t, p in pk])
+    only_audio = reassemble([Received("audio", packets=[x for i, x in enumerate(pk) if i % 4 != 1 or
+                                                        x[1].ptype == packet.T_PARITY])])
+    k = reassemble([audio, video])[packet.T_K]
+    got = k.score()
+    assert _key_tuples(got) == _key_tuples(sc) and _max_time_error(got, sc) <= 5
+    assert k.report.duplicates > 0
+    assert only_audio[packet.T_K].score().keys            # the FEC alone restores some of it
+
+
+def test_gaps_are_the_stretches_without_key_gestures(stream):
+    sc, _ = stream
+    g = gaps(sc, sc.duration_ms + 10000)
+    assert g and g[-1][1] == sc.duration_ms + 10000 and g[-1][1] - g[-1][0] >= 10000
+    assert all(b - a >= pipeline.GAP_MS for a, b in g)
+
+
+def _ffmpeg(*args):
+    subprocess.run([ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y", *args], check=True)
+
+
+def _noise(seconds: float, sr: int = 48000, seed: int = 9) -> np.ndarray:
+    g = np.random.default_rng(seed)
+    x = g.standard_normal((int(seconds * sr), 2)) * 0.08
+    k = np.ones(7) / 7
+    return np.stack([np.convolve(x[:, c], k, "same") for c in range(2)], 1).astype(np.float32)
+
+
+def _write_wav(path, x, sr=48000):
+    with wave.open(str(path), "wb") as w:
+        w.setnchannels(x.shape[1])
+        w.setsampwidth(2)
+        w.setframerate(sr)
+        w.writeframes((np.clip(x, -1, 1) * 32767).astype("<i2").tobytes())
+
+
+def test_decode_reads_a_stream_marked_by_the_codec_alone_and_draws_the_cuer(stream, tmp_path):
+    """Marked here with codec.audiomark directly (not the encoder), through AAC: the keys come back."""
+    sc, outs = stream
+    data = scheduler.to_bytes(outs)
+    dur = max(12.0, sc.duration_ms / 1000 + 2)
+    x = _noise(dur)
+    m = AudioModem(48000)
+    prof = m.capacity(x)
+    slots = [s for s, u in zip(prof.slot_starts, prof.usable) if u]
+    chunks = [data[i:i + 28] for i in range(0, len(data), 28)]
+    assert len(chunks) <= len(slots)
+    y = m.embed_frames(x, list(zip(slots, chunks)))
+    wav = tmp_path / "a.wav"
+    _write_wav(wav, y)
+    src = tmp_path / "marked.mp4"
+    _ffmpeg("-f", "lavfi", "-i", f"testsrc=size=192x108:rate=25:duration={dur}", "-i", str(wav),
+            "-c:v", "libx264", "-preset", "ultrafast", "-c:a", "aac", "-b:a", "128k", "-shortest", str(src))
+    out = tmp_path / "cued.mp4"
+    rep, got = decode(src, out, DecodeOptions(carriers=("audio",)), score_out=tmp_path / "s.json")
+    assert _key_tuples(got) == _key_tuples(sc) and _max_time_error(got, sc) <= 5
+    assert rep["layers_seen"] == ["K"] and rep["cuer_from"].startswith("resynthesized")
+    assert rep["K"]["lost"] == 0
+    assert Score.load(tmp_path / "s.json").keys == got.keys
+    from codec.probe import probe, video_frames
+    info = probe(out)
+    assert info.audio and info.video
+    # the cuer is drawn bottom right: that corner differs from the programme's, the top left does not
+    a = next(iter(video_frames(src, pix_fmt="rgb24", start_ms=3000))).astype(int)
+    b = next(iter(video_frames(out, pix_fmt="rgb24", start_ms=3000))).astype(int)
+    assert np.abs(a[-30:, -25:] - b[-30:, -25:]).mean() > 10 > np.abs(a[:40, :60] - b[:40, :60]).mean()
+
+
+def test_decode_says_so_when_the_programme_is_not_marked(tmp_path):
+    src = tmp_path / "plain.mp4"
+    _write_wav(tmp_path / "n.wav", _noise(4))
+    _ffmpeg("-f", "lavfi", "-i", "testsrc=size=160x90:rate=25:duration=4", "-i", str(tmp_path / "n.wav"),
+            "-c:v", "libx264", "-preset", "ultrafast", "-c:a", "aac", "-shortest", str(src))
+    with pytest.raises(WatermarkError, match="not marked"):
+        decode(src, tmp_path / "out.mp4")
+    assert not (tmp_path / "out.mp4").exists()
