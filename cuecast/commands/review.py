@@ -47,11 +47,25 @@ def _png(rgb) -> bytes:
     return buf.getvalue()
 
 
+#: the thread every OpenGL call runs on (a context belongs to the thread that made it)
+_GL_THREAD = None
+
+
+def _on_gl_thread(fn):
+    def call(*args):
+        global _GL_THREAD
+        if _GL_THREAD is None:
+            from concurrent.futures import ThreadPoolExecutor
+            _GL_THREAD = ThreadPoolExecutor(max_workers=1, thread_name_prefix="review-gl")
+        return _GL_THREAD.submit(fn, *args).result()
+    return call
+
+
 def renderer_callables():
     """render_key(shape, placement) -> PNG and render_preview(score, fps) -> [PNG] on decoder.render.
 
-    The renderers are made on first use, on the thread that calls (the
-    server calls them all from one thread).
+    The renderers are made on first use; every call runs on one thread of
+    this process, whichever thread calls.
     """
     state: dict = {}
 
@@ -80,7 +94,7 @@ def renderer_callables():
             out.append(_png(composite(r.render(face, hand, blink=drv.blink(t)))))
         return out
 
-    return render_key, render_preview
+    return _on_gl_thread(render_key), _on_gl_thread(render_preview)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -103,7 +103,7 @@ def main(argv=None) -> int:
     ap.add_argument("--lexicon", help="the user lexicon (default: a temporary one, so nothing is written)")
     ap.add_argument("-o", "--output", required=True, help="the PNG to write")
     ap.add_argument("--width", type=int, default=1280)
-    ap.add_argument("--height", type=int, default=900)
+    ap.add_argument("--height", type=int, default=1000)
     ap.add_argument("--zoom", type=float, default=1.0, help="device scale factor (2: the page at 200 %%)")
     args = ap.parse_args(argv)
     why = missing()
@@ -128,6 +128,8 @@ def main(argv=None) -> int:
             w.click()
             wait_for(lambda: images_loaded(d), 120, "the key pictures and the preview")
             wait_for(lambda: d.execute_script("return document.body.dataset.peaks === '1'"), what="the waveform")
+            d.execute_script("window.scrollTo(0, 0); const l = document.getElementById('cues'), "
+                             "c = document.querySelector('.cue.selected'); if (c) l.scrollTop = c.offsetTop - l.offsetTop;")
             time.sleep(1.0)
             d.save_screenshot(args.output)
     finally:

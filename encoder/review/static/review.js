@@ -318,15 +318,27 @@ function drawTimeline() {
     g.strokeStyle = "#c9d1dc"; g.beginPath(); g.moveTo(X(p.start_ms), 60); g.lineTo(X(p.start_ms), 84); g.stroke();
     g.fillStyle = "#1b2330"; g.fillText(p.symbol, X(p.start_ms) + 2, 72);
   }
-  for (const k of state.score.keys) {
+  // the hand: shape row (transition light, held dark) and placement row (coloured by placement)
+  const ks = state.score.keys;
+  g.fillStyle = "#4d5a6b"; g.fillText("shape", 2, 101); g.fillText("place", 2, 128);
+  for (let i = 0; i < ks.length; i++) {
+    const k = ks[i], nx = ks[i + 1];
     if (k.placement_offset_ms < t0 || k.shape_onset_ms > t1) continue;
-    g.fillStyle = "#d8dee6"; g.fillRect(X(k.shape_onset_ms), 90, Math.max(1, X(k.shape_offset_ms) - X(k.shape_onset_ms)), 22);
-    g.fillStyle = "#4d5a6b"; g.fillRect(X(k.shape_target_ms), 90, 2, 22);
-    g.fillStyle = PLACEMENT_COLOURS[k.placement] || "#888";
-    g.globalAlpha = 0.35; g.fillRect(X(k.placement_onset_ms), 116, Math.max(1, X(k.placement_offset_ms) - X(k.placement_onset_ms)), 24);
-    g.globalAlpha = 1; g.fillRect(X(k.placement_target_ms) - 1, 116, 3, 24);
-    g.fillStyle = "#1b2330"; g.fillText(k.kind === "rest" ? "rest" : `${k.shape}·${k.placement}`, X(k.placement_target_ms) + 4, 128);
-    if (k.kind !== "rest") g.fillText(`shape ${k.shape}`, X(k.shape_target_ms) + 4, 101);
+    const sEnd = nx ? Math.min(k.shape_offset_ms, nx.shape_onset_ms) : k.shape_offset_ms;
+    const pEnd = nx ? Math.min(k.placement_offset_ms, nx.placement_onset_ms) : k.placement_offset_ms;
+    g.fillStyle = "#e1e6ec"; g.fillRect(X(k.shape_onset_ms), 90, Math.max(1, X(k.shape_target_ms) - X(k.shape_onset_ms)), 22);
+    g.fillStyle = "#b8c2ce"; g.fillRect(X(k.shape_target_ms), 90, Math.max(1, X(sEnd) - X(k.shape_target_ms)), 22);
+    const col = PLACEMENT_COLOURS[k.placement] || "#888";
+    g.fillStyle = col; g.globalAlpha = 0.25;
+    g.fillRect(X(k.placement_onset_ms), 116, Math.max(1, X(k.placement_target_ms) - X(k.placement_onset_ms)), 24);
+    g.globalAlpha = 0.6; g.fillRect(X(k.placement_target_ms), 116, Math.max(1, X(pEnd) - X(k.placement_target_ms)), 24);
+    g.globalAlpha = 1; g.fillStyle = "#1b2330"; g.fillRect(X(k.placement_target_ms), 116, 2, 24);
+    const label = k.kind === "rest" ? "rest" : `${k.shape}·${k.placement}`;
+    const room = (nx ? X(nx.placement_target_ms) : w) - X(k.placement_target_ms);
+    if (room > g.measureText(label).width + 6) g.fillText(label, X(k.placement_target_ms) + 4, 128);
+    const sl = k.kind === "rest" ? "" : String(k.shape);
+    const sroom = (nx ? X(nx.shape_target_ms) : w) - X(k.shape_target_ms);
+    if (sl && sroom > g.measureText(sl).width + 6) g.fillText(sl, X(k.shape_target_ms) + 4, 101);
   }
   g.fillStyle = "#c0142b"; if (now >= t0 && now <= t1) g.fillRect(X(now), 0, 2, h);
   state.detailSpan = [t0, t1];
