@@ -57,6 +57,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(also the parameter layer and the key layer again in the picture) (default audio)")
     p.add_argument("--timing", choices=("gibert2005", "attina"), default="gibert2005",
                    help="phasing of hand and sound: Table II of Gibert et al. 2005 (default) or Attina")
+    p.add_argument("--score", metavar="score.json", help="also write the gestural score that was sent (JSON)")
     p.add_argument("--key", metavar="FILE", help="the broadcaster's key file (default: the public test key)")
     p.add_argument("--audio-track", type=int, default=0, metavar="N", help="audio track to mark (default 0)")
     p.add_argument("--video-preset", default=None, metavar="PRESET",
@@ -93,9 +94,14 @@ def run(args: argparse.Namespace) -> int:
     opts.check()
     bar = StageBar(not getattr(args, "quiet", False))
     try:
-        report, _score = encode(args.programme, out, args.subs, opts, progress=bar)
+        report, score = encode(args.programme, out, args.subs, opts, progress=bar)
     finally:
         bar.close()
+    if args.score:
+        try:
+            score.save(args.score)
+        except OSError as e:
+            raise InputError(f"{args.score}: cannot write the score ({e.strerror})") from None
     if args.json:
         print_json(report)
         return 0
