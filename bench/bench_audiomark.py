@@ -191,7 +191,8 @@ def _unmarked_stream(material, hours: float, seed: int = 0):
             x = resample_poly(base[rng.integers(len(base))], up, 100, axis=0)
         elif kind == 3:  # two pieces mixed
             a, b = rng.integers(len(base), size=2)
-            x = 0.7 * base[a] + 0.7 * np.roll(base[b], int(rng.integers(0, SR * 10)), axis=0)
+            k = min(len(base[a]), len(base[b]))
+            x = 0.7 * base[a][:k] + 0.7 * np.roll(base[b][:k], int(rng.integers(0, SR * 10)), axis=0)
         elif kind == 4:  # coloured noise
             w = rng.standard_normal((n, 2))
             p = rng.uniform(0.0, 0.99)
@@ -203,7 +204,7 @@ def _unmarked_stream(material, hours: float, seed: int = 0):
                      for f in rng.uniform(60, 5000, int(rng.integers(1, 12))))
             x1 = 0.05 * x1 + 0.01 * np.sin(2 * np.pi * 50 * t)
             x = np.stack([x1, x1 * rng.uniform(0.5, 1)], axis=1)
-        if len(x) < n:
+        while len(x) < n:
             x = np.concatenate([x, x[:n - len(x)]])
         yield f"unmarked-{i}-k{kind}", x[:n]
 
@@ -307,6 +308,11 @@ def _csv(path: pathlib.Path, rows: list[dict]) -> None:
         w.writerows(rows)
 
 
+def _dump(results_dir: pathlib.Path, summary: dict) -> None:
+    with open(results_dir / "audiomark.json", "w") as f:
+        json.dump(summary, f, indent=1, default=float)
+
+
 def main(results_dir: pathlib.Path) -> None:
     results_dir = pathlib.Path(results_dir)
     hours = float(os.environ.get("CUECAST_BENCH_FALSE_HOURS", "10"))
@@ -367,6 +373,7 @@ def main(results_dir: pathlib.Path) -> None:
     (results_dir / "audiomark_robustness.md").write_text("\n".join(md))
     summary["robustness"] = rob
     summary["robustness_other"] = rob_other
+    _dump(results_dir, summary)
     try:
         import matplotlib.pyplot as plt
         fig, ax = plt.subplots(figsize=(10, 4))
@@ -398,6 +405,7 @@ def main(results_dir: pathlib.Path) -> None:
         "(25 critical bands x frames where the host is not silent) with the mark below the masking threshold, "
         "long (1024) and short (256) blocks; the same for AAC 128k's coding noise.\n\n" + _md_table(qual, qcols))
     summary["quality"] = qual
+    _dump(results_dir, summary)
 
     lock = lock_time(material, POINTS["default"], som)
     summary["lock"] = lock
@@ -409,6 +417,7 @@ def main(results_dir: pathlib.Path) -> None:
 
     sp = speed(material, POINTS["default"], "som-pop")
     summary["speed"] = sp
+    _dump(results_dir, summary)
     (results_dir / "audiomark_speed.md").write_text(
         "# Audio mark: speed (one process, CPU time)\n\n" + _md_table([sp], list(sp)))
 
@@ -416,6 +425,5 @@ def main(results_dir: pathlib.Path) -> None:
     summary["false_packets"] = fp
     (results_dir / "audiomark_false.md").write_text(
         "# Audio mark: false packets\n\n" + _md_table([fp], list(fp)))
-    with open(results_dir / "audiomark.json", "w") as f:
-        json.dump(summary, f, indent=1, default=float)
+    _dump(results_dir, summary)
     print(f"audiomark bench done in {time.monotonic() - t0:.0f} s", flush=True)
