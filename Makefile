@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: default setup demo test bench models samples lint clean
+.PHONY: default setup demo test bench models samples lint clean browser
 
 default: test
 
@@ -19,8 +19,17 @@ setup: $(STAMP)
 demo: $(STAMP)
 	$(PY) -m cuecast.demo
 
-test: $(STAMP)
+test: $(STAMP) browser
 	$(PY) -m pytest tests
+
+# headless Chromium for the review page's browser test (Debian's chromium + chromium-driver);
+# installed when missing and root, else the test skips saying so
+browser:
+	@test -x /usr/bin/chromium -a -x /usr/bin/chromedriver || \
+	  { if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	      (apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium chromium-driver) || \
+	        echo "make browser: could not install chromium; the browser test will skip"; \
+	    else echo "make browser: not root (or no apt-get): install chromium and chromium-driver to run the browser test"; fi; }
 
 bench: $(STAMP)
 	$(PY) -m bench
