@@ -91,28 +91,55 @@ def held_out(models, dic, rec, texts, tempo: int = 100):
     from cuecast.commands.synth import score_for_text
     from codec.synth import Synthesizer, evaluate
     syn = Synthesizer(models, dic)
+    from codec.synth.kinematics import marker_kinematics
     rows = []
     conf = {m: {"shape": np.zeros((9, 9), int), "placement": np.zeros((6, 6), int)} for m in ("smoothed", "raw")}
     rest = {m: [0, 0] for m in conf}
+    frames = {m: [0, 0, 0] for m in conf}          # frames, above p99.9 speed, above p99.9 acceleration
+    p_s, p_a = dic.meta["corpus_speed_p999_mm_s"], dic.meta["corpus_accel_p999_mm_s2"]
     for i, text in enumerate(texts):
         score = score_for_text(text, tempo=tempo)
         for mode in ("smoothed", "raw"):
             tr = syn.synthesize(score, 120, smooth=mode == "smoothed")
-            r = evaluate.report(tr, models, rec, dic.meta)
-            for (s, p), (rs, rp) in zip(r["keys_intended"], r["keys_recognized"]):
-                conf[mode]["shape"][rs, s] += 1
-                conf[mode]["placement"][rp, p] += 1
+            mk = tr.markers(models)
+            intended, found, _, _ = evaluate.recognize_keys(tr, mk, rec)
+            sp, ac = marker_kinematics(mk, 120)
+            frames[mode][0] += len(sp)
+            frames[mode][1] += int((sp > p_s).sum())
+            frames[mode][2] += int((ac > p_a).sum())
+            for (s_, p_), (rs, rp) in zip(intended, found):
+                conf[mode]["shape"][rs, s_] += 1
+                conf[mode]["placement"][rp, p_] += 1
             # rest between breath groups: the rest keys that are neither the first nor the last
-            for j, (k, got) in enumerate(zip(tr.keys, r["keys_recognized"])):
+            for j, (k, got) in enumerate(zip(tr.keys, found)):
                 if k.kind == "rest" and 0 < j < len(tr.keys) - 1:
                     rest[mode][0] += 1
                     rest[mode][1] += int(got[1] == 0)
-            rows.append({"sentence": i, "text": text, "mode": mode, "keys": len(r["keys_intended"]),
-                         "shape_accuracy": r["shape_accuracy"], "placement_accuracy": r["placement_accuracy"],
-                         "max_speed_mm_s": r["max_speed_mm_s"], "max_accel_mm_s2": r["max_accel_mm_s2"],
-                         "replaced": len(r["dikeys_replaced"]), "dikeys": len(tr.dikeys),
+            n = max(1, len(intended))
+            rows.append({"sentence": i, "text": text, "mode": mode, "keys": len(intended),
+                         "shape_accuracy": sum(a[0] == b[0] for a, b in zip(intended, found)) / n,
+                         "placement_accuracy": sum(a[1] == b[1] for a, b in zip(intended, found)) / n,
+                         "max_speed_mm_s": float(sp.max()), "max_accel_mm_s2": float(ac.max()),
+                         "replaced": len(tr.replacements), "dikeys": len(tr.dikeys),
                          "duration_s": tr.n_frames / 120})
+    for mode in frames:
+        f = frames[mode]
+        rest[mode].append({"frames": f[0], "share_above_speed_p999": f[1] / f[0], "share_above_accel_p999": f[2] / f[0]})
     return rows, conf, rest
+
+
+def corpus_sentence_maxima(models, dic, n: int = 60) -> dict:
+    """Per-sentence largest marker speed and acceleration of corpus 3 as the models reproduce it."""
+    from codec.synth.dictionary import STEP_MS
+    from codec.synth.kinematics import marker_kinematics
+    from codec.synth.warp import resample_grid
+    sp, ac = [], []
+    for tk in [t for t in dic.takes if t.has_hand][:n]:
+        p = resample_grid(tk.params, np.arange(0, (len(tk.params) - 1) * STEP_MS + 1, 1000 / 120))
+        s, a = marker_kinematics(models.generate(p), 120)
+        sp.append(float(s.max())), ac.append(float(a.max()))
+    return {"sentences": len(sp), "speed_mm_s_p10_p50_p90": np.percentile(sp, [10, 50, 90]).tolist(),
+            "accel_mm_s2_p10_p50_p90": np.percentile(ac, [10, 50, 90]).tolist()}
 
 
 def speed(models, dic, seconds: float = 60.0) -> dict:
@@ -152,7 +179,9 @@ def main(results_dir: pathlib.Path) -> None:
     from codec.cuer import corpus
     from codec.stream import corpus as scorpus
     c3 = {x.text.strip().lower() for x in corpus.sentences()}
-    texts = [x for x in scorpus.sentences(N_SENTENCES, SEED, "test") if x.strip().lower() not in c3]
+    one = [x for x in scorpus.sentences(N_SENTENCES, SEED, "test") if x.strip().lower() not in c3]
+    # two sentences per text: the sentence pause lets the hand go back to rest between them
+    texts = [f"{a} {b}" for a, b in zip(one[0::2], one[1::2])]
     tempo = corpus_tempo(dic, texts)
     sp = speed(models, dic)
     res = {"dictionary": {"sentences": len(dic.meta.get("sentences", [])), "dikeys": len(dic.dikeys),
@@ -161,6 +190,7 @@ def main(results_dir: pathlib.Path) -> None:
            "corpus_speed_p999_mm_s": dic.meta.get("corpus_speed_p999_mm_s"),
            "corpus_accel_p999_mm_s2": dic.meta.get("corpus_accel_p999_mm_s2"),
            "held_out_sentences": len(texts), "fig10": f10, "speed": sp, "tempi": {"corpus": tempo, "tv": 100}}
+    res["corpus_sentence_max"] = corpus_sentence_maxima(models, dic)
     all_rows = []
     for tname, tp in (("corpus", tempo), ("tv", 100)):
         rows, conf, rest = held_out(models, dic, rec, texts, tp)
@@ -181,6 +211,7 @@ def main(results_dir: pathlib.Path) -> None:
                 "sentences_speed_within_p999": float(np.mean(spd <= res["corpus_speed_p999_mm_s"])),
                 "sentences_accel_within_p999": float(np.mean(acc <= res["corpus_accel_p999_mm_s2"])),
                 "median_max_speed_mm_s": float(np.median(spd)), "median_max_accel_mm_s2": float(np.median(acc)),
+                **rest[mode][2],
                 "shape_confusion": cs.tolist(), "placement_confusion": cp.tolist(),
             }
         print(tname, json.dumps({k: v for k, v in res[f"{tname}_smoothed"].items() if "confusion" not in k}), flush=True)
@@ -191,8 +222,8 @@ def main(results_dir: pathlib.Path) -> None:
         w.writerows(all_rows)
     pct = lambda v: "—" if v is None else f"{v:.1%}"
     lines = ["# Synthesizer (paper §V)", "",
-             f"Held-out sentences: {len(texts)} (`codec.stream.corpus.sentences({N_SENTENCES}, {SEED}, 'test')`, "
-             f"none in corpus 3), TEXT -> score as `cuecast synth TEXT --tempo T` (duration model, Table II); "
+             f"Held-out texts: {len(texts)}, each two sentences of `codec.stream.corpus.sentences({N_SENTENCES}, {SEED}, 'test')` "
+             f"(none in corpus 3), TEXT -> score as `cuecast synth TEXT --tempo T` (duration model, Table II); "
              f"dictionary from {res['dictionary']['sentences']} sentences of corpus 3 "
              f"({res['dictionary']['dikeys']} dikeys, {res['dictionary']['key_pairs']} key pairs, "
              f"{res['dictionary']['diphones']} diphones); corpus cuer {res['dictionary']['syllables_per_s']:.2f} syllables/s. "
@@ -206,11 +237,18 @@ def main(results_dir: pathlib.Path) -> None:
                 f"corpus p99.9 {res['corpus_speed_p999_mm_s']:.0f}"),
                ("largest marker acceleration (mm/s²)", "max_accel_mm_s2", lambda v: f"{v:.0f}",
                 f"corpus p99.9 {res['corpus_accel_p999_mm_s2']:.0f}"),
+               ("frames above the corpus p99.9 speed", "share_above_speed_p999", lambda v: f"{v:.2%}", "corpus: 0.10 %"),
+               ("frames above the corpus p99.9 acceleration", "share_above_accel_p999", lambda v: f"{v:.2%}", "corpus: 0.10 %"),
                ("sentences within p99.9 speed", "sentences_speed_within_p999", lambda v: f"{v:.0%}", ""),
                ("sentences within p99.9 acceleration", "sentences_accel_within_p999", lambda v: f"{v:.0%}", ""))
     for label, key, fmt, target in rows_md:
         vals = [fmt(res[f"{t}_{m}"][key]) for t in ("corpus", "tv") for m in ("smoothed", "raw")]
         lines.append(f"| {label} | " + " | ".join(vals) + f" | {target} |")
+    cm = res["corpus_sentence_max"]
+    lines += ["", f"Corpus 3 sentences ({cm['sentences']}), largest per sentence (10th/50th/90th percentile): speed "
+              + " / ".join(f"{v:.0f}" for v in cm["speed_mm_s_p10_p50_p90"]) + " mm/s, acceleration "
+              + " / ".join(f"{v:.0f}" for v in cm["accel_mm_s2_p10_p50_p90"]) + " mm/s²; synthesized (median): "
+              f"{res['corpus_smoothed']['median_max_speed_mm_s']:.0f} mm/s and {res['corpus_smoothed']['median_max_accel_mm_s2']:.0f} mm/s² at the corpus tempo."]
     lines += ["", f"Targets: {res['corpus_smoothed']['targets']} per condition; rest keys between breath groups: "
               f"{res['corpus_smoothed']['rest_keys_between_groups']} (corpus tempo), {res['tv_smoothed']['rest_keys_between_groups']} (TV tempo).",
               "", "Speed (one core, CPU time, about a minute of speech):", "",

@@ -8,16 +8,19 @@ output: the tracks with the jump taken up gradually *within the preceding
         current one. The start of each unit is left as it is: a unit's start
         is the recorded realization of the key both units share.
 
-The paper interpolates linearly; ``ramp="smooth"`` (the default) lets the
-correction in and out with zero slope (3 s^2 - 2 s^3), so that the joined
-track has no speed jump at the join either.
+The paper interpolates linearly in time (``ramp="linear"``);
+``ramp="smooth"`` lets the correction in and out with zero slope
+(3 s^2 - 2 s^3); ``ramp="path"`` (the synthesizer's default) applies it in
+proportion to the unit's own progress from its start toward its end, so
+that the corrected hand reaches the right target when the replacement would
+have reached the wrong one, and does not drift during holds.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-RAMPS = ("linear", "smooth")
+RAMPS = ("linear", "smooth", "path")
 
 
 def ramp(s, kind: str = "smooth") -> np.ndarray:
@@ -26,6 +29,8 @@ def ramp(s, kind: str = "smooth") -> np.ndarray:
         return s
     if kind == "smooth":
         return s * s * (3.0 - 2.0 * s)
+    if kind == "path":          # the progress is already the unit's own progress along its path
+        return s
     raise ValueError(f"unknown ramp {kind!r}; use one of {', '.join(RAMPS)}")
 
 
@@ -36,6 +41,25 @@ def anticipatory(values: np.ndarray, segment: np.ndarray, progress: np.ndarray, 
     out = values + w[:, None] * end_jumps[segment]
     if start_jumps is not None:
         out = out + (1.0 - w)[:, None] * start_jumps[segment]
+    return out
+
+
+def path_progress(values, segment, time_progress, starts, ends, sd, min_move: float = 0.3) -> np.ndarray:
+    """How far each frame's unit has gone from its start toward its end (0..1): the projection
+    of (value - start) on (end - start), in parameter standard deviations, frame by frame (so the
+    same at every frame rate). Units that hardly move keep the time progress."""
+    out = np.asarray(time_progress, float).copy()
+    for i in range(len(starts)):
+        sel = np.nonzero(segment == i)[0]
+        if len(sel) == 0:
+            continue
+        d = (ends[i] - starts[i]) / sd
+        dd = float(np.sum(d * d))
+        if np.sqrt(dd) < min_move:
+            continue
+        x = ((values[sel] - starts[i]) / sd)
+        p = np.sum(x * d, -1) / dd
+        out[sel] = np.clip(p, 0.0, 1.0)
     return out
 
 

@@ -13,12 +13,15 @@ output: ``Tracks``: (n, 29) parameters at frames i * 1000 / fps ms, in the
 Steps: the key sequence gets the rest key at both ends (the hand starts and
 ends at rest); each successive pair of keys takes a dikey (select.py), each
 successive pair of phonemes (with silences) a diphone; every unit is warped
-(warp.py) so that its first target, the middle of its transition and its
-second target fall on the score's previous target, onset and target (hand
-shape on the shape times, hand and head motion on the placement times;
-diphones: middle of a phoneme, boundary, middle of the next); the units are
-concatenated at the targets and, unless ``smooth=False``, smoothed by the
-anticipatory procedure (smooth.py).
+(warp.py) so that its first and second targets fall on the score's previous
+and current targets (hand shape on the shape times, hand and head motion on
+the placement times; diphones: middle of a phoneme to the middle of the
+next), stretched uniformly in between by default, or with its transition
+middle pulled ``onset_weight`` of the way toward the score's onset; the
+units are concatenated at the targets and, unless ``smooth=False``, smoothed
+by the anticipatory procedure (smooth.py) and a short cross-fade at each
+join. A key that neither of its two units realizes (both replacements)
+takes a recorded target of that key from another dikey.
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ from ..errors import InputError
 from ..score import KeyGesture, Score
 from . import dictionary as D
 from .select import Selector
-from .smooth import anticipatory, jumps, ramp
+from .smooth import anticipatory, jumps, path_progress, ramp
 from .warp import anchors, monotone_map, resample_grid
 
 #: the hand leaves rest this long before the first key's onset, and rests this long after the end
@@ -99,8 +102,8 @@ def key_sequence(score: Score) -> list[KeyGesture]:
 class Synthesizer:
     """Settings in the constructor, data to the method (see the module doc)."""
 
-    def __init__(self, models=None, dictionary: D.Dictionary | None = None, ramp: str = "smooth",
-                 onset_weight: float = 0.5):
+    def __init__(self, models=None, dictionary: D.Dictionary | None = None, ramp: str = "path",
+                 onset_weight: float = 0.0):
         if dictionary is None:
             dictionary = D.load()
         D.check_models(dictionary, models)
@@ -207,7 +210,12 @@ class Synthesizer:
         if not smooth:
             return out
         ej, sj = jumps(starts, ends, [s[3] for s in segs], [s[4] for s in segs], targets)
-        out = anticipatory(out, seg, prog, ej, sj, self.ramp)
+        if self.ramp == "path":
+            sd = self.d.param_sd[cols]
+            prog = path_progress(out, seg, prog, starts, ends, sd)
+            out = anticipatory(out, seg, prog, ej, sj, "linear")
+        else:
+            out = anticipatory(out, seg, prog, ej, sj, self.ramp)
         for i in range(1, k):
             b = bounds[i]
             w = min(JOIN_FADE_MS, 0.25 * (b - bounds[i - 1]), 0.25 * (bounds[i + 1] - b))

@@ -67,7 +67,7 @@ def monotone_map(src, dst, t):
 MAX_SLOPE_RATIO = 1.6
 
 
-def anchors(unit_ms, score_ms, onset_weight: float = 0.5, min_gap: float = 1.0):
+def anchors(unit_ms, score_ms, onset_weight: float = 0.0, min_gap: float = 1.0):
     """Anchor pairs (unit times, score times) for a unit spanning score_ms[0]..score_ms[2].
 
     The first and last anchors map the unit's targets onto the score's. The
