@@ -103,7 +103,7 @@ def main(argv=None) -> int:
     ap.add_argument("--lexicon", help="the user lexicon (default: a temporary one, so nothing is written)")
     ap.add_argument("-o", "--output", required=True, help="the PNG to write")
     ap.add_argument("--width", type=int, default=1280)
-    ap.add_argument("--height", type=int, default=1000)
+    ap.add_argument("--height", type=int, default=1200)
     ap.add_argument("--zoom", type=float, default=1.0, help="device scale factor (2: the page at 200 %%)")
     args = ap.parse_args(argv)
     why = missing()

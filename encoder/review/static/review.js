@@ -109,7 +109,8 @@ function renderCues(changed) {
     list.append(li);
   }
   const nflag = state.data.cues.reduce((a, c) => a + c.n_flags, 0);
-  $("summary").textContent = `${state.data.cues.length} cues · ${nflag} words to check · lexicon: ${state.data.lexicon}` +
+  $("summary").title = `lexicon: ${state.data.lexicon}`;
+  $("summary").textContent = `${state.data.cues.length} cues · ${nflag} words to check · lexicon: ${state.data.lexicon.split("/").pop()}` +
     (state.data.timing ? ` · ${state.data.timing.aligned_to_audio} of ${state.data.timing.cues} cues timed on the audio` : "");
 }
 
@@ -320,7 +321,6 @@ function drawTimeline() {
   }
   // the hand: shape row (transition light, held dark) and placement row (coloured by placement)
   const ks = state.score.keys;
-  g.fillStyle = "#4d5a6b"; g.fillText("shape", 2, 101); g.fillText("place", 2, 128);
   for (let i = 0; i < ks.length; i++) {
     const k = ks[i], nx = ks[i + 1];
     if (k.placement_offset_ms < t0 || k.shape_onset_ms > t1) continue;
@@ -340,6 +340,8 @@ function drawTimeline() {
     const sroom = (nx ? X(nx.shape_target_ms) : w) - X(k.shape_target_ms);
     if (sl && sroom > g.measureText(sl).width + 6) g.fillText(sl, X(k.shape_target_ms) + 4, 101);
   }
+  g.fillStyle = "rgba(255,255,255,0.85)"; g.fillRect(0, 92, 40, 18); g.fillRect(0, 119, 40, 18);
+  g.fillStyle = "#1b2330"; g.fillText("shape", 3, 101); g.fillText("place", 3, 128);
   g.fillStyle = "#c0142b"; if (now >= t0 && now <= t1) g.fillRect(X(now), 0, 2, h);
   state.detailSpan = [t0, t1];
 }
