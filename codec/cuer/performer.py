@@ -78,11 +78,10 @@ def frame_times_ms(n: int, rate: int = RATE_HZ) -> np.ndarray:
 
 
 def _warped(t, T, M, V, H=None):
-    """Values V[k] held around times T[k] (from T[k]-H[k] to T[k]+H[k]); between two holds a
+    """Values V[k] held around times T[k] (from H[0][k] to H[1][k]); between two holds a
     minimum-jerk move whose half-way point is M[k] (k >= 1), where key k starts to dominate."""
     t = np.asarray(t, float)
-    H = np.zeros(len(T)) if H is None else np.asarray(H, float)
-    arr, dep = T - H, T + H
+    arr, dep = (T, T) if H is None else (np.asarray(H[0], float), np.asarray(H[1], float))
     out = np.empty((len(t),) + V.shape[1:])
     # segment k: moving from V[k-1] (left at dep[k-1]) to V[k] (reached at arr[k])
     k = np.searchsorted(T, t, side="right")          # T[k-1] <= t < T[k]
@@ -100,13 +99,14 @@ def _warped(t, T, M, V, H=None):
 
 
 def _holds(T, M, share: float = 0.35):
-    """Half-width of the hold around each target: centred on it, within the moves on either side."""
+    """(start, end) of the hold centred on each target, within the moves on either side."""
     T, M = np.asarray(T, float), np.asarray(M, float)
     before = np.r_[np.inf, T[1:] - M[1:]]
     after = np.r_[M[1:] - T[:-1], np.inf]
     h = share * np.minimum(before, after)
     h[~np.isfinite(h)] = 60.0
-    return np.clip(h, 0.0, 120.0)
+    h = np.clip(h, 0.0, 120.0)
+    return T - h, T + h
 
 
 def _smooth_noise(rng, n, dims, rate, amp, fmin=0.1, fmax=0.6, n_sin=4):

@@ -168,12 +168,13 @@ class Recognizer:
         return out + (lerp(shape_features(reg)),) if features else out
 
 
-def target_frames(rec) -> list[tuple[int, int, int, object]]:
-    """(frame, shape, placement, key) at the labelled target of every key of a recording."""
+def target_frames(rec, articulator: str = "placement") -> list[tuple[int, int, int, object]]:
+    """(frame, shape, placement, key) at the labelled target of every key of a recording
+    (the shape's or the placement's target)."""
     out = []
     n = len(rec.markers)
     for k in rec.keys:
-        i = int(round(k.placement_target_ms * rec.rate_hz / 1000))
+        i = int(round(getattr(k, f"{articulator}_target_ms") * rec.rate_hz / 1000))
         if 0 <= i < n:
             out.append((i, int(k.shape), int(k.placement), k))
     return out
@@ -188,13 +189,16 @@ def train(recordings, models=None) -> Recognizer:
         tg = target_frames(r)
         if not tg:
             continue
+        ts = target_frames(r, "shape")
         idx = np.array([t[0] for t in tg])
-        mt = regularize(r.markers, models, idx)
-        f = shape_features(mt)
-        tips = tips_in_head(mt, head)
+        ids = np.array([t[0] for t in ts])
+        both = regularize(r.markers, models, np.r_[idx, ids])
+        tips = tips_in_head(both[:len(idx)], head)
+        f = shape_features(both[len(idx):])
         for j, (_, s, p, _) in enumerate(tg):
-            xs.append(f[j]), ys.append(s)
             xp.append(tips[j, 0 if s in (1, 6) else 1]), yp.append(p)
+        for j, (_, s, p, _) in enumerate(ts):
+            xs.append(f[j]), ys.append(s)
     from ..errors import ModelError
     if not xs:
         raise ModelError("no labelled targets in the training recordings (keys with target times are needed)")
@@ -263,9 +267,9 @@ def analyze(recognizer: Recognizer, recordings, analysis: Analysis | None = None
         ps, pp, tips, feats = recognizer.probabilities(r.markers, models, stride, features=True)
         rate = r.rate_hz
         tg = target_frames(r)
-        # Table I at the targets
-        for (i, s, p, k) in tg:
-            an.shape_confusion[int(ps[i].argmax()), s] += 1
+        # Table I at the targets (each articulator at its own target)
+        for (i, s, p, k), (i_s, _, _, _) in zip(tg, target_frames(r, "shape")):
+            an.shape_confusion[int(ps[i_s].argmax()), s] += 1
             an.placement_confusion[int(pp[i].argmax()), p] += 1
             an.tips.append((p, tips[i, 0 if s in (1, 6) else 1]))
         # Table III: successions of targets
