@@ -18,6 +18,9 @@
   and encoding.
 - ``videomark_band.png``: the top of a frame: source, marked, after the
   hardest attack.
+
+It runs about 45 minutes on the shared 2-core machine (load ≈ 14): 5 sources
+of 20 s, 26 attacked files, and the hour of unmarked video (≈ 14 min).
 """
 
 from __future__ import annotations
