@@ -28,8 +28,10 @@ command taken is the editor's POST (JSON body of at most 4 KiB, same origin);
 from __future__ import annotations
 
 import json
+import logging
 import mimetypes
 import re
+import sys
 import threading
 from collections import OrderedDict
 from concurrent.futures import ThreadPoolExecutor
@@ -53,6 +55,8 @@ PREVIEW_CACHE = 12
 #: the largest request body taken (the editor's JSON)
 MAX_BODY = 4096
 STATIC_FILES = ("index.html", "review.css", "review.js")
+
+log = logging.getLogger(__name__)
 
 RenderKey = Callable[[int, int], bytes]
 RenderPreview = Callable[[object, int], list]
@@ -84,7 +88,14 @@ class Drawing:
             fut = self._keys.get((shape, placement))
             if fut is None:
                 fut = self._keys[(shape, placement)] = self._pool.submit(self.render_key, shape, placement)
-        return fut.result() if wait else None
+        if not wait:
+            return None
+        try:
+            return fut.result()
+        except Exception:
+            with self._lock:  # not cached: the next request tries again
+                self._keys.pop((shape, placement), None)
+            raise
 
     def preview(self, cue: int, version: int, make_score: Callable[[], object]) -> list:
         with self._lock:
@@ -97,7 +108,12 @@ class Drawing:
                     self._previews.popitem(last=False)
             else:
                 self._previews.move_to_end((cue, version))
-        return fut.result()
+        try:
+            return fut.result()
+        except Exception:
+            with self._lock:
+                self._previews.pop((cue, version), None)
+            raise
 
     def close(self) -> None:
         self._pool.shutdown(wait=False, cancel_futures=True)
@@ -133,6 +149,9 @@ class ReviewServer(ThreadingHTTPServer):
             if self._wav is None:
                 self._wav = self.audio.wav_bytes()
             return self._wav
+
+    def handle_error(self, request, client_address) -> None:
+        log.warning("review server: request from %s failed: %s", client_address[0], sys.exc_info()[1])
 
     def server_close(self) -> None:
         self.drawing.close()
@@ -208,6 +227,12 @@ class Handler(BaseHTTPRequestHandler):
             self._error(HTTPStatus.BAD_REQUEST, str(e))
         except (BrokenPipeError, ConnectionResetError):
             pass
+        except Exception as e:  # a fault of ours: one line in the log, a 500 to the page
+            log.warning("review server: %s %s: %s: %s", self.command, self.path, type(e).__name__, e)
+            try:
+                self._error(HTTPStatus.INTERNAL_SERVER_ERROR, f"{type(e).__name__}: {e}")
+            except OSError:
+                pass
 
     def do_GET(self):
         self._dispatch(self._get)

@@ -178,3 +178,27 @@ def test_the_page_and_its_assets_come_from_the_server(server):
     for name in ("review.css", "review.js"):
         status, _, body = get(server, f"/static/{name}")
         assert status == 200 and b"http://" not in body and b"https://" not in body
+
+
+def test_a_drawing_failure_is_reported_and_tried_again(sample, audio, renderers, tmp_path):
+    import threading
+    from encoder.review import ReviewSession
+    calls = []
+
+    def flaky(shape, placement):
+        calls.append((shape, placement))
+        if len(calls) == 1:
+            raise RuntimeError("no GPU memory")
+        return renderers[0](shape, placement)
+
+    srv = ReviewServer(ReviewSession(sample.programme, sample.subs, tmp_path / "l.tsv"), audio, flaky, None, port=0)
+    threading.Thread(target=srv.serve_forever, daemon=True).start()
+    try:
+        status, _, body = get(srv, "/api/key/3-4.png")
+        assert status == 500 and b"no GPU memory" in body
+        status, _, body = get(srv, "/api/key/3-4.png")
+        assert status == 200 and body.startswith(PNG) and len(calls) == 2
+        assert get(srv, "/api/preview/1")[0] == 404   # no preview callable: said, not crashed
+    finally:
+        srv.shutdown()
+        srv.server_close()
