@@ -380,13 +380,14 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
         from encoder import frontend
         analysis = frontend.analyze_subtitles(str(subs_path), options.lexicon)
         audio16, sr16 = timing.load_audio(str(src), options.audio_stream)
-        score, trep = timing.score_analysis(analysis, audio16, sr16, options.timing, options.vad)
+        n_cues = len(analysis.cues)
+        score, trep = timing.score_analysis(analysis, audio16, sr16, options.timing, options.vad,
+                                            progress=lambda k: say("timing cues", k, n_cues))
         del audio16
     score = replace(score, duration_ms=max(score.duration_ms, dur_ms))
     if not score.keys:
         raise InputError(f"{subs_name}: no French words to cue in these subtitles")
     times["score"] = time.monotonic() - t
-    say("score", 1, 1)
 
     cfg = options.stream
     # P track (video carrier)
