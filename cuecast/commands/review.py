@@ -17,6 +17,7 @@ import argparse
 import io
 import os
 import sys
+import time
 
 from cuecast.cli import Command
 from cuecast.cliutil import add_json, print_json
@@ -114,12 +115,15 @@ def run(args: argparse.Namespace) -> int:
         if not quiet:
             print(f"cuecast review: {what}…", file=sys.stderr, flush=True)
 
+    t0 = time.monotonic()
     audio = None
     if not args.no_audio:
         say("decoding the programme's audio")
         audio = Programme.decode(args.programme)
+    t1 = time.monotonic()
     session = ReviewSession(args.programme, args.subs, args.lexicon, audio=audio, timing=args.timing,
                             progress=say)
+    t2 = time.monotonic()
     rk = rp = None
     if not args.no_pictures:
         rk, rp = renderer_callables()
@@ -131,7 +135,8 @@ def run(args: argparse.Namespace) -> int:
     flags = sum(c["n_flags"] for c in session.cues_json()["cues"])
     if args.json:
         print_json({"url": server.url, "cues": len(session.analysis.cues), "flags": flags,
-                    "lexicon": str(session.lexicon_path)})
+                    "lexicon": str(session.lexicon_path), "decode_s": round(t1 - t0, 2),
+                    "cue_s": round(t2 - t1, 2), "timing": session.report.to_json()})
         sys.stdout.flush()
     else:
         print(f"{server.url}  ({len(session.analysis.cues)} cues, {flags} words to check; "

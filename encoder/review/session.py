@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 import unicodedata
 from dataclasses import dataclass
 from pathlib import Path
@@ -117,10 +118,12 @@ class Edit:
     cues_using: list[int]
     changed: list[int]
     version: int
+    #: wall-clock time of the write and the re-cueing (ms)
+    elapsed_ms: int = 0
 
     def to_json(self) -> dict:
         return {"word": self.word, "phonemes": list(self.phonemes), "cues_using": self.cues_using,
-                "changed": self.changed, "version": self.version}
+                "changed": self.changed, "version": self.version, "elapsed_ms": self.elapsed_ms}
 
 
 class ReviewSession:
@@ -256,6 +259,7 @@ class ReviewSession:
         syms = check_phonemes(phonemes) if isinstance(phonemes, str) and phonemes.strip() else ()
         if not isinstance(phonemes, str):
             raise PhonemeError("give the phonemes as text, e.g. kɔvalʃik (empty to remove the entry)")
+        t0 = time.monotonic()
         with self._lock:
             before = {c.index: [(k.shape, k.placement) for k in c.keys] for c in self.analysis.cues}
             write_lexicon_entry(self.lexicon_path, w, syms)
@@ -264,7 +268,8 @@ class ReviewSession:
             self.version += 1
             after = {c.index: [(k.shape, k.placement) for k in c.keys] for c in self.analysis.cues}
             changed = [i for i in after if after[i] != before.get(i)]
-            return Edit(w, syms, self.cues_using(w), changed, self.version)
+            return Edit(w, syms, self.cues_using(w), changed, self.version,
+                        int((time.monotonic() - t0) * 1000))
 
 
 def shifted(score: Score, lo: int) -> Score:
