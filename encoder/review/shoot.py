@@ -33,9 +33,8 @@ def missing() -> str | None:
     for path, pkg in ((CHROMIUM, "chromium"), (CHROMEDRIVER, "chromium-driver")):
         if not os.access(path, os.X_OK):
             return f"{path} is missing: run `make browser` (installs Debian's {pkg} as root)"
-    try:
-        import selenium  # noqa: F401
-    except ImportError:
+    import importlib.util
+    if importlib.util.find_spec("selenium") is None:
         return "selenium is not installed: run `make setup` (the dev extras)"
     return None
 

@@ -79,6 +79,33 @@ def test_a_flagged_word_is_corrected_and_the_keys_change(server, browser):
     assert lines[-1] == f"{FLAGGED}\tk ɔ v a l ʃ i k"
 
 
+def test_playing_a_cue_runs_the_audio_and_the_preview_follows(server, browser):
+    d = browser
+    d.get(server.url)
+    shoot.wait_for(lambda: d.find_elements("css selector", ".cue"), what="the cues")
+    body = d.find_element("css selector", "body")
+    body.send_keys("j")   # from the first flagged cue (1) to cue 2
+    shoot.wait_for(lambda: d.execute_script("return document.body.dataset.preview") == "2@0", 120,
+                   "cue 2's preview")
+    shoot.wait_for(lambda: d.execute_script("return document.body.dataset.peaks") == "1", what="the waveform")
+    lo, hi = server.session.preview_window(2)
+    still = d.find_element("id", "preview").get_attribute("src")
+    assert "/api/preview/2/" in still
+    body.send_keys("p")
+    seen = set()
+
+    def played():
+        seen.add(d.find_element("id", "preview").get_attribute("src"))
+        return d.execute_script("return document.getElementById('audio').currentTime") * 1000 > lo + 600
+    shoot.wait_for(played, 30, "the audio to play")
+    assert len(seen) >= 2   # the preview moved with the sound
+    # the waveform is drawn: the overview canvas is not blank
+    ink = d.execute_script("const c=document.getElementById('overview'), g=c.getContext('2d');"
+                           "const px=g.getImageData(0,0,c.width,c.height).data; let n=0;"
+                           "for (let i=3;i<px.length;i+=4) if (px[i]>0) n++; return n/(px.length/4);")
+    assert ink > 0.2
+
+
 def test_the_page_reads_at_200_percent_without_sideways_scrolling(server, browser):
     d = browser
     # 200 % zoom of a 1100 px window lays the page out in 550 CSS pixels
