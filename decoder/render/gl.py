@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import logging
 import os
-from functools import lru_cache
+import threading
 
 log = logging.getLogger(__name__)
 
@@ -49,10 +49,19 @@ def create_context():
     raise GLUnavailable("; ".join(errors))
 
 
-@lru_cache(maxsize=1)
+_local = threading.local()
+
+
 def shared_context():
-    """One context per process (making one costs ~50 ms and some memory)."""
-    return create_context()
+    """One context per thread (making one costs ~50 ms and some memory).
+
+    An OpenGL context is current on the thread that made it: a renderer made
+    on another thread (a feeder thread, a worker) gets that thread's own."""
+    ctx = getattr(_local, "ctx", None)
+    if ctx is None:
+        ctx = create_context()
+        _local.ctx = ctx
+    return ctx
 
 
 def gl_available() -> bool:

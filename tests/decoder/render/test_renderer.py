@@ -78,3 +78,14 @@ def test_a_blink_closes_the_eyes(renderer):
     ys, xs = np.nonzero(diff)
     assert 10 < diff.sum() < 400                    # only the eyes change
     assert ys.max() - ys.min() < 30
+
+
+def test_a_renderer_made_on_another_thread_draws_there(renderer):
+    from concurrent.futures import ThreadPoolExecutor
+    want = renderer.render(None, drive.hand_points(1, 1))
+
+    def work():
+        return Renderer((160, 160)).render(None, drive.hand_points(1, 1))
+    with ThreadPoolExecutor(1) as ex:
+        got = ex.submit(work).result()
+    assert np.array_equal(got, want)
