@@ -40,7 +40,7 @@ from typing import Callable, Iterable, Iterator
 import numpy as np
 
 from codec import rng
-from codec.errors import InputError, MediaError, WatermarkError
+from codec.errors import MediaError, WatermarkError
 from codec.score import Score
 from codec.stream import packet
 from codec.stream.reassembly import Reassembler, p_track_from
@@ -154,10 +154,8 @@ def read_video_carrier(src, info, opts: DecodeOptions, progress=None) -> Receive
             t = (i + 1) * 1000 * vi.fps_den // vi.fps_num + vi.start_ms
             seen[k] = (t, p.payload)
     r.frames = len(seen)
-    v_start = vi.start_ms
-    a_start = info.audio_stream(opts.audio_stream).start_ms or 0
+    a_start = (info.audio_stream(opts.audio_stream).start_ms or 0) if info.audio else 0
     chunks = [(t - a_start, b) for _, (t, b) in sorted(seen.items())]
-    del v_start
     r.packets, r.damaged = split_timed(chunks)
     r.seconds = time.monotonic() - t0
     return r
