@@ -314,10 +314,12 @@ function drawTimeline() {
   g.fillStyle = "#eef3f9"; g.fillRect(X(c.start_ms), 0, X(c.end_ms) - X(c.start_ms), h);
   drawWave(g, t0, t1, w, 0, 60);
   g.font = "12px DejaVu Sans, sans-serif"; g.textBaseline = "middle";
+  let lastEnd = -1;   // a phoneme's label only where it does not run into the previous one
   for (const p of state.score.phonemes) {
     if (p.end_ms < t0 || p.start_ms > t1) continue;
     g.strokeStyle = "#c9d1dc"; g.beginPath(); g.moveTo(X(p.start_ms), 60); g.lineTo(X(p.start_ms), 84); g.stroke();
-    g.fillStyle = "#1b2330"; g.fillText(p.symbol, X(p.start_ms) + 2, 72);
+    const x = X(p.start_ms) + 2;
+    if (x > lastEnd) { g.fillStyle = "#1b2330"; g.fillText(p.symbol, x, 72); lastEnd = x + g.measureText(p.symbol).width + 2; }
   }
   // the hand: shape row (transition light, held dark) and placement row (coloured by placement)
   const ks = state.score.keys;
