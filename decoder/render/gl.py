@@ -45,6 +45,7 @@ def create_context():
             errors.append(f"{kw.get('backend', 'default')}: {e}")
             continue
         log.debug("OpenGL context: %s / %s", ctx.info.get("GL_RENDERER"), ctx.info.get("GL_VERSION"))
+        ctx.gc_mode = "auto"      # buffers, programs and framebuffers go with their renderer
         return ctx
     raise GLUnavailable("; ".join(errors))
 
