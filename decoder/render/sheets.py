@@ -4,7 +4,9 @@ input: a Renderer (its size sets each cell's), optional labels;
 output: RGB uint8 arrays (and PNG files through ``save_png``).
 
 The contact sheet has one row per hand shape (1-8) and one column per
-placement (side, mouth, chin, cheek, throat), plus the rest position; every
+placement (side, mouth, chin, cheek, throat), plus the rest position, each
+cell labelled with the paper's key code (placement first: key 24 = mouth,
+shape 4); every
 cell is drawn from the reference performer's shape targets and placement
 points through ``drive.hand_points``. The mouth sheet shows the visemes of
 [a] [i] [u] [o] and of the closed [p b m].
@@ -69,12 +71,12 @@ def contact_sheet(r: Renderer, labels: bool = True) -> np.ndarray:
         for p in range(1, cols):
             cell = composite(key_picture(r, s, p), BACKGROUND)
             if labels:
-                cell = _label(cell, f"{s}{p}   shape {s} · {chart.PLACEMENT_NAMES[p]}", 12)
+                cell = _label(cell, f"key {p}{s}: shape {s} · {chart.PLACEMENT_NAMES[p]}", 12)
             y0, x0 = pad + (s - 1) * h, pad + (p - 1) * w
             sheet[y0:y0 + h, x0:x0 + w] = cell
     cell = composite(key_picture(r, 0, 0, camera=rest_camera()), BACKGROUND)
     if labels:
-        cell = _label(cell, "00   rest (closed fist)", 12)
+        cell = _label(cell, "key 00: rest (closed fist)", 12)
     sheet[pad:pad + h, pad + (cols - 1) * w:pad + cols * w] = cell
     # grid lines
     for s in range(rows + 1):
