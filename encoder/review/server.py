@@ -158,6 +158,12 @@ class ReviewServer(ThreadingHTTPServer):
         super().server_close()
 
 
+class _Unsatisfiable(Exception):
+    def __init__(self, n: int):
+        super().__init__(n)
+        self.n = n
+
+
 class HTTPError(Exception):
     def __init__(self, status: HTTPStatus, message: str):
         super().__init__(message)
@@ -296,7 +302,7 @@ class Handler(BaseHTTPRequestHandler):
         if path.startswith("/files/"):
             f = inside(s.folder, path[len("/files/"):])
             ctype = mimetypes.guess_type(f.name)[0] or "application/octet-stream"
-            return self._ranged(f.read_bytes(), ctype)
+            return self._file(f, ctype)
         raise HTTPError(HTTPStatus.NOT_FOUND, f"{path}: nothing here")
 
     def _static(self, name: str) -> None:
@@ -306,23 +312,59 @@ class Handler(BaseHTTPRequestHandler):
         ctype = {"html": "text/html", "css": "text/css", "js": "text/javascript"}[name.rsplit(".", 1)[1]]
         self._send(200, body, ctype + "; charset=utf-8")
 
-    def _ranged(self, body: bytes, ctype: str) -> None:
+    def _range(self, n: int) -> tuple[int, int] | None:
+        """The byte range asked for (first, last), None for the whole; HTTPError 416 if unsatisfiable."""
         rng = self.headers.get("Range")
+        m = re.fullmatch(r"bytes=(\d*)-(\d*)", rng.strip()) if rng else None
+        if not m or not (m.group(1) or m.group(2)):
+            return None
+        if m.group(1):
+            a = int(m.group(1))
+            b = min(int(m.group(2)), n - 1) if m.group(2) else n - 1
+        else:
+            a, b = max(0, n - int(m.group(2))), n - 1
+        if a >= n or a > b:
+            raise _Unsatisfiable(n)
+        return a, b
+
+    def _ranged(self, body: bytes, ctype: str) -> None:
         extra = {"Accept-Ranges": "bytes"}
-        if rng:
-            m = re.fullmatch(r"bytes=(\d*)-(\d*)", rng.strip())
-            n = len(body)
-            if m and (m.group(1) or m.group(2)):
-                if m.group(1):
-                    a = int(m.group(1))
-                    b = min(int(m.group(2)), n - 1) if m.group(2) else n - 1
-                else:
-                    a, b = max(0, n - int(m.group(2))), n - 1
-                if a >= n or a > b:
-                    return self._send(416, b"", ctype, {"Content-Range": f"bytes */{n}"})
-                extra["Content-Range"] = f"bytes {a}-{b}/{n}"
-                return self._send(206, body[a:b + 1], ctype, extra)
-        self._send(200, body, ctype, extra)
+        try:
+            r = self._range(len(body))
+        except _Unsatisfiable as e:
+            return self._send(416, b"", ctype, {"Content-Range": f"bytes */{e.n}"})
+        if r is None:
+            return self._send(200, body, ctype, extra)
+        extra["Content-Range"] = f"bytes {r[0]}-{r[1]}/{len(body)}"
+        self._send(206, body[r[0]:r[1] + 1], ctype, extra)
+
+    def _file(self, path: Path, ctype: str) -> None:
+        """A file of the folder, streamed (a programme may be gigabytes), byte ranges honoured."""
+        n = path.stat().st_size
+        try:
+            r = self._range(n)
+        except _Unsatisfiable:
+            return self._send(416, b"", ctype, {"Content-Range": f"bytes */{n}"})
+        a, b = r if r is not None else (0, n - 1)
+        self.send_response(206 if r is not None else 200)
+        self.send_header("Content-Type", ctype)
+        self.send_header("Content-Length", str(max(0, b - a + 1)))
+        self.send_header("Accept-Ranges", "bytes")
+        self.send_header("X-Content-Type-Options", "nosniff")
+        if r is not None:
+            self.send_header("Content-Range", f"bytes {a}-{b}/{n}")
+        self.end_headers()
+        if self.command == "HEAD":
+            return
+        with open(path, "rb") as f:
+            f.seek(a)
+            left = b - a + 1
+            while left > 0:
+                chunk = f.read(min(1 << 20, left))
+                if not chunk:
+                    break
+                self.wfile.write(chunk)
+                left -= len(chunk)
 
     def _preview(self, cue: int, frame: int | None, q) -> None:
         s = self.server.session

@@ -91,6 +91,8 @@ def test_a_link_out_of_the_folder_is_refused(server, sample):
 def test_files_of_the_programmes_folder_are_served(server, sample):
     status, headers, body = get(server, "/files/prog.srt")
     assert status == 200 and body == sample.subs.read_bytes()
+    status, headers, body = get(server, "/files/prog.mp4", {"Range": "bytes=4-11"})
+    assert status == 206 and body == sample.programme.read_bytes()[4:12] and body[:4] == b"ftyp"
     status, _, _ = get(server, "/static/../session.py")
     assert status == 404
 
