@@ -271,10 +271,11 @@ def p_layer(src, plt, results_dir):
     base = accuracy(tr.params)
     rows = [{"track": "synthesized 120 Hz", "d": "unquantized", "quality": "", "p_bits_per_s": 0.0,
              "distortion": 0.0, "shape_acc": base[0], "placement_acc": base[1]}]
-    grid = ((2, 2, 4, 2), (3, 3, 6, 3), (5, 5, 10, 5), (8, 8, 16, 6)) if not QUICK else ((2, 2, 4, 2), (5, 5, 10, 5))
+    grid = ((2, 2, 4, 2), (3, 3, 6, 3), (4, 4, 8, 3), (6, 6, 12, 4), (8, 8, 16, 6)) if not QUICK \
+        else ((2, 2, 4, 2), (4, 4, 8, 3))
     for d in grid:
-        for q in ((16, 18, 20, 22, 24, 28, 31) if not QUICK else (20, 28)):
-            cfg = player.PConfig(fps=120, window_frames=60, d=d, quality=q)
+        for q in ((14, 16, 17, 18, 20, 22, 24, 28, 31) if not QUICK else (17, 28)):
+            cfg = player.PConfig(fps=120, d=d, quality=q)
             enc = player.encode_track(tr.params, cfg)
             dec = player.decode_track(enc, len(tr.params))
             r = player.rate_bps([p for _, p in enc], len(dec), 120, packet.OVERHEAD)
@@ -287,9 +288,9 @@ def p_layer(src, plt, results_dir):
         from codec.cuer import corpus as ccorpus
         recs = [ccorpus.corpus3_sentence(i) for i in ((200,) if QUICK else (200, 201, 202))]
         hx = np.vstack([m.fit(r.markers) for r in recs])
-        for d in ((2, 2, 4, 2), (5, 5, 10, 5)):
-            for q in (16, 20, 24, 28):
-                cfg = player.PConfig(fps=120, window_frames=60, d=d, quality=q, source=1)
+        for d in ((2, 2, 4, 2), (4, 4, 8, 3), (6, 6, 12, 4)):
+            for q in (14, 16, 17, 18, 20, 24, 28):
+                cfg = player.PConfig(fps=120, d=d, quality=q, source=1)
                 r, e = player.measure(hx, cfg, dist)
                 rows.append({"track": "fitted motion capture 120 Hz", "d": "/".join(map(str, d)), "quality": q,
                              "p_bits_per_s": r, "distortion": e, "shape_acc": "", "placement_acc": ""})

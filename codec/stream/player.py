@@ -48,12 +48,12 @@ N_QUALITY = 32
 
 @dataclass(frozen=True)
 class PConfig:
-    fps: int = 50
-    window_frames: int = 25     #: frames per window (packet): 500 ms at 50 Hz
+    fps: int = 120              #: the synthesizer's and the corpora's rate
+    window_frames: int = 96     #: frames per window (packet): 800 ms at 120 Hz
     #: key-frame spacing in frames, one for all groups or one per group
     #: (hand motion, hand shape, head, face)
-    d: int | tuple[int, int, int, int] = (1, 1, 2, 1)
-    quality: int = 20           #: step multiplier 2^((quality - 16) / 4); lower is finer
+    d: int | tuple[int, int, int, int] = (4, 4, 8, 3)
+    quality: int = 17           #: step multiplier 2^((quality - 16) / 4); lower is finer
     #: 1: the shipped cuer models (codec/data/models/cuer.npz); 0: generic unit-scale parameters
     model_version: int = 1
     source: int = 0             #: 0 synthesized, 1 human motion

@@ -53,10 +53,10 @@ def _pack(a) -> int:
     track, pcfg = None, None
     if a.track:
         track, fps = _load_track(a.track)
-        pcfg = player.PConfig(fps=fps, source=1)
+        pcfg = _pcfg(fps, source=1)
     elif a.with_p:
-        track, fps = _synthesize(score), 50
-        pcfg = player.PConfig(fps=fps)
+        track, fps = _synthesize(score), 120
+        pcfg = _pcfg(fps)
     with Progress(None, "packing"):
         outs = scheduler.build_all(score, track, cfg, pcfg, a.rate)
     data = scheduler.to_bytes(outs)
@@ -135,6 +135,14 @@ def _load_track(path):
         raise InputError(f"{path}: not a parameter track (.npz with params (frames, 29) and fps): {e}") from None
 
 
+def _pcfg(fps: int, source: int = 0):
+    """The default P settings, key spacing scaled from 120 Hz."""
+    from codec.stream import player
+    d = player.PConfig()
+    return player.PConfig(fps=fps, window_frames=max(8, d.window_frames * fps // 120),
+                          d=tuple(max(1, v * fps // 120) for v in d.d), quality=d.quality, source=source)
+
+
 def _synthesize(score):
     try:
         from codec.cuer import models
@@ -143,15 +151,16 @@ def _synthesize(score):
     except Exception as e:
         raise InputError(f"the P layer needs the cuer models and the synthesizer ({e}); run `make models`") from None
     with Progress(None, "synthesizing"):
-        return Synthesizer(m).synthesize(score, fps=50).params
+        return Synthesizer(m).synthesize(score, fps=120).params
 
 
 def _stats_args(p):
     p.add_argument("score", help="gestural score (JSON)")
     p.add_argument("--track", help="model-parameter track (.npz with 'params' (frames, 29) and 'fps') for the P layer")
-    p.add_argument("--quality", type=int, default=20, help="P quantizer (0 finest .. 31 coarsest; default 20)")
-    p.add_argument("--d", type=int, nargs=4, default=[1, 1, 2, 1], metavar=("HM", "HS", "HEAD", "FACE"),
-                   help="P key-frame spacing in frames per group: hand motion, hand shape, head, face (default 1 1 2 1)")
+    p.add_argument("--quality", type=int, default=17, help="P quantizer (0 finest .. 31 coarsest; default 17)")
+    p.add_argument("--d", type=int, nargs=4, default=[4, 4, 8, 3], metavar=("HM", "HS", "HEAD", "FACE"),
+                   help="P key-frame spacing in frames (at 120 Hz) per group: hand motion, hand shape, head, face "
+                        "(default 4 4 8 3)")
     add_json(p)
 
 
@@ -168,18 +177,20 @@ def _stats(a) -> int:
         x, fps = _load_track(a.track)
         res["p_track"] = a.track
     else:
-        fps = 50
+        fps = 120
         try:  # the synthesizer's track for this score (what the P layer carries)
             from codec.cuer import models
             from codec.synth import Synthesizer
             with Progress(None, "synthesizing"):
                 x = Synthesizer(models.load()).synthesize(score, fps=fps).params
-            res["p_track"] = "codec.synth at 50 fps"
+            res["p_track"] = "codec.synth at 120 fps"
         except Exception as e:  # no trained models or dictionary installed
             x = corpus.synthetic_track(score, fps, seed=0)
             res["p_track"] = f"synthetic stand-in (codec.synth unavailable: {type(e).__name__})"
     dist, unit = player.default_distortion()
-    cfg = player.PConfig(fps=fps, d=tuple(a.d), quality=a.quality, model_version=1 if unit == "mm" else 0)
+    d = tuple(max(1, v * fps // 120) for v in a.d)
+    cfg = player.PConfig(fps=fps, window_frames=max(8, 96 * fps // 120), d=d, quality=a.quality,
+                         model_version=1 if unit == "mm" else 0)
     with Progress(None, "P layer"):
         rate, err = player.measure(x, cfg, dist)
     res["p_bits_per_s"] = rate

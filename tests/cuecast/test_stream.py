@@ -63,4 +63,4 @@ def test_the_p_layer_travels_with_the_k_layer(score_file, tmp_path):
     assert r.returncode == 0, r.stderr
     import numpy as np
     z = np.load(out)
-    assert z["params"].shape[1] == 29 and int(z["fps"]) == 50 and not np.isnan(z["params"]).any()
+    assert z["params"].shape[1] == 29 and int(z["fps"]) == 120 and not np.isnan(z["params"]).any()

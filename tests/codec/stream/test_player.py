@@ -64,10 +64,10 @@ def test_a_synthesized_track_is_coded_near_a_millimetre_through_the_cuer_models(
         sc = type(french_score)(timing=french_score.timing, duration_ms=8000,
                                 phonemes=[p for p in french_score.phonemes if p.end_ms < 8000],
                                 keys=[k for k in french_score.keys if k.placement_offset_ms < 8000])
-        x = synth.Synthesizer(m).synthesize(sc, fps=50).params
+        x = synth.Synthesizer(m).synthesize(sc, fps=120).params
     except Exception as e:  # models or dictionary not built on this machine
         pytest.skip(f"no synthesizer: {e}")
     rate, mm = player.measure(x, player.PConfig(), pmeasure.marker_error_fn(m))
-    assert mm < 1.6 and rate < 4000, (rate, mm)
+    assert mm < 1.3 and rate < 3000, (rate, mm)
     rate2, mm2 = player.measure(x, player.PConfig(quality=28), pmeasure.marker_error_fn(m))
     assert rate2 < rate and mm2 > mm
