@@ -154,7 +154,7 @@ def run_fuzz(n: int) -> dict:
     from hypothesis import HealthCheck, given, settings
     from hypothesis import strategies as st
     seeds = fuzz.seed_packets()
-    stats = {"inputs": 0, "max_ms": 0.0, "errors": []}
+    stats = {"inputs": 0, "max_ms": 0.0, "errors": [], "slowest": b""}
     batch = 100
 
     def timed(b: bytes) -> None:
@@ -164,7 +164,9 @@ def run_fuzz(n: int) -> dict:
         except Exception as e:  # anything but StreamError escaping is a bug: record it
             if len(stats["errors"]) < 20:
                 stats["errors"].append(f"{type(e).__name__}: {e} on {b[:40].hex()}")
-        stats["max_ms"] = max(stats["max_ms"], 1000 * (time.perf_counter() - t))
+        dt = 1000 * (time.perf_counter() - t)
+        if dt > stats["max_ms"]:
+            stats["max_ms"], stats["slowest"] = dt, b
         stats["inputs"] += 1
 
     common = dict(deadline=None, database=None, suppress_health_check=list(HealthCheck), derandomize=True)
@@ -219,8 +221,18 @@ def run_fuzz(n: int) -> dict:
             pass
         peak = max(peak, tracemalloc.get_traced_memory()[1] - base)
     tracemalloc.stop()
+    # the slowest input once more, alone: a wall-clock outlier under load is not a slow input
+    retimed = []
+    for _ in range(3):
+        t = time.perf_counter()
+        try:
+            fuzz.one(stats["slowest"])
+        except Exception:
+            pass
+        retimed.append(1000 * (time.perf_counter() - t))
     return {"inputs": stats["inputs"], "seconds": round(time.monotonic() - t0, 1),
-            "max_ms_per_input": round(stats["max_ms"], 2), "unexpected_exceptions": stats["errors"],
+            "max_ms_per_input": round(stats["max_ms"], 2), "slowest_retimed_ms": round(min(retimed), 2),
+            "slowest_input_hex": stats["slowest"][:300].hex(), "unexpected_exceptions": stats["errors"],
             "peak_alloc_bytes": peak, "alloc_bound_bytes": fuzz.MAX_ALLOC}
 
 
@@ -530,7 +542,8 @@ def main(results_dir: pathlib.Path) -> None:
     md += ["## Parser fuzz", "",
            f"{fz['inputs']} inputs (hypothesis: 70 % any bytes, 25 % well-framed packets with any payload, "
            f"5 % mutated real packets with their CRC fixed) in {fz['seconds']} s; "
-           f"slowest input {fz['max_ms_per_input']} ms; peak allocation per input {fz['peak_alloc_bytes']} bytes "
+           f"slowest input {fz['max_ms_per_input']} ms wall clock on a shared machine "
+           f"({fz['slowest_retimed_ms']} ms when run again alone); peak allocation per input {fz['peak_alloc_bytes']} bytes "
            f"(bound {fz['alloc_bound_bytes']}); exceptions other than StreamError: "
            f"{len(fz['unexpected_exceptions'])}.", ""]
     for e in fz["unexpected_exceptions"]:
