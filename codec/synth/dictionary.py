@@ -165,6 +165,25 @@ class Dictionary:
                 acc.setdefault(p, []).append(sample_row(tk.params, tp)[PARAM_SLICES["pmH"]])
         self.placement_mean = {p: np.mean(v, 0) for p, v in sorted(acc.items())}
 
+    def dikey_roughness(self) -> np.ndarray:
+        """Per dikey, the largest second difference of its hand parameters between 25 ms samples,
+        in parameter standard deviations (a jerky unit carries a fit glitch)."""
+        if getattr(self, "_rough", None) is not None and len(self._rough) == len(self.dikeys):
+            return self._rough
+        out = np.zeros(len(self.dikeys))
+        sd = self.param_sd[HAND]
+        for i, u in enumerate(self.dikeys):
+            p = self.takes[u.take].params
+            a = max(1, int(np.floor(u.place_ms[0] / STEP_MS)))
+            b = min(len(p) - 1, int(np.ceil(u.place_ms[2] / STEP_MS)) + 1)
+            if b - a < 1:
+                continue
+            seg = p[a - 1:b + 1, HAND]
+            d2 = np.abs(seg[2:] - 2.0 * seg[1:-1] + seg[:-2]) / sd
+            out[i] = float(d2.max())
+        self._rough = out
+        return out
+
     def syllable_rate(self) -> float:
         """Syllables (vowels) per second of phoneme time in the cued recordings: the corpus cuer's tempo."""
         n, ms = 0, 0

@@ -16,6 +16,8 @@ log ratio of the unit's duration to the wanted one) and a join cost (the
 distance between the end of one unit and the start of the next, in
 parameter standard deviations), minimised over the whole sequence by
 Viterbi. Ties go to the lower unit index: the choice is the same everywhere.
+A unit whose own track is jerky (its largest second difference between 25 ms
+samples, in parameter s.d.: a fit glitch the cleaning left) pays extra.
 """
 
 from __future__ import annotations
@@ -36,6 +38,10 @@ JOIN_WEIGHT = 1.0
 FIRST_PLACEMENT_FACTOR = 10.0
 SHAPE_PRICE = (60.0, 120.0)            # first shape, second shape
 HAND_COLS = np.r_[0:22]                # hand motion, hand shape, head motion
+#: price of a jerky unit (a fit glitch left in the recording): per s.d. of its largest second
+#: difference beyond ROUGH_FREE (Dictionary.dikey_roughness)
+ROUGH_WEIGHT = 2.0
+ROUGH_FREE = 1.0
 
 #: articulatory classes for diphone replacement (lips and jaw alike within a class)
 PHONE_CLASSES = (
@@ -125,8 +131,10 @@ class Selector:
             tk = d.takes[u.take].params
             return sample_row(tk, u.place_ms[0])[HAND_COLS], sample_row(tk, u.place_ms[2])[HAND_COLS]
 
+        rough = d.dikey_roughness()
+        extra = [[ROUGH_WEIGHT * max(0.0, float(rough[i]) - ROUGH_FREE) for i in c] for c in cands]
         path = self._viterbi(cands, [[units[i].duration_ms for i in c] for c in cands], durations_ms, ends,
-                             d.param_sd[HAND_COLS])
+                             d.param_sd[HAND_COLS], extra)
         return [Choice(u, w, p) for u, w, p in zip(path, wanted, pairs)]
 
     def diphones(self, wanted: list[tuple[str, str]], durations_ms: list[float]) -> list[Choice]:
@@ -144,11 +152,13 @@ class Selector:
                              d.param_sd[FACE])
         return [Choice(u, w, p) for u, w, p in zip(path, wanted, pairs)]
 
-    def _viterbi(self, cands, unit_durs, want_durs, ends, sd) -> list[int]:
+    def _viterbi(self, cands, unit_durs, want_durs, ends, sd, extra=None) -> list[int]:
         beams = []
-        for c, ud, wd in zip(cands, unit_durs, want_durs):
+        for n, (c, ud, wd) in enumerate(zip(cands, unit_durs, want_durs)):
             wd = max(float(wd), 1.0)
             tc = [DURATION_WEIGHT * abs(math.log(max(u, 1.0) / wd)) for u in ud]
+            if extra is not None:
+                tc = [a + b for a, b in zip(tc, extra[n])]
             order = sorted(range(len(c)), key=lambda j: (tc[j], c[j]))[:BEAM]
             beams.append([(c[j], tc[j]) for j in order])
         if not beams:

@@ -146,7 +146,7 @@ class Synthesizer:
                     r = self._realization(choices[i].wanted[0], which)
                     targets.append(None if r is None else resample_grid(self.d.takes[r[0]].params[:, cols], np.array([r[1]]))[0])
                 params[:, cols] = self._concatenate(segs, cols, t, smooth, targets)
-        elif len(keys) == 1:
+        else:                       # no keys: the hand and head hold the rest position
             params[:, np.r_[0:22]] = self.d.placement_rest_row()[np.r_[0:22]]
         # face: diphones between phoneme middles
         dp_log: list[tuple[str, str]] = []
