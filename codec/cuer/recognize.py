@@ -237,22 +237,6 @@ def _extension(prob, cls, i0, lo, hi):
     return a, b
 
 
-def _hold_centre(feat, lo: int, hi: int, share: float = 0.2) -> float:
-    """Centre of the hold inside [lo, hi): the run around the slowest frame where the features
-    move at less than `share` of their fastest (the moves in and out are in the window)."""
-    sp = np.linalg.norm(np.gradient(feat, axis=0), axis=-1) if len(feat) > 2 else np.zeros(len(feat))
-    i = lo + int(np.argmin(sp[lo:hi]))
-    # each side against its own move: a slow arrival must not make the hold look longer than it is
-    thr_in, thr_out = share * sp[:i + 1].max(), share * sp[i:].max()
-    a = i
-    while a > lo and sp[a - 1] <= thr_in:
-        a -= 1
-    b = i
-    while b + 1 < hi and sp[b + 1] <= thr_out:
-        b += 1
-    return (a + b) / 2
-
-
 def analyze(recognizer: Recognizer, recordings, analysis: Analysis | None = None, keep_example: bool = True,
             models=None, stride: int = 2, progress=None) -> Analysis:
     an = analysis or Analysis()
@@ -308,10 +292,10 @@ def analyze(recognizer: Recognizer, recordings, analysis: Analysis | None = None
                 on_ms = (ext[0] - 0.5) * 1000 / rate      # dominance starts between two frames
                 off_ms = (ext[1] - 0.5) * 1000 / rate
                 # target: where the gesture is most like its key (largest likelihood) inside the extension
-                # target: the centre of the hold, where the gesture's features are still
-                a0, b0 = max(0, ext[0] - 12), min(len(m), ext[1] + 12)
-                feat = feats[a0:b0] if art == "shape" else tips[a0:b0, 0 if s in (1, 6) else 1]
-                tgt_ms = (a0 + _hold_centre(feat, ext[0] - a0, ext[1] - a0)) * 1000 / rate
+                # target: the stillest frame of the gesture (its features' slowest) inside the extension
+                feat = feats[ext[0]:ext[1]] if art == "shape" else tips[ext[0]:ext[1], 0 if s in (1, 6) else 1]
+                sp = np.linalg.norm(np.gradient(feat, axis=0), axis=-1) if len(feat) > 2 else np.zeros(len(feat))
+                tgt_ms = (ext[0] + int(np.argmin(sp))) * 1000 / rate
                 d = an.phasing[k.kind][art]
                 d["onset"].append(on_ms - a1), d["offset"].append(off_ms - a1), d["target"].append(tgt_ms - a1)
                 g = an.given[k.kind][art]
