@@ -59,6 +59,9 @@ def write_atomic(path: str | os.PathLike, text: str) -> None:
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
     try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)                 # mkstemp makes it private; a record is not
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
             f.flush()

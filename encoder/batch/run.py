@@ -17,7 +17,9 @@ Graph: a flat one — one independent task per programme
 exception other than a ``CuecastError`` is retried; a worker that dies under
 a task has it rescheduled by the scheduler, up to its
 ``distributed.scheduler.allowed-failures``). The tasks run longest first, so
-that a long programme does not start last.
+that a long programme does not start last. Once every task has ended, the
+part files of tasks killed half-way are removed (so: one batch at a time per
+output folder).
 
 Programmes are not split into segments: see ``docs/batch.md`` (Splitting) —
 the carriers' placement and the audio re-encoding are whole-track operations,
@@ -57,6 +59,18 @@ def _size(e: Entry) -> int:
         return 0
 
 
+def remove_parts(out: Path) -> list[Path]:
+    """Remove the part files a task killed half-way left beside OUT (run once every task has ended)."""
+    gone = []
+    for p in out.parent.glob(f".{out.stem}.*.part{out.suffix}*"):
+        try:
+            p.unlink()
+            gone.append(p)
+        except FileNotFoundError:
+            pass
+    return gone
+
+
 def run_batch(entries: Sequence[Entry], out_dir: str | os.PathLike, client, key_file: str | None = None,
               retries: int = 2, progress: Callable[[int, int, dict], None] | None = None) -> dict:
     """Encode ENTRIES on CLIENT's cluster into OUT_DIR; returns the summary (see the module's docstring).
@@ -92,6 +106,8 @@ def run_batch(entries: Sequence[Entry], out_dir: str | os.PathLike, client, key_
         if progress:
             progress(len(results), len(futs), r)
     wall = time.monotonic() - t0
+    for e in entries:
+        remove_parts(out_dir / e.output)
     rows = [results[e.name] for e in entries]
     return summarize(rows, wall, started, workers=len(client.scheduler_info().get("workers", {})),
                      out_dir=out_dir)

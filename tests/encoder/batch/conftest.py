@@ -1,0 +1,33 @@
+"""Tiny generated programmes for the batch tests (160x90, a few seconds, French speech over music)."""
+
+from __future__ import annotations
+
+import subprocess
+
+import pytest
+
+from codec.media import ffmpeg_exe
+
+
+@pytest.fixture(scope="session")
+def tiny(tmp_path_factory):
+    """{name: Sample}: 'one' (6 s, one utterance) and 'two' (10 s, two voices)."""
+    from cuecast.demo import short_programme
+    from cuecast.material import programmes
+    d = tmp_path_factory.mktemp("batch-samples")
+    out = {}
+    for name, seconds, lines in (("one", 6, 1), ("two", 10, 2)):
+        programmes.PROGRAMMES[name] = short_programme(name, seconds, lines)
+        try:
+            out[name] = programmes.build(name, d, size=(160, 90), preset="ultrafast")
+        finally:
+            programmes.PROGRAMMES.pop(name, None)
+    return out
+
+
+def derive(src, dst, audio_filter: str) -> None:
+    """DST: SRC with its sound changed by an ffmpeg filter (picture copied) — another programme."""
+    r = subprocess.run([ffmpeg_exe(), "-v", "error", "-y", "-i", str(src), "-map", "0", "-c:v", "copy",
+                        "-af", audio_filter, "-c:a", "aac", "-b:a", "128k", str(dst)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
