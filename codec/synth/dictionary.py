@@ -184,6 +184,24 @@ class Dictionary:
         self._rough = out
         return out
 
+    def dikey_motion_at_targets(self) -> np.ndarray:
+        """Per dikey, how fast its hand parameters still move at its two targets (RMS s.d. per 25 ms,
+        summed over both ends): a target the recorded cuer only passed through is fast."""
+        if getattr(self, "_hold", None) is not None and len(self._hold) == len(self.dikeys):
+            return self._hold
+        sd = self.param_sd[HAND]
+        out = np.zeros(len(self.dikeys))
+        h = STEP_MS / 2
+        for i, u in enumerate(self.dikeys):
+            p = self.takes[u.take].params
+            v = 0.0
+            for t in (u.place_ms[0], u.place_ms[2]):
+                d = (sample_row(p, t + h)[HAND] - sample_row(p, t - h)[HAND]) / sd
+                v += float(np.sqrt(np.mean(d * d)))
+            out[i] = v
+        self._hold = out
+        return out
+
     def syllable_rate(self) -> float:
         """Syllables (vowels) per second of phoneme time in the cued recordings: the corpus cuer's tempo."""
         n, ms = 0, 0

@@ -42,6 +42,8 @@ HAND_COLS = np.r_[0:22]                # hand motion, hand shape, head motion
 #: difference beyond ROUGH_FREE (Dictionary.dikey_roughness)
 ROUGH_WEIGHT = 2.0
 ROUGH_FREE = 1.0
+#: price of targets the recorded cuer only passed through (Dictionary.dikey_motion_at_targets)
+HOLD_WEIGHT = 25.0
 
 #: articulatory classes for diphone replacement (lips and jaw alike within a class)
 PHONE_CLASSES = (
@@ -132,7 +134,9 @@ class Selector:
             return sample_row(tk, u.place_ms[0])[HAND_COLS], sample_row(tk, u.place_ms[2])[HAND_COLS]
 
         rough = d.dikey_roughness()
-        extra = [[ROUGH_WEIGHT * max(0.0, float(rough[i]) - ROUGH_FREE) for i in c] for c in cands]
+        hold = d.dikey_motion_at_targets()
+        extra = [[ROUGH_WEIGHT * max(0.0, float(rough[i]) - ROUGH_FREE) + HOLD_WEIGHT * float(hold[i]) for i in c]
+                 for c in cands]
         path = self._viterbi(cands, [[units[i].duration_ms for i in c] for c in cands], durations_ms, ends,
                              d.param_sd[HAND_COLS], extra)
         return [Choice(u, w, p) for u, w, p in zip(path, wanted, pairs)]
