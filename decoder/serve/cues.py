@@ -1,0 +1,295 @@
+"""The live cue track: carrier bytes in, the cuer's parameters for any moment out.
+
+    track = CueTrack(key)
+    track.audio_payload(local_ms, payload)       # one audio-carrier frame (time its last sample arrived)
+    track.video_payload(local_ms, counter, payload, fps)   # one video-carrier packet (the frame's time)
+    track.prog_ms(local_ms) -> int | None        # programme time of a moment of the input (None: no clock yet)
+    track.params_at(prog_ms) -> (29,) | None     # None: no cue window covers that moment (overlay off)
+    new = track.take_new_windows()               # decoded K windows since the last call (for the event stream)
+
+"local" time is the input's own clock in ms (its PTS), which restarts with
+every input session; programme time is the encoder's (0 = the programme's
+first audio sample), what the K windows' times are in.
+
+The clock, local -> programme:
+- with the video carrier, exact: packet k of the picture carrier was embedded
+  in frames k*repeat ... (``encoder.pipeline``), so the frame where counter k
+  first shows is at programme time k*repeat/fps (kept modulo the K layer's
+  655.36 s time wrap, then unwrapped against the last K window);
+- with the audio carrier alone, an estimate from the K layer's deadline:
+  the encoder places each K packet to arrive at most 1 s before its window
+  (as late as the carrier allows), so programme time at a packet's arrival is
+  at most its window time − 1 s; the offset is the smallest such bound seen.
+
+Only the last ``KEEP_WINDOWS`` windows are kept (and the reassembler is pruned
+to match), so memory stays flat over hours. The cuer is resynthesized from the
+K layer (``codec.synth``, the encoder's own synthesizer) over the kept
+windows each time a window arrives; the P layer's packets are reassembled
+and counted but not drawn from (see docs/serve.md).
+"""
+
+from __future__ import annotations
+
+import logging
+import statistics
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+
+from codec.errors import StreamError
+from codec.stream import klayer, packet
+from codec.stream.reassembly import Reassembler
+
+log = logging.getLogger(__name__)
+
+#: windows kept for the synthesis (and in the reassembler)
+KEEP_WINDOWS = 6
+#: the encoder's look-ahead deadline: a K packet arrives at most this long before its window
+LOOKAHEAD_MS = 1000
+#: frame rate the cuer's parameters are synthesized at
+SYNTH_FPS = 25
+#: programme time wraps (the packets' 16-bit time field, 10 ms ticks)
+WRAP_MS = packet.TIME_MOD * packet.TICK_MS
+#: keep synthesized frames this long before the oldest window
+MARGIN_MS = 1000
+
+
+class StreamSplitter:
+    """One carrier's byte stream -> packets, as the bytes arrive (damage skipped and counted)."""
+
+    def __init__(self):
+        self.buf = bytearray()
+        self.damaged = 0
+        self._bad = False
+
+    def feed(self, data: bytes) -> list[packet.Packet]:
+        self.buf += data
+        out, i, n = [], 0, len(self.buf)
+        while i + packet.OVERHEAD <= n:
+            end = i + packet.OVERHEAD + self.buf[i + 4]
+            if end > n:
+                break
+            try:
+                p = packet.parse(bytes(self.buf[i:end]))
+            except StreamError:
+                if not self._bad:
+                    self.damaged += 1
+                    self._bad = True
+                i += 1
+                continue
+            self._bad = False
+            out.append(p)
+            i = end
+        del self.buf[:i]
+        if len(self.buf) > 4 * packet.MAX_PACKET:
+            del self.buf[:len(self.buf) - packet.MAX_PACKET]
+        return out
+
+
+@dataclass
+class LayerCount:
+    good: int = 0
+    repaired: int = 0
+    lost: int = 0
+    damaged: int = 0
+
+
+class CueTrack:
+    def __init__(self, key: bytes | None = None, synthesizer=None):
+        self.key = key
+        self.reasm = Reassembler(key)
+        self.split = {"audio": StreamSplitter(), "video": StreamSplitter()}
+        self._k_ref: int | None = None           # last K window time, ticks unwrapped
+        self.windows: dict[int, klayer.KWindow] = {}
+        self._new: list[klayer.KWindow] = []
+        self._synth = synthesizer
+        self._params: tuple[int, np.ndarray] | None = None   # (programme ms of row 0, rows at SYNTH_FPS)
+        self._lock = threading.Lock()
+        self.plock = threading.Lock()            # callers feeding from several threads hold this
+        self._offset_video: list[int] = []       # recent (programme − local) from video anchors
+        self._offset_audio: int | None = None
+        self._last_video_counter: int | None = None
+        self.window_ms = 2000
+        self.first_window_ms: int | None = None
+        self.last_window_ms: int | None = None
+        self.counts = {packet.T_K: LayerCount(), packet.T_P: LayerCount()}
+        self._highest = {packet.T_K: None, packet.T_P: None}
+        self.video_frames = 0
+        self.audio_frames = 0
+        self.rebase_events = 0
+
+    # --- carriers ---------------------------------------------------------------------
+    def audio_payload(self, local_ms: int, payload: bytes) -> None:
+        self.audio_frames += 1
+        for p in self.split["audio"].feed(payload):
+            self._packet(p, local_ms)
+
+    def video_payload(self, local_ms: int, counter: int, payload: bytes, fps: tuple[int, int]) -> None:
+        from codec.videomark.io import default_repeat
+        num, den = fps
+        if counter != self._last_video_counter:
+            self.video_frames += 1
+            rep = default_repeat(num, den)
+            prog = (counter * rep * 1000 * den // num) % WRAP_MS
+            ref = self.last_window_ms
+            if ref is not None:
+                prog = ref + ((prog - ref + WRAP_MS // 2) % WRAP_MS) - WRAP_MS // 2
+            off = prog - local_ms
+            with self._lock:
+                if self._offset_video and abs(off - statistics.median(self._offset_video)) > 500:
+                    # a new programme time base under the same input clock (a splice, a channel change)
+                    self._offset_video = [o for o in self._offset_video[-2:] if abs(o - off) <= 500]
+                    if not self._offset_video:
+                        self.rebase_events += 1
+                self._offset_video = (self._offset_video + [off])[-9:]
+            self._last_video_counter = counter
+            for p in self.split["video"].feed(payload):
+                self._packet(p, local_ms)
+
+    def _packet(self, p: packet.Packet, local_ms: int) -> None:
+        layer = p.ptype
+        try:
+            if p.ptype == packet.T_PARITY:
+                layer = packet.parity_info(p)[0]
+            elif p.ptype == packet.T_MAC:
+                layer = packet.mac_info(p)[0]
+        except StreamError:
+            return
+        if layer not in packet.LAYERS:
+            return
+        before = self.reasm.report.repaired
+        got = self.reasm.push(p.to_bytes(), local_ms)
+        c = self.counts[layer]
+        c.repaired += self.reasm.report.repaired - before
+        c.good += len(got) - (self.reasm.report.repaired - before)
+        for u, q in got:
+            hi = self._highest[layer]
+            if hi is not None and u > hi + 1:
+                c.lost += u - hi - 1
+            if hi is not None and u <= hi:
+                c.lost = max(0, c.lost - 1)         # repaired (or late) after being counted lost
+            self._highest[layer] = u if hi is None else max(hi, u)
+            if layer == packet.T_K:
+                self._k_window(u, q, local_ms)
+        self._prune()
+
+    def _k_window(self, u: int, p: packet.Packet, local_ms: int) -> None:
+        t = p.time if self._k_ref is None else packet.unwrap(p.time, self._k_ref)
+        timing = klayer.TIMING_CODES[p.flags] if p.flags < len(klayer.TIMING_CODES) else None
+        if timing is None:
+            return
+        try:
+            w = klayer.decode(p.payload, t * packet.TICK_MS, timing)
+        except StreamError:
+            return
+        self._k_ref = t if self._k_ref is None else max(self._k_ref, t)
+        bound = w.t_ms - LOOKAHEAD_MS - local_ms
+        self._offset_audio = bound if self._offset_audio is None else min(self._offset_audio, bound)
+        with self._lock:
+            self.windows[u] = w
+            for old in sorted(self.windows)[:-KEEP_WINDOWS]:
+                del self.windows[old]
+            ts = sorted(x.t_ms for x in self.windows.values())
+            if len(ts) >= 2:
+                self.window_ms = max(200, min(b - a for a, b in zip(ts, ts[1:])) or 2000)
+            self.first_window_ms = w.t_ms if self.first_window_ms is None else min(self.first_window_ms, w.t_ms)
+            self.last_window_ms = max(self.last_window_ms or w.t_ms, w.t_ms)
+        self._new.append(w)
+        self._resynthesize()
+
+    def _prune(self) -> None:
+        """Forget reassembler rows far behind (its state is otherwise kept for the whole programme)."""
+        r = self.reasm
+        for layer, rows in r._rows.items():
+            if len(rows) > 4 * KEEP_WINDOWS + 16:
+                cut = sorted(rows)[-(2 * KEEP_WINDOWS + 16)]
+                for s in [s for s in rows if s < cut]:
+                    del rows[s]
+                for k in [k for k in r._parity if k[0] == layer and k[1] < cut - 16]:
+                    del r._parity[k]
+                for k in [k for k in r._mac if k[0] == layer and k[1] < cut - 16]:
+                    del r._mac[k]
+                for k in [k for k in r._recv if k[0] == layer and k[1] < cut]:
+                    del r._recv[k]
+
+    # --- the cuer ---------------------------------------------------------------------
+    def _resynthesize(self) -> None:
+        if self._synth is None:
+            return
+        from codec.score import Score
+        with self._lock:
+            us = sorted(self.windows)
+            wins = []
+            for a, b in zip(us, us[1:] + [None]):
+                wins.append(self.windows[a])
+                if b is not None:
+                    wins.extend([None] * (b - a - 1))
+        score = klayer.join_windows(wins)
+        first = [w.t_ms for w in wins if w is not None] + [k.shape_onset_ms for k in score.keys] + \
+            [k.placement_onset_ms for k in score.keys] + [p.start_ms for p in score.phonemes]
+        base = max(0, min(first) - MARGIN_MS)
+        end = max(w.t_ms for w in wins if w is not None) + self.window_ms + MARGIN_MS
+        shifted = _shift(score, -base)
+        shifted.duration_ms = end - base
+        try:
+            if shifted.keys:
+                params = self._synth.synthesize(shifted, fps=SYNTH_FPS, end_ms=end - base).params
+            else:                                    # windows with no keys: the cuer at rest
+                from decoder.pipeline import _synthesize
+                params = _synthesize(None, shifted, SYNTH_FPS, (end - base) * SYNTH_FPS // 1000 + 1)
+        except Exception as e:                      # a score the synthesizer cannot take: no cuer for it
+            log.warning("resynthesis failed for windows %d..%d ms: %s", base, end, e)
+            params = None
+        with self._lock:
+            self._params = (base, params) if params is not None else self._params
+
+    def covered(self, prog_ms: int) -> bool:
+        """Is there a decoded K window for this moment (or just before it, within two windows)?"""
+        with self._lock:
+            if self.last_window_ms is None:
+                return False
+            return (self.first_window_ms - 40 <= prog_ms <= self.last_window_ms + 2 * self.window_ms)
+
+    def params_at(self, prog_ms: int) -> np.ndarray | None:
+        if not self.covered(prog_ms):
+            return None
+        with self._lock:
+            if self._params is None:
+                return None
+            base, p = self._params
+        i = (prog_ms - base) * SYNTH_FPS // 1000
+        if i < 0:
+            return None
+        return p[min(len(p) - 1, i)]
+
+    # --- clock ------------------------------------------------------------------------
+    def prog_ms(self, local_ms: int) -> int | None:
+        with self._lock:
+            if self._offset_video:
+                return local_ms + int(statistics.median(self._offset_video))
+        if self._offset_audio is not None:
+            return local_ms + self._offset_audio
+        return None
+
+    @property
+    def clock_source(self) -> str:
+        return "video" if self._offset_video else "audio-estimate" if self._offset_audio is not None else "none"
+
+    def take_new_windows(self) -> list[klayer.KWindow]:
+        out, self._new = self._new, []
+        return out
+
+
+def _shift(score, d: int):
+    from codec.score import Event, KeyGesture, PhonemeTime, Score
+    s = Score(timing=score.timing, duration_ms=score.duration_ms)
+    s.phonemes = [PhonemeTime(p.symbol, p.start_ms + d, p.end_ms + d, p.group) for p in score.phonemes]
+    for k in score.keys:
+        q = KeyGesture(**k.__dict__)
+        for f in ("shape_onset_ms", "shape_target_ms", "shape_offset_ms", "placement_onset_ms",
+                  "placement_target_ms", "placement_offset_ms"):
+            setattr(q, f, getattr(q, f) + d)
+        s.keys.append(q)
+    s.events = [Event(e.kind, e.start_ms + d, e.end_ms + d, e.text) for e in score.events]
+    return s

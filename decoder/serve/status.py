@@ -1,0 +1,141 @@
+"""Status, metrics and logs: what the box tells its operator.
+
+- ``Metrics``: the Prometheus series (``prometheus_client``, one registry per daemon).
+- ``StatusServer``: GET /health (JSON; HTTP 200 when cueing or legitimately idle, 503 when the
+  input is lost) and GET /metrics (Prometheus text format). Read-only: every other method or
+  path is refused; it binds to 127.0.0.1 unless the config says otherwise.
+- ``JsonFormatter``: one JSON object per log line.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+
+from codec.errors import InputError
+
+
+class Metrics:
+    def __init__(self):
+        from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram
+        r = self.registry = CollectorRegistry()
+        self.packets = Counter("cuecast_packets", "cue stream data packets by layer (K, P) and outcome "
+                               "(good, repaired, lost)", ["layer", "outcome"], registry=r)
+        self.carrier_frames = Counter("cuecast_carrier_frames", "carrier frames that checked", ["carrier"],
+                                      registry=r)
+        self.damaged = Counter("cuecast_damaged_runs", "byte runs between packets that did not parse",
+                               ["carrier"], registry=r)
+        self.sync = Gauge("cuecast_sync", "1 in the state named by the label", ["state"], registry=r)
+        self.latency = Gauge("cuecast_latency_seconds", "added latency of the last frame written "
+                             "(decoded -> out)", registry=r)
+        self.latency_h = Histogram("cuecast_frame_latency_seconds", "added latency per frame written",
+                                   buckets=(.1, .2, .3, .4, .5, .6, .8, 1.0, 1.5, 2, 5), registry=r)
+        self.frames_in = Counter("cuecast_frames_in", "programme pictures decoded", registry=r)
+        self.frames_out = Counter("cuecast_frames_out", "programme pictures written", registry=r)
+        self.rendered = Counter("cuecast_overlay_frames_rendered", "frames that got a freshly drawn cuer",
+                                registry=r)
+        self.dropped = Counter("cuecast_overlay_frames_dropped", "frames that showed an older cuer picture "
+                               "(the drawing could not keep up)", registry=r)
+        self.late = Counter("cuecast_frames_late", "programme pictures dropped: later than max_latency_ms "
+                            "(the output never falls behind)", registry=r)
+        self.restarts = Counter("cuecast_restarts", "input sessions restarted, by reason", ["reason"], registry=r)
+        self.bytes_in = Gauge("cuecast_input_bytes", "bytes received on the input", registry=r)
+        self.windows = Counter("cuecast_key_windows", "K windows decoded", registry=r)
+        self.render_s = Gauge("cuecast_render_seconds", "time to draw the last cuer frame", registry=r)
+        self.rss = Gauge("cuecast_resident_bytes", "resident memory of the daemon", registry=r)
+        self.up = Gauge("cuecast_uptime_seconds", "seconds since start", registry=r)
+        self.t0 = time.monotonic()
+
+    def text(self) -> bytes:
+        from prometheus_client import generate_latest
+        self.up.set(time.monotonic() - self.t0)
+        self.rss.set(rss_bytes())
+        return generate_latest(self.registry)
+
+
+def rss_bytes() -> int:
+    try:
+        with open("/proc/self/statm") as f:
+            import os
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        return 0
+
+
+class StatusServer:
+    def __init__(self, address: tuple[str, int], metrics: Metrics, health):
+        m, h = metrics, health
+
+        class Handler(BaseHTTPRequestHandler):
+            server_version = "cuecast-serve"
+
+            def do_GET(self):
+                path = self.path.split("?", 1)[0]
+                if path == "/metrics":
+                    from prometheus_client import CONTENT_TYPE_LATEST
+                    self._send(200, m.text(), CONTENT_TYPE_LATEST)
+                elif path in ("/health", "/healthz", "/"):
+                    st = h()
+                    self._send(200 if st.get("healthy") else 503,
+                               json.dumps(st, indent=1).encode(), "application/json")
+                else:
+                    self._send(404, b"not found: GET /health or /metrics\n", "text/plain")
+
+            def _refuse(self):
+                self._send(405, b"read-only: GET /health or /metrics\n", "text/plain")
+
+            do_POST = do_PUT = do_DELETE = do_PATCH = _refuse
+
+            def _send(self, code, body, ctype):
+                self.send_response(code)
+                self.send_header("Content-Type", ctype)
+                self.send_header("Content-Length", str(len(body)))
+                self.end_headers()
+                self.wfile.write(body)
+
+            def log_message(self, *a):
+                pass
+
+        try:
+            self.httpd = ThreadingHTTPServer(address, Handler)
+        except OSError as e:
+            raise InputError(f"--http {address[0]}:{address[1]}: cannot listen there ({e.strerror})") from None
+        self.httpd.daemon_threads = True
+        self.address = self.httpd.server_address[:2]
+        self.thread = threading.Thread(target=self.httpd.serve_forever, kwargs={"poll_interval": 0.2},
+                                       daemon=True, name="status-http")
+        self.thread.start()
+
+    def close(self) -> None:
+        self.httpd.shutdown()
+        self.httpd.server_close()
+
+
+class JsonFormatter(logging.Formatter):
+    def format(self, r: logging.LogRecord) -> str:
+        d = {"ts": round(r.created, 3), "level": r.levelname.lower(), "logger": r.name, "msg": r.getMessage()}
+        extra = getattr(r, "fields", None)
+        if extra:
+            d.update(extra)
+        if r.exc_info:
+            d["exc"] = self.formatException(r.exc_info).splitlines()[-1]
+        return json.dumps(d, ensure_ascii=False)
+
+
+def setup_logging(level: str) -> None:
+    root = logging.getLogger()
+    for h in list(root.handlers):
+        if getattr(h, "_cuecast_serve", False):
+            root.removeHandler(h)
+    h = logging.StreamHandler()
+    h.setFormatter(JsonFormatter())
+    h._cuecast_serve = True
+    # the CLI's plain handler would print every line twice
+    for other in list(root.handlers):
+        root.removeHandler(other)
+    root.addHandler(h)
+    root.setLevel(getattr(logging, level.upper()))
+    logging.getLogger("libav").setLevel(logging.ERROR)

@@ -1,0 +1,272 @@
+"""cuecast serve, end to end on loopback: a marked programme sent in real time over UDP by ffmpeg,
+the daemon's output and event stream read back; the input cut for 5 s and resumed mid-programme
+(a restarted sender: a new time base); garbage bytes; an unmarked programme; SIGTERM.
+
+One daemon for the whole module (a sequence of what a box lives through), about 80 s.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+import urllib.request
+
+import numpy as np
+import pytest
+
+from codec.media import ffmpeg_exe
+from codec.score import Score
+
+PY = sys.executable
+
+
+def _free_port(kind=socket.SOCK_DGRAM) -> int:
+    s = socket.socket(socket.AF_INET, kind)
+    s.bind(("127.0.0.1", 0))
+    p = s.getsockname()[1]
+    s.close()
+    return p
+
+
+@pytest.fixture(scope="module")
+def programme(tmp_path_factory):
+    """A 12 s marked programme (two spoken lines over music, 320x240) as MPEG-TS, its sent score, and
+    the unmarked original."""
+    from cuecast.cli import main
+    from cuecast.demo import short_programme
+    from cuecast.material import programmes
+    d = tmp_path_factory.mktemp("serve")
+    programmes.PROGRAMMES["s12"] = short_programme("s12", 12, 2)
+    try:
+        s = programmes.build("s12", d, size=(320, 240))
+    finally:
+        programmes.PROGRAMMES.pop("s12", None)
+    marked = d / "marked.mp4"
+    assert main(["-q", "encode", str(s.media), "--subs", str(s.srt), "-o", str(marked), "--carriers",
+                 "audio,video", "--video-preset", "ultrafast", "--score", str(d / "sent.json")]) == 0
+    ts = d / "marked.ts"
+    subprocess.run([ffmpeg_exe(), "-v", "error", "-y", "-i", str(marked), "-c", "copy", "-f", "mpegts", str(ts)],
+                   check=True)
+    tail = d / "tail.ts"                   # the same programme from 5 s on: a sender joining mid-programme
+    subprocess.run([ffmpeg_exe(), "-v", "error", "-y", "-ss", "5", "-i", str(ts), "-c", "copy", "-f", "mpegts",
+                    str(tail)], check=True)
+    plain = d / "plain.ts"
+    subprocess.run([ffmpeg_exe(), "-v", "error", "-y", "-i", str(s.media), "-c", "copy", "-f", "mpegts",
+                    str(plain)], check=True)
+    return {"ts": ts, "tail": tail, "plain": plain, "sent": Score.load(d / "sent.json"), "dir": d}
+
+
+class Receiver(threading.Thread):
+    def __init__(self, port: int):
+        super().__init__(daemon=True)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", port))
+        self.sock.settimeout(0.2)
+        self.data = bytearray()
+        self.stop = threading.Event()
+
+    def run(self):
+        while not self.stop.is_set():
+            try:
+                self.data += self.sock.recv(65536)
+            except socket.timeout:
+                pass
+        self.sock.close()
+
+
+def _send(src, port: int, *extra, seconds: float | None = None, start: float | None = None):
+    args = [ffmpeg_exe(), "-hide_banner", "-v", "error", "-nostdin", "-re"]
+    if start is not None:
+        args += ["-ss", str(start)]
+    args += ["-i", str(src)]
+    if seconds is not None:
+        args += ["-t", str(seconds)]
+    args += ["-c", "copy", *extra, "-f", "mpegts", f"udp://127.0.0.1:{port}?pkt_size=1316"]
+    subprocess.run(args, check=True, timeout=60)
+
+
+def _get(port: int, path: str):
+    try:
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}{path}", timeout=3) as r:
+            return r.status, r.read()
+    except urllib.error.HTTPError as e:
+        return e.code, e.read()
+
+
+def _health(port):
+    return json.loads(_get(port, "/health")[1])
+
+
+def _events(path):
+    if not path.exists():
+        return []
+    return [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
+
+
+def _wait(cond, timeout: float, step: float = 0.2):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        v = cond()
+        if v:
+            return v
+        time.sleep(step)
+    return cond()
+
+
+def _metric(text: str, name: str) -> float:
+    tot = 0.0
+    for line in text.splitlines():
+        if line.startswith(name) and not line.startswith("#"):
+            tot += float(line.rsplit(" ", 1)[1])
+    return tot
+
+
+@pytest.fixture(scope="module")
+def daemon(programme):
+    d = programme["dir"]
+    pin, pout, phttp = _free_port(), _free_port(), _free_port(socket.SOCK_STREAM)
+    rec = Receiver(pout)
+    rec.start()
+    ev = d / "events.jsonl"
+    ov = d / "overlay.nut"
+    env = {**os.environ, "CUECAST_RENDER_BACKEND": os.environ.get("CUECAST_RENDER_BACKEND", "auto")}
+    proc = subprocess.Popen([PY, "-m", "cuecast", "serve", "--input", f"udp://127.0.0.1:{pin}", "--output",
+                             f"udp://127.0.0.1:{pout}", "--http", f"127.0.0.1:{phttp}", "--events", str(ev),
+                             "--overlay", str(ov)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
+    assert _wait(lambda: (_try_health(phttp) or {}).get("ready"), 60), "the daemon never got ready"
+    info = {"proc": proc, "in": pin, "http": phttp, "events": ev, "overlay": ov, "rec": rec}
+    yield info
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait()
+    rec.stop.set()
+
+
+def _try_health(port):
+    try:
+        return _health(port)
+    except OSError:
+        return None
+
+
+def _keys(events, epoch=None):
+    out = {}
+    for e in events:
+        if e["event"] == "window" and (epoch is None or e["epoch"] == epoch):
+            for k in e["keys"]:
+                out[(k["placement_target_ms"], k["shape"], k["placement"], k["kind"])] = k
+    return sorted(out)
+
+
+def test_1_the_keys_out_are_the_encoders_and_the_programme_comes_out_cued(programme, daemon):
+    sent = programme["sent"]
+    t0 = time.monotonic()
+    _send(programme["ts"], daemon["in"])
+    assert _wait(lambda: _health(daemon["http"])["state"] == "no input", 10)
+    time.sleep(0.5)
+    ev = _events(daemon["events"])
+    got = _keys(ev)
+    want = [(k.placement_target_ms, k.shape, k.placement, k.kind) for k in sent.keys]
+    assert [g[1:] for g in got] == [w[1:] for w in want]
+    assert max(abs(g[0] - w[0]) for g, w in zip(got, want)) <= 10        # the stream's 10 ms grid
+    states = [e["state"] for e in ev if e["event"] == "status"]
+    assert "cueing" in states
+    shown = [e for e in ev if e["event"] == "overlay"]
+    assert shown and shown[0]["shown"] is True and shown[-1]["shown"] is False   # shown, then gone
+    # the first cue is drawn within 3 s of its key's time in the programme
+    first_key_ms = min(k.shape_onset_ms for k in sent.keys if k.kind != "rest")
+    on = shown[0]["t"] - ev[0]["t"]
+    assert on < first_key_ms / 1000 + 3.0, (on, first_key_ms)
+    _, m = _get(daemon["http"], "/metrics")
+    m = m.decode()
+    assert _metric(m, 'cuecast_packets_total{layer="K",outcome="good"}') >= 5
+    assert _metric(m, "cuecast_overlay_frames_rendered_total") > 0
+    n_in, n_out = _metric(m, "cuecast_frames_in_total"), _metric(m, "cuecast_frames_out_total")
+    assert n_in >= 290 and n_out + _metric(m, "cuecast_frames_late_total") == n_in
+    # bounded latency: every picture out within 1 s of being decoded
+    assert _metric(m, 'cuecast_frame_latency_seconds_bucket{le="1.0"}') >= 0.98 * n_out
+    assert time.monotonic() - t0 < 30
+
+
+def test_2_the_output_is_a_playable_programme_with_the_cuer_on_it(programme, daemon):
+    import av
+    data = bytes(daemon["rec"].data)
+    assert len(data) > 100_000
+    p = programme["dir"] / "out.ts"
+    p.write_bytes(data)
+    with av.open(str(p)) as c:
+        assert c.streams.video and c.streams.audio
+        frames = [f.to_ndarray(format="rgb24") for f in c.decode(video=0)]
+    assert len(frames) > 200 and frames[0].shape == (240, 320, 3)
+    # the cuer's corner changes with the cues; the opposite corner (the programme's own picture) less so
+    br = np.array([f[-72:, -72:].astype(float).mean() for f in frames])
+    assert br.std() > 1.0
+    # the overlay stream: RGBA, transparent when off, drawn while cueing
+    with av.open(str(daemon["overlay"])) as c:
+        a = [f.to_ndarray(format="rgba")[..., 3] for f in c.decode(video=0)]
+    assert len(a) > 200 and a[0].shape == (240, 240)
+    on = [x.max() > 0 for x in a]
+    assert any(on) and not on[0] and not on[-1]
+
+
+def test_3_input_cut_for_5_s_then_resumed_mid_programme_cues_again_within_3_s(programme, daemon):
+    h = daemon["http"]
+    _send(programme["ts"], daemon["in"], seconds=4)
+    assert _wait(lambda: _health(h)["state"] == "no input", 4)
+    code, _ = _get(h, "/health")
+    assert code == 503
+    assert _wait(lambda: _health(h)["overlay"] == "hidden", 3)    # after the session's last pictures
+    time.sleep(3.5)                                     # 5 s without input in all
+    epoch_before = _health(h)["epoch"]
+    t_resume = time.time()
+    sender = threading.Thread(target=_send, args=(programme["tail"], daemon["in"]))
+    sender.start()
+    assert _wait(lambda: _health(h)["state"] == "cueing", 6)
+    ev = _events(daemon["events"])
+    new = [e for e in ev if e["event"] == "window" and e["epoch"] > epoch_before]
+    assert new and new[0]["t"] - t_resume < 3.0
+    sender.join()
+    sent = programme["sent"]
+    got = _keys(ev, new[0]["epoch"])
+    want = [(k.placement_target_ms, k.shape, k.placement, k.kind) for k in sent.keys]
+    tail = [w[1:] for w in want if w[0] >= got[0][0]]
+    assert [g[1:] for g in got][:len(tail)] == tail[:len(got)]      # the programme's own keys, in its time
+    assert len(got) >= 10
+
+
+def test_4_garbage_and_an_unmarked_programme_do_not_cue_and_it_says_so(programme, daemon):
+    h = daemon["http"]
+    n_windows = _health(h)["windows_decoded"]
+    rng = np.random.default_rng(5)
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    for _ in range(400):                                 # 2 s of noise, some of it with TS sync bytes
+        b = bytearray(rng.integers(0, 256, 1316, dtype=np.uint8).tobytes())
+        b[::188] = b"\x47" * len(b[::188])
+        s.sendto(bytes(b), ("127.0.0.1", daemon["in"]))
+        time.sleep(0.005)
+    s.close()
+    assert daemon["proc"].poll() is None
+    _send(programme["plain"], daemon["in"], seconds=8)
+    st = _health(h)
+    assert st["windows_decoded"] == n_windows
+    ev = _events(daemon["events"])
+    assert "no mark" in [e["state"] for e in ev if e["event"] == "status"][-3:]
+    assert daemon["proc"].poll() is None
+
+
+def test_5_sigterm_stops_it_within_2_s_and_the_logs_are_json_lines(daemon):
+    p = daemon["proc"]
+    t = time.monotonic()
+    p.send_signal(signal.SIGTERM)
+    out, err = p.communicate(timeout=5)
+    assert time.monotonic() - t < 2.0 and p.returncode == 0
+    lines = [json.loads(x) for x in err.decode().splitlines() if x.strip()]
+    assert lines and all("level" in x and "msg" in x for x in lines)
+    assert any(x.get("event") == "stopped" for x in lines)
+    assert "Traceback" not in err.decode()
