@@ -1,0 +1,107 @@
+"""encoder.batch.run on a local Dask cluster of two workers (loopback): a worker is killed mid-batch,
+every programme still ends encoded and verified; a failing programme is reported and does not stop the
+batch; a rerun skips what is done and verified; `cuecast batch` prints the summary."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import threading
+import time
+
+import pytest
+
+from cuecast.cli import main
+from encoder.batch import local_cluster, read, run_batch, write_summary
+from encoder.batch.record import sidecar_path, sha256
+
+from .conftest import derive
+
+
+@pytest.fixture(scope="module")
+def catalogue(tiny, tmp_path_factory):
+    """A manifest of four programmes (two generated, two derived from them by changing their sound)
+    and one whose subtitles are missing."""
+    d = tmp_path_factory.mktemp("catalogue")
+    one, two = tiny["one"], tiny["two"]
+    derive(one.media, d / "one-quiet.mp4", "volume=-5dB,highpass=f=120")
+    derive(two.media, d / "two-late.mp4", "adelay=300:all=1,atrim=0:10")
+    (d / "m.csv").write_text(
+        "programme,subtitles,name\n"
+        f"{two.media},{two.srt},two\n"
+        f"{one.media},{one.srt},one\n"
+        f"one-quiet.mp4,{one.srt},one-quiet\n"
+        f"two-late.mp4,{two.srt},two-late\n"
+        f"{one.media},gone.srt,no-subtitles\n", encoding="utf-8")
+    return d / "m.csv"
+
+
+def test_a_batch_survives_a_worker_killed_mid_batch_and_a_rerun_skips_what_is_done(catalogue, tmp_path, capsys):
+    from distributed import Client
+    entries = read(catalogue)
+    out = tmp_path / "cued"
+    with local_cluster(2) as cluster, Client(cluster) as client:
+        pids = client.run(os.getpid)
+        box, seen = [], []
+        th = threading.Thread(target=lambda: box.append(run_batch(entries, out, client, retries=1,
+                                                                 progress=lambda *a: seen.append(a))))
+        th.start()
+        victim, busy_since, t0 = None, {}, time.monotonic()
+        while victim is None and time.monotonic() - t0 < 120 and th.is_alive():
+            for addr, keys in client.processing().items():
+                if keys:
+                    busy_since.setdefault((addr, keys[0]), time.monotonic())
+                    if time.monotonic() - busy_since[(addr, keys[0])] > 2.0:     # mid-encode
+                        victim = addr, keys[0]
+                        break
+            time.sleep(0.1)
+        assert victim is not None, "no worker was ever busy"
+        os.kill(pids[victim[0]], signal.SIGKILL)
+        th.join(timeout=300)
+        assert not th.is_alive()
+        s = box[0]
+        by = {r["name"]: r for r in s["results"]}
+        assert [r["name"] for r in s["results"]] == [e.name for e in entries]
+        assert len(seen) == 5 and seen[-1][:2] == (5, 5)
+        for name in ("two", "one", "one-quiet", "two-late"):
+            r = by[name]
+            assert r["status"] == "encoded", r
+            assert r["verified"]["ok"] and r["verified"]["keys_matching"] == r["figures"]["keys"] > 10
+            f = out / r["output"]
+            assert f.is_file() and sha256(f) == r["output_sha256"]
+            assert json.loads(sidecar_path(f).read_text())["verified"]["ok"]
+        (killed,) = [n for n in by if victim[1].startswith(f"cuecast-{n}-")]
+        assert by[killed]["status"] == "encoded" and by[killed]["worker"] != victim[0]   # finished elsewhere
+        assert by["no-subtitles"]["status"] == "failed" and "gone.srt" in by["no-subtitles"]["reason"]
+        assert (s["encoded"], s["failed"], s["skipped"]) == (4, 1, 0)
+        assert s["programme_hours_encoded"] == pytest.approx(32 / 3600, abs=1e-3)
+        assert not [p for p in out.iterdir() if ".part" in p.name]                # no half-written file
+        j, m = write_summary(s, out)
+        assert json.loads(j.read_text())["encoded"] == 4 and "| two-late | encoded |" in m.read_text()
+
+        before = {p.name: p.stat().st_mtime_ns for p in out.glob("*.mp4")}
+        again = run_batch(entries, out, client)
+        assert (again["skipped"], again["failed"], again["encoded"]) == (4, 1, 0)
+        assert {p.name: p.stat().st_mtime_ns for p in out.glob("*.mp4")} == before   # nothing rewritten
+
+    # an output damaged since: encoded again by `cuecast batch`, the rest skipped; exit 1 for the failed line
+    f = out / by["one"]["output"]
+    f.write_bytes(f.read_bytes()[:-100])
+    capsys.readouterr()
+    rc = main(["-q", "batch", str(catalogue), "--workers", "1", "--out", str(out), "--json"])
+    assert rc == 1
+    doc = json.loads(capsys.readouterr().out)
+    st = {r["name"]: r["status"] for r in doc["results"]}
+    assert st == {"two": "skipped", "one": "encoded", "one-quiet": "skipped", "two-late": "skipped",
+                  "no-subtitles": "failed"}
+    assert [r["redo_because"] for r in doc["results"] if r["name"] == "one"] == ["output changed"]
+    assert (out / "batch-summary.md").is_file() and doc["workers"] == 1
+
+
+def test_cuecast_batch_refuses_a_bad_manifest_in_one_line(tmp_path, capsys):
+    m = tmp_path / "m.csv"
+    m.write_text("programme,subtitles\na.mp4,a.srt\nb.mp4,b.srt,c\n", encoding="utf-8")
+    assert main(["-q", "batch", str(m), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "line 3" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
