@@ -79,6 +79,7 @@ class EncodeOptions:
     lexicon: object = None
     audio_settings: object = None       # encoder.mux.AudioSettings
     video_settings: object = None       # encoder.mux.VideoSettings (e.g. preset="veryfast")
+    adapt: bool = True                  # longer K windows / less parity when the audio cannot carry K
 
     def check(self) -> None:
         bad = [c for c in self.carriers if c not in CARRIERS]
@@ -318,6 +319,61 @@ def _k_windows(score: Score, cfg: StreamConfig) -> list[tuple[int, int | None, i
     return out
 
 
+def _arrivals(placed: Sequence[Placed]) -> dict[int, int | None]:
+    """K window time -> earliest arrival of its data packet on any carrier (None: never)."""
+    out: dict[int, int | None] = {}
+    for pl in placed:
+        if pl.out.pkt.ptype == packet.T_K:
+            w, a = pl.out.window_ms, pl.arrival_ms
+            if w not in out or (a is not None and (out[w] is None or a < out[w])):
+                out[w] = a
+    return out
+
+
+def judge(wins, arrivals: dict[int, int | None], lookahead_ms: int):
+    """(undelivered spans, late spans): a window is undelivered when its packet arrives after its
+    first gesture starts (or never), late when after the look-ahead deadline."""
+    bad, late = [], []
+    for t, need, a, b in wins:
+        got = arrivals.get(t)
+        if need is None:
+            continue
+        if got is None or got > need:
+            bad.append((a, b))
+        elif got > t - lookahead_ms:
+            late.append((a, b))
+    return bad, late
+
+
+#: stream settings the encoder tries, in order, when the audio carrier cannot deliver every K window
+#: (window ms, parity packets per 8): longer windows and less parity spend fewer bits on overhead
+ADAPT = ((3000, 2), (4000, 2), (4000, 1), (6000, 1))
+
+
+def fit_k_to_audio(score: Score, cfg: StreamConfig, slots: Sequence[Slot]):
+    """The first of cfg and ADAPT whose K layer the audio slots deliver entirely in time (else the one
+    with the fewest keys never on air, then the fewest in windows arriving after their first gesture):
+    (cfg, K outs, placement, frames, undelivered spans)."""
+    best = None
+    for w, m in ((cfg.window_ms, cfg.fec_m),) + tuple(a for a in ADAPT if a[0] > cfg.window_ms):
+        c = replace(cfg, window_ms=w, fec_m=m)
+        outs = protect(packet.T_K, k_packets(klayer.split_score(score, c.window_ms)), c)
+        frames, placed = place(outs, slots)
+        wins, arr = _k_windows(score, c), _arrivals(placed)
+        bad, _ = judge(wins, arr, c.lookahead_ms)
+        never = [(a, b) for t, need, a, b in wins if need is not None and arr.get(t) is None]
+
+        def keys_in(spans):
+            return sum(1 for k in score.keys if k.kind != "rest" and
+                       any(a <= min(k.shape_onset_ms, k.placement_onset_ms) <= b for a, b in spans))
+        n_bad = (keys_in(never), keys_in(bad))          # keys never on air first, then keys late
+        if best is None or n_bad < best[0]:
+            best = (n_bad, c, outs, placed, frames, bad)
+        if n_bad == (0, 0):
+            break
+    return best[1:]
+
+
 def build_streams(score: Score, track: np.ndarray | None, cfg: StreamConfig, p_fps: int):
     """(K outs, P outs or None): data, parity and MAC packets in transmission order."""
     from codec.stream.player import PConfig
@@ -400,7 +456,7 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
             if v_info.frame_rate else 25
         track = Synthesizer(cmodels.load()).synthesize(score, fps=p_fps, end_ms=max(score.duration_ms, 1)).params
         times["synthesize"] = time.monotonic() - t
-    k_outs, p_outs = build_streams(score, track, cfg, p_fps)
+    _, p_outs = build_streams(score, track, cfg, p_fps)
 
     # audio capacity
     t = time.monotonic()
@@ -419,7 +475,12 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
     a_slots_idx = [i for i, u in enumerate(usable) if u]
     a_slots = [Slot(starts[i] * 1000 // sr, (starts[i] + fl) * 1000 // sr, modem.params.payload_bytes)
                for i in a_slots_idx]
-    a_frames, a_placed = place(k_outs, a_slots)
+    if options.adapt:
+        cfg_k, k_outs, a_placed, a_frames, _ = fit_k_to_audio(score, cfg, a_slots)
+    else:
+        cfg_k = cfg
+        k_outs, _ = build_streams(score, None, cfg, p_fps)
+        a_frames, a_placed = place(k_outs, a_slots)
     audio_frames = {starts[i]: f for i, f in zip(a_slots_idx, a_frames) if f}
     times["capacity"] = time.monotonic() - t
 
@@ -473,25 +534,8 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
     times["total"] = time.monotonic() - t0
 
     # report
-    wins = _k_windows(score, cfg)
-    k_win_arrival: dict[int, int | None] = {}
-    for pl in a_placed + v_placed:
-        if pl.out.pkt.ptype == packet.T_K:
-            w, a = pl.out.window_ms, pl.arrival_ms
-            if w not in k_win_arrival or (a is not None and (k_win_arrival[w] is None or a < k_win_arrival[w])):
-                k_win_arrival[w] = a
-    # a window is undelivered when its packet arrives after its first gesture starts (or never),
-    # late when it arrives after the look-ahead deadline (the decoder's latency is then not covered)
-    bad_spans, late_spans = [], []
-    for t, need, a, b in wins:
-        got = k_win_arrival.get(t)
-        if need is None:
-            continue
-        if got is None or got > need:
-            bad_spans.append((a, b))
-        elif got > t - cfg.lookahead_ms:
-            late_spans.append((a, b))
-    spans = wins
+    spans = _k_windows(score, cfg_k)
+    bad_spans, late_spans = judge(spans, _arrivals(a_placed + v_placed), cfg_k.lookahead_ms)
     def layer_stats(placed: list[Placed], layer: int) -> dict:
         mine = [p for p in placed if p.out.layer == layer]
         return {"packets": len(mine), "bytes": sum(len(p.out.data) for p in mine if p.arrival_ms is not None),
@@ -514,7 +558,8 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
         "cues": len(score.cues), "cues_aligned_on_audio": trep.n_audio,
         "phonemes": len(score.phonemes), "keys": len(score.keys),
         "speech_keys": sum(k.kind != "rest" for k in score.keys),
-        "k_windows": len(spans), "p_fps": p_fps if use_video else None,
+        "k_windows": len(spans), "k_window_ms": cfg_k.window_ms, "k_fec": [cfg_k.fec_k, cfg_k.fec_m],
+        "p_fps": p_fps if use_video else None,
         "layers": carriers,
         "cues_undelivered": _cues_of(score, bad_spans),
         "cues_late": _cues_of(score, late_spans),

@@ -65,6 +65,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "veryfast is 3-4x quicker)")
     p.add_argument("--window-ms", type=int, default=WINDOW_MS,
                    help=f"key-layer window per packet (default {WINDOW_MS}; longer costs fewer bits)")
+    p.add_argument("--fixed-stream", action="store_true",
+                   help="keep --window-ms and --fec-m even when the audio carrier cannot deliver every key "
+                        "window in time (default: try longer windows and less parity first)")
     p.add_argument("--lookahead-ms", type=int, default=d.lookahead_ms,
                    help=f"data for time t is on air by t minus this (default {d.lookahead_ms})")
     p.add_argument("--fec-m", type=int, default=d.fec_m, help=f"parity packets per 8 (default {d.fec_m})")
@@ -89,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
     opts = EncodeOptions(
         carriers=carriers, timing=args.timing, key=rng.load_key(args.key),
         stream=StreamConfig(window_ms=args.window_ms, lookahead_ms=args.lookahead_ms, fec_m=args.fec_m),
-        audio_stream=args.audio_track, subtitle_stream=args.subtitle_track, vad=args.vad,
+        adapt=not args.fixed_stream, audio_stream=args.audio_track, subtitle_stream=args.subtitle_track, vad=args.vad,
         video_settings=VideoSettings(preset=args.video_preset) if args.video_preset else None)
     opts.check()
     bar = StageBar(not getattr(args, "quiet", False))

@@ -159,3 +159,34 @@ def test_p_rate_follows_the_picture():
     assert pipeline.p_rate_for(30000, 1001) == 30
     assert pipeline.p_rate_for(50, 1) == 50
     assert pipeline.p_rate_for(24000, 1001) == 24
+
+
+def _text_score(text: str):
+    from codec import phasing
+    from codec.score import Score
+    from encoder import durations, frontend
+    groups = frontend.analyze_text(text)
+    pauses = [durations.pause_for_text(g.pause_after or ".") for g in groups]
+    us = durations.units([g.words for g in groups], pauses)
+    ph = durations.lay_out(us, 3000, 3000 + durations.natural_ms(us))
+    gest = phasing.phase(frontend.keys_for(groups), ph, "gibert2005")
+    return Score(timing="gibert2005", duration_ms=ph[-1].end_ms + 3000, phonemes=ph, keys=gest)
+
+
+def test_a_thin_audio_carrier_gets_longer_windows_and_every_key_on_air():
+    sc = _text_score("Des orages sont attendus dans le sud-ouest dès demain matin. "
+                     "À Lyon, les habitants ont découvert la nouvelle ligne de tramway. "
+                     "Elle relie la gare au quartier de la Confluence en douze minutes. "
+                     "En sport, l'équipe de France de handball s'est qualifiée pour la finale.")
+    n = sc.duration_ms // 960 + 1
+    thin = _slots(n, skip={i for i in range(n) if i % 3})           # one slot in three: ~78 bit/s
+    cfg = EncodeOptions().stream
+    plain = place(pipeline.build_streams(sc, None, cfg, 25)[0], thin)[1]
+    # the default settings do not fit: key windows never go on air
+    assert any(p.arrival_ms is None for p in plain if p.out.pkt.ptype == packet.T_K)
+    c, outs, placed, frames, bad = pipeline.fit_k_to_audio(sc, cfg, thin)
+    assert c.window_ms > cfg.window_ms
+    arrived = pipeline._arrivals(placed)
+    assert all(arrived[w.t_ms] is not None for w in pipeline.klayer.split_score(sc, c.window_ms))
+    wide = _slots(n)                                                 # a full carrier: the defaults stay
+    assert pipeline.fit_k_to_audio(sc, cfg, wide)[0] == cfg
