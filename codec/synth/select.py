@@ -32,7 +32,7 @@ from .dictionary import FACE, SILENCE, Dictionary, sample_row
 
 #: units considered per position, best by target cost
 BEAM = 12
-DURATION_WEIGHT = 6.0
+DURATION_WEIGHT = 12.0
 JOIN_WEIGHT = 1.0
 #: prices of replacing a key's parts (placement distances are added in parameter s.d.)
 FIRST_PLACEMENT_FACTOR = 10.0
