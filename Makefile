@@ -36,6 +36,7 @@ bench: $(STAMP)
 
 models: $(STAMP)
 	$(PY) -m cuecast.cli models train
+	$(PY) -m cuecast.cli synth build
 
 samples: $(STAMP)
 	$(PY) -m cuecast.cli samples
