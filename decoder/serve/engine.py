@@ -393,6 +393,12 @@ class Engine:
         from decoder.render.renderer import make_renderer
         size = self.cfg.overlay_size
         r = make_renderer((size, size), aa=self.cfg.aa, backend=self.cfg.backend or None)
+        # the first drawing compiles the shaders (seconds on a CPU rasterizer): before any programme
+        from decoder.pipeline import _synthesize
+        from codec.score import Score
+        t = time.perf_counter()
+        r.render_markers(self._models.generate(_synthesize(None, Score(), 25, 1))[0])
+        log.info("renderer %s ready (first frame %.2f s)", type(r).__name__, time.perf_counter() - t)
         self.renderer_name = type(r).__name__
         return r
 

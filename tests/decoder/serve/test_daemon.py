@@ -50,15 +50,16 @@ def programme(tmp_path_factory):
     marked = d / "marked.mp4"
     assert main(["-q", "encode", str(s.media), "--subs", str(s.srt), "-o", str(marked), "--carriers",
                  "audio,video", "--video-preset", "ultrafast", "--score", str(d / "sent.json")]) == 0
+    # what a head-end sends: the picture re-encoded with a key frame every second (one can join mid-way)
     ts = d / "marked.ts"
-    subprocess.run([ffmpeg_exe(), "-v", "error", "-y", "-i", str(marked), "-c", "copy", "-f", "mpegts", str(ts)],
-                   check=True)
+    subprocess.run([ffmpeg_exe(), "-v", "error", "-y", "-i", str(marked), "-c:v", "libx264", "-preset", "ultrafast",
+                    "-crf", "18", "-g", "25", "-c:a", "copy", "-f", "mpegts", str(ts)], check=True)
     tail = d / "tail.ts"                   # the same programme from 5 s on: a sender joining mid-programme
     subprocess.run([ffmpeg_exe(), "-v", "error", "-y", "-ss", "5", "-i", str(ts), "-c", "copy", "-f", "mpegts",
                     str(tail)], check=True)
     plain = d / "plain.ts"
-    subprocess.run([ffmpeg_exe(), "-v", "error", "-y", "-i", str(s.media), "-c", "copy", "-f", "mpegts",
-                    str(plain)], check=True)
+    subprocess.run([ffmpeg_exe(), "-v", "error", "-y", "-i", str(s.media), "-c:v", "libx264", "-preset",
+                    "ultrafast", "-g", "25", "-c:a", "copy", "-f", "mpegts", str(plain)], check=True)
     return {"ts": ts, "tail": tail, "plain": plain, "sent": Score.load(d / "sent.json"), "dir": d}
 
 
@@ -235,9 +236,11 @@ def test_3_input_cut_for_5_s_then_resumed_mid_programme_cues_again_within_3_s(pr
     sent = programme["sent"]
     got = _keys(ev, new[0]["epoch"])
     want = [(k.placement_target_ms, k.shape, k.placement, k.kind) for k in sent.keys]
-    tail = [w[1:] for w in want if w[0] >= got[0][0]]
-    assert [g[1:] for g in got][:len(tail)] == tail[:len(got)]      # the programme's own keys, in its time
-    assert len(got) >= 10
+    # every key decoded after the join is one the encoder sent, at its time in the programme
+    for g in got:
+        assert any(g[1:] == w[1:] and abs(g[0] - w[0]) <= 10 for w in want), g
+    assert all(g[0] >= 4000 for g in got)               # nothing from before the join point (5 s)
+    assert len(got) >= 5                                 # the second line's last keys (joined at 5 s)
 
 
 def test_4_garbage_and_an_unmarked_programme_do_not_cue_and_it_says_so(programme, daemon):
