@@ -235,6 +235,9 @@ void main() {
 #: anti-aliasing methods: 4x multisampling, or one FXAA pass over a plain render
 AA_METHODS = ("msaa", "fxaa", "none")
 
+#: the hand's outline (mm): each finger reads against the face
+OUTLINE_MM = 1.1
+
 
 def _mvp(view, proj):
     return (proj @ view).astype(np.float32)
@@ -265,6 +268,8 @@ class Renderer:
         self.samples = samples
         #: hair, ears, neck and torso are lit per vertex (6) or per pixel (0)
         self.big_mode = 6
+        #: thickness of the hand's dark outline (mm of the hull's inflation)
+        self.outline_mm = OUTLINE_MM
         wh = (self.width, self.height)
         if aa == "msaa":
             color = ctx.renderbuffer(wh, 4, samples=samples)
@@ -410,10 +415,10 @@ class Renderer:
             draw_static("palm", hf.palm, "hand", nmat=hf.palm_normal)
             # a soft outline: the hull inflated, back faces only, flat colour, seen only at the silhouette
             ctx.cull_face = "front"
-            pc["u_inflate"].value = 1.1
+            pc["u_inflate"].value = self.outline_mm
             self._material(pc, "outline", 5)
             self._cap_vao.render(instances=n_hand)
-            pm["u_inflate"].value = 1.1 / 24.0
+            pm["u_inflate"].value = self.outline_mm / 24.0
             draw_static("palm", hf.palm, "outline", mode=5, nmat=hf.palm_normal)
             pm["u_inflate"].value = 0.0
             pc["u_inflate"].value = 0.0

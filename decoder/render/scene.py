@@ -76,10 +76,14 @@ def perspective(fovy_deg: float, aspect: float, near: float, far: float) -> np.n
 @dataclass
 class Camera:
     """Looks at the working space from the front, a little above eye level."""
-    target: tuple[float, float, float] = (-38.0, -48.0, 20.0)
+    #: a little to the viewer's left of the face and below it, so that the hand at the side and at the
+    #: cheek is seen whole with its wrist and forearm, away from the picture's edge (measured by
+    #: ``python -m bench render --legibility``: at (-38, -48) and 380 mm, 186-188 of 200 keys were read
+    #: back; here 196)
+    target: tuple[float, float, float] = (-66.0, -64.0, 20.0)
     distance: float = 1250.0
     #: height of the framed field at the target (mm)
-    field_mm: float = 380.0
+    field_mm: float = 440.0
     yaw_deg: float = 0.0
     pitch_deg: float = 4.0
     roll_deg: float = 0.0
