@@ -374,10 +374,11 @@ def fit_k_to_audio(score: Score, cfg: StreamConfig, slots: Sequence[Slot]):
     return best[1:]
 
 
-def build_streams(score: Score, track: np.ndarray | None, cfg: StreamConfig, p_fps: int):
-    """(K outs, P outs or None): data, parity and MAC packets in transmission order."""
+def build_streams(score: Score | None, track: np.ndarray | None, cfg: StreamConfig, p_fps: int):
+    """(K outs or None without a score, P outs or None): data, parity and MAC packets in
+    transmission order."""
     from codec.stream.player import PConfig
-    k = protect(packet.T_K, k_packets(klayer.split_score(score, cfg.window_ms)), cfg)
+    k = protect(packet.T_K, k_packets(klayer.split_score(score, cfg.window_ms)), cfg) if score is not None else None
     p = None
     if track is not None:
         p = protect(packet.T_P, p_packets(track, PConfig(fps=p_fps, window_frames=p_fps // 2 or 1)), cfg)
@@ -456,7 +457,7 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
             if v_info.frame_rate else 25
         track = Synthesizer(cmodels.load()).synthesize(score, fps=p_fps, end_ms=max(score.duration_ms, 1)).params
         times["synthesize"] = time.monotonic() - t
-    _, p_outs = build_streams(score, track, cfg, p_fps)
+    _, p_outs = build_streams(None, track, cfg, p_fps)          # the K layer waits for the audio's capacity
 
     # audio capacity
     t = time.monotonic()
