@@ -2,11 +2,7 @@
 
 from __future__ import annotations
 
-import subprocess
-
 import pytest
-
-from codec.media import ffmpeg_exe
 
 
 @pytest.fixture(scope="session")
@@ -24,10 +20,3 @@ def tiny(tmp_path_factory):
             programmes.PROGRAMMES.pop(name, None)
     return out
 
-
-def derive(src, dst, audio_filter: str) -> None:
-    """DST: SRC with its sound changed by an ffmpeg filter (picture copied) — another programme."""
-    r = subprocess.run([ffmpeg_exe(), "-v", "error", "-y", "-i", str(src), "-map", "0", "-c:v", "copy",
-                        "-af", audio_filter, "-c:a", "aac", "-b:a", "128k", str(dst)],
-                       capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr

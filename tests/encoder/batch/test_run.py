@@ -7,16 +7,24 @@ from __future__ import annotations
 import json
 import os
 import signal
+import subprocess
 import threading
 import time
 
 import pytest
 
+from codec.media import ffmpeg_exe
 from cuecast.cli import main
 from encoder.batch import local_cluster, read, run_batch, write_summary
-from encoder.batch.record import sidecar_path, sha256
+from encoder.batch.record import sha256, sidecar_path
 
-from .conftest import derive
+
+def derive(src, dst, audio_filter: str) -> None:
+    """DST: SRC with its sound changed by an ffmpeg filter (picture copied) — another programme."""
+    r = subprocess.run([ffmpeg_exe(), "-v", "error", "-y", "-i", str(src), "-map", "0", "-c:v", "copy",
+                        "-af", audio_filter, "-c:a", "aac", "-b:a", "128k", str(dst)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
 
 
 @pytest.fixture(scope="module")
