@@ -25,9 +25,10 @@ from pathlib import Path
 
 
 def _warm() -> bool:
-    import codec.audiomark  # noqa: F401
-    import encoder.pipeline  # noqa: F401
-    from encoder import frontend, timing  # noqa: F401
+    import importlib
+    for m in ("codec.audiomark", "codec.probe", "encoder.pipeline", "encoder.frontend", "encoder.timing",
+              "encoder.mux", "encoder.batch.verify"):
+        importlib.import_module(m)
     return True
 
 
