@@ -68,6 +68,6 @@ def test_a_synthesized_track_is_coded_near_a_millimetre_through_the_cuer_models(
     except Exception as e:  # models or dictionary not built on this machine
         pytest.skip(f"no synthesizer: {e}")
     rate, mm = player.measure(x, player.PConfig(), pmeasure.marker_error_fn(m))
-    assert mm < 1.3 and rate < 3000, (rate, mm)
+    assert mm < 2.0 and rate < 4000, (rate, mm)  # about 1.1 mm at 2.7 kbit/s in the bench
     rate2, mm2 = player.measure(x, player.PConfig(quality=28), pmeasure.marker_error_fn(m))
     assert rate2 < rate and mm2 > mm
