@@ -69,7 +69,15 @@ class StreamSplitter:
         while i + packet.OVERHEAD <= n:
             end = i + packet.OVERHEAD + self.buf[i + 4]
             if end > n:
-                break
+                # incomplete, or damage claiming a long length: a whole packet further on says which
+                j = self._next_whole(i + 1, n)
+                if j is None:
+                    break
+                if not self._bad:
+                    self.damaged += 1
+                    self._bad = True
+                i = j
+                continue
             try:
                 p = packet.parse(bytes(self.buf[i:end]))
             except StreamError:
@@ -85,6 +93,18 @@ class StreamSplitter:
         if len(self.buf) > 4 * packet.MAX_PACKET:
             del self.buf[:len(self.buf) - packet.MAX_PACKET]
         return out
+
+
+    def _next_whole(self, start: int, n: int) -> int | None:
+        for j in range(start, n - packet.OVERHEAD + 1):
+            end = j + packet.OVERHEAD + self.buf[j + 4]
+            if end <= n:
+                try:
+                    packet.parse(bytes(self.buf[j:end]))
+                    return j
+                except StreamError:
+                    pass
+        return None
 
 
 @dataclass

@@ -1,0 +1,147 @@
+"""decoder.serve.cues: carrier bytes as they arrive -> K windows, the programme clock, the cuer's parameters."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from codec import phasing
+from codec.score import Score
+from codec.stream import packet, scheduler
+from codec.stream.scheduler import StreamConfig
+from decoder.serve.cues import KEEP_WINDOWS, CueTrack, StreamSplitter
+
+TEXT = ("Bonjour à tous. Ce soir, la météo reste capricieuse sur une grande partie du pays. "
+        "Des orages sont attendus dans le sud-ouest dès demain matin.")
+
+
+def _score(text: str = TEXT, start: int = 900) -> Score:
+    from encoder import durations, frontend
+    groups = frontend.analyze_text(text)
+    keys = frontend.keys_for(groups)
+    pauses = [durations.pause_for_text(g.pause_after or ".") for g in groups]
+    us = durations.units([g.words for g in groups], pauses)
+    ph = durations.lay_out(us, start, start + durations.natural_ms(us))
+    gest = phasing.phase(keys, ph, "gibert2005")
+    end = max([p.end_ms for p in ph] + [k.placement_offset_ms for k in gest]) + 700
+    return Score(timing="gibert2005", duration_ms=int(end), phonemes=ph, keys=gest)
+
+
+@pytest.fixture(scope="module")
+def stream():
+    sc = _score()
+    outs = scheduler.build(sc, StreamConfig(window_ms=2000), rate_bps=233.0)
+    return sc, outs
+
+
+def _frames(outs, size=28):
+    """The stream cut into carrier frames, each at the programme time its last byte was sent."""
+    data = scheduler.to_bytes(outs)
+    ends = np.cumsum([len(o.data) for o in outs])
+    t_end = [o.end_ms for o in outs]
+    out = []
+    for j in range(0, len(data), size):
+        i = min(int(np.searchsorted(ends, j + size)), len(outs) - 1)
+        out.append((t_end[i], data[j:j + size]))
+    return out
+
+
+def _key(k):
+    return (k.shape, k.placement, k.kind, k.placement_target_ms // 10)
+
+
+def _near(k, among, ticks: int = 1) -> bool:
+    """The same key at the same time, to the stream's 10 ms grid."""
+    return any(k[:3] == o[:3] and abs(k[3] - o[3]) <= ticks for o in among)
+
+
+def test_splitter_skips_garbage_and_keeps_packets_cut_across_feeds(stream):
+    _, outs = stream
+    data = scheduler.to_bytes(outs)
+    rng = np.random.default_rng(1)
+    noisy = rng.integers(0, 256, 333, dtype=np.uint8).tobytes() + data[:500] + b"\x00" * 50 + data[500:]
+    s = StreamSplitter()
+    got = []
+    for j in range(0, len(noisy), 7):
+        got += s.feed(noisy[j:j + 7])
+    want = [o.data for o in outs]
+    have = [p.to_bytes() for p in got]
+    # the packet the zeros cut is lost; every other one comes out whole, in order
+    assert len(have) >= len(want) - 1 and all(h in want for h in have)
+    assert s.damaged >= 1 and len(s.buf) <= 4 * packet.MAX_PACKET
+
+
+def test_audio_only_gives_the_encoders_keys_and_a_clock_no_later_than_the_truth(stream):
+    sc, outs = stream
+    offset = 7000                                   # the input's clock started 7 s into the programme
+    tr = CueTrack()
+    for o in outs:                                  # each packet when its last byte was sent
+        tr.audio_payload(o.end_ms - offset, o.data)
+    wins = tr.take_new_windows()
+    assert len(wins) >= 4
+    got = sorted({_key(k) for w in wins for k in w.keys})
+    kept_from = min(w.t_ms for w in tr.windows.values())
+    want = sorted({_key(k) for k in sc.keys})
+    assert all(_near(g, want) for g in got)
+    assert all(_near(w, got) for w in want if w[3] * 10 >= kept_from + 2000)
+    # the deadline bound: the clock is off by at most the worst lateness of a K packet (behind), or the
+    # smallest slack of the on-time ones (ahead)
+    err = tr.prog_ms(0) - offset
+    worst_late = max(0, max(o.end_ms - o.deadline_ms for o in outs if o.pkt.ptype == packet.T_K))
+    slack = min(o.deadline_ms - o.end_ms for o in outs if o.pkt.ptype == packet.T_K and not o.late)
+    assert -worst_late - 40 <= err <= max(slack, 0) + 40, (err, worst_late, slack)
+    assert tr.clock_source == "audio-estimate"
+    c = tr.counts[packet.T_K]
+    assert c.good >= len(wins) and c.lost == 0
+
+
+def test_a_lost_frame_is_repaired_or_counted_and_the_video_anchor_is_exact(stream):
+    sc, outs = stream
+    fr = _frames(outs)
+    tr = CueTrack()
+    for i, (t, b) in enumerate(fr):
+        if i == len(fr) // 3:
+            continue                                # one audio frame lost
+        tr.audio_payload(t, b)
+    c = tr.counts[packet.T_K]
+    assert c.repaired + c.lost >= 1
+    # picture carrier: counter k was embedded from frame k (25 fps, one frame per packet)
+    for k in range(100, 110):
+        tr.video_payload(k * 40 - 3000, k, b"", (25, 1))
+    assert tr.clock_source == "video"
+    assert tr.prog_ms(0) == 3000
+
+
+def test_memory_stays_bounded_over_many_windows(stream):
+    sc, outs = stream
+    tr = CueTrack()
+    span = sc.duration_ms + 2000
+    for rep in range(8):                            # the programme again and again, later each time
+        shifted = scheduler.build(_shifted(sc, rep * span), StreamConfig(window_ms=2000), rate_bps=233.0)
+        for t, b in _frames(shifted):
+            tr.audio_payload(t, b)
+        tr.take_new_windows()
+    assert len(tr.windows) <= KEEP_WINDOWS
+    assert all(len(rows) <= 4 * KEEP_WINDOWS + 16 for rows in tr.reasm._rows.values())
+
+
+def _shifted(sc, d):
+    from decoder.serve.cues import _shift
+    s = _shift(sc, d)
+    s.duration_ms = sc.duration_ms + d
+    return s
+
+
+def test_parameters_cover_the_decoded_windows_and_stop_after_them(stream):
+    from codec.cuer import models
+    from codec.synth import Synthesizer
+    sc, outs = stream
+    tr = CueTrack(synthesizer=Synthesizer(models.load()))
+    for t, b in _frames(outs):
+        tr.audio_payload(t, b)
+    last = tr.last_window_ms
+    k = next(k for k in sc.keys if k.kind != "rest" and k.placement_target_ms > min(tr.windows[u].t_ms for u in tr.windows) + 1000)
+    p = tr.params_at(k.placement_target_ms)
+    assert p is not None and p.shape == (29,) and np.isfinite(p).all()
+    assert tr.params_at(last + 3 * tr.window_ms + 100) is None      # no window covers it: overlay off
+    assert not tr.covered(last + 3 * tr.window_ms + 100)
