@@ -136,12 +136,14 @@ def daemon(programme):
     rec.start()
     ev = d / "events.jsonl"
     ov = d / "overlay.nut"
+    conf = d / "serve.json"
+    conf.write_text(json.dumps({"corner": "bottom-right", "log_level": "info"}))
     env = {**os.environ, "CUECAST_RENDER_BACKEND": os.environ.get("CUECAST_RENDER_BACKEND", "auto")}
     proc = subprocess.Popen([PY, "-m", "cuecast", "serve", "--input", f"udp://127.0.0.1:{pin}", "--output",
                              f"udp://127.0.0.1:{pout}", "--http", f"127.0.0.1:{phttp}", "--events", str(ev),
-                             "--overlay", str(ov)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
+                             "--overlay", str(ov), "--config", str(conf)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
     assert _wait(lambda: (_try_health(phttp) or {}).get("ready"), 60), "the daemon never got ready"
-    info = {"proc": proc, "in": pin, "http": phttp, "events": ev, "overlay": ov, "rec": rec}
+    info = {"conf": conf, "proc": proc, "in": pin, "http": phttp, "events": ev, "overlay": ov, "rec": rec}
     yield info
     if proc.poll() is None:
         proc.kill()
@@ -263,8 +265,12 @@ def test_4_garbage_and_an_unmarked_programme_do_not_cue_and_it_says_so(programme
     assert daemon["proc"].poll() is None
 
 
-def test_5_sigterm_stops_it_within_2_s_and_the_logs_are_json_lines(daemon):
+def test_5_sighup_reloads_sigterm_stops_it_within_2_s_and_the_logs_are_json_lines(daemon):
     p = daemon["proc"]
+    daemon["conf"].write_text(json.dumps({"corner": "top-left", "log_level": "info"}))
+    p.send_signal(signal.SIGHUP)
+    time.sleep(1.0)
+    assert p.poll() is None
     t = time.monotonic()
     p.send_signal(signal.SIGTERM)
     out, err = p.communicate(timeout=5)
@@ -272,4 +278,5 @@ def test_5_sigterm_stops_it_within_2_s_and_the_logs_are_json_lines(daemon):
     lines = [json.loads(x) for x in err.decode().splitlines() if x.strip()]
     assert lines and all("level" in x and "msg" in x for x in lines)
     assert any(x.get("event") == "stopped" for x in lines)
+    assert any(x.get("event") == "reload" for x in lines)
     assert "Traceback" not in err.decode()

@@ -1,0 +1,177 @@
+"""Soak of `cuecast serve`: a marked programme played in a loop for an hour (CUECAST_BENCH_SERVE_SECONDS,
+default 3600), memory, latency, frames drawn/dropped and key windows sampled from /metrics over time.
+
+    python -m bench serve          # CUECAST_BENCH_SERVE_SECONDS=300 for a short run
+
+The daemon reads the programme as a file input with --loop (ffmpeg -re -stream_loop -1, remuxed to MPEG-TS):
+every loop is a new time base for the daemon (a sender restart). Output: MPEG-TS over UDP to a loopback
+port nobody reads (the encoding is done all the same), the RGBA overlay to /dev/null.
+
+Writes serve_soak.csv (one row per sample), serve_soak.json (summary), serve_soak.md, serve_soak.png.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+
+def _port(kind=socket.SOCK_STREAM) -> int:
+    s = socket.socket(socket.AF_INET, kind)
+    s.bind(("127.0.0.1", 0))
+    p = s.getsockname()[1]
+    s.close()
+    return p
+
+
+def _programme(d: Path) -> tuple[Path, int]:
+    from cuecast.cli import main as cli
+    from cuecast.demo import short_programme
+    from cuecast.material import programmes
+    from codec.media import ffmpeg_exe
+    programmes.PROGRAMMES["soak"] = short_programme("soak", 16, 3)
+    try:
+        s = programmes.build("soak", d, size=(640, 360))
+    finally:
+        programmes.PROGRAMMES.pop("soak", None)
+    marked = d / "marked.mp4"
+    assert cli(["-q", "encode", str(s.media), "--subs", str(s.srt), "-o", str(marked), "--carriers", "audio,video",
+                "--video-preset", "veryfast", "--score", str(d / "sent.json")]) == 0
+    ts = d / "marked.ts"                  # a head-end's picture: a key frame every second
+    subprocess.run([ffmpeg_exe(), "-v", "error", "-y", "-i", str(marked), "-c:v", "libx264", "-preset", "veryfast",
+                    "-crf", "18", "-g", "25", "-c:a", "copy", "-f", "mpegts", str(ts)], check=True)
+    from codec.score import Score
+    return ts, len(Score.load(d / "sent.json").keys)
+
+
+def _metrics(port: int) -> dict:
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}/metrics", timeout=5) as r:
+        text = r.read().decode()
+    out: dict = {}
+    for line in text.splitlines():
+        if line.startswith("#") or " " not in line:
+            continue
+        name, v = line.rsplit(" ", 1)
+        try:
+            out[name] = float(v)
+        except ValueError:
+            pass
+    return out
+
+
+def _sum(m: dict, prefix: str) -> float:
+    return sum(v for k, v in m.items() if k.startswith(prefix))
+
+
+def main(results_dir: Path) -> None:
+    seconds = float(os.environ.get("CUECAST_BENCH_SERVE_SECONDS", "3600"))
+    every = float(os.environ.get("CUECAST_BENCH_SERVE_EVERY", "10"))
+    work = results_dir / "serve_work"
+    work.mkdir(parents=True, exist_ok=True)
+    ts, n_keys = _programme(work)
+    http, out = _port(), _port(socket.SOCK_DGRAM)
+    log = open(work / "serve.log", "w")
+    proc = subprocess.Popen([sys.executable, "-m", "cuecast", "serve", "--input", str(ts), "--loop", "--output",
+                             f"udp://127.0.0.1:{out}", "--overlay", "/dev/null", "--events",
+                             str(work / "events.jsonl"), "--http", f"127.0.0.1:{http}"], stderr=log)
+    rows = []
+    try:
+        t0 = time.monotonic()
+        prev = None
+        while time.monotonic() - t0 < seconds + 20:
+            time.sleep(every)
+            if proc.poll() is not None:
+                raise RuntimeError(f"the daemon exited ({proc.returncode}); see {work / 'serve.log'}")
+            try:
+                m = _metrics(http)
+            except OSError:
+                continue
+            n_out = m.get("cuecast_frames_out_total", 0)
+            row = {"t_s": round(time.monotonic() - t0, 1),
+                   "rss_mb": round(m.get("cuecast_resident_bytes", 0) / 2 ** 20, 1),
+                   "latency_ms": round(m.get("cuecast_latency_seconds", 0) * 1000),
+                   "frames_out": int(n_out), "frames_late_dropped": int(m.get("cuecast_frames_late_total", 0)),
+                   "overlay_rendered": int(m.get("cuecast_overlay_frames_rendered_total", 0)),
+                   "overlay_dropped": int(m.get("cuecast_overlay_frames_dropped_total", 0)),
+                   "k_windows": int(m.get("cuecast_key_windows_total", 0)),
+                   "k_good": int(m.get('cuecast_packets_total{layer="K",outcome="good"}', 0)),
+                   "k_repaired": int(m.get('cuecast_packets_total{layer="K",outcome="repaired"}', 0)),
+                   "k_lost": int(m.get('cuecast_packets_total{layer="K",outcome="lost"}', 0)),
+                   "restarts": int(_sum(m, "cuecast_restarts_total"))}
+            if prev is not None and row["frames_out"] > prev["frames_out"]:
+                c = m.get("cuecast_frame_latency_seconds_count", 0) - prev["_lat_count"]
+                s = m.get("cuecast_frame_latency_seconds_sum", 0) - prev["_lat_sum"]
+                row["mean_latency_ms"] = round(1000 * s / c) if c else None
+            row["_lat_count"] = m.get("cuecast_frame_latency_seconds_count", 0)
+            row["_lat_sum"] = m.get("cuecast_frame_latency_seconds_sum", 0)
+            row["_le1"] = m.get('cuecast_frame_latency_seconds_bucket{le="1.0"}', 0)
+            rows.append(row)
+            prev = row
+            if time.monotonic() - t0 >= seconds:
+                break
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        log.close()
+    if not rows:
+        raise RuntimeError("no sample taken")
+    cols = [k for k in rows[-1] if not k.startswith("_")] + ["mean_latency_ms"]
+    cols = list(dict.fromkeys(cols))
+    with open(results_dir / "serve_soak.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    last, warm = rows[-1], rows[min(len(rows) - 1, max(1, len(rows) // 10))]
+    total = last["frames_out"] + last["frames_late_dropped"]
+    summary = {
+        "seconds": last["t_s"], "samples": len(rows), "keys_per_loop": n_keys,
+        "rss_mb_first": rows[0]["rss_mb"], "rss_mb_after_warmup": warm["rss_mb"], "rss_mb_last": last["rss_mb"],
+        "rss_mb_max": max(r["rss_mb"] for r in rows),
+        "rss_growth_mb_per_hour_after_warmup": round((last["rss_mb"] - warm["rss_mb"]) * 3600 /
+                                                     max(1.0, last["t_s"] - warm["t_s"]), 1),
+        "frames_out": last["frames_out"], "frames_dropped_late": last["frames_late_dropped"],
+        "share_within_1s": round(last["_le1"] / last["frames_out"], 4) if last["frames_out"] else None,
+        "mean_latency_ms": round(1000 * last["_lat_sum"] / last["_lat_count"]) if last["_lat_count"] else None,
+        "overlay_rendered": last["overlay_rendered"], "overlay_dropped": last["overlay_dropped"],
+        "overlay_drawn_share": round(last["overlay_rendered"] / max(1, last["overlay_rendered"] + last["overlay_dropped"]), 3),
+        "k_windows": last["k_windows"], "k_good": last["k_good"], "k_repaired": last["k_repaired"],
+        "k_lost": last["k_lost"], "restarts": last["restarts"], "pictures_in": total,
+    }
+    (results_dir / "serve_soak.json").write_text(json.dumps(summary, indent=1))
+    md = ["# cuecast serve soak", "", f"`python -m bench serve` (CUECAST_BENCH_SERVE_SECONDS={int(seconds)}): "
+          "a 16 s marked programme (640x360, audio+video carriers, GOP 1 s) looped as a file input.", "",
+          "| measure | value |", "|---|---|"] + [f"| {k} | {v} |" for k, v in summary.items()]
+    (results_dir / "serve_soak.md").write_text("\n".join(md) + "\n")
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    t = [r["t_s"] / 60 for r in rows]
+    fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    ax[0].plot(t, [r["rss_mb"] for r in rows])
+    ax[0].set_ylabel("resident MB")
+    ax[1].plot(t, [r.get("mean_latency_ms") for r in rows], label="mean over the sample")
+    ax[1].plot(t, [r["latency_ms"] for r in rows], ".", ms=3, label="last frame")
+    ax[1].axhline(1000, color="r", lw=0.8)
+    ax[1].set_ylabel("added latency ms")
+    ax[1].legend(fontsize=8)
+    ax[2].plot(t, [r["overlay_dropped"] for r in rows], label="overlay frames dropped")
+    ax[2].plot(t, [r["overlay_rendered"] for r in rows], label="overlay frames drawn")
+    ax[2].plot(t, [r["frames_late_dropped"] for r in rows], label="pictures dropped (late)")
+    ax[2].set_ylabel("frames (cumulative)")
+    ax[2].set_xlabel("minutes")
+    ax[2].legend(fontsize=8)
+    fig.suptitle("cuecast serve: soak on a looped marked programme")
+    fig.tight_layout()
+    fig.savefig(results_dir / "serve_soak.png", dpi=100)
+    plt.close(fig)
+    print(json.dumps(summary))
