@@ -1,6 +1,8 @@
 """The renderer: speed on one core (models included) and legibility to an independent detector.
 
     python -m bench render            (or: make bench)
+    python -m bench.bench_render --legibility     (the legibility sweep alone, about 4 min)
+    python -m bench.bench_render --speed          (the speed measurement alone)
 
 Writes under ``bench/results/render/``:
 - ``speed.md/.csv/.json``: frames per second and ms per frame at 360x360 (and
@@ -275,14 +277,15 @@ def _report(rows, results: pathlib.Path, conditions) -> dict:
     return out
 
 
-def main(results_dir: pathlib.Path) -> None:
+def main(results_dir: pathlib.Path, parts=("speed", "legibility")) -> None:
     results = pathlib.Path(results_dir) / "render"
     results.mkdir(parents=True, exist_ok=True)
-    s = speed(results)
-    for r in s["rows"]:
-        print(f"render {r['backend']} {r['size']} {r['aa']}: {r['cpu_ms_per_frame']} ms/frame CPU ({r['fps_cpu']} fps), "
-              f"wall {r['wall_ms_per_frame']} ms")
-    leg = legibility(results)
+    if "speed" in parts:
+        s = speed(results)
+        for r in s["rows"]:
+            print(f"render {r['backend']} {r['size']} {r['aa']}: {r['cpu_ms_per_frame']} ms/frame CPU ({r['fps_cpu']} fps), "
+                  f"wall {r['wall_ms_per_frame']} ms")
+    leg = legibility(results) if "legibility" in parts else None
     if leg is not None:
         t = leg["total"]
         print(f"legibility: shape {t['shape_ok']}/{t['keys']}, placement {t['placement_ok']}/{t['keys']}, "
@@ -290,4 +293,10 @@ def main(results_dir: pathlib.Path) -> None:
 
 
 if __name__ == "__main__":
-    main(ROOT / "bench" / "results")
+    import argparse
+    ap = argparse.ArgumentParser(prog="python -m bench.bench_render", description=__doc__.split("\n")[0])
+    ap.add_argument("--legibility", action="store_true", help="only the legibility sweep")
+    ap.add_argument("--speed", action="store_true", help="only the speed measurement")
+    a = ap.parse_args()
+    chosen = tuple(n for n in ("speed", "legibility") if getattr(a, n)) or ("speed", "legibility")
+    main(ROOT / "bench" / "results", chosen)
