@@ -138,6 +138,7 @@ class CueTrack:
         self.video_frames = 0
         self.audio_frames = 0
         self.rebase_events = 0
+        self.rebased = False
 
     # --- carriers ---------------------------------------------------------------------
     def audio_payload(self, local_ms: int, payload: bytes) -> None:
@@ -162,6 +163,7 @@ class CueTrack:
                     self._offset_video = [o for o in self._offset_video[-2:] if abs(o - off) <= 500]
                     if not self._offset_video:
                         self.rebase_events += 1
+                        self.rebased = True         # the caller starts afresh (new reassembler, new windows)
                 self._offset_video = (self._offset_video + [off])[-9:]
             self._last_video_counter = counter
             for p in self.split["video"].feed(payload):

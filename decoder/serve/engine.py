@@ -146,6 +146,8 @@ class Engine:
                    threading.Thread(target=self._guard(self._watch_loop), name="watch", daemon=True)]
         for t in threads:
             t.start()
+        while not self.stop.is_set() and self.renderer_name is None:      # the drawer warms up first
+            self.stop.wait(0.1)
         try:
             while not self.stop.is_set():
                 self._open_reader()
@@ -293,6 +295,11 @@ class Engine:
                 with tr_lock(tr):
                     tr.video_payload(local, p.counter, p.payload, (num, den))
                 self._windows(e)
+                if tr.rebased:                       # the programme's own time jumped (a splice, a loop)
+                    self._new_epoch("programme time base changed", e.sample_rate)
+                    e = self.epoch
+                    with tr_lock(e.track):
+                        e.track.video_payload(local, p.counter, p.payload, (num, den))
         rgb = fr.to_ndarray(format="rgb24")
         now = time.monotonic()
         self.m.frames_in.inc()
