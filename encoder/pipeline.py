@@ -181,11 +181,17 @@ class _Samples:
         self.done = False
 
     def get(self, a: int, b: int) -> np.ndarray:
-        while not self.done and self.base + len(self.buf) < b:
+        parts, have = [self.buf], self.base + len(self.buf)
+        while not self.done and have < b:
             try:
-                self.buf = np.concatenate([self.buf, next(self.it)])
+                blk = next(self.it)
             except StopIteration:
                 self.done = True
+                break
+            parts.append(blk)
+            have += len(blk)
+        if len(parts) > 1:                       # one copy per request, not one per block
+            self.buf = np.concatenate(parts)
         return self.buf[max(0, a - self.base):max(0, b - self.base)]
 
     def drop_before(self, a: int) -> None:
@@ -470,7 +476,7 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
         say("capacity", done[0] / a_info.sample_rate, dur_ms / 1000)
 
     starts, usable, n_samples = audio_capacity(
-        mux.audio_blocks(src, 1 << 16, options.audio_stream, info=info), ch, modem, cap_progress)
+        mux.audio_blocks(src, 1 << 18, options.audio_stream, info=info), ch, modem, cap_progress)
     sr = a_info.sample_rate
     fl = int(round(modem.params.frame_samples * sr / modem.params.sample_rate))
     a_slots_idx = [i for i, u in enumerate(usable) if u]
@@ -506,7 +512,7 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
 
     # write
     t = time.monotonic()
-    a_blocks = marked_audio(mux.audio_blocks(src, 1 << 16, options.audio_stream, info=info), ch, modem,
+    a_blocks = marked_audio(mux.audio_blocks(src, 1 << 18, options.audio_stream, info=info), ch, modem,
                             audio_frames)
     video = None
     if use_video:
