@@ -235,13 +235,15 @@ def main(results_dir: Path) -> None:
     results_dir = Path(results_dir)
     size = tuple(int(v) for v in os.environ.get("CUECAST_BENCH_MAINJOB_SIZE", "640x360").split("x"))
     minutes = int(os.environ.get("CUECAST_BENCH_MAINJOB_MINUTES", "60"))
-    only = os.environ.get("CUECAST_BENCH_MAINJOB_ONLY", "roundtrip,speed").split(",")
+    only = os.environ.get("CUECAST_BENCH_MAINJOB_ONLY", "roundtrip,speed").split(",")   # either or both
     mat_dir = results_dir / "mainjob-material"
     work = results_dir / "mainjob-work"
     mat_dir.mkdir(parents=True, exist_ok=True)
     work.mkdir(parents=True, exist_ok=True)
     material = _material(mat_dir, size)
-    summary = {"size": list(size)}
+    prev = results_dir / "mainjob.json"
+    summary = json.loads(prev.read_text()) if prev.is_file() else {}     # a partial run keeps the rest
+    summary["size"] = list(size)
     if "roundtrip" in only:
         rows = roundtrip(material, work)
         summary["roundtrip"] = rows
