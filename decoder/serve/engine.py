@@ -248,7 +248,7 @@ class Engine:
         self._epochs += 1
         e = Epoch(self._epochs, CueTrack(self.key, self._synth), sample_rate=sample_rate)
         e.audio_q = queue.Queue(maxsize=200)
-        e.audio_thread = threading.Thread(target=self._guard(lambda: self._audio_loop(e)), name=f"audio-{e.n}",
+        e.audio_thread = threading.Thread(target=self._audio_guard, args=(e, e.audio_q), name=f"audio-{e.n}",
                                           daemon=True)
         e.audio_thread.start()
         self.epoch = e
@@ -329,9 +329,22 @@ class Engine:
                 pass
         self._put(("a", time.monotonic(), e, local, fr, 0))
 
-    def _audio_loop(self, e: Epoch) -> None:
+    def _audio_guard(self, e: Epoch, q) -> None:
+        try:
+            self._audio_loop(e, q)
+        except Exception as ex:                  # this epoch's audio carrier only: the next epoch starts afresh
+            log.exception("audio carrier of epoch %d stopped: %s", e.n, ex)
+            self.errors.append(f"audio-{e.n}: {ex}")
+            while True:                          # keep draining so the demuxer never blocks on it
+                try:
+                    if q.get(timeout=0.5) is None or self.stop.is_set():
+                        return
+                except queue.Empty:
+                    if self.stop.is_set() or e.audio_q is None:
+                        return
+
+    def _audio_loop(self, e: Epoch, q) -> None:
         from codec.audiomark import AudioModem
-        q = e.audio_q
         modem = AudioModem(e.sample_rate, self.key)
         fl = modem.params.frame_samples * e.sample_rate // modem.params.sample_rate
 
