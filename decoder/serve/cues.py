@@ -94,7 +94,6 @@ class StreamSplitter:
             del self.buf[:len(self.buf) - packet.MAX_PACKET]
         return out
 
-
     def _next_whole(self, start: int, n: int) -> int | None:
         for j in range(start, n - packet.OVERHEAD + 1):
             end = j + packet.OVERHEAD + self.buf[j + 4]
@@ -239,7 +238,6 @@ class CueTrack:
     def _resynthesize(self) -> None:
         if self._synth is None:
             return
-        from codec.score import Score
         with self._lock:
             us = sorted(self.windows)
             wins = []
