@@ -70,6 +70,24 @@ def _sum(m: dict, prefix: str) -> float:
     return sum(v for k, v in m.items() if k.startswith(prefix))
 
 
+def _key_match(work: Path) -> dict:
+    """Per loop (epoch) of the programme: keys in the event stream against the encoder's (same key, ±10 ms)."""
+    import collections
+    from codec.score import Score
+    want = [(k.shape, k.placement, k.kind, k.placement_target_ms) for k in Score.load(work / "sent.json").keys]
+    by: dict = collections.defaultdict(set)
+    for line in open(work / "events.jsonl", encoding="utf-8"):
+        e = json.loads(line)
+        if e.get("event") == "window":
+            for k in e["keys"]:
+                by[e["epoch"]].add((k["shape"], k["placement"], k["kind"], k["placement_target_ms"]))
+    full = [ep for ep in sorted(by)][1:-1]           # the first and last loops are partial
+    found = [sum(any(g[:3] == w[:3] and abs(g[3] - w[3]) <= 10 for g in by[ep]) for w in want) for ep in full]
+    wrong = [sum(not any(g[:3] == w[:3] and abs(g[3] - w[3]) <= 10 for w in want) for g in by[ep]) for ep in full]
+    return {"loops_checked": len(full), "keys_found_min": min(found) if found else None,
+            "keys_sent": len(want), "keys_wrong_total": sum(wrong)}
+
+
 def main(results_dir: Path) -> None:
     seconds = float(os.environ.get("CUECAST_BENCH_SERVE_SECONDS", "3600"))
     every = float(os.environ.get("CUECAST_BENCH_SERVE_EVERY", "10"))
@@ -77,6 +95,7 @@ def main(results_dir: Path) -> None:
     work.mkdir(parents=True, exist_ok=True)
     ts, n_keys = _programme(work)
     http, out = _port(), _port(socket.SOCK_DGRAM)
+    (work / "events.jsonl").unlink(missing_ok=True)
     log = open(work / "serve.log", "w")
     proc = subprocess.Popen([sys.executable, "-m", "cuecast", "serve", "--input", str(ts), "--loop", "--output",
                              f"udp://127.0.0.1:{out}", "--overlay", "/dev/null", "--events",
@@ -147,6 +166,7 @@ def main(results_dir: Path) -> None:
         "k_windows": last["k_windows"], "k_good": last["k_good"], "k_repaired": last["k_repaired"],
         "k_lost": last["k_lost"], "restarts": last["restarts"], "pictures_in": total,
     }
+    summary.update(_key_match(work))
     (results_dir / "serve_soak.json").write_text(json.dumps(summary, indent=1))
     md = ["# cuecast serve soak", "", f"`python -m bench serve` (CUECAST_BENCH_SERVE_SECONDS={int(seconds)}): "
           "a 16 s marked programme (640x360, audio+video carriers, GOP 1 s) looped as a file input.", "",
