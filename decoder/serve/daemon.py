@@ -28,6 +28,7 @@ STOP_GRACE_S = 1.5
 def serve(cfg: C.ServeConfig, config_path=None, overrides: dict | None = None,
           ready: threading.Event | None = None) -> int:
     import os
+    _check_input_port(cfg)
     setup_logging(cfg.log_level)
     # llvmpipe's worker threads would fight the decoder and the encoder for the same cores
     os.environ.setdefault("LP_NUM_THREADS", "1")
@@ -89,3 +90,20 @@ def serve(cfg: C.ServeConfig, config_path=None, overrides: dict | None = None,
         events.close()
         log.info("stopped", extra={"fields": {"event": "stopped", "health": eng.health()}})
     return 0 if not eng.errors else 1
+
+
+def _check_input_port(cfg: C.ServeConfig) -> None:
+    """A UDP port already taken is a one-line error before anything starts."""
+    import socket
+    from codec.errors import InputError
+    kind, where = C.parse_input(cfg.input)
+    if kind != "udp":
+        return
+    s = socket.socket(socket.AF_INET6 if ":" in where[0] else socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.bind(where)
+    except OSError as e:
+        raise InputError(f"--input {cfg.input}: cannot listen there ({e.strerror}); "
+                         f"is another program using the port?") from None
+    finally:
+        s.close()

@@ -150,7 +150,13 @@ class Engine:
             self.stop.wait(0.1)
         try:
             while not self.stop.is_set():
-                self._open_reader()
+                try:
+                    self._open_reader()
+                except CuecastError as e:           # e.g. a reload to a port that is taken
+                    log.error("%s", e)
+                    self.errors.append(str(e))
+                    self.stop.set()
+                    break
                 self.reload.clear()
                 while not self.stop.is_set() and not self.reload.is_set():
                     if not self.reader.q.wait_data(0.25):
