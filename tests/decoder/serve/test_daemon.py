@@ -280,3 +280,18 @@ def test_5_sighup_reloads_sigterm_stops_it_within_2_s_and_the_logs_are_json_line
     assert any(x.get("event") == "stopped" for x in lines)
     assert any(x.get("event") == "reload" for x in lines)
     assert "Traceback" not in err.decode()
+
+
+def test_a_taken_port_or_a_bad_setting_is_one_line_on_stderr_exit_2():
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    try:
+        r = subprocess.run([PY, "-m", "cuecast", "serve", "--input", f"udp://127.0.0.1:{port}", "--output", "none",
+                            "--http", "none"], capture_output=True, text=True, timeout=60)
+    finally:
+        s.close()
+    assert r.returncode == 2 and "cannot listen there" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    r = subprocess.run([PY, "-m", "cuecast", "serve", "--input", "udp://127.0.0.1:9", "--output", "none",
+                        "--http", "0.0.0.0:8080"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "loopback" in r.stderr and "Traceback" not in r.stderr
