@@ -3,10 +3,13 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from cuecast.cli import main
+
+SAMPLE = Path(__file__).resolve().parents[2] / "samples" / "journal.srt"
 
 SRT = """1
 00:00:01,000 --> 00:00:02,500
@@ -88,17 +91,15 @@ def test_help_and_python_dash_m_encoder_work():
     assert r.returncode == 0 and "--subs" in r.stdout and "--lexicon" in r.stdout and "--json" in r.stdout
 
 
-def test_the_demo_prints_the_cues_of_the_bundled_sample(capsys):
-    from cuecast import demo
-    assert demo.main() == 0
-    out = capsys.readouterr().out
+def test_cues_of_the_bundled_sample_print_as_a_table(capsys):
+    status, out, _ = run(["cues", "--subs", str(SAMPLE)], capsys)
+    assert status == 0
     assert "#2" in out and "[music] [Musique]" in out and "runs on into the next cue" in out
     assert out.strip().splitlines()[-1].startswith("20 cues,")
 
 
 def test_the_bundled_sample_has_the_imperfections_it_is_for():
     from encoder.frontend import analyze_subtitles
-    from cuecast.demo import SAMPLE
     an = analyze_subtitles(str(SAMPLE))
     w = " ".join(an.warnings)
     assert "overlaps" in w and "zero duration" in w and "no blank line" in w and "empty cue" in w
