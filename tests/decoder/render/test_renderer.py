@@ -10,7 +10,10 @@ def test_a_frame_is_rgba_transparent_around_the_cuer(renderer):
     img = renderer.render(drive.face_markers(faceskel.NEUTRAL), drive.hand_points(5, 1))
     assert img.shape == (160, 160, 4) and img.dtype == np.uint8
     assert img[0, 0, 3] == 0 and img[0, -1, 3] == 0            # the top corners are background
-    assert img[80, 80, 3] == 255                               # the face is opaque
+    view, proj, _ = renderer.camera.matrices(renderer.width, renderer.height)
+    q = proj @ view @ np.array([0.0, -20.0, 90.0, 1.0])      # the middle of the face, where the camera puts it
+    x, y = (q[0] / q[3] + 1) / 2 * renderer.width, (1 - q[1] / q[3]) / 2 * renderer.height
+    assert img[int(y), int(x), 3] == 255                       # the face is opaque
     assert 0.25 < (img[..., 3] > 0).mean() < 0.9
 
 
