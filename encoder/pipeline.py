@@ -264,7 +264,7 @@ def marked_audio(blocks: Iterator[np.ndarray], channels: int, modem, frames: dic
         fr = sorted(frames.items())
         yield modem.embed_frames(x, fr).astype(np.float32) if fr else x
         return
-    acc = np.zeros((0,), np.float64)           # marks for samples [emitted, emitted + len(acc))
+    acc = np.zeros((0,), np.float32)           # marks for samples [emitted, emitted + len(acc))
     emitted = 0
     c = 0
     while True:
@@ -275,7 +275,7 @@ def marked_audio(blocks: Iterator[np.ndarray], channels: int, modem, frames: dic
         mine = [(s - a, d) for s, d in frames.items() if lo <= s < hi and d and s - a + L <= len(seg)]
         seg_end = a + len(seg)
         if len(acc) < seg_end - emitted:
-            acc = np.concatenate([acc, np.zeros(seg_end - emitted - len(acc))])
+            acc = np.concatenate([acc, np.zeros(seg_end - emitted - len(acc), np.float32)])
         if mine:
             try:
                 y = modem.embed_frames(seg, sorted(mine))
@@ -283,15 +283,14 @@ def marked_audio(blocks: Iterator[np.ndarray], channels: int, modem, frames: dic
                 prof = modem.capacity(seg)
                 ok = {s for s, u in zip(prof.slot_starts, prof.usable) if u}
                 y = modem.embed_frames(seg, sorted(f for f in mine if f[0] in ok))
-            mark = (y.astype(np.float64) - seg.astype(np.float64)).mean(axis=1) if y.ndim == 2 else \
-                y.astype(np.float64) - seg
-            acc[a - emitted:seg_end - emitted] += mark
+            d = y - seg                          # the same mark is on every channel
+            acc[a - emitted:seg_end - emitted] += d.mean(axis=1, dtype=np.float32) if d.ndim == 2 else d
         end = src.known_end
         last = end is not None and b >= end
         upto = seg_end if last else max(emitted, hi - MARGIN_SLOTS * L)
         if upto > emitted:
-            x = src.get(emitted, upto).astype(np.float64)
-            out = np.clip(x + acc[:upto - emitted, None], -1.0, 1.0).astype(np.float32)
+            x = src.get(emitted, upto)
+            out = np.clip(x + acc[:upto - emitted, None], -1.0, 1.0, dtype=np.float32)
             yield out
             acc = acc[upto - emitted:]
             emitted = upto
