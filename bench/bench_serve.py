@@ -150,7 +150,9 @@ def main(results_dir: Path) -> None:
         w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
         w.writeheader()
         w.writerows(rows)
-    last, warm = rows[-1], rows[min(len(rows) - 1, max(1, len(rows) // 10))]
+    last = rows[-1]
+    # after the warm-up (models, renderer, first loops): the first sample past 120 s or 10 % of the run
+    warm = next((r for r in rows if r["t_s"] >= max(120.0, 0.1 * last["t_s"])), rows[len(rows) // 2])
     total = last["frames_out"] + last["frames_late_dropped"]
     summary = {
         "seconds": last["t_s"], "samples": len(rows), "keys_per_loop": n_keys,
