@@ -295,3 +295,21 @@ def test_a_taken_port_or_a_bad_setting_is_one_line_on_stderr_exit_2():
     r = subprocess.run([PY, "-m", "cuecast", "serve", "--input", "udp://127.0.0.1:9", "--output", "none",
                         "--http", "0.0.0.0:8080"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "loopback" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_programme_marked_with_another_key_is_no_mark(programme, tmp_path):
+    key = tmp_path / "other.key"
+    key.write_bytes(np.random.default_rng(9).integers(0, 256, 32, dtype=np.uint8).tobytes())
+    http = _free_port(socket.SOCK_STREAM)
+    ev = tmp_path / "ev.jsonl"
+    p = subprocess.Popen([PY, "-m", "cuecast", "serve", "--input", str(programme["ts"]), "--output", "none",
+                          "--http", f"127.0.0.1:{http}", "--key", str(key), "--events", str(ev)],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        assert _wait(lambda: (_try_health(http) or {}).get("state") == "no mark", 40)
+        st = _health(http)
+        assert st["windows_decoded"] == 0 and st["overlay"] == "hidden"
+        assert not [e for e in _events(ev) if e["event"] == "window"]
+    finally:
+        p.send_signal(signal.SIGTERM)
+        p.wait(timeout=10)
