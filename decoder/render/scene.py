@@ -78,7 +78,7 @@ class Camera:
     """Looks at the working space from the front, a little above eye level."""
     #: a little to the viewer's left of the face and below it, so that the hand at the side and at the
     #: cheek is seen whole with its wrist and forearm, away from the picture's edge (measured by
-    #: ``python -m bench render --legibility``: at (-38, -48) and 380 mm, 186-188 of 200 keys were read
+    #: ``python -m bench.bench_render --legibility``: at (-38, -48) and 380 mm, 186-188 of 200 keys were read
     #: back; here 196)
     target: tuple[float, float, float] = (-66.0, -64.0, 20.0)
     distance: float = 1250.0
