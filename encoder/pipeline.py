@@ -53,7 +53,7 @@ from codec import rng
 from codec.errors import InputError, MediaError, WatermarkError
 from codec.score import Score
 from codec.stream import klayer, packet
-from codec.stream.scheduler import Out, StreamConfig, k_packets, p_packets, protect
+from codec.stream.scheduler import Out, StreamConfig, k_packets, merge_by_deadline, p_packets, protect
 
 CARRIERS = ("audio", "video")
 #: frame rates the P layer can carry (``docs/stream.md``, P payload)
@@ -154,19 +154,6 @@ def place(outs: Sequence[Out], slots: Sequence[Slot]) -> tuple[list[bytes], list
         a, b = cum[j], cum[j + 1]
         frames.append(bytes(np.frombuffer(bytes(buf[a:b]), np.uint8)[used[a:b]]))
     return frames, placed
-
-
-def merge_by_deadline(a: list[Out], b: list[Out]) -> list[Out]:
-    """Two layers' packet lists (each in transmission order) -> one, by deadline, groups kept whole."""
-    out, i, j = [], 0, 0
-    while i < len(a) or j < len(b):
-        if j >= len(b) or (i < len(a) and a[i].deadline_ms <= b[j].deadline_ms):
-            out.append(a[i])
-            i += 1
-        else:
-            out.append(b[j])
-            j += 1
-    return out
 
 
 # --- the audio carrier, chunk by chunk ----------------------------------------------------------

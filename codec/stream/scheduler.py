@@ -215,11 +215,12 @@ def build_all(score, track=None, cfg: StreamConfig = StreamConfig(), pcfg=None,
     if track is not None:
         from .player import PConfig
         pouts = protect(packet.T_P, p_packets(track, pcfg or PConfig()), cfg)
-        outs = _merge(outs, pouts)
+        outs = merge_by_deadline(outs, pouts)
     return schedule(outs, rate_bps)
 
 
-def _merge(a: list[Out], b: list[Out]) -> list[Out]:
+def merge_by_deadline(a: list[Out], b: list[Out]) -> list[Out]:
+    """Two layers' packet lists (each in transmission order) -> one, by deadline, groups kept whole."""
     out, i, j = [], 0, 0
     while i < len(a) or j < len(b):
         if j >= len(b) or (i < len(a) and a[i].deadline_ms <= b[j].deadline_ms):
