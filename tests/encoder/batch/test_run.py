@@ -79,7 +79,7 @@ def test_a_batch_survives_a_worker_killed_mid_batch_and_a_rerun_skips_what_is_do
             f = out / r["output"]
             assert f.is_file() and sha256(f) == r["output_sha256"]
             assert json.loads(sidecar_path(f).read_text())["verified"]["ok"]
-        (killed,) = [n for n in by if victim[1].startswith(f"cuecast-{n}-")]
+        killed = max((n for n in by if victim[1].startswith(f"cuecast-{n}-")), key=len)   # "two" is a prefix of "two-late"
         assert by[killed]["status"] == "encoded" and by[killed]["worker"] != victim[0]   # finished elsewhere
         assert by["no-subtitles"]["status"] == "failed" and "gone.srt" in by["no-subtitles"]["reason"]
         assert (s["encoded"], s["failed"], s["skipped"]) == (4, 1, 0)
