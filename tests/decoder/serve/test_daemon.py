@@ -231,10 +231,16 @@ def test_3_input_cut_for_5_s_then_resumed_mid_programme_cues_again_within_3_s(pr
     sender = threading.Thread(target=_send, args=(programme["tail"], daemon["in"]))
     sender.start()
     assert _wait(lambda: _health(h)["state"] == "cueing", 6)
-    ev = _events(daemon["events"])
-    new = [e for e in ev if e["event"] == "window" and e["epoch"] > epoch_before]
-    assert new and new[0]["t"] - t_resume < 3.0
-    sender.join()
+    try:
+        def new_windows():
+            ev[:] = _events(daemon["events"])
+            return [e for e in ev if e["event"] == "window" and e["epoch"] > epoch_before]
+        ev: list = []
+        _wait(lambda: bool(new_windows()), 6)            # the event file may lag the status a little
+        new = new_windows()
+        assert new and new[0]["t"] - t_resume < 3.0      # the event's own time: cueing again within 3 s
+    finally:
+        sender.join()
     sent = programme["sent"]
     got = _keys(ev, new[0]["epoch"])
     want = [(k.placement_target_ms, k.shape, k.placement, k.kind) for k in sent.keys]
