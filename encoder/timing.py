@@ -216,3 +216,21 @@ def score_subtitles(subs: str, audio_path: str | None = None, timing: str = "gib
     if audio_path is not None:
         audio, sr = load_audio(audio_path)
     return score_analysis(analysis, audio, sr, timing, vad_backend, progress)
+
+
+def score_text(text: str, timing: str = "gibert2005", start_ms: int = 600, tempo: int = 100,
+               tail_ms: int = 600) -> Score:
+    """TEXT -> gestural score: front end, the duration model, phasing (`cuecast score` without audio).
+
+    The speech starts at ``start_ms``; ``tempo`` scales the duration model's durations in percent
+    (200 = twice as slow); the score ends ``tail_ms`` after its last phoneme or gesture."""
+    from codec.errors import InputError
+    from . import frontend
+    groups = [g for g in frontend.analyze_text(text) if g.words and any(w.phonemes for w in g.words)]
+    if not groups:
+        raise InputError(f"{text!r}: no French words to cue in it")
+    us = durations.units([g.words for g in groups], [durations.pause_for_text(g.pause_after) for g in groups])
+    ph = durations.lay_out(us, start_ms, start_ms + durations.natural_ms(us) * int(tempo) // 100)
+    gestures = phasing.phase(frontend.keys_for(groups), ph, timing)
+    end = max([ph[-1].end_ms] + [k.placement_offset_ms for k in gestures]) + tail_ms
+    return Score(timing=timing, duration_ms=end, phonemes=ph, keys=gestures)

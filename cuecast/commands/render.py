@@ -54,22 +54,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def _score_from_text(text: str):
     """French text -> a Score: front end, duration model, Table II phasing."""
-    from codec import phasing
-    from codec.errors import PhonemeError
-    from codec.score import Score
-    from encoder import durations, frontend
-
-    groups = frontend.analyze_text(text)
-    if not any(g.words for g in groups):
-        raise PhonemeError(f"{text!r}: no French words to cue")
-    keys = frontend.keys_for(groups)
-    pauses = [durations.pause_for_text(g.pause_after or ".") for g in groups]
-    us = durations.units([g.words for g in groups], pauses)
-    start = 700
-    ph = durations.lay_out(us, start, start + durations.natural_ms(us))
-    gestures = phasing.phase(keys, ph, "gibert2005")
-    end = max([p.end_ms for p in ph] + [k.placement_offset_ms for k in gestures]) + 700
-    return Score(timing="gibert2005", duration_ms=int(end), phonemes=ph, keys=gestures)
+    from encoder.timing import score_text
+    return score_text(text, start_ms=700, tail_ms=700)
 
 
 def _load_score(arg: str):

@@ -45,22 +45,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def score_for_text(text: str, timing: str = "gibert2005", start_ms: int = 600, tempo: int = 100):
-    """TEXT -> gestural score: front end, the duration model, phasing (as `cuecast score` without audio).
-
-    tempo: the duration model's durations in percent (200 = twice as slow)."""
-    from codec import phasing
-    from codec.score import Score
-    from encoder import durations, frontend
-    groups = frontend.analyze_text(text)
-    groups = [g for g in groups if g.words and any(w.phonemes for w in g.words)]
-    if not groups:
-        raise InputError(f"{text!r}: no French words to cue in it")
-    us = durations.units([g.words for g in groups], [durations.pause_for_text(g.pause_after) for g in groups])
-    ph = durations.lay_out(us, start_ms, start_ms + durations.natural_ms(us) * int(tempo) // 100)
-    keys = frontend.keys_for(groups)
-    gestures = phasing.phase(keys, ph, timing)
-    end = max([ph[-1].end_ms] + [k.placement_offset_ms for k in gestures]) + 600
-    return Score(timing=timing, duration_ms=end, phonemes=ph, keys=gestures)
+    """TEXT -> gestural score without audio (`encoder.timing.score_text`)."""
+    from encoder.timing import score_text
+    return score_text(text, timing, start_ms, tempo)
 
 
 def plot_chronograph(path, panels, title: str = "") -> None:

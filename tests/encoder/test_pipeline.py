@@ -162,15 +162,8 @@ def test_p_rate_follows_the_picture():
 
 
 def _text_score(text: str):
-    from codec import phasing
-    from codec.score import Score
-    from encoder import durations, frontend
-    groups = frontend.analyze_text(text)
-    pauses = [durations.pause_for_text(g.pause_after or ".") for g in groups]
-    us = durations.units([g.words for g in groups], pauses)
-    ph = durations.lay_out(us, 3000, 3000 + durations.natural_ms(us))
-    gest = phasing.phase(frontend.keys_for(groups), ph, "gibert2005")
-    return Score(timing="gibert2005", duration_ms=ph[-1].end_ms + 3000, phonemes=ph, keys=gest)
+    from encoder.timing import score_text
+    return score_text(text, start_ms=3000, tail_ms=3000)
 
 
 def test_a_thin_audio_carrier_gets_longer_windows_and_every_key_on_air():

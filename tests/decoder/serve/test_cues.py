@@ -16,15 +16,8 @@ TEXT = ("Bonjour à tous. Ce soir, la météo reste capricieuse sur une grande p
 
 
 def _score(text: str = TEXT, start: int = 900) -> Score:
-    from encoder import durations, frontend
-    groups = frontend.analyze_text(text)
-    keys = frontend.keys_for(groups)
-    pauses = [durations.pause_for_text(g.pause_after or ".") for g in groups]
-    us = durations.units([g.words for g in groups], pauses)
-    ph = durations.lay_out(us, start, start + durations.natural_ms(us))
-    gest = phasing.phase(keys, ph, "gibert2005")
-    end = max([p.end_ms for p in ph] + [k.placement_offset_ms for k in gest]) + 700
-    return Score(timing="gibert2005", duration_ms=int(end), phonemes=ph, keys=gest)
+    from encoder.timing import score_text
+    return score_text(text, start_ms=start, tail_ms=700)
 
 
 @pytest.fixture(scope="module")
