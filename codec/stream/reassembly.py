@@ -143,6 +143,36 @@ class Reassembler:
             out.append((first + i, p))
         return out
 
+    def prune(self, keep: int, above: int | None = None) -> int:
+        """Forget what a live decoder no longer needs; returns the data packets forgotten.
+
+        Per layer, once more than ``above`` (default ``2 * keep``) data packets
+        are held, only the newest ``keep`` (by sequence number) are kept, with
+        the parity and MAC groups that may still cover them (groups starting
+        up to ``packet.MAX_GROUP`` before the oldest kept) and their receive
+        times. The report's running counts are unchanged; ``windows`` and
+        ``k_windows`` then start at the oldest packet kept. The hysteresis
+        (``above`` > ``keep``) keeps the cost per pushed packet flat.
+        """
+        if keep < 1:
+            raise ValueError("prune must keep at least one packet per layer")
+        above = 2 * keep if above is None else max(above, keep)
+        dropped = 0
+        for layer, rows in self._rows.items():
+            if len(rows) <= above:
+                continue
+            cut = sorted(rows)[-keep]
+            for s in [s for s in rows if s < cut]:
+                del rows[s]
+                dropped += 1
+            for k in [k for k in self._parity if k[0] == layer and k[1] < cut - packet.MAX_GROUP]:
+                del self._parity[k]
+            for k in [k for k in self._mac if k[0] == layer and k[1] < cut - packet.MAX_GROUP]:
+                del self._mac[k]
+            for k in [k for k in self._recv if k[0] == layer and k[1] < cut]:
+                del self._recv[k]
+        return dropped
+
     # --- output ----------------------------------------------------------------------------
     def _verify_macs(self, layer: int) -> set[int]:
         """Sequence numbers of data packets covered by a valid MAC."""

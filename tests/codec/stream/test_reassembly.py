@@ -72,3 +72,44 @@ def test_a_decoder_that_joins_late_decodes_what_follows(french_score):
     assert 0 < len(sc.phonemes) < len(french_score.phonemes)
     tail = {(p.symbol, klayer.tick(p.start_ms)) for p in french_score.phonemes}
     assert all((p.symbol, p.start_ms // 10) in tail for p in sc.phonemes)
+
+
+def test_prune_keeps_a_live_decoder_small_and_repairing(french_score):
+    outs = scheduler.build(french_score, scheduler.StreamConfig(fec_k=4, fec_m=2), 4000)
+    full, _ = _push(outs, lambda o: True)
+    want = {s: p for s, p in full.windows() if p is not None}
+    rnd = random.Random(5)
+    dropped = {id(o) for o in outs if o.pkt.ptype == packet.T_K and rnd.random() < 0.2}
+    r = reassembly.Reassembler()
+    got, held, forgotten = {}, [], 0
+    for o in outs:
+        if id(o) in dropped:
+            continue
+        for s, p in r.push(o.data, o.end_ms):
+            got[s] = p
+        forgotten += r.prune(6, above=12)
+        held.append((len(r._rows[packet.T_K]), len(r._parity), len(r._recv)))
+    assert forgotten > 0
+    assert max(h[0] for h in held) <= 12
+    assert max(h[1] for h in held) <= 12 + packet.MAX_GROUP and max(h[2] for h in held) <= 12
+    # what came out live is exactly the stream's packets, repairs included, pruning or not
+    assert r.report.repaired > 0
+    assert all(want[s] == p for s, p in got.items())
+    n_restorable = len(got)
+    ref = reassembly.Reassembler()
+    for o in outs:
+        if id(o) not in dropped:
+            ref.push(o.data, o.end_ms)
+    assert n_restorable == ref.report.good + ref.report.repaired
+    # the last windows decode as without pruning
+    r.prune(6, above=6)
+    assert len(r._rows[packet.T_K]) == 6
+    tail = r.k_windows()
+    assert 6 <= len(tail) and tail == ref.k_windows()[-len(tail):]
+
+
+def test_prune_below_the_threshold_forgets_nothing(french_score):
+    outs = scheduler.build(french_score, scheduler.StreamConfig(), 4000)
+    r, _ = _push(outs[:10], lambda o: True)
+    assert r.prune(4, above=100) == 0
+    assert len(r.windows()) == sum(o.pkt.ptype == packet.T_K for o in outs[:10])
