@@ -117,11 +117,13 @@ class CompositeReport:
 def composite(src: str | os.PathLike, out: str | os.PathLike, frames: Iterable[np.ndarray],
               place: Placement, *, video_stream: int = 0, video_settings: VideoSettings | None = None,
               info: MediaInfo | None = None, progress: Callable[[str, int], None] | None = None,
-              timeout: float | None = None) -> CompositeReport:
+              timeout: float | None = None, blank_top: int = 0) -> CompositeReport:
     """Write OUT: SRC with the RGBA ``frames`` drawn at ``place``, every other stream copied.
 
     Frame k of the overlay covers frame k of the programme. Fewer frames than the programme
     has leave the rest of the picture clean; frames beyond its end are not read.
+    ``blank_top`` > 0 hides the video carrier's band: the picture's first ``blank_top`` lines
+    are replaced by the first line below them, repeated (the viewer sees an edge, not dashes).
     """
     t0 = time.monotonic()
     src, out = Path(src), Path(out)
@@ -148,8 +150,16 @@ def composite(src: str | os.PathLike, out: str | os.PathLike, frames: Iterable[n
         t = v.start_exact
         tb = v.time_base or Fraction(1, 90000)
         shift = f"settb={tb.numerator}/{tb.denominator},setpts=PTS+({t.numerator}/{t.denominator})/TB,"
-    graph = (f"[1:v]{shift}format=rgba[ov];"
-             f"[0:{v.index}][ov]overlay=x={place.x}:y={place.y}:eof_action=pass:repeatlast=0:format=auto[cued]")
+    if not 0 <= blank_top < v.height:
+        raise InputError(f"cannot blank {blank_top} lines of the {v.width}x{v.height} picture of {src}")
+    base = f"[0:{v.index}]"
+    graph = ""
+    if blank_top:
+        graph = (f"{base}split[pic][edge];[edge]crop=iw:2:0:{blank_top},scale=iw:{blank_top}:flags=neighbor[band];"
+                 f"[pic][band]overlay=x=0:y=0:eof_action=pass:format=auto[clean];")
+        base = "[clean]"
+    graph += (f"[1:v]{shift}format=rgba[ov];"
+              f"{base}[ov]overlay=x={place.x}:y={place.y}:eof_action=pass:repeatlast=0:format=auto[cued]")
     inputs = ["-i", str(src), "-f", "rawvideo", "-pix_fmt", "rgba", "-s", f"{place.width}x{place.height}",
               "-framerate", f"{rate.numerator}/{rate.denominator}", "-i", "pipe:0"]
     maps: list[str] = ["-filter_complex", graph]

@@ -137,3 +137,28 @@ def test_a_failing_overlay_leaves_no_output(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["prog.mp4"]
     with pytest.raises(InputError, match="does not fit"):
         composite(src, out, overlay(place, 1), placement(640, 480, size="90%"))
+
+
+def test_the_video_carrier_band_is_hidden_when_asked(tmp_path):
+    from codec.videomark.io import detect_file, embed_file
+    from codec.videomark.params import embed_lines
+
+    src = tmp_path / "prog.mp4"
+    sync_programme(src, duration_ms=2000)
+    marked = tmp_path / "marked.mp4"
+    embed_file(src, marked, bytes(range(200)), preset="ultrafast")
+    assert detect_file(marked)                                   # the dashes are there
+    place = placement(320, 240, "bottom-right", "40%")
+    band = embed_lines(240)
+    out = tmp_path / "cued.mp4"
+    composite(marked, out, overlay(place, 50), place, blank_top=band)
+    assert detect_file(out) == []                                # and gone
+    for f in list(video_frames(out, pix_fmt="gray"))[::10]:
+        edge = f[band:band + 2].astype(int)                        # the two lines below the band, repeated
+        for row in f[:band].astype(int):
+            # within the codec's smear of this noisy picture (adjacent lines differ by ~22; the dashes by ~120)
+            assert min(np.abs(row - e).mean() for e in edge) < 30
+    kept = composite(marked, tmp_path / "kept.mp4", overlay(place, 50), place)
+    assert kept.frames == 50 and detect_file(tmp_path / "kept.mp4")
+    with pytest.raises(InputError, match="blank"):
+        composite(marked, tmp_path / "bad.mp4", overlay(place, 5), place, blank_top=240)
