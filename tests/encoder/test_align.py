@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from bench.bench_timing import make_programme, onset_errors
+from cuecast.material.timed import make_programme, onset_errors
 from encoder import align
 
 

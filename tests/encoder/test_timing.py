@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import soundfile as sf
 
-from bench.bench_timing import make_programme, onset_errors
+from cuecast.material.timed import make_programme, onset_errors
 from codec import phasing
 from codec.score import Score
 from cuecast.cli import main as cli

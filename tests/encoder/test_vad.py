@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from bench.bench_timing import make_programme, music_bed
+from cuecast.material.timed import make_programme, music_bed
 from codec.errors import CuecastError
 from encoder import vad
 
