@@ -55,6 +55,9 @@ def run(args: argparse.Namespace) -> int:
 
     if bool(args.text) == bool(args.subs):
         raise InputError("give either TEXT or --subs FILE (see `cuecast cues --help`)")
+    if args.text is not None and args.text.lower().endswith((".srt", ".vtt")) and " " not in args.text:
+        raise InputError(f"{args.text!r} looks like a subtitle file, not French text: "
+                         f"use `cuecast cues --subs {args.text}`")
     if args.text is not None:
         groups = frontend.analyze_text(args.text, args.lexicon)
         keys = frontend.keys_for(groups)

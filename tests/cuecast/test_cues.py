@@ -72,6 +72,7 @@ def test_a_lexicon_option_overrides_espeak(tmp_path, capsys):
     (["cues"], "give either TEXT or --subs FILE"),
     (["cues", "texte", "--subs", "x.srt"], "give either TEXT or --subs FILE"),
     (["cues", "--subs", "/nonexistent/x.srt"], "x.srt: cannot open"),
+    (["cues", "journal.srt"], "use `cuecast cues --subs journal.srt`"),
 ])
 def test_bad_input_is_one_clear_line_and_status_2(argv, message, capsys):
     status, out, err = run(argv, capsys)
