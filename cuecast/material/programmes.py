@@ -650,3 +650,18 @@ def click_times(x: np.ndarray, sample_rate: int, start_ms: int = 0) -> list[floa
             out.append(start_ms + i * 1000 / sample_rate)
         last = i
     return out
+
+
+def sync_offsets(path: str | os.PathLike) -> np.ndarray:
+    """Click time minus flash time (ms) at each event of a ``sync_programme``, in programme time."""
+    from codec.probe import probe, read_audio, video_frames
+    info = probe(path)
+    base = info.start_ms or 0
+    v, a = info.video_stream(0), info.audio_stream(0)
+    flashes = flash_times(video_frames(path, pix_fmt="gray", info=info), v.frame_rate, (v.start_ms or 0) - base)
+    au = read_audio(path, info=info)
+    clicks = click_times(au.samples, au.sample_rate, (a.start_ms or 0) - base)
+    if len(flashes) != len(clicks) or len(clicks) < 3:
+        raise MediaError(f"{path}: {len(flashes)} flashes and {len(clicks)} clicks; a sync programme has "
+                         f"as many of each, at least 3")
+    return np.array(clicks) - np.array(flashes)

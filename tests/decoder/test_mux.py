@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from codec.errors import InputError, MediaError
-from codec.probe import probe, read_audio, video_frames
-from cuecast.material.programmes import click_times, flash_times, sync_programme
+from codec.probe import probe, video_frames
+from cuecast.material.programmes import sync_offsets, sync_programme
 from decoder.mux import composite, parse_size, placement
 
 
@@ -91,18 +91,7 @@ def test_audio_and_other_streams_pass_through_bit_identical(cued):
 
 def test_sync_is_unchanged_by_compositing(cued):
     src, out, _, _ = cued
-
-    def offsets(path):
-        info = probe(path)
-        base = info.start_ms or 0
-        v, a = info.video_stream(0), info.audio_stream(0)
-        fl = flash_times(video_frames(path, pix_fmt="gray", info=info), v.frame_rate, (v.start_ms or 0) - base)
-        au = read_audio(path, info=info)
-        cl = click_times(au.samples, au.sample_rate, (a.start_ms or 0) - base)
-        assert len(fl) == len(cl) >= 3
-        return np.array(cl) - np.array(fl)
-
-    assert np.max(np.abs(offsets(out) - offsets(src))) < 2.0
+    assert np.max(np.abs(sync_offsets(out) - sync_offsets(src))) < 2.0
 
 
 def test_a_short_overlay_leaves_the_rest_clean_and_a_long_one_is_cut(tmp_path):

@@ -8,7 +8,7 @@ import pytest
 
 from codec.errors import MediaError
 from codec.probe import probe, read_audio, video_frames
-from cuecast.material.programmes import click_times, flash_times, sync_programme
+from cuecast.material.programmes import sync_offsets, sync_programme
 from encoder.mux import AudioSettings, extract_subtitles, write_programme
 
 
@@ -21,18 +21,6 @@ def packets(path):
                 continue
             out.setdefault(p.stream_index, []).append((p.pts, p.dts, p.duration, p.is_keyframe, bytes(p)))
     return out
-
-
-def sync_offsets(path):
-    """Click time minus flash time (ms) at each event, in programme time."""
-    info = probe(path)
-    base = info.start_ms or 0
-    v, a = info.video_stream(0), info.audio_stream(0)
-    flashes = flash_times(video_frames(path, pix_fmt="gray", info=info), v.frame_rate, (v.start_ms or 0) - base)
-    au = read_audio(path, info=info)
-    clicks = click_times(au.samples, au.sample_rate, (a.start_ms or 0) - base)
-    assert len(flashes) == len(clicks) > 2
-    return np.array(clicks) - np.array(flashes)
 
 
 def marked(x, seed=0):
