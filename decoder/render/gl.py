@@ -45,9 +45,39 @@ def create_context():
             errors.append(f"{kw.get('backend', 'default')}: {e}")
             continue
         log.debug("OpenGL context: %s / %s", ctx.info.get("GL_RENDERER"), ctx.info.get("GL_VERSION"))
-        ctx.gc_mode = "auto"      # buffers, programs and framebuffers go with their renderer
+        # An object's GL name is deleted in whatever context is current on the thread that deletes it.
+        # With gc_mode "auto" Python's cycle collector, running on any thread, released a dropped
+        # renderer's buffers and programs there: in another thread's context, whose objects bear the
+        # same small numbers (the eyes, brows and FXAA pass of a live renderer went missing now and
+        # then). So dropped objects are only queued on their own context, and freed by ``collect``,
+        # which the context's own thread calls (every Renderer does, when made and per frame).
+        ctx.gc_mode = "context_gc"
         return ctx
     raise GLUnavailable("; ".join(errors))
+
+
+def collect(ctx) -> int:
+    """Frees the GL objects dropped since the last call, in ``ctx`` (current on this thread).
+
+    Returns how many were freed. Call it only from the thread whose context ``ctx`` is."""
+    return ctx.gc()
+
+
+class _ThreadContext:
+    """The context of one thread, released when that thread ends (on that thread, with it current)."""
+
+    def __init__(self, ctx):
+        self.ctx = ctx
+        self.owner = threading.get_ident()
+
+    def __del__(self):
+        # run when the thread's local storage goes, on the ending thread; releasing from any other
+        # thread would make no context current there, its own included: then leave it to the process
+        if threading.get_ident() == self.owner:
+            try:
+                self.ctx.release()
+            except Exception:  # noqa: BLE001 (interpreter shutdown: nothing left to tell)
+                pass
 
 
 _local = threading.local()
@@ -57,12 +87,13 @@ def shared_context():
     """One context per thread (making one costs ~50 ms and some memory).
 
     An OpenGL context is current on the thread that made it: a renderer made
-    on another thread (a feeder thread, a worker) gets that thread's own."""
-    ctx = getattr(_local, "ctx", None)
-    if ctx is None:
-        ctx = create_context()
-        _local.ctx = ctx
-    return ctx
+    on another thread (a feeder thread, a worker) gets that thread's own,
+    released when that thread ends."""
+    held = getattr(_local, "held", None)
+    if held is None:
+        held = _ThreadContext(create_context())
+        _local.held = held
+    return held.ctx
 
 
 def gl_available() -> bool:

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from .face import EYES, FaceRig
-from .gl import GLUnavailable, shared_context
+from .gl import GLUnavailable, collect, shared_context
 from .hand import MAT_BROW, hand_frame
 from .meshes import capsule_template, palm_template
 from .scene import BACKGROUND, Camera, Lights, material
@@ -261,6 +261,7 @@ class Renderer:
                                   material("brow")[0], material("hand")[0]], np.float32)
         self.ctx = shared_context()
         ctx = self.ctx
+        collect(ctx)              # what earlier renderers of this thread left, freed in its own context
         if aa not in AA_METHODS:
             raise ValueError(f"anti-aliasing {aa!r} is not one of {', '.join(AA_METHODS)}")
         self.aa = aa
@@ -357,6 +358,7 @@ class Renderer:
         view, proj, eye = cam.matrices(self.width, self.height)
         vp = _mvp(view, proj)
         ctx = self.ctx
+        collect(ctx)
         self.fbo_ms.use()
         ctx.viewport = (0, 0, self.width, self.height)
         ctx.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)

@@ -83,16 +83,40 @@ def test_a_blink_closes_the_eyes(renderer):
     assert ys.max() - ys.min() < 30
 
 
-def test_a_renderer_made_on_another_thread_draws_there(renderer):
+def test_a_renderer_made_on_another_thread_draws_the_same_picture(renderer):
+    import gc
     from concurrent.futures import ThreadPoolExecutor
     want = renderer.render(None, drive.hand_points(1, 1))
 
     def work():
         return Renderer((160, 160)).render(None, drive.hand_points(1, 1))
-    with ThreadPoolExecutor(1) as ex:
-        got = ex.submit(work).result()
-    # a context bound to the wrong thread draws noise (all pixels); the same picture is wanted.
-    # Known flake, left for the renderer's next maintainer: now and then a renderer made on a
-    # fresh thread draws the eyes and brows a little differently (about 2 % of pixels).
-    differ = np.abs(got.astype(int) - want.astype(int)).max(-1) > 8
-    assert differ.mean() < 0.05
+    # each on a fresh thread, with the cycle collector running in between (it used to free one
+    # renderer's GL objects in another thread's context: eyes, brows or the FXAA pass went missing)
+    for _ in range(4):
+        with ThreadPoolExecutor(1) as ex:
+            got = ex.submit(work).result()
+        gc.collect()
+        assert np.array_equal(got, want)
+    assert np.array_equal(renderer.render(None, drive.hand_points(1, 1)), want)
+
+
+def test_a_renderer_dropped_here_from_another_thread_leaves_this_ones_picture_alone(renderer):
+    import gc
+    import threading
+    want = renderer.render(None, drive.hand_points(4, 2))
+    made = []
+
+    def work():
+        r = Renderer((160, 160), aa="msaa")
+        r.render(None, drive.hand_points(2, 3))
+        made.append(r)
+    t = threading.Thread(target=work)
+    t.start()
+    t.join()
+    made.clear()                     # the other thread's renderer goes here, on this thread
+    gc.collect()
+    assert np.array_equal(renderer.render(None, drive.hand_points(4, 2)), want)
+    # and one dropped on its own thread is freed there, by the next renderer or frame
+    Renderer((160, 160)).render(None, None)
+    gc.collect()
+    assert np.array_equal(renderer.render(None, drive.hand_points(4, 2)), want)
