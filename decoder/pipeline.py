@@ -261,12 +261,12 @@ def decode(src: str | os.PathLike, out: str | os.PathLike | None, options: Decod
         params = p_track_from(rp)
         # frames of lost windows before the first: from the K layer's synthesis
         if np.isnan(params).any():
-            syn = _synthesize(models, score, fps, len(params))
+            syn = cuer_track(score, fps, len(params), models=models)
             bad = np.isnan(params)
             params[bad] = syn[bad]
     else:
         fps = 25
-        params = _synthesize(models, score, fps, None)
+        params = cuer_track(score, fps, models=models)
         source = "resynthesized from the K layer"
     times["parameters"] = time.monotonic() - t
 
@@ -324,20 +324,38 @@ def decode(src: str | os.PathLike, out: str | os.PathLike | None, options: Decod
     return report, score
 
 
-def _synthesize(models, score: Score, fps: int, n: int | None) -> np.ndarray:
-    from codec.synth import Synthesizer
+def cuer_track(score: Score, fps: int, n_frames: int | None = None, *, models=None,
+               synthesizer=None) -> np.ndarray:
+    """The cuer's parameter track for a score: what a decoder draws when it has no P layer.
+
+    input:  a K-layer score (keys and phonemes, programme ms from 0), a frame rate, optionally
+            the number of frames wanted (the track is cut, or its last frame held, to that length);
+            the cuer models (``codec.cuer.models.load()``) or a ready ``codec.synth.Synthesizer``
+            (made once by a caller that synthesizes often: the daemon).
+    output: (frames, 29) parameters at ``fps`` -- hand motion 5, hand shape 12, head 5, face 7
+            (``codec.stream.player.GROUPS``), by the encoder's own synthesizer (dikey
+            concatenation and anticipatory smoothing), so that a decoder resynthesizing from K
+            draws the same cuer the encoder would have sent in P. A score with no keys gives
+            the cuer at rest (the hand at its rest placement, the neutral face).
+    """
     if not score.keys:
         from codec.synth import dictionary as D
         d = D.load()
-        p = np.zeros((n or 1, 29))
+        p = np.zeros((n_frames or 1, 29))
         p[:, :22] = d.placement_rest_row()[:22]
         p[:, 22:] = d.neutral_face()
         return p
-    x = Synthesizer(models).synthesize(score, fps=fps, end_ms=max(score.duration_ms, 1)).params
-    if n is not None:
-        if len(x) < n:
-            x = np.concatenate([x, np.repeat(x[-1:], n - len(x), axis=0)])
-        x = x[:n]
+    if synthesizer is None:
+        from codec.synth import Synthesizer
+        if models is None:
+            from codec.cuer import models as cmodels
+            models = cmodels.load()
+        synthesizer = Synthesizer(models)
+    x = synthesizer.synthesize(score, fps=fps, end_ms=max(score.duration_ms, 1)).params
+    if n_frames is not None:
+        if len(x) < n_frames:
+            x = np.concatenate([x, np.repeat(x[-1:], n_frames - len(x), axis=0)])
+        x = x[:n_frames]
     return x
 
 

@@ -5,6 +5,7 @@
     track.video_payload(local_ms, counter, payload, fps)   # one video-carrier packet (the frame's time)
     track.prog_ms(local_ms) -> int | None        # programme time of a moment of the input (None: no clock yet)
     track.params_at(prog_ms) -> (29,) | None     # None: no cue window covers that moment (overlay off)
+    track.cuer_at(prog_ms) -> (params | None, "P" | "K" | None)   # ... and where they came from
     new = track.take_new_windows()               # decoded K windows since the last call (for the event stream)
 
 "local" time is the input's own clock in ms (its PTS), which restarts with
@@ -21,11 +22,18 @@ The clock, local -> programme:
   (as late as the carrier allows), so programme time at a packet's arrival is
   at most its window time − 1 s; the offset is the smallest such bound seen.
 
-Only the last ``KEEP_WINDOWS`` windows are kept (and the reassembler is pruned
-to match), so memory stays flat over hours. The cuer is resynthesized from the
-K layer (``codec.synth``, the encoder's own synthesizer) over the kept
-windows each time a window arrives; the P layer's packets are reassembled
-and counted but not drawn from (see docs/serve.md).
+The cuer's parameters, per moment:
+- from the P layer when a P window covers it (the parameters the encoder sent:
+  its synthesizer's, or a human interpreter's motion): each P packet is decoded
+  as it arrives (``codec.stream.player.decode_window``) and placed on the
+  programme clock by its time field and first frame;
+- otherwise resynthesized from the K layer (``decoder.pipeline.cuer_track``, the
+  encoder's own synthesizer) over the kept K windows; the resynthesis runs only
+  when a moment without P is asked for after a new K window arrived (a
+  programme whose P layer arrives whole never pays for it).
+
+Only the last ``KEEP_WINDOWS`` K windows and ``KEEP_P_WINDOWS`` P windows are
+kept (and the reassembler is pruned to match), so memory stays flat over hours.
 """
 
 from __future__ import annotations
@@ -53,6 +61,23 @@ SYNTH_FPS = 25
 WRAP_MS = packet.TIME_MOD * packet.TICK_MS
 #: keep synthesized frames this long before the oldest window
 MARGIN_MS = 1000
+#: P windows kept (the encoder's are half a second: 32 s of them)
+KEEP_P_WINDOWS = 64
+
+
+@dataclass(frozen=True)
+class PWindow:
+    """One decoded P window on the programme clock."""
+    start_ms: int               #: programme ms of its first frame
+    fps: int
+    frames: np.ndarray          #: (n, 29)
+
+    @property
+    def end_ms(self) -> int:
+        return self.start_ms + len(self.frames) * 1000 // self.fps
+
+    def at(self, prog_ms: int) -> np.ndarray:
+        return self.frames[min(len(self.frames) - 1, max(0, (prog_ms - self.start_ms) * self.fps // 1000))]
 
 
 class StreamSplitter:
@@ -124,6 +149,14 @@ class CueTrack:
         self._new: list[klayer.KWindow] = []
         self._synth = synthesizer
         self._params: tuple[int, np.ndarray] | None = None   # (programme ms of row 0, rows at SYNTH_FPS)
+        self._stale = False                      # K windows arrived since the last resynthesis
+        self._synth_lock = threading.Lock()
+        self.p_windows: dict[int, PWindow] = {}   # by start ms
+        self._p_starts: list[int] = []           # sorted keys of p_windows
+        self._p_ref: int | None = None           # last P packet time, ticks unwrapped
+        self.p_undecodable = 0
+        self.p_windows_total = 0
+        self.resyntheses = 0
         self._lock = threading.Lock()
         self.plock = threading.Lock()            # callers feeding from several threads hold this
         self._offset_video: list[int] = []       # recent (programme − local) from video anchors
@@ -193,6 +226,8 @@ class CueTrack:
             self._highest[layer] = u if hi is None else max(hi, u)
             if layer == packet.T_K:
                 self._k_window(u, q, local_ms)
+            else:
+                self._p_window(q)
         self._prune()
 
     def _k_window(self, u: int, p: packet.Packet, local_ms: int) -> None:
@@ -217,7 +252,37 @@ class CueTrack:
             self.first_window_ms = w.t_ms if self.first_window_ms is None else min(self.first_window_ms, w.t_ms)
             self.last_window_ms = max(self.last_window_ms or w.t_ms, w.t_ms)
         self._new.append(w)
-        self._resynthesize()
+        self._stale = True
+
+    def _p_window(self, p: packet.Packet) -> None:
+        from codec.stream import player
+        ref = self._p_ref if self._p_ref is not None else self._k_ref
+        t = p.time if ref is None else packet.unwrap(p.time, ref)
+        try:
+            cfg, f0, frames = player.decode_window(p.payload)
+        except StreamError:
+            self.p_undecodable += 1
+            return
+        self._p_ref = t if self._p_ref is None else max(self._p_ref, t)
+        first = player.unwrap_frame(f0, t * packet.TICK_MS * cfg.fps // 1000)
+        w = PWindow(first * 1000 // cfg.fps, cfg.fps, frames)
+        import bisect
+        with self._lock:
+            if w.start_ms not in self.p_windows:
+                bisect.insort(self._p_starts, w.start_ms)
+            self.p_windows[w.start_ms] = w
+            while len(self._p_starts) > KEEP_P_WINDOWS:
+                del self.p_windows[self._p_starts.pop(0)]
+        self.p_windows_total += 1
+
+    def _p_at(self, prog_ms: int) -> PWindow | None:
+        import bisect
+        with self._lock:
+            i = bisect.bisect_right(self._p_starts, prog_ms) - 1
+            if i < 0:
+                return None
+            w = self.p_windows[self._p_starts[i]]
+        return w if prog_ms < w.end_ms else None
 
     def _prune(self) -> None:
         """Forget reassembler rows far behind (its state is otherwise kept for the whole programme)."""
@@ -238,7 +303,9 @@ class CueTrack:
     def _resynthesize(self) -> None:
         if self._synth is None:
             return
+        from decoder.pipeline import cuer_track
         with self._lock:
+            self._stale = False
             us = sorted(self.windows)
             wins = []
             for a, b in zip(us, us[1:] + [None]):
@@ -252,12 +319,9 @@ class CueTrack:
         end = max(w.t_ms for w in wins if w is not None) + self.window_ms + MARGIN_MS
         shifted = _shift(score, -base)
         shifted.duration_ms = end - base
-        try:
-            if shifted.keys:
-                params = self._synth.synthesize(shifted, fps=SYNTH_FPS, end_ms=end - base).params
-            else:                                    # windows with no keys: the cuer at rest
-                from decoder.pipeline import _synthesize
-                params = _synthesize(None, shifted, SYNTH_FPS, (end - base) * SYNTH_FPS // 1000 + 1)
+        try:                                          # windows with no keys: the cuer at rest
+            params = cuer_track(shifted, SYNTH_FPS, (end - base) * SYNTH_FPS // 1000 + 1, synthesizer=self._synth)
+            self.resyntheses += 1
         except Exception as e:                      # a score the synthesizer cannot take: no cuer for it
             log.warning("resynthesis failed for windows %d..%d ms: %s", base, end, e)
             params = None
@@ -265,23 +329,38 @@ class CueTrack:
             self._params = (base, params) if params is not None else self._params
 
     def covered(self, prog_ms: int) -> bool:
-        """Is there a decoded K window for this moment (or just before it, within two windows)?"""
+        """Is there a decoded P window for this moment, or a K window (or one just before it, within
+        two windows)?"""
+        if self._p_at(prog_ms) is not None:
+            return True
         with self._lock:
             if self.last_window_ms is None:
                 return False
             return (self.first_window_ms - 40 <= prog_ms <= self.last_window_ms + 2 * self.window_ms)
 
     def params_at(self, prog_ms: int) -> np.ndarray | None:
+        return self.cuer_at(prog_ms)[0]
+
+    def cuer_at(self, prog_ms: int) -> tuple[np.ndarray | None, str | None]:
+        """The cuer's 29 parameters for a programme moment, and their source: "P" (a P window
+        covers it), "K" (resynthesized from the K windows), or (None, None): nothing covers it."""
+        w = self._p_at(prog_ms)
+        if w is not None:
+            return w.at(prog_ms), "P"
         if not self.covered(prog_ms):
-            return None
+            return None, None
+        if self._stale:
+            with self._synth_lock:                # one resynthesis at a time, by whoever asks first
+                if self._stale:
+                    self._resynthesize()
         with self._lock:
             if self._params is None:
-                return None
+                return None, None
             base, p = self._params
         i = (prog_ms - base) * SYNTH_FPS // 1000
         if i < 0:
-            return None
-        return p[min(len(p) - 1, i)]
+            return None, None
+        return p[min(len(p) - 1, i)], "K"
 
     # --- clock ------------------------------------------------------------------------
     def prog_ms(self, local_ms: int) -> int | None:

@@ -95,6 +95,7 @@ class Engine:
         self._models = None
         self._synth = None
         self.windows_total = 0
+        self.cuer_source = None             # where the last cuer drawn came from: "P", "K"
 
     # --- state ---------------------------------------------------------------------------
     def _set_state(self, s: str, why: str = "") -> None:
@@ -126,6 +127,7 @@ class Engine:
             "epoch": e.n if e else 0,
             "clock": tr.clock_source if tr else "none",
             "windows_decoded": self.windows_total,
+            "cuer_from": {"P": "P layer", "K": "resynthesized from K"}.get(self.cuer_source),
             "latency_ms": self.last_latency_ms,
             "renderer": self.renderer_name,
             "errors": self.errors[-5:],
@@ -402,6 +404,11 @@ class Engine:
             if d > 0:
                 self.m.damaged.labels(carrier).inc(d)
             seen[carrier] = s.damaged
+        for outcome, v in (("decoded", tr.p_windows_total), ("undecodable", tr.p_undecodable)):
+            d = v - seen.get(("P", outcome), 0)
+            if d > 0:
+                self.m.p_windows.labels(outcome).inc(d)
+            seen[("P", outcome)] = v
         tr._reported = seen
 
     def _put(self, item) -> None:
@@ -420,10 +427,10 @@ class Engine:
         size = self.cfg.overlay_size
         r = make_renderer((size, size), aa=self.cfg.aa, backend=self.cfg.backend or None)
         # the first drawing compiles the shaders (seconds on a CPU rasterizer): before any programme
-        from decoder.pipeline import _synthesize
+        from decoder.pipeline import cuer_track
         from codec.score import Score
         t = time.perf_counter()
-        r.render_markers(self._models.generate(_synthesize(None, Score(), 25, 1))[0])
+        r.render_markers(self._models.generate(cuer_track(Score(), 25, 1))[0])
         log.info("renderer %s ready (first frame %.2f s)", type(r).__name__, time.perf_counter() - t)
         self.renderer_name = type(r).__name__
         return r
@@ -445,7 +452,7 @@ class Engine:
                 self.stop.wait(0.04)
                 continue
             prog = tr.prog_ms(local)
-            params = tr.params_at(prog) if prog is not None else None
+            params, source = tr.cuer_at(prog) if prog is not None else (None, None)
             if params is None:
                 self.drawn.append((n, local, None))
                 continue
@@ -454,6 +461,8 @@ class Engine:
                 mk = self._models.generate(params[None])[0]
             img = r.render_markers(mk)
             self.m.render_s.set(time.perf_counter() - t)
+            self.m.cuer_from.labels(source).inc()
+            self.cuer_source = source
             self.drawn.append((n, local, img))
 
     # --- output -----------------------------------------------------------------------------

@@ -44,6 +44,10 @@ class Metrics:
         self.restarts = Counter("cuecast_restarts", "input sessions restarted, by reason", ["reason"], registry=r)
         self.bytes_in = Gauge("cuecast_input_bytes", "bytes received on the input", registry=r)
         self.windows = Counter("cuecast_key_windows", "K windows decoded", registry=r)
+        self.p_windows = Counter("cuecast_p_windows", "P windows received, by outcome (decoded, undecodable)",
+                                 ["outcome"], registry=r)
+        self.cuer_from = Counter("cuecast_cuer_drawn", "cuer pictures drawn, by where their parameters came "
+                                 "from (P: the P layer; K: resynthesized from the K layer)", ["source"], registry=r)
         self.render_s = Gauge("cuecast_render_seconds", "time to draw the last cuer frame", registry=r)
         self.rss = Gauge("cuecast_resident_bytes", "resident memory of the daemon", registry=r)
         self.up = Gauge("cuecast_uptime_seconds", "seconds since start", registry=r)

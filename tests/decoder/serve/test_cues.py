@@ -138,3 +138,78 @@ def test_parameters_cover_the_decoded_windows_and_stop_after_them(stream):
     assert p is not None and p.shape == (29,) and np.isfinite(p).all()
     assert tr.params_at(last + 3 * tr.window_ms + 100) is None      # no window covers it: overlay off
     assert not tr.covered(last + 3 * tr.window_ms + 100)
+
+
+@pytest.fixture(scope="module")
+def human():
+    """A K + P stream where P is not what K resynthesizes: the encoder's synthesis plus a slow
+    head drift (what an interpreter's motion differs by), 25 fps, half-second P windows."""
+    from codec.cuer import models
+    from codec.stream.player import PConfig
+    from codec.synth import Synthesizer
+    from decoder.pipeline import cuer_track
+    sc = _score()
+    synth = Synthesizer(models.load())
+    base = cuer_track(sc, 25, synthesizer=synth)
+    t = np.arange(len(base)) / 25.0
+    drift = np.zeros_like(base)
+    drift[:, 17:22] = 6.0 * np.sin(2 * np.pi * 0.3 * t)[:, None]        # head: ~12 quantizer steps
+    pcfg = PConfig(fps=25, window_frames=12)
+    outs = scheduler.build_all(sc, base + drift, StreamConfig(window_ms=2000), pcfg=pcfg, rate_bps=4000.0)
+    return sc, base, drift, outs, synth, pcfg
+
+
+def test_the_cuer_is_drawn_from_the_p_layer_and_from_k_where_p_was_lost(human):
+    from codec.stream import player
+    sc, base, drift, outs, synth, pcfg = human
+    sent_p = player.decode_track(player.encode_track(base + drift, pcfg, scheduler.MAX_P_PAYLOAD))
+    lost_group = 1                                  # one FEC group of P windows lost whole (data and parity)
+    lost = [o for o in outs if o.layer == packet.T_P and o.group == lost_group]
+    lost_ms = [o.window_ms for o in lost if o.pkt.ptype == packet.T_P]
+    a, b = min(lost_ms), max(lost_ms) + 480
+    tr = CueTrack(synthesizer=synth)
+    rng = np.random.default_rng(3)
+    for o in outs:
+        if o in lost:
+            continue
+        # each packet when its last byte was sent, now and then after a run of garbage bytes
+        tr.audio_payload(o.end_ms - 2000, o.data if rng.random() > 0.1 else rng.bytes(7) + o.data)
+    assert tr.p_windows and tr.p_undecodable == 0
+    sources: dict = {}
+    on_p, off_p, d_p, d_k = [], [], [], []
+    for t_ms in range(200, sc.duration_ms - 200, 40):
+        x, src = tr.cuer_at(t_ms)
+        if x is None:
+            continue
+        sources.setdefault(src, []).append(t_ms)
+        i = t_ms * 25 // 1000
+        if src == "P":
+            on_p.append(np.abs(x - sent_p[i]).max())
+            d_p.append(((x - base[i])[17:22].mean(), drift[i, 17]))
+        else:
+            d_k.append(np.abs(x - base[i])[17:22].max())
+    assert set(sources) == {"P", "K"}
+    # P wherever it arrived, K exactly where it was lost
+    assert all(not (a <= t < b) for t in sources["P"]) and all(a <= t < b for t in sources["K"])
+    # the P frames drawn are the ones sent, at their programme time (to the frame)
+    assert max(on_p) < 1e-6
+    # ... so they carry the interpreter's own motion, which the K resynthesis does not
+    got, want = np.array(d_p).T
+    assert np.corrcoef(got, want)[0, 1] > 0.8
+    assert np.median(d_k) < 1.5
+
+
+def test_p_windows_kept_are_bounded(human):
+    from decoder.serve.cues import KEEP_P_WINDOWS
+    sc, base, drift, outs, synth, pcfg = human
+    track = base + drift
+    tr = CueTrack()
+    span = sc.duration_ms + 2000
+    for rep in range(3):
+        sh = scheduler.build_all(_shifted(sc, rep * span), np.concatenate([track[:1].repeat(rep * span // 40, 0), track]),
+                                 StreamConfig(window_ms=2000), pcfg=pcfg, rate_bps=4000.0)
+        for o in sh:
+            if o.window_ms >= rep * span:
+                tr.audio_payload(o.end_ms, o.data)
+    assert 0 < len(tr.p_windows) <= KEEP_P_WINDOWS
+    assert max(tr.p_windows) > 2 * span                 # the newest are the ones kept

@@ -190,6 +190,10 @@ def test_1_the_keys_out_are_the_encoders_and_the_programme_comes_out_cued(progra
     m = m.decode()
     assert _metric(m, 'cuecast_packets_total{layer="K",outcome="good"}') >= 5
     assert _metric(m, "cuecast_overlay_frames_rendered_total") > 0
+    # the video carrier brings the P layer: the cuer is drawn from it (K resynthesis only where P is missing)
+    assert _metric(m, 'cuecast_p_windows_total{outcome="decoded"}') >= 10
+    assert _metric(m, 'cuecast_cuer_drawn_total{source="P"}') > 0
+    assert _metric(m, 'cuecast_cuer_drawn_total{source="P"}') >= _metric(m, 'cuecast_cuer_drawn_total{source="K"}')
     n_in, n_out = _metric(m, "cuecast_frames_in_total"), _metric(m, "cuecast_frames_out_total")
     assert n_in >= 290 and n_out + _metric(m, "cuecast_frames_late_total") == n_in
     # bounded latency: every picture out within 1 s of being decoded
