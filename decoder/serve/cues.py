@@ -286,18 +286,7 @@ class CueTrack:
 
     def _prune(self) -> None:
         """Forget reassembler rows far behind (its state is otherwise kept for the whole programme)."""
-        r = self.reasm
-        for layer, rows in r._rows.items():
-            if len(rows) > 4 * KEEP_WINDOWS + 16:
-                cut = sorted(rows)[-(2 * KEEP_WINDOWS + 16)]
-                for s in [s for s in rows if s < cut]:
-                    del rows[s]
-                for k in [k for k in r._parity if k[0] == layer and k[1] < cut - 16]:
-                    del r._parity[k]
-                for k in [k for k in r._mac if k[0] == layer and k[1] < cut - 16]:
-                    del r._mac[k]
-                for k in [k for k in r._recv if k[0] == layer and k[1] < cut]:
-                    del r._recv[k]
+        self.reasm.prune(2 * KEEP_WINDOWS + 16, above=4 * KEEP_WINDOWS + 16)
 
     # --- the cuer ---------------------------------------------------------------------
     def _resynthesize(self) -> None:

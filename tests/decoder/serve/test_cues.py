@@ -115,7 +115,7 @@ def test_memory_stays_bounded_over_many_windows(stream):
             tr.audio_payload(t, b)
         tr.take_new_windows()
     assert len(tr.windows) <= KEEP_WINDOWS
-    assert all(len(rows) <= 4 * KEEP_WINDOWS + 16 for rows in tr.reasm._rows.values())
+    assert all(len(tr.reasm.windows(L)) <= 4 * KEEP_WINDOWS + 16 for L in packet.LAYERS)
 
 
 def _shifted(sc, d):
