@@ -1,7 +1,7 @@
 """The live cue track: carrier bytes in, the cuer's parameters for any moment out.
 
     track = CueTrack(key)
-    track.audio_payload(local_ms, payload)       # one audio-carrier frame (time its last sample arrived)
+    track.audio_payload(local_ms, payload, start_ms)   # one audio-carrier frame (times of its last and first sample)
     track.video_payload(local_ms, counter, payload, fps)   # one video-carrier packet (the frame's time)
     track.prog_ms(local_ms) -> int | None        # programme time of a moment of the input (None: no clock yet)
     track.params_at(prog_ms) -> (29,) | None     # None: no cue window covers that moment (overlay off)
@@ -17,10 +17,21 @@ The clock, local -> programme:
   in frames k*repeat ... (``encoder.pipeline``), so the frame where counter k
   first shows is at programme time k*repeat/fps (kept modulo the K layer's
   655.36 s time wrap, then unwrapped against the last K window);
-- with the audio carrier alone, an estimate from the K layer's deadline:
-  the encoder places each K packet to arrive at most 1 s before its window
-  (as late as the carrier allows), so programme time at a packet's arrival is
-  at most its window time − 1 s; the offset is the smallest such bound seen.
+- with the audio carrier alone, exact modulo 960 ms, estimated to a whole
+  number of 960 ms: the audio carrier's frame slots lie on a grid from
+  programme time 0 (every ``AUDIO_FRAME_MS``; ``encoder.pipeline.audio_capacity``),
+  so a detected frame's start gives the offset modulo 960 ms (to the
+  detector's precision). Which multiple comes from the K layer's deadline: the
+  encoder puts a K packet's last byte in the last slot that ends by its
+  window time − 1 s when the carrier has room (``encoder.pipeline.place``),
+  so (window time − 1 s − arrival) is the offset plus a slack of 0 .. 960 ms,
+  less the lateness of a late packet, more when the carrier was full and the
+  packet went early. Each such bound is floored onto the grid and the median
+  taken. The error is therefore a whole number of slots, between the
+  smallest slack (minus a slot) and the largest: 0 on a carrier with room,
+  up to a few slots on one saturated by dense speech (``docs/serve.md``
+  has the figures measured against the video clock).
+  Without frame starts (``start_ms`` not given): the smallest bound.
 
 The cuer's parameters, per moment:
 - from the P layer when a P window covers it (the parameters the encoder sent:
@@ -38,6 +49,7 @@ kept (and the reassembler is pruned to match), so memory stays flat over hours.
 
 from __future__ import annotations
 
+import collections
 import logging
 import statistics
 import threading
@@ -45,16 +57,24 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from codec.audiomark.params import Params as AudioParams
 from codec.errors import StreamError
 from codec.stream import klayer, packet
 from codec.stream.reassembly import Reassembler
+from codec.stream.scheduler import StreamConfig
 
 log = logging.getLogger(__name__)
 
 #: windows kept for the synthesis (and in the reassembler)
 KEEP_WINDOWS = 6
-#: the encoder's look-ahead deadline: a K packet arrives at most this long before its window
-LOOKAHEAD_MS = 1000
+#: the encoder's look-ahead deadline: a K packet is in this long before its window, as late as it can
+LOOKAHEAD_MS = StreamConfig().lookahead_ms
+#: the audio carrier's frame slot (960 ms): slots start on this grid from programme time 0
+AUDIO_FRAME_MS = AudioParams().frame_samples * 1000 // AudioParams().sample_rate
+#: slack below the deadline bound a frame start may show (detector jitter, ms rounding)
+CLOCK_TOL_MS = 20
+#: audio clock bounds kept (each decoded K window's deadline bound)
+CLOCK_VOTES = 64
 #: frame rate the cuer's parameters are synthesized at
 SYNTH_FPS = 25
 #: programme time wraps (the packets' 16-bit time field, 10 ms ticks)
@@ -160,7 +180,9 @@ class CueTrack:
         self._lock = threading.Lock()
         self.plock = threading.Lock()            # callers feeding from several threads hold this
         self._offset_video: list[int] = []       # recent (programme − local) from video anchors
-        self._offset_audio: int | None = None
+        self._offset_audio: int | None = None    # smallest deadline bound (programme − local)
+        self._phases: collections.deque = collections.deque(maxlen=9)    # audio frame starts, local ms mod grid
+        self._votes: collections.deque = collections.deque(maxlen=CLOCK_VOTES)  # deadline bounds
         self._last_video_counter: int | None = None
         self.window_ms = 2000
         self.first_window_ms: int | None = None
@@ -173,8 +195,12 @@ class CueTrack:
         self.rebased = False
 
     # --- carriers ---------------------------------------------------------------------
-    def audio_payload(self, local_ms: int, payload: bytes) -> None:
+    def audio_payload(self, local_ms: int, payload: bytes, start_ms: int | None = None) -> None:
+        """One audio-carrier frame: ``local_ms`` when its last sample arrived, ``start_ms`` its first
+        (the slot grid's phase; without it the audio clock is the deadline estimate only)."""
         self.audio_frames += 1
+        if start_ms is not None:
+            self._phases.append(start_ms % AUDIO_FRAME_MS)
         for p in self.split["audio"].feed(payload):
             self._packet(p, local_ms)
 
@@ -242,6 +268,7 @@ class CueTrack:
         self._k_ref = t if self._k_ref is None else max(self._k_ref, t)
         bound = w.t_ms - LOOKAHEAD_MS - local_ms
         self._offset_audio = bound if self._offset_audio is None else min(self._offset_audio, bound)
+        self._votes.append(bound)
         with self._lock:
             self.windows[u] = w
             for old in sorted(self.windows)[:-KEEP_WINDOWS]:
@@ -356,13 +383,42 @@ class CueTrack:
         with self._lock:
             if self._offset_video:
                 return local_ms + int(statistics.median(self._offset_video))
-        if self._offset_audio is not None:
-            return local_ms + self._offset_audio
-        return None
+        off = self.audio_offset()
+        return None if off is None else local_ms + off
+
+    def audio_offset(self) -> int | None:
+        """(programme − local) ms from the audio carrier alone: on the slot grid when frame starts
+        are known, else the smallest deadline bound; None before the first K window."""
+        if self._offset_audio is None:
+            return None
+        ph = list(self._phases)
+        if not ph:
+            return self._offset_audio
+        F = AUDIO_FRAME_MS
+        d = [((x - ph[0] + F // 2) % F) - F // 2 for x in ph]       # around the first (the grid wraps)
+        phase = ph[0] + int(statistics.median(d))
+        # programme time of a frame start is a multiple of F: offset = k*F - (local start), and
+        # offset <= bound < offset + F for a packet in the last slot by its deadline; k: the median
+        cands = sorted(F * ((b + phase + CLOCK_TOL_MS) // F) - phase for b in self._votes)
+        return cands[len(cands) // 2]
 
     @property
     def clock_source(self) -> str:
-        return "video" if self._offset_video else "audio-estimate" if self._offset_audio is not None else "none"
+        if self._offset_video:
+            return "video"
+        if self._offset_audio is None:
+            return "none"
+        return "audio" if self._phases else "audio-estimate"
+
+    def clock_disagreement_ms(self) -> int | None:
+        """Audio-alone clock minus the video clock, when both are known (how far off an audio-only
+        programme would be: measured live, on the programme at hand)."""
+        with self._lock:
+            if not self._offset_video:
+                return None
+            v = int(statistics.median(self._offset_video))
+        a = self.audio_offset()
+        return None if a is None else a - v
 
     def take_new_windows(self) -> list[klayer.KWindow]:
         out, self._new = self._new, []

@@ -96,6 +96,7 @@ class Engine:
         self._synth = None
         self.windows_total = 0
         self.cuer_source = None             # where the last cuer drawn came from: "P", "K"
+        self.clock_check_ms = None          # the audio-alone clock minus the video clock, last K window
 
     # --- state ---------------------------------------------------------------------------
     def _set_state(self, s: str, why: str = "") -> None:
@@ -126,6 +127,7 @@ class Engine:
                       "connects": self.reader.connects if self.reader else 0},
             "epoch": e.n if e else 0,
             "clock": tr.clock_source if tr else "none",
+            "audio_clock_minus_video_ms": self.clock_check_ms,
             "windows_decoded": self.windows_total,
             "cuer_from": {"P": "P layer", "K": "resynthesized from K"}.get(self.cuer_source),
             "latency_ms": self.last_latency_ms,
@@ -369,14 +371,19 @@ class Engine:
             if self.stop.is_set():
                 return
             local = (e.audio_t0 or 0) + (f.start_sample + fl) * 1000 // e.sample_rate
+            start = (e.audio_t0 or 0) + f.start_sample * 1000 // e.sample_rate
             self.m.carrier_frames.labels("audio").inc()
             with tr_lock(e.track):
-                e.track.audio_payload(local, f.payload)
+                e.track.audio_payload(local, f.payload, start)
             self._windows(e)
 
     def _windows(self, e: Epoch) -> None:
         tr = e.track
         new = tr.take_new_windows()
+        d = tr.clock_disagreement_ms() if new else None
+        if d is not None:                        # what an audio-only programme's clock would be off by
+            self.m.clock_check.observe(abs(d) / 1000)
+            self.clock_check_ms = d
         for w in new:
             self.windows_total += 1
             self.m.windows.inc()

@@ -46,6 +46,10 @@ class Metrics:
         self.windows = Counter("cuecast_key_windows", "K windows decoded", registry=r)
         self.p_windows = Counter("cuecast_p_windows", "P windows received, by outcome (decoded, undecodable)",
                                  ["outcome"], registry=r)
+        self.clock_check = Histogram("cuecast_audio_clock_error_seconds", "|audio-alone clock - video clock| at "
+                                     "each K window decoded with both carriers (what an audio-only programme's "
+                                     "clock is off by)", buckets=(.005, .01, .02, .04, .1, .25, .48, 1.0, 2.0),
+                                     registry=r)
         self.cuer_from = Counter("cuecast_cuer_drawn", "cuer pictures drawn, by where their parameters came "
                                  "from (P: the P layer; K: resynthesized from the K layer)", ["source"], registry=r)
         self.render_s = Gauge("cuecast_render_seconds", "time to draw the last cuer frame", registry=r)

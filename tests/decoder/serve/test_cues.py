@@ -213,3 +213,31 @@ def test_p_windows_kept_are_bounded(human):
                 tr.audio_payload(o.end_ms, o.data)
     assert 0 < len(tr.p_windows) <= KEEP_P_WINDOWS
     assert max(tr.p_windows) > 2 * span                 # the newest are the ones kept
+
+
+@pytest.mark.parametrize("offset,start", [(7013, 3000), (-2480, 900), (655_360 - 40, 100)])
+def test_audio_alone_the_clock_is_on_the_carriers_slot_grid_within_its_bound(offset, start):
+    from encoder.pipeline import Slot, fit_k_to_audio
+    from decoder.serve.cues import AUDIO_FRAME_MS as F
+    # the encoder's own stream settings and placement into the audio mark's slots (28 bytes every
+    # 960 ms), a fifth of the slots unusable at random; speech from `start` (from 100 ms: late packets)
+    sc = _score(start=start)
+    rng = np.random.default_rng(offset % 97)
+    slots = [Slot(j * F, (j + 1) * F, 28) for j in range(sc.duration_ms // F + 8) if rng.random() > 0.2]
+    _, _, placed, frames, _ = fit_k_to_audio(sc, StreamConfig(), slots)
+    slack = [p.out.deadline_ms - p.arrival_ms for p in placed if p.out.pkt.ptype == packet.T_K and p.arrival_ms]
+    tr, plain = CueTrack(), CueTrack()
+    for s, data in zip(slots, frames):
+        if not data:
+            continue                                  # the encoder embeds no frame there
+        jitter = int(rng.integers(-3, 4))             # the detector's frame start, to a few ms
+        tr.audio_payload(s.end_ms - offset + jitter, data, s.start_ms - offset + jitter)
+        plain.audio_payload(s.end_ms - offset + jitter, data)
+    assert len(tr.take_new_windows()) >= 3
+    assert tr.clock_source == "audio" and plain.clock_source == "audio-estimate"
+    err = tr.prog_ms(0) - offset
+    # a whole number of slots (to the detector's jitter), within the packets' slack and lateness
+    assert abs(err - F * round(err / F)) <= 3, err
+    assert min(slack) - F - 3 <= err <= max(slack) + 3, (err, slack)
+    # the smallest bound alone: off by up to the worst lateness, never more than the least slack ahead
+    assert min(slack) - 10 <= plain.prog_ms(0) - offset <= max(0, min(slack)) + 10
