@@ -96,6 +96,7 @@ class Engine:
         self._synth = None
         self.windows_total = 0
         self.cuer_source = None             # where the last cuer drawn came from: "P", "K"
+        self._lat_max = 0.0
         self.clock_check_ms = None          # the audio-alone clock minus the video clock, last K window
 
     # --- state ---------------------------------------------------------------------------
@@ -544,6 +545,9 @@ class Engine:
             self.last_latency_ms = int(lat * 1000)
             self.m.latency.set(lat)
             self.m.latency_h.observe(lat)
+            if lat > self._lat_max:
+                self._lat_max = lat
+                self.m.latency_max.set(lat)
             self.m.frames_out.inc()
 
     def _lost(self) -> None:

@@ -32,7 +32,10 @@ class Metrics:
         self.latency = Gauge("cuecast_latency_seconds", "added latency of the last frame written "
                              "(decoded -> out)", registry=r)
         self.latency_h = Histogram("cuecast_frame_latency_seconds", "added latency per frame written",
-                                   buckets=(.1, .2, .3, .4, .5, .6, .8, 1.0, 1.5, 2, 5), registry=r)
+                                   buckets=(.1, .2, .3, .325, .35, .375, .4, .45, .5, .6, .7, .8, .9, 1.0, 1.5,
+                                            2, 5), registry=r)
+        self.latency_max = Gauge("cuecast_frame_latency_max_seconds", "largest added latency of a frame written "
+                                 "since start", registry=r)
         self.frames_in = Counter("cuecast_frames_in", "programme pictures decoded", registry=r)
         self.frames_out = Counter("cuecast_frames_out", "programme pictures written", registry=r)
         self.rendered = Counter("cuecast_overlay_frames_rendered", "frames that got a freshly drawn cuer",
