@@ -415,9 +415,12 @@ def clean_track(p: np.ndarray) -> np.ndarray:
 def build(models, cued: Iterable, face_only: Iterable = (), progress: Callable[[int], None] | None = None,
           meta: dict | None = None) -> Dictionary:
     """A dictionary from cued recordings (corpus 3) and face-only recordings (corpus 2)."""
+    from .kinematics import CorpusKinematics
     takes = []
+    ck = CorpusKinematics(RATE_HZ)
     for rec in cued:
         takes.append(fit_take(models, rec, True))
+        ck.add(rec.markers)
         if progress:
             progress(1)
     for rec in face_only:
@@ -429,12 +432,14 @@ def build(models, cued: Iterable, face_only: Iterable = (), progress: Callable[[
     info = dict(meta or {})
     info["models_fingerprint"] = models_fingerprint(models)
     info.update(corpus_kinematics(models, [t for t in takes if t.has_hand]))
+    info.update(ck.figures())
     return Dictionary(takes, info)
 
 
 def corpus_kinematics(models, takes, rate: int = RATE_HZ) -> dict:
     """The 99.9th percentiles of the per-frame largest marker speed and acceleration of the
-    recordings as the models reproduce them (the yardstick for joins)."""
+    fitted, cleaned tracks as the models reproduce them (``units_*``: the units' own motion, a
+    stricter yardstick than the recordings, whose figures ``kinematics.CorpusKinematics`` gives)."""
     from .warp import resample_grid
     from .kinematics import marker_kinematics
     sp, ac = [], []
@@ -444,9 +449,9 @@ def corpus_kinematics(models, takes, rate: int = RATE_HZ) -> dict:
         s, a = marker_kinematics(models.generate(p), rate)
         sp.append(s), ac.append(a)
     sp, ac = np.concatenate(sp), np.concatenate(ac)
-    return {"corpus_speed_p999_mm_s": float(np.percentile(sp, 99.9)),
-            "corpus_accel_p999_mm_s2": float(np.percentile(ac, 99.9)),
-            "corpus_speed_max_mm_s": float(sp.max()), "corpus_accel_max_mm_s2": float(ac.max())}
+    return {"units_speed_p999_mm_s": float(np.percentile(sp, 99.9)),
+            "units_accel_p999_mm_s2": float(np.percentile(ac, 99.9)),
+            "units_speed_max_mm_s": float(sp.max()), "units_accel_max_mm_s2": float(ac.max())}
 
 
 def build_reference(key: bytes | None = None, sentences=None, models=None, progress=None, out=None,
@@ -466,15 +471,18 @@ def build_reference(key: bytes | None = None, sentences=None, models=None, progr
     face_takes = [fit_take(models, r, False) for r in corpus.corpus2(key)]
     if progress:
         progress(0)
+    from .kinematics import CorpusKinematics
     takes = []
+    ck = CorpusKinematics(RATE_HZ)
     for n, rec in enumerate(corpus.corpus3(idx, key), 1):
         takes.append(fit_take(models, rec, True))
+        ck.add(rec.markers)
         if progress:
             progress(1)
         if out is not None and checkpoint_every and n % checkpoint_every == 0 and n < len(idx):
             part = dict(meta, sentences=idx[:n])
-            Dictionary(takes + face_takes, dict(part, **corpus_kinematics(models, takes))).save(out)
-    d = Dictionary(takes + face_takes, dict(meta, **corpus_kinematics(models, takes)))
+            Dictionary(takes + face_takes, dict(part, **corpus_kinematics(models, takes), **ck.figures())).save(out)
+    d = Dictionary(takes + face_takes, dict(meta, **corpus_kinematics(models, takes), **ck.figures()))
     if out is not None:
         d.save(out)
     return d

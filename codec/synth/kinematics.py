@@ -26,3 +26,30 @@ def marker_kinematics(markers, rate: int) -> tuple[np.ndarray, np.ndarray]:
     sp = np.concatenate([sp[:1], sp, sp[-1:]])
     ac = np.concatenate([ac[:1], ac, ac[-1:]])
     return sp, ac
+
+
+class CorpusKinematics:
+    """The yardstick for joins, accumulated over recordings: the per-frame largest speed and
+    acceleration of the markers *as recorded* (noise, gaps as NaN, mislabelled frames and all),
+    by the same differences at the same rate as the synthesis, pooled over all the frames of all
+    the recordings added."""
+
+    def __init__(self, rate: int):
+        self.rate = int(rate)
+        self.speed: list[np.ndarray] = []
+        self.accel: list[np.ndarray] = []
+
+    def add(self, markers) -> None:
+        sp, ac = marker_kinematics(markers, self.rate)
+        ok = np.isfinite(sp) & np.isfinite(ac)
+        self.speed.append(sp[ok])
+        self.accel.append(ac[ok])
+
+    def figures(self) -> dict:
+        sp, ac = np.concatenate(self.speed), np.concatenate(self.accel)
+        return {"corpus_speed_p999_mm_s": float(np.percentile(sp, 99.9)),
+                "corpus_accel_p999_mm_s2": float(np.percentile(ac, 99.9)),
+                "corpus_speed_max_mm_s": float(sp.max()), "corpus_accel_max_mm_s2": float(ac.max()),
+                "corpus_frames": int(len(sp)), "corpus_sentences": len(self.speed),
+                "corpus_kinematics": "recorded markers, pooled over all frames of all corpus 3 sentences, "
+                                     f"central differences at {self.rate} Hz, largest over the visible markers"}

@@ -31,13 +31,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import chart
-from ..cuer import N_PARAMS, PARAM_SLICES
+from ..cuer import N_PARAMS, PARAM_SLICES, RATE_HZ
 from ..errors import InputError
 from ..score import KeyGesture, Score
 from . import dictionary as D
 from .select import Selector
+from .limit import Report, limit as kinematic_limit
 from .smooth import anticipatory, jumps, path_progress, ramp
-from .warp import anchors, monotone_map, resample_grid
+from .warp import anchors, monotone_map, resample_grid, spread_map, spread_weight
 
 #: the hand leaves rest this long before the first key's onset, and rests this long after the end
 LEAD_REST_MS = 350
@@ -103,7 +104,7 @@ class Synthesizer:
     """Settings in the constructor, data to the method (see the module doc)."""
 
     def __init__(self, models=None, dictionary: D.Dictionary | None = None, ramp: str = "path",
-                 onset_weight: float = 0.0):
+                 onset_weight: float = 0.0, spread: bool = True, limit: bool = True):
         if dictionary is None:
             dictionary = D.load()
         D.check_models(dictionary, models)
@@ -112,6 +113,9 @@ class Synthesizer:
         self.sel = Selector(dictionary)
         self.ramp = ramp
         self.onset_weight = float(onset_weight)
+        self.spread = bool(spread)
+        self.limit = bool(limit)
+        self.last_limit: Report | None = None
 
     def synthesize(self, score: Score, fps: int = 120, smooth: bool = True, end_ms: int | None = None) -> Tracks:
         if not isinstance(fps, (int, np.integer)) or fps <= 0 or fps > 1000:
@@ -123,6 +127,12 @@ class Synthesizer:
                          + [k.shape_target_ms + TAIL_MS for k in keys[-1:]])
         n = int(end_ms) * int(fps) // 1000 + 1
         t = np.arange(n, dtype=float) * (1000.0 / fps)
+        limits = self._limits() if smooth else None
+        if limits is not None and fps != RATE_HZ:
+            # the kinematic limit is applied at the analysis rate; other rates read that motion
+            ref = self.synthesize(score, RATE_HZ, smooth, end_ms)
+            params = resample_grid(ref.params, t, 1000.0 / RATE_HZ)
+            return Tracks(int(fps), params, ref.keys, ref.dikeys, ref.diphones)
         params = np.zeros((n, N_PARAMS))
         dk_log: list[tuple[str, str]] = []
         if len(keys) >= 2:
@@ -145,7 +155,7 @@ class Synthesizer:
                         continue
                     r = self._realization(choices[i].wanted[0], which)
                     targets.append(None if r is None else resample_grid(self.d.takes[r[0]].params[:, cols], np.array([r[1]]))[0])
-                params[:, cols] = self._concatenate(segs, cols, t, smooth, targets)
+                params[:, cols] = self._concatenate(segs, cols, t, smooth, targets, spread=self.spread)
         else:                       # no keys: the hand and head hold the rest position
             params[:, np.r_[0:22]] = self.d.placement_rest_row()[np.r_[0:22]]
         # face: diphones between phoneme middles
@@ -165,7 +175,23 @@ class Synthesizer:
             dp_log = [(f"{c.wanted[0]}{c.wanted[1]}", f"{c.used[0]}{c.used[1]}") for c in choices]
         else:
             params[:, FACE_COLS] = self.d.neutral_face()
+        if limits is not None:
+            from ..cuer.fitting import single_thread
+            rep = Report()
+            with single_thread():
+                params = kinematic_limit(params, RATE_HZ, self.models.generate, limits[0], limits[1], report=rep)
+            self.last_limit = rep
         return Tracks(int(fps), params, keys, dk_log, dp_log)
+
+    def _limits(self) -> tuple[float, float] | None:
+        """(speed, acceleration) the markers must stay within, or None (no models, no corpus figures,
+        or the limit switched off)."""
+        if not self.limit or self.models is None:
+            return None
+        sp, ac = self.d.meta.get("corpus_speed_p999_mm_s"), self.d.meta.get("corpus_accel_p999_mm_s2")
+        if not sp or not ac:
+            return None
+        return float(sp), float(ac)
 
     def _realization(self, key, which: str):
         """(take, ms) of a recorded target of `key`: the start of the first dikey leaving it, else the
@@ -181,7 +207,7 @@ class Synthesizer:
                 return u.take, (u.shape_ms if which == "shape" else u.place_ms)[2]
         return None
 
-    def _concatenate(self, segs, cols, t, smooth: bool, targets=None) -> np.ndarray:
+    def _concatenate(self, segs, cols, t, smooth: bool, targets=None, spread: bool = False) -> np.ndarray:
         """Warp each unit onto its score span, put them end to end at the targets, smooth the joins.
 
         Smoothing is the anticipatory correction (smooth.py), then a short cross-fade of
@@ -198,15 +224,18 @@ class Synthesizer:
         starts = np.empty((k, len(cols)))
         ends = np.empty((k, len(cols)))
         warps = []
+        sd = self.d.param_sd[cols]
         for i, (take, u_ms, s_ms, _, _) in enumerate(segs):
             tk = self.d.takes[take].params[:, cols]
             ua, sa = anchors(u_ms, (bounds[i], s_ms[1], bounds[i + 1]), self.onset_weight)
+            beta = spread_weight(ua[-1] - ua[0], sa[-1] - sa[0]) if spread else 0.0
+            g, g0, g1 = spread_map(tk, ua[0], ua[-1], sd, beta)
             sel = seg == i
             if np.any(sel):
-                out[sel] = resample_grid(tk, monotone_map(ua, sa, t[sel]))
+                out[sel] = resample_grid(tk, g(monotone_map(ua, sa, t[sel])))
             se = resample_grid(tk, np.array([ua[0], ua[-1]]))
             starts[i], ends[i] = se[0], se[1]
-            warps.append((tk, ua, sa))
+            warps.append((tk, ua, sa, g0, g1))
         if not smooth:
             return out
         ej, sj = jumps(starts, ends, [s[3] for s in segs], [s[4] for s in segs], targets)
@@ -225,10 +254,10 @@ class Synthesizer:
             if hi <= lo:
                 continue
             tt = t[lo:hi]
-            tp, up, sp = warps[i - 1]
-            tn, un, sn = warps[i]
-            slope_p = (up[-1] - up[-2]) / (sp[-1] - sp[-2])
-            slope_n = (un[1] - un[0]) / (sn[1] - sn[0])
+            tp, up, sp, _, gp = warps[i - 1]
+            tn, un, sn, gn, _ = warps[i]
+            slope_p = gp * (up[-1] - up[-2]) / (sp[-1] - sp[-2])
+            slope_n = gn * (un[1] - un[0]) / (sn[1] - sn[0])
             before = tt < b
             prev = out[lo:hi].copy()
             nxt = out[lo:hi].copy()

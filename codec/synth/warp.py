@@ -19,11 +19,12 @@ import numpy as np
 from .dictionary import STEP_MS
 
 
-def resample_grid(params: np.ndarray, t_ms) -> np.ndarray:
-    """Catmull-Rom read of rows sampled every STEP_MS from 0 at times t_ms (clamped to the ends)."""
+def resample_grid(params: np.ndarray, t_ms, step_ms: float = STEP_MS) -> np.ndarray:
+    """Catmull-Rom read of rows sampled every step_ms (default STEP_MS) from 0 at times t_ms
+    (clamped to the ends)."""
     p = np.asarray(params, float)
     n = len(p)
-    x = np.clip(np.asarray(t_ms, float) / STEP_MS, 0.0, n - 1.0)
+    x = np.clip(np.asarray(t_ms, float) / step_ms, 0.0, n - 1.0)
     i = np.minimum(np.floor(x).astype(np.int64), n - 2)
     f = (x - i)[:, None]
     p1 = p[i]
@@ -94,3 +95,52 @@ def anchors(unit_ms, score_ms, onset_weight: float = 0.0, min_gap: float = 1.0):
     if not (s0 + min_gap < m < s1 - min_gap):
         return [u0, u1], [s0, s1]
     return [u0, um, u1], [s0, m, s1]
+
+
+#: compression (unit duration / score span) from which a dikey's transition is spread over the
+#: whole span, and at which it is spread fully (the holds at the targets are given up first)
+SPREAD_FROM = 1.0
+SPREAD_FULL = 2.0
+#: the path length the hold parts of a unit keep when spread (share of the whole path per unit time)
+SPREAD_FLOOR = 0.03
+#: unit time step (ms) of the path-length table
+SPREAD_STEP_MS = 5.0
+
+
+def minimum_jerk(s):
+    s = np.clip(np.asarray(s, float), 0.0, 1.0)
+    return s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
+
+
+def spread_weight(unit_ms: float, span_ms: float) -> float:
+    """0 (keep the recorded dynamics) .. 1 (spread fully) from the compression unit_ms / span_ms."""
+    k = float(unit_ms) / max(float(span_ms), 1.0)
+    return float(min(max((k - SPREAD_FROM) / (SPREAD_FULL - SPREAD_FROM), 0.0), 1.0))
+
+
+def spread_map(params: np.ndarray, u0: float, u1: float, sd, beta: float):
+    """A monotone map g of take time [u0, u1] onto itself that spreads a compressed unit's motion
+    over its whole span: g(u) = (1 - beta) u + beta L^-1(minimum_jerk((u - u0) / (u1 - u0))),
+    L the unit's cumulative path length (parameters in standard deviations), so that with
+    beta = 1 the path is travelled with a minimum-jerk speed profile over the span and the holds
+    at the targets are given up. Returns (g, slope at u0, slope at u1); g(u0) = u0, g(u1) = u1."""
+    if beta <= 0.0 or u1 - u0 < 2 * SPREAD_STEP_MS:
+        return (lambda u: np.asarray(u, float)), 1.0, 1.0
+    n = max(2, int(np.ceil((u1 - u0) / SPREAD_STEP_MS)) + 1)
+    uu = u0 + (u1 - u0) * np.arange(n) / (n - 1)
+    v = resample_grid(params, uu) / np.asarray(sd, float)
+    dv = v[1:] - v[:-1]
+    step = np.sqrt(np.sum(dv * dv, -1))
+    total = float(np.sum(step))
+    if total <= 1e-9:
+        return (lambda u: np.asarray(u, float)), 1.0, 1.0
+    lam = np.concatenate([[0.0], np.cumsum(step + SPREAD_FLOOR * total / (n - 1))])
+    lam = lam / lam[-1]
+
+    def g(u):
+        u = np.asarray(u, float)
+        s = (u - u0) / (u1 - u0)
+        inv = np.interp(minimum_jerk(s), lam, uu)
+        return np.where((s > 0.0) & (s < 1.0), (1.0 - beta) * u + beta * inv, u)
+
+    return g, 1.0 - beta, 1.0 - beta

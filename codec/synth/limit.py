@@ -1,0 +1,136 @@
+"""Kinematic limit: undershoot where the synthesis would move faster than the corpus cuer.
+
+input:  parameter tracks (n, 29) at 120 Hz, the models (parameters -> markers),
+        the largest marker speed (mm/s) and acceleration (mm/s^2) allowed;
+output: the tracks, low-passed in time only around the frames where the
+        markers' speed or acceleration (``kinematics.marker_kinematics``, the
+        yardstick of the bench) would exceed the limits, and only as much as
+        needed: the hand then undershoots a target it has no time to reach,
+        as a human cuer does at a fast rate, instead of jumping to it.
+
+Where the score leaves a dikey less time than any recorded motion took
+(a lone consonant's key 40 ms after the previous target at a TV tempo), no
+warp can keep the speed down and still stop on both targets: the smoothing
+level (a Gaussian of LEVEL_MS more standard deviation per level) is raised
+step by step over the offending frames, with a cosine taper of TAPER_MS on
+either side, until the markers are within the limits or MAX_LEVEL is
+reached.
+
+Determinism: the markers (BLAS) only decide *where* and *how much* to
+smooth, through comparisons with the limits, a margin away from them; the
+smoothing itself is elementwise float64 (explicit taps, no np.convolve,
+which calls BLAS dot), so the same inputs give the same bytes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .kinematics import marker_kinematics
+
+#: the smoothing level's step: each level adds this much standard deviation (ms) to the Gaussian
+LEVEL_MS = 5.0
+MAX_LEVEL = 16
+#: a raised level covers the offending frames plus the Gaussian's reach, then tapers off over this
+TAPER_MS = 80.0
+#: aim this far below the limits (share of them)
+MARGIN = 0.97
+MAX_ROUNDS = 24
+
+
+def gaussian(params: np.ndarray, sigma_frames: float) -> np.ndarray:
+    """Gaussian low-pass along time, the ends held (explicit taps: elementwise, deterministic)."""
+    p = np.asarray(params, float)
+    if sigma_frames <= 0.0 or len(p) < 2:
+        return p.copy()
+    r = max(1, int(math.ceil(3.0 * sigma_frames)))
+    w = [math.exp(-0.5 * (k / sigma_frames) ** 2) for k in range(-r, r + 1)]
+    tot = math.fsum(w)
+    w = [x / tot for x in w]
+    n = len(p)
+    pad = np.concatenate([np.repeat(p[:1], r, 0), p, np.repeat(p[-1:], r, 0)])
+    out = w[0] * pad[0:n]
+    for k in range(1, 2 * r + 1):
+        out = out + w[k] * pad[k:k + n]
+    return out
+
+
+def _taper(n: int, a: int, b: int, reach: int, taper: int) -> np.ndarray:
+    """1 on [a - reach, b + reach], falling to 0 by a raised cosine over `taper` frames either side."""
+    i = np.arange(n, dtype=float)
+    lo, hi = a - reach, b + reach
+    d = np.maximum(np.maximum(lo - i, i - hi), 0.0)
+    return np.where(d >= taper, 0.0, 0.5 + 0.5 * np.cos(np.pi * np.minimum(d / max(taper, 1), 1.0)))
+
+
+class Report:
+    def __init__(self):
+        self.rounds = 0
+        self.frames_smoothed = 0
+        self.max_level = 0.0
+        self.within = True
+
+
+def limit(params: np.ndarray, rate: int, generate, speed_max: float, accel_max: float,
+          margin: float = MARGIN, max_level: int = MAX_LEVEL, report: Report | None = None) -> np.ndarray:
+    """The tracks with the least smoothing (in levels) that keeps the markers within the limits."""
+    p0 = np.asarray(params, float)
+    n = len(p0)
+    rep = report if report is not None else Report()
+    if n < 3:
+        return p0.copy()
+    vmax, amax = margin * float(speed_max), margin * float(accel_max)
+    step = 1000.0 / rate
+    taper = int(round(TAPER_MS / step))
+    levels: dict[int, np.ndarray] = {0: p0}
+
+    def level(k: int) -> np.ndarray:
+        if k not in levels:
+            levels[k] = gaussian(p0, k * LEVEL_MS / step)
+        return levels[k]
+
+    lev = np.zeros(n)
+    out = p0
+    m = np.asarray(generate(out), float)
+    for rnd in range(MAX_ROUNDS):
+        sp, ac = marker_kinematics(m, rate)
+        bad = (sp > vmax) | (ac > amax)
+        if not np.any(bad):
+            break
+        rep.rounds = rnd + 1
+        idx = np.nonzero(bad)[0]
+        # runs of offending frames (closer than the taper: one run)
+        cuts = np.nonzero(np.diff(idx) > taper)[0]
+        runs = zip(np.r_[idx[0], idx[cuts + 1]], np.r_[idx[cuts], idx[-1]])
+        new = lev.copy()
+        raised = False
+        for a, b in runs:
+            cur = float(lev[a:b + 1].max())
+            if cur >= max_level:
+                continue
+            want = min(float(max_level), math.floor(cur) + 1.0)
+            reach = int(math.ceil(3.0 * want * LEVEL_MS / step)) + 1
+            new = np.maximum(new, want * _taper(n, int(a), int(b), reach, taper))
+            raised = True
+        if not raised:
+            break
+        lev = new
+        lo = np.floor(lev).astype(np.int64)
+        frac = (lev - lo)[:, None]
+        nxt = np.empty_like(p0)
+        for k in np.unique(lo).tolist():
+            sel = lo == k
+            a_, b_ = level(k), level(k + 1) if k < max_level else level(k)
+            nxt[sel] = (1.0 - frac[sel]) * a_[sel] + frac[sel] * b_[sel]
+        changed = np.nonzero(np.any(nxt != out, 1))[0]
+        out = nxt
+        if len(changed):
+            m = m.copy()
+            m[changed] = generate(out[changed])
+    sp, ac = marker_kinematics(m, rate)
+    rep.within = bool(np.all(sp <= float(speed_max)) and np.all(ac <= float(accel_max)))
+    rep.frames_smoothed = int(np.count_nonzero(lev > 0))
+    rep.max_level = float(lev.max())
+    return out
