@@ -37,7 +37,7 @@ from ..rng import DEFAULT_KEY, generator
 from . import mdct
 from .convcode import conv_decode_soft, conv_encode
 from .params import Params
-from .psycho import ShapingModel
+from .psycho import MarkBudget, ShapingModel
 
 
 @dataclass(frozen=True)
@@ -109,6 +109,7 @@ class AudioModem:
         self._up, self._down = r.numerator, r.denominator
         self.model = ShapingModel(p.hop, p.sample_rate, p.pre_rise_db, tonal_sfm_db=p.tonal_sfm_db,
                                   n_bins=p.analysis_bins)
+        self.budget = MarkBudget(p.hop, p.sample_rate, p.analysis_bins)
         self._tables()
 
     # ---------------------------------------------------------------- tables from the key
@@ -260,8 +261,16 @@ class AudioModem:
     def _slot_usable(self, x48: np.ndarray, slot: int):
         p = self.params
         t0 = 1 + slot * p.frame_hops
-        X, S, M = self._analyse(x48, t0, p.frame_hops, mask=True)
-        W = self._slot_weights(S, M)
+        if p.mask_mode == "model2":
+            X, S, _ = self._analyse(x48, t0, p.frame_hops)
+            W = (S >= 2.0 * 10 ** (p.silence_db / 10)).astype(np.float64)
+        else:
+            X, S, M = self._analyse(x48, t0, p.frame_hops, mask=True)
+            W = self._slot_weights(S, M)
+        if p.mask_mode == "model2":
+            # the largest move of each coefficient (normalised units) the meter's threshold allows
+            cap = self.budget.caps(x48, t0, p.frame_hops) * 10 ** (p.mask_margin_db / 10)
+            W = np.where(W > 0, np.sqrt(cap / S), 0.0)
         ok_s, ok_d = self._active(W)
         share = (ok_s.sum() + ok_d.sum()) / (ok_s.size + ok_d.size)
         return bool(share >= p.usable_share and self._loud_enough(X)), (X, S, W, ok_s, ok_d)
@@ -285,9 +294,15 @@ class AudioModem:
 
     def _active(self, W: np.ndarray):
         p = self.params
+        h = np.arange(p.frame_hops)[:, None, None]
+        if p.mask_mode == "model2":
+            # W is the largest |move| per coefficient: a bit can be moved by at most sum |u| W;
+            # the share of hosts whose distance to the lattice (uniform on [0, delta/2]) it covers
+            gs = (W[:, self.sync_bins] * np.abs(self.sync_u)).sum(axis=1)
+            gd = (W[h, self.data_bins] * np.abs(self.data_u)).sum(axis=2)
+            return np.minimum(1.0, 2 * gs / self.delta_sync), np.minimum(1.0, 2 * gd / self.delta)
         ws = W[:, self.sync_bins]                                   # (F, S)
         es = (ws * self.sync_u ** 2).sum(axis=1)
-        h = np.arange(p.frame_hops)[:, None, None]
         wd = W[h, self.data_bins]                                   # (F, nb, L)
         ed = (wd * self.data_u ** 2).sum(axis=2)
         return self._completeness(es), self._completeness(ed)
@@ -355,8 +370,22 @@ class AudioModem:
         F = p.frame_hops
         sc = np.sqrt(S)
         dC = np.zeros_like(C)
-        # sync
+        h = np.arange(F)[:, None, None]
+        bins = self.data_bins
         sb = self.sync_bins
+        if p.mask_mode == "model2":
+            # informed: each bit moved to its lattice point with the least energy that keeps every
+            # coefficient within its cap (water-filling along u), or as far as the caps allow
+            v = C[:, sb] / sc[:, sb]
+            pr = v @ self.sync_u
+            d = _quantize(pr, self.sync_word, self.delta_sync, self.sync_dither) - pr
+            dC[:, sb] += _move(self.sync_u[None, :], W[:, sb], d) * sc[:, sb]
+            v = C[h, bins] / sc[h, bins]
+            pr = (v * self.data_u).sum(axis=2)
+            d = _quantize(pr, raw, self.delta, self.data_dither) - pr
+            np.add.at(dC, (np.broadcast_to(h, bins.shape), bins), _move(self.data_u, W[h, bins], d) * sc[h, bins])
+            return dC
+        # sync
         v = C[:, sb] / sc[:, sb]
         a = W[:, sb] * self.sync_u
         e = (a * self.sync_u).sum(axis=1)
@@ -365,8 +394,6 @@ class AudioModem:
         step = (q - pr) / np.maximum(e, p.min_active)
         dC[:, sb] += step[:, None] * a * sc[:, sb]
         # data
-        h = np.arange(F)[:, None, None]
-        bins = self.data_bins
         v = C[h, bins] / sc[h, bins]
         a = W[h, bins] * self.data_u
         e = (a * self.data_u).sum(axis=2)
@@ -517,6 +544,34 @@ class AudioModem:
         if data is None:
             return None
         return DetectedFrame(q, data, score, err)
+
+
+def _move(u: np.ndarray, cmax: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """The least-energy change x (..., L) with <x, u> = d and |x| <= cmax, or the largest move if none.
+
+    x_k = sign(d) clip(lam |u_k|, 0, cmax_k) sign(u_k): the move along u, water-filled under
+    the caps; lam solves g(lam) = sum_k |u_k| min(lam |u_k|, cmax_k) = |d| (g piecewise linear
+    with breakpoints cmax_k / |u_k|).
+    """
+    u = np.broadcast_to(u, cmax.shape)
+    au = np.abs(u) + 1e-30
+    bp = cmax / au                                        # breakpoints
+    order = np.argsort(bp, axis=-1)
+    bps = np.take_along_axis(bp, order, -1)
+    aus = np.take_along_axis(au, order, -1)
+    cms = np.take_along_axis(cmax, order, -1)
+    # at lam = bps[m]: saturated k < m contribute |u| cmax, the rest lam u^2
+    sat = np.cumsum(aus * cms, -1) - aus * cms            # sum over k < m
+    rest = np.cumsum((aus ** 2)[..., ::-1], -1)[..., ::-1]  # sum over k >= m
+    g = sat + bps * rest
+    ad = np.abs(d)[..., None]
+    m = np.minimum((g < ad).sum(-1, keepdims=True), u.shape[-1] - 1)
+    s_m = np.take_along_axis(sat, m, -1)
+    r_m = np.take_along_axis(rest, m, -1)
+    full = (g[..., -1:] < ad)
+    lam = np.where(full, np.inf, (ad - s_m) / np.maximum(r_m, 1e-30))
+    x = np.minimum(lam * au, cmax)
+    return x * np.sign(u) * np.sign(d)[..., None]
 
 
 def _quantize(pr: np.ndarray, bits: np.ndarray, delta: float, dither) -> np.ndarray:

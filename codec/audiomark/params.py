@@ -39,23 +39,28 @@ class Params:
     # strength: mark energy per coefficient relative to the local spread energy S
     # (both sides normalise by S); the embedder lowers it where the masking
     # threshold M is below strength + mask_margin (weights, receiver-blind)
-    strength_db: float = -17.0
-    sync_strength_db: float = -17.0
-    mask_margin_db: float = 0.0
+    strength_db: float = -18.0
+    sync_strength_db: float = -18.0
+    # "model2" mode: how far above the meter's threshold a coefficient may go (dB); 0 = masked by
+    # construction (and lost to AAC 96k), see docs/audiomark.md for the trade-off
+    mask_margin_db: float = 10.0
     # "temporal": the strength is fixed re S and lowered only where the next or
     # previous frame is much quieter (pre-echo); "tonal": also kept under the
     # embedder's tonality-dependent threshold (quieter, far less capacity)
-    mask_mode: str = "temporal"
+    # "model2" (default): every coefficient capped by the meter's own model-2 threshold
+    # (psycho.MarkBudget, + mask_margin_db), each bit moved with the least energy under the caps
+    mask_mode: str = "model2"
     tonal_sfm_db: float = -30.0   # local flatness taken as fully tonal (shaping model, "tonal" mode)
     pre_rise_db: float = 10.0
     # no mark where the host's local power per bin is below this (dB re the
     # per-bin power of full-scale white noise): "nothing added to silence"
     silence_db: float = -85.0
-    # a bit whose spreading energy on active (weighted) bins is e is moved
-    # min(1, e / min_active) of the way to its lattice point; a frame is usable
-    # if that fraction, averaged over its bits, reaches usable_share
+    # "model2": a bit whose caps allow a move of g (sum |u| W) reaches its lattice point for a
+    # share min(1, 2g / delta) of hosts; other modes: a bit whose spreading energy on active
+    # (weighted) bins is e is moved min(1, e / min_active) of the way; a frame is usable
+    # if that share, averaged over its bits, reaches usable_share
     min_active: float = 0.5
-    usable_share: float = 0.95
+    usable_share: float = 0.6
     # and only if the quietest fifth of it (107 ms blocks) reaches this band level (dBFS, 0.2-4.3 kHz):
     # the embedder's rule for "quiet passages carry nothing" (programmes at -23 LUFS)
     quiet_db: float = -49.0

@@ -176,33 +176,74 @@ class NMRResult:
                 "mean_nmr_db": self.mean_db}
 
 
-def _meter(host: np.ndarray, mark: np.ndarray, sr: int, nfft: int, model: str = "model2"):
+def _frames_fft(x: np.ndarray, nfft: int):
     hop = nfft // 4
     win = np.hanning(nfft)
-    n = max(0, (len(host) - nfft) // hop + 1)
-    if n == 0:
-        return np.zeros((0, 25)), np.zeros((0, 25), bool), np.zeros((0, 25), bool)
+    n = max(0, (len(x) - nfft) // hop + 1)
     idx = np.arange(nfft)[None, :] + hop * np.arange(n)[:, None]
-    # power spectra scaled so a full-scale sine peaks at 0 dB re full scale
-    norm = (np.sum(win) / 2.0) ** 2
-    Ph = np.abs(np.fft.rfft(host[idx] * win, axis=1)) ** 2 / norm
-    Pm = np.abs(np.fft.rfft(mark[idx] * win, axis=1)) ** 2 / norm
+    return np.fft.rfft(x[idx] * win, axis=1) if n else np.zeros((0, nfft // 2 + 1), complex), win
+
+
+@lru_cache(maxsize=8)
+def _bands(nfft: int, sr: int):
+    """Band of each FFT line (-1 outside), whether a band has lines, the spreading and ATH per band."""
     f = np.fft.rfftfreq(nfft, 1.0 / sr)
     edges = np.array(ZWICKER_EDGES_HZ, dtype=np.float64)
     band = np.searchsorted(edges, f, side="right") - 1
     valid = (band >= 0) & (band < 25) & (f <= min(sr / 2, edges[-1]))
+    band = np.where(valid, band, -1)
     B = 25
-    Eh = np.zeros((n, B))
-    Em = np.zeros((n, B))
-    for b in range(B):
-        sel = valid & (band == b)
-        if sel.any():
-            Eh[:, b] = Ph[:, sel].sum(axis=1)
-            Em[:, b] = Pm[:, sel].sum(axis=1)
-    has_bins = np.array([np.any(valid & (band == b)) for b in range(B)])
+    has_bins = np.array([np.any(band == b) for b in range(B)])
     zc = bark((edges[:-1] + edges[1:]) / 2)
     S = 10.0 ** (schroeder_db(zc[:, None] - zc[None, :]) / 10.0)
-    S = S / S.sum(axis=1, keepdims=True) * 1.0  # renormalised per maskee
+    S = S / S.sum(axis=1, keepdims=True)   # renormalised per maskee (model 2's rnorm)
+    # absolute threshold of hearing per band: the sum of its lines' thresholds
+    ath = np.zeros(B)
+    for b in range(B):
+        s_ = band == b
+        if s_.any():
+            ath[b] = np.sum(10.0 ** ((ath_db_spl(f[s_]) - FULL_SCALE_DB_SPL) / 10.0))
+    return f, band, has_bins, S, ath, zc
+
+
+def _band_sum(P: np.ndarray, band: np.ndarray, B: int = 25) -> np.ndarray:
+    """(frames, lines) -> (frames, B): sum over each band's lines (bands are runs of lines)."""
+    out = np.zeros((P.shape[0], B))
+    sel = np.flatnonzero(band >= 0)
+    if len(sel) == 0:
+        return out
+    b = band[sel]
+    starts = np.flatnonzero(np.r_[True, b[1:] != b[:-1]])
+    out[:, b[starts]] = np.add.reduceat(P[:, sel], starts, axis=1)
+    return out
+
+
+def masking_threshold(host: np.ndarray, sr: int, nfft: int, model: str = "model2", fmax: float | None = None):
+    """The host's masking threshold per critical band and frame.
+
+    input: mono host, rate, FFT length (Hann window, hop nfft/4).
+    output: (T, Eh, live): T (frames, 25) the threshold as band power (a
+    full-scale sine peaks at 0 dB in one line), Eh the host's band power,
+    live (frames, 25) the band-frames that count (host not silent, band has
+    lines). Frame j covers samples [j nfft/4, j nfft/4 + nfft).
+    fmax: lines above it are left out (the embedder's shortcut for the bands
+    it marks: maskers more than 2 Bark above a band add < 0.1 dB to its
+    threshold; the meter never sets it). With it, T is valid only for bands
+    well below fmax.
+    """
+    Xc, win = _frames_fft(np.asarray(host, dtype=np.float64), nfft)
+    f, band, has_bins, S, ath, zc = _bands(nfft, sr)
+    if fmax is not None:
+        nl = int(np.searchsorted(f, fmax, side="right"))
+        Xc, f, band = Xc[:, :nl], f[:nl], band[:nl]
+    n = Xc.shape[0]
+    B = 25
+    if n == 0:
+        z = np.zeros((0, B))
+        return z, z, z.astype(bool)
+    norm = (np.sum(win) / 2.0) ** 2
+    Ph = (Xc.real ** 2 + Xc.imag ** 2) / norm
+    Eh = _band_sum(Ph, band)
     C = Eh @ S.T
     if model == "johnston":
         # Johnston (1988): tonality from the whole-frame flatness up to 16 kHz, O = a(14.5 + z) + (1 - a)5.5
@@ -212,35 +253,35 @@ def _meter(host: np.ndarray, mark: np.ndarray, sr: int, nfft: int, model: str = 
         a = np.clip(sfm_db / -60.0, 0.0, 1.0)[:, None]
         O = a * (14.5 + zc[None, :]) + (1.0 - a) * 5.5
     else:
-        # ISO/IEC 11172-3 psychoacoustic model 2 (and the AAC model): unpredictability of each
-        # line from the two previous frames, tonality t = -0.299 - 0.43 ln(c), energy-weighted
-        # per band; O = t TMN + (1 - t) NMT with TMN = 18 dB, NMT = 6 dB
-        Xc = np.fft.rfft(host[idx] * win, axis=1)
-        r, ph = np.abs(Xc), np.angle(Xc)
-        rp = np.empty_like(r)
-        pp = np.empty_like(ph)
-        rp[2:] = 2 * r[1:-1] - r[:-2]
-        pp[2:] = 2 * ph[1:-1] - ph[:-2]
-        rp[:2], pp[:2] = r[:2], ph[:2]
-        num = np.abs(r * np.exp(1j * ph) - np.abs(rp) * np.exp(1j * pp))
-        c = num / (r + np.abs(rp) + 1e-20)
-        tl = np.clip(-0.299 - 0.43 * np.log(np.maximum(c, 1e-6)), 0.0, 1.0)
-        tb = np.zeros((n, B))
-        for b in range(B):
-            sel = valid & (band == b)
-            if sel.any():
-                tb[:, b] = (Ph[:, sel] * tl[:, sel]).sum(axis=1) / (Ph[:, sel].sum(axis=1) + 1e-30)
+        # ISO/IEC 11172-3 psychoacoustic model 2: the unpredictability c of each line, predicted
+        # from the two previous blocks (half a block and a whole block earlier, as the standard's
+        # granules are), energy-weighted and spread like the energy (ct / ecb), then the tonality
+        # tb = -0.299 - 0.43 ln(cb) and the offset O = tb TMN + (1 - tb) NMT, TMN = 18 dB, NMT = 6 dB
+        r = np.sqrt(Xc.real ** 2 + Xc.imag ** 2)
+        e = Xc / np.maximum(r, 1e-30)                 # unit phasors
+        k = 2                                   # frames are nfft/4 apart: previous blocks at -2, -4
+        c = np.ones_like(r)                     # no history: taken as noise
+        rp = np.abs(2 * r[k:-k] - r[:-2 * k])
+        pred = rp * e[k:-k] ** 2 * np.conj(e[:-2 * k])   # |r| at 2 r1 - r0, phase 2 phi1 - phi0
+        c[2 * k:] = np.abs(Xc[2 * k:] - pred) / (r[2 * k:] + rp + 1e-20)
+        ct = _band_sum(Ph * c, band) @ S.T
+        cb = ct / (C + 1e-30)
+        tb = np.clip(-0.299 - 0.43 * np.log(np.maximum(cb, 1e-6)), 0.0, 1.0)
         O = tb * 18.0 + (1.0 - tb) * 6.0
-    T = C * 10.0 ** (-O / 10.0)
-    # absolute threshold of hearing, per band: its minimum over the band's bins, times bins
-    ath = np.zeros(B)
-    for b in range(B):
-        s_ = valid & (band == b)
-        if s_.any():
-            ath[b] = np.sum(10.0 ** ((ath_db_spl(f[s_]) - FULL_SCALE_DB_SPL) / 10.0))
-    T = np.maximum(T, ath[None, :])
-    nmr = 10.0 * np.log10((Em + 1e-30) / (T + 1e-30))
+    T = np.maximum(C * 10.0 ** (-O / 10.0), ath[None, :])
     live = (Eh.sum(axis=1) > 1e-12)[:, None] & has_bins[None, :]
+    return T, Eh, live
+
+
+def _meter(host: np.ndarray, mark: np.ndarray, sr: int, nfft: int, model: str = "model2"):
+    T, _, live = masking_threshold(host, sr, nfft, model)
+    if len(T) == 0:
+        return np.zeros((0, 25)), live, live
+    Xm, win = _frames_fft(np.asarray(mark, dtype=np.float64), nfft)
+    norm = (np.sum(win) / 2.0) ** 2
+    _, band, *_ = _bands(nfft, sr)
+    Em = _band_sum((Xm.real ** 2 + Xm.imag ** 2) / norm, band)
+    nmr = 10.0 * np.log10((Em + 1e-30) / (T + 1e-30))
     active = live & (Em > 1e-14)
     return nmr, live, active
 
@@ -285,3 +326,110 @@ def segmental_snr(host: np.ndarray, marked: np.ndarray, sample_rate: int, frame_
         return float("nan"), float("nan")
     snr = 10 * np.log10(h[live] / (e[live] + 1e-30))
     return float(np.mean(np.clip(snr, -10, 35))), float(np.median(snr))
+
+
+# ---------------------------------------------------------------- the mark's budget (embedder)
+
+@lru_cache(maxsize=8)
+def _overlap(N: int, n: int):
+    """How much of a meter block (Hann n, hop n/4) each MCLT hop (sine window 2N, hop N) fills.
+
+    output: (offsets, gamma) for the blocks that overlap a hop: block i starts
+    at offsets[i] samples after the hop's window start; gamma[i] is the share
+    of that block's budget the hop may take: alpha^-1/2 / sum alpha'^1/2 over
+    the hops overlapping the block, where alpha is the block's (Hann^2-weighted)
+    share of the hop's window^2 (the alphas of a block sum to 1, so a block's
+    mark power stays within its threshold when every hop keeps to its share).
+    """
+    q = n // 4
+    h2 = np.hanning(n) ** 2
+    w2 = np.sin(np.pi * (np.arange(2 * N) + 0.5) / (2 * N)) ** 2
+
+    def alpha(o):   # block starting o samples after a hop window's start
+        a, b = max(o, 0), min(o + n, 2 * N)
+        return 0.0 if b <= a else float(np.dot(h2[a - o:b - o], w2[a:b]) / h2.sum())
+
+    offs = np.arange(-(n // q) + 1, (2 * N) // q) * q
+    al = np.array([alpha(int(o)) for o in offs])
+    keep = al > 1e-4
+    offs, al = offs[keep], al[keep]
+    # the hops overlapping the block at offset o sit at offsets o + m N (m integer)
+    gam = np.empty_like(al)
+    for i, o in enumerate(offs):
+        same = np.array([alpha(int(o + m * N)) for m in range(-(n // N) - 3, 4)])
+        gam[i] = al[i] ** -0.5 / np.sum(np.sqrt(same[same > 1e-4]))
+    return offs, gam
+
+
+class MarkBudget:
+    """The largest mark power per MCLT coefficient that the meter's threshold allows.
+
+    input: the host (mono, the modem's rate) and hops first..first+count-1 of
+    the modem's MCLT grid (hop t: window at tN - N).
+    output: cap[t, k], the mark energy coefficient k of hop t may carry, so
+    that in every block of the meter (model 2, Hann 1024 and 256, hop a
+    quarter, 25 critical bands) the mark stays under the host's threshold:
+    each band's threshold is shared equally among its FFT lines (a line's
+    power is about 6/n of the mark's energy per coefficient, the Hann window's
+    equivalent bandwidth), a coefficient takes the smallest allowance of the
+    lines within the window's main lobe, and a hop the smallest over the
+    blocks it overlaps, weighted by its share of each (see _overlap). Only
+    the embedder uses it (the receiver never needs the caps).
+    """
+
+    def __init__(self, N: int, sample_rate: int, n_bins: int,
+                 blocks: tuple[tuple[int, float], ...] = ((1024, 0.0), (256, 4.0))):
+        self.N, self.sample_rate, self.n_bins = N, sample_rate, n_bins
+        self.blocks = blocks        # (block length, allowance in dB over the block's share)
+        self._cache: dict = {}      # capacity() then embed() analyse the same slots
+
+    def caps(self, x: np.ndarray, first: int, count: int, model: str = "model2") -> np.ndarray:
+        key = (first, count, model, len(x), hash(x[max(0, (first - 1) * self.N - 2048):(first + count + 1) * self.N + 2048].tobytes()))
+        hit = self._cache.get(key)
+        if hit is None:
+            hit = self._caps(x, first, count, model)
+            if len(self._cache) >= 128:
+                self._cache.pop(next(iter(self._cache)))
+            self._cache[key] = hit
+        return hit
+
+    def _caps(self, x: np.ndarray, first: int, count: int, model: str) -> np.ndarray:
+        from scipy.ndimage import minimum_filter1d
+        N, sr, K = self.N, self.sample_rate, self.n_bins
+        x = np.asarray(x, dtype=np.float64)
+        fk = (np.arange(K) + 0.5) * sr / (2 * N)
+        out = np.full((count, K), np.inf)
+        for n, extra_db in self.blocks:
+            q = n // 4
+            # blocks from n + q (history of the unpredictability) before the first window to after the last
+            a = (first - 1) * N - 2 * n
+            b = (first + count) * N + N + n
+            seg = np.zeros(b - a)
+            lo, hi = max(a, 0), min(b, len(x))
+            if hi > lo:
+                seg[lo - a:hi - a] = x[lo:hi]
+            fmax = (K + 0.5) * sr / (2 * N) + 3000.0
+            T, _, _ = masking_threshold(seg, sr, n, model, fmax=fmax)
+            f, band, *_ = _bands(n, sr)
+            nl = int(np.searchsorted(f, fmax, side="right"))
+            f, band = f[:nl], band[:nl]
+            lines = np.bincount(band[band >= 0], minlength=25).astype(np.float64)
+            per_line = np.full((T.shape[0], len(f)), np.inf)
+            sel = band >= 0
+            per_line[:, sel] = T[:, band[sel]] / (np.maximum(lines[band[sel]], 1) * 6.0 / n)
+            per_line = minimum_filter1d(per_line, 5, axis=1, mode="nearest")
+            nearest = np.clip(np.round(fk / (sr / n)).astype(np.int64), 0, len(f) - 1)
+            cap_j = per_line[:, nearest]                             # (blocks, K)
+            # blocks that are not wholly inside the programme are not judged
+            pos = a + q * np.arange(T.shape[0])
+            cap_j[(pos < 0) | (pos + n > len(x))] = np.inf
+            offs, gam = _overlap(N, n)
+            t = np.arange(count)
+            # block index of offset o for hop first + t: (window start - a + o) / q
+            j = ((first + t - 1) * N - a)[:, None] // q + (offs // q)[None, :]
+            ok = (j >= 0) & (j < T.shape[0])
+            jj = np.clip(j, 0, T.shape[0] - 1)
+            c = cap_j[jj] * (gam[None, :, None] * 10 ** (extra_db / 10))   # (count, blocks, K)
+            c[~ok] = np.inf
+            out = np.minimum(out, c.min(axis=1))
+        return out
