@@ -28,7 +28,6 @@ import math
 
 import numpy as np
 
-from .kinematics import marker_kinematics
 
 #: the smoothing level's step: each level adds this much standard deviation (ms) to the Gaussian
 LEVEL_MS = 5.0
@@ -65,6 +64,17 @@ def _taper(n: int, a: int, b: int, reach: int, taper: int) -> np.ndarray:
     return np.where(d >= taper, 0.0, 0.5 + 0.5 * np.cos(np.pi * np.minimum(d / max(taper, 1), 1.0)))
 
 
+def _kinematics2(m: np.ndarray, idx: np.ndarray, rate: int) -> tuple[np.ndarray, np.ndarray]:
+    """Squared largest speed and acceleration over the markers at interior frames idx (the
+    differences of ``kinematics.marker_kinematics``, squared: no square roots)."""
+    a, b, c = m[idx - 1], m[idx], m[idx + 1]
+    v = c - a
+    w = c - 2.0 * b + a
+    v2 = (v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1] + v[..., 2] * v[..., 2]).max(-1)
+    w2 = (w[..., 0] * w[..., 0] + w[..., 1] * w[..., 1] + w[..., 2] * w[..., 2]).max(-1)
+    return v2 * (rate / 2.0) ** 2, w2 * float(rate * rate) ** 2
+
+
 class Report:
     def __init__(self):
         self.rounds = 0
@@ -94,9 +104,17 @@ def limit(params: np.ndarray, rate: int, generate, speed_max: float, accel_max: 
     lev = np.zeros(n)
     out = p0
     m = np.asarray(generate(out), float)
+    sp2, ac2 = np.empty(n), np.empty(n)
+    inner = np.arange(1, n - 1)
+
+    def update(idx):
+        sp2[idx], ac2[idx] = _kinematics2(m, idx, rate)
+        sp2[0], ac2[0], sp2[-1], ac2[-1] = sp2[1], ac2[1], sp2[-2], ac2[-2]
+
+    update(inner)
+    v2, a2 = vmax * vmax, amax * amax
     for rnd in range(MAX_ROUNDS):
-        sp, ac = marker_kinematics(m, rate)
-        bad = (sp > vmax) | (ac > amax)
+        bad = (sp2 > v2) | (ac2 > a2)
         if not np.any(bad):
             break
         rep.rounds = rnd + 1
@@ -127,10 +145,10 @@ def limit(params: np.ndarray, rate: int, generate, speed_max: float, accel_max: 
         changed = np.nonzero(np.any(nxt != out, 1))[0]
         out = nxt
         if len(changed):
-            m = m.copy()
             m[changed] = generate(out[changed])
-    sp, ac = marker_kinematics(m, rate)
-    rep.within = bool(np.all(sp <= float(speed_max)) and np.all(ac <= float(accel_max)))
+            near = np.unique(np.clip(np.concatenate([changed - 1, changed, changed + 1]), 1, n - 2))
+            update(near)
+    sp, ac = np.sqrt(sp2), np.sqrt(ac2)
     rep.frames_smoothed = int(np.count_nonzero(lev > 0))
     rep.max_level = float(lev.max())
     return out

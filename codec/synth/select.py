@@ -80,6 +80,7 @@ class Selector:
         self.d = dictionary
         self._pair_cache: dict = {}
         self._phone_cache: dict = {}
+        self._ends: dict[str, dict] = {"dikey": {}, "diphone": {}}      # unit -> (start row, end row)
 
     # --- which pair --------------------------------------------------------
     def key_pair(self, first: tuple[int, int], second: tuple[int, int]) -> tuple[tuple[int, int], tuple[int, int]]:
@@ -138,7 +139,7 @@ class Selector:
         extra = [[ROUGH_WEIGHT * max(0.0, float(rough[i]) - ROUGH_FREE) + HOLD_WEIGHT * float(hold[i]) for i in c]
                  for c in cands]
         path = self._viterbi(cands, [[units[i].duration_ms for i in c] for c in cands], durations_ms, ends,
-                             d.param_sd[HAND_COLS], extra)
+                             d.param_sd[HAND_COLS], extra, self._ends["dikey"])
         return [Choice(u, w, p) for u, w, p in zip(path, wanted, pairs)]
 
     def diphones(self, wanted: list[tuple[str, str]], durations_ms: list[float]) -> list[Choice]:
@@ -153,10 +154,10 @@ class Selector:
             return sample_row(tk, u.times_ms[0])[FACE], sample_row(tk, u.times_ms[2])[FACE]
 
         path = self._viterbi(cands, [[units[i].duration_ms for i in c] for c in cands], durations_ms, ends,
-                             d.param_sd[FACE])
+                             d.param_sd[FACE], None, self._ends["diphone"])
         return [Choice(u, w, p) for u, w, p in zip(path, wanted, pairs)]
 
-    def _viterbi(self, cands, unit_durs, want_durs, ends, sd, extra=None) -> list[int]:
+    def _viterbi(self, cands, unit_durs, want_durs, ends, sd, extra=None, cache=None) -> list[int]:
         beams = []
         for n, (c, ud, wd) in enumerate(zip(cands, unit_durs, want_durs)):
             wd = max(float(wd), 1.0)
@@ -167,7 +168,7 @@ class Selector:
             beams.append([(c[j], tc[j]) for j in order])
         if not beams:
             return []
-        cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        cache = {} if cache is None else cache       # unit -> (start, end): kept for the selector's life
 
         def e(i):
             if i not in cache:

@@ -44,22 +44,33 @@ def anticipatory(values: np.ndarray, segment: np.ndarray, progress: np.ndarray, 
     return out
 
 
-def path_progress(values, segment, time_progress, starts, ends, sd, min_move: float = 0.3) -> np.ndarray:
+def path_progress(values, segment, time_progress, starts, ends, sd, min_move: float = 1.0,
+                  straight: tuple[float, float] = (0.4, 0.7)) -> np.ndarray:
     """How far each frame's unit has gone from its start toward its end (0..1): the projection
     of (value - start) on (end - start), in parameter standard deviations, frame by frame (so the
-    same at every frame rate). Units that hardly move keep the time progress."""
+    same at every frame rate), never going back (a running maximum). Units that hardly move
+    (less than `min_move` s.d. between their targets) keep the time progress, and so, gradually,
+    do units whose path is far from straight (straightness = distance between the targets / path
+    length, from straight[1] down to straight[0]): the projection of a detour or of a fit glitch
+    on a short chord swings back and forth, and the correction with it."""
     out = np.asarray(time_progress, float).copy()
     for i in range(len(starts)):
         sel = np.nonzero(segment == i)[0]
-        if len(sel) == 0:
+        if len(sel) < 2:
             continue
         d = (ends[i] - starts[i]) / sd
         dd = float(np.sum(d * d))
         if np.sqrt(dd) < min_move:
             continue
         x = ((values[sel] - starts[i]) / sd)
-        p = np.sum(x * d, -1) / dd
-        out[sel] = np.clip(p, 0.0, 1.0)
+        dx = x[1:] - x[:-1]
+        length = float(np.sum(np.sqrt(np.sum(dx * dx, -1))))
+        q = np.sqrt(dd) / max(length, 1e-12)
+        w = min(max((q - straight[0]) / (straight[1] - straight[0]), 0.0), 1.0)
+        if w <= 0.0:
+            continue
+        p = np.maximum.accumulate(np.clip(np.sum(x * d, -1) / dd, 0.0, 1.0))
+        out[sel] = w * p + (1.0 - w) * out[sel]
     return out
 
 
