@@ -22,7 +22,32 @@ the distance between its marker nearest the palm and its tip marker, the
 index-middle tip distance, and the thumb tip-palm distance. Placement: the
 reference finger tip (index for shapes 1 and 6, middle finger otherwise) in
 a head frame given by the rigid forehead and nose markers. One Gaussian per
-class, equal priors.
+class, equal priors; the classes share one covariance, pooled over them
+(POOLING = 1: linear discriminants) -- see below.
+
+The extension of a gesture (paper §IV D: "the time interval where the
+probability of the appropriate key dominates the other competing keys") is
+measured against the keys that compete for that stretch of time: from the
+previous key's target to the next key's, the run around the gesture's target
+where its key's probability exceeds the previous key's (before the target)
+and the next key's (after it). Its onset is where the new key overtakes the
+old one. Classes that a move passes near (the chin between mouth and throat,
+the paper's Fig. 8 zone 3) are not competing keys and do not cut the
+extension (COMPETITION = "neighbours"; "all" takes the argmax over every
+class instead). The target is the gesture's stillest frame inside its
+extension.
+
+Why pooled covariances: the onset of a gesture is where its key starts to
+dominate the previous one, i.e. where the hand crosses the boundary between
+the two classes. With one covariance per class that boundary is a quadric
+that hugs the narrower class: a move from the broad rest or side classes to a
+face placement (3-5 mm spread) is counted as the old key until it is nearly
+there, and the onset comes out late (about 30 ms for CV and V placements).
+With a covariance pooled over the classes the boundary between two keys is
+the hyperplane half-way between their means in that metric, and a move from
+one target to the other crosses it half-way -- the instant the gesture
+starts to dominate. Recognition at the targets is unchanged (the classes are
+tens of mm apart).
 """
 
 from __future__ import annotations
@@ -36,6 +61,11 @@ from .geometry import kabsch, procrustes_mean
 
 N_SHAPES = 9
 N_PLACEMENTS = 6
+#: covariance of the class Gaussians: 0 = one per class, 1 = pooled over the classes (tied)
+POOLING = 1.0
+#: what a gesture's key must dominate to extend: "neighbours" (the previous and next keys) or "all" classes
+COMPETITION = "neighbours"
+COMPETITIONS = ("neighbours", "all")
 _H = {n: i for i, n in enumerate(handskel.MARKERS)}
 _F = {n: 50 + i for i, n in enumerate(faceskel.MARKERS)}
 RIGID = [50 + i for i in faceskel.RIGID]
@@ -102,7 +132,13 @@ class Gaussians:
         self._logdet = np.linalg.slogdet(self.covs)[1]
 
     @classmethod
-    def train(cls, x, y, classes, reg: float = 1e-3):
+    def train(cls, x, y, classes, reg: float = 1e-3, pooling: float = 0.0):
+        """Means and covariances of the labelled vectors x (n, d) with labels y.
+
+        pooling: 0 gives each class its own covariance; 1 one covariance pooled over
+        the classes (tied: the boundary between two classes is then the hyperplane
+        half-way between their means in that metric); in between, each class's
+        covariance shrunk toward the pooled one."""
         means, covs = [], []
         d = x.shape[1]
         scale = np.var(x, 0).mean()
@@ -112,8 +148,13 @@ class Gaussians:
                 xc = np.concatenate([xc, x]) if len(xc) == 0 else xc
             mu = xc.mean(0)
             cov = np.cov(xc.T) if len(xc) > 1 else np.eye(d) * scale
-            covs.append(cov + reg * scale * np.eye(d))
+            covs.append(cov)
             means.append(mu)
+        if pooling:
+            w = np.array([max(int(np.sum(y == c)) - 1, 0) for c in classes], float)
+            pooled = np.tensordot(w / max(w.sum(), 1.0), np.array(covs), 1)
+            covs = [(1 - pooling) * c + pooling * pooled for c in covs]
+        covs = [c + reg * scale * np.eye(d) for c in covs]
         return cls(means, covs, classes)
 
     def loglik(self, x):
@@ -144,6 +185,7 @@ class Recognizer:
     shape: Gaussians
     placement: Gaussians
     head: HeadFrame
+    pooling: float = POOLING
 
     def frame_probabilities(self, markers):
         """P(shape) (n, 9), P(placement) (n, 6), tips (n, 2, 3), and the log-likelihoods, of regularised frames."""
@@ -155,17 +197,24 @@ class Recognizer:
         ll_p = p_index * self.placement.loglik(tips[:, 0]) + (1 - p_index) * self.placement.loglik(tips[:, 1])
         return ps, pp, tips, self.shape.loglik(f), ll_p
 
-    def probabilities(self, markers, models=None, stride: int = 2, features: bool = False):
-        """Per frame of a recording (T frames): P(shape) (T, 9), P(placement) (T, 6), tips (T, 2, 3)."""
+    def probabilities(self, markers, models=None, stride: int = 2, features: bool = False, regularized=None):
+        """Per frame of a recording (T frames): P(shape) (T, 9), P(placement) (T, 6), tips (T, 2, 3)
+        (and the shape features (T, 7) with `features`). `regularized`: the output of
+        `regularize(markers, models, frames)` for this stride's frames, if already computed."""
         n = len(markers)
-        idx = np.unique(np.r_[np.arange(0, n, stride), n - 1])
-        reg = regularize(markers, models, idx)
+        idx = stride_frames(n, stride)
+        reg = regularize(markers, models, idx) if regularized is None else regularized
         ps, pp, tips, _, _ = self.frame_probabilities(reg)
         t = np.arange(n)
         lerp = lambda a: np.stack([np.interp(t, idx, a[:, j]) for j in range(a.shape[1])], 1)
         tip_all = np.stack([lerp(tips[:, 0]), lerp(tips[:, 1])], 1)
         out = (lerp(ps), lerp(pp), tip_all)
         return out + (lerp(shape_features(reg)),) if features else out
+
+
+def stride_frames(n: int, stride: int) -> np.ndarray:
+    """The frames at which `Recognizer.probabilities` regularizes a recording of n frames."""
+    return np.unique(np.r_[np.arange(0, n, stride), n - 1])
 
 
 def target_frames(rec, articulator: str = "placement") -> list[tuple[int, int, int, object]]:
@@ -180,8 +229,9 @@ def target_frames(rec, articulator: str = "placement") -> list[tuple[int, int, i
     return out
 
 
-def train(recordings, models=None) -> Recognizer:
-    """Gaussian models from the labelled target frames of training recordings."""
+def train(recordings, models=None, pooling: float = POOLING) -> Recognizer:
+    """Gaussian models from the labelled target frames of training recordings (`pooling`: see
+    Gaussians.train; 1, pooled, by default)."""
     recs = list(recordings)
     head = HeadFrame.from_markers(np.concatenate([fill_gaps(r.markers[::10]) for r in recs]))
     xs, ys, xp, yp = [], [], [], []
@@ -202,8 +252,9 @@ def train(recordings, models=None) -> Recognizer:
     from ..errors import ModelError
     if not xs:
         raise ModelError("no labelled targets in the training recordings (keys with target times are needed)")
-    return Recognizer(Gaussians.train(np.array(xs), np.array(ys), range(N_SHAPES)),
-                      Gaussians.train(np.array(xp), np.array(yp), range(N_PLACEMENTS)), head)
+    return Recognizer(Gaussians.train(np.array(xs), np.array(ys), range(N_SHAPES), pooling=pooling),
+                      Gaussians.train(np.array(xp), np.array(yp), range(N_PLACEMENTS), pooling=pooling), head,
+                      float(pooling))
 
 
 @dataclass
@@ -217,11 +268,18 @@ class Analysis:
     placement_dikeys: np.ndarray = field(default_factory=lambda: np.zeros((N_PLACEMENTS, N_PLACEMENTS), int))
     tips: list = field(default_factory=list)             # (placement, tip in head frame) at targets
     example: dict = field(default_factory=dict)
+    settings: dict = field(default_factory=dict)         # the instrument: covariance pooling, competition
 
 
-def _extension(prob, cls, i0, lo, hi):
-    """[start, end) of the run around frame i0 where class `cls` dominates, within [lo, hi)."""
-    dom = prob.argmax(1) == cls
+def _extension(prob, cls, i0, lo, hi, prev=None, nxt=None):
+    """[start, end) of the run around frame i0 where class `cls` dominates, within [lo, hi):
+    dominates every other class, or (prev, nxt given) the previous key's class before i0
+    and the next key's class after it."""
+    if prev is None or nxt is None:
+        dom_b = dom_a = prob.argmax(1) == cls
+    else:
+        dom_b, dom_a = prob[:, cls] > prob[:, prev], prob[:, cls] > prob[:, nxt]
+    dom = dom_b & dom_a
     if not dom[i0]:
         # the target frame itself may miss: take the nearest dominant frame within 60 ms
         w = [j for j in range(max(lo, i0 - 7), min(hi, i0 + 8)) if dom[j]]
@@ -229,17 +287,27 @@ def _extension(prob, cls, i0, lo, hi):
             return None
         i0 = min(w, key=lambda j: abs(j - i0))
     a = i0
-    while a > lo and dom[a - 1]:
+    while a > lo and dom_b[a - 1]:
         a -= 1
     b = i0 + 1
-    while b < hi and dom[b]:
+    while b < hi and dom_a[b]:
         b += 1
     return a, b
 
 
 def analyze(recognizer: Recognizer, recordings, analysis: Analysis | None = None, keep_example: bool = True,
-            models=None, stride: int = 2, progress=None) -> Analysis:
+            models=None, stride: int = 2, progress=None, competition: str = COMPETITION,
+            regularized: dict | None = None) -> Analysis:
+    """The paper's analysis of labelled recordings (accumulated into `analysis` if given).
+
+    competition: "neighbours" or "all" (see the module's docstring); regularized: a dict
+    the caller keeps to reuse the hand-model regularization of a recording (by name)
+    across several analyses of it."""
+    if competition not in COMPETITIONS:
+        raise ValueError(f"competition must be one of {COMPETITIONS}, not {competition!r}")
     an = analysis or Analysis()
+    an.settings = {"pooling": float(getattr(recognizer, "pooling", POOLING)), "competition": competition,
+                   "stride": int(stride)}
     for kind in ("CV", "C", "V"):
         for a in ("shape", "position"):
             an.phasing.setdefault(kind, {}).setdefault(a, {"onset": [], "offset": [], "target": []})
@@ -248,7 +316,12 @@ def analyze(recognizer: Recognizer, recordings, analysis: Analysis | None = None
         if progress:
             progress(1)
         m = fill_gaps(r.markers)
-        ps, pp, tips, feats = recognizer.probabilities(r.markers, models, stride, features=True)
+        reg = None
+        if regularized is not None:
+            if r.name not in regularized:
+                regularized[r.name] = regularize(r.markers, models, stride_frames(len(r.markers), stride))
+            reg = regularized[r.name]
+        ps, pp, tips, feats = recognizer.probabilities(r.markers, models, stride, features=True, regularized=reg)
         rate = r.rate_hz
         tg = target_frames(r)
         # Table I at the targets (each articulator at its own target)
@@ -286,12 +359,12 @@ def analyze(recognizer: Recognizer, recordings, analysis: Analysis | None = None
                                        ("position", p, pp, (tg[j - 1][2], tg[j + 1][2]))):
                 if cls in nb:
                     continue
-                ext = _extension(prob, cls, i, prev_t, next_t + 1)
+                ext = (_extension(prob, cls, i, prev_t, next_t + 1) if competition == "all" else
+                       _extension(prob, cls, i, prev_t, next_t + 1, nb[0], nb[1]))      # nb: previous, next
                 if ext is None:
                     continue
                 on_ms = (ext[0] - 0.5) * 1000 / rate      # dominance starts between two frames
                 off_ms = (ext[1] - 0.5) * 1000 / rate
-                # target: where the gesture is most like its key (largest likelihood) inside the extension
                 # target: the stillest frame of the gesture (its features' slowest) inside the extension
                 feat = feats[ext[0]:ext[1]] if art == "shape" else tips[ext[0]:ext[1], 0 if s in (1, 6) else 1]
                 sp = np.linalg.norm(np.gradient(feat, axis=0), axis=-1) if len(feat) > 2 else np.zeros(len(feat))
@@ -309,6 +382,10 @@ def analyze(recognizer: Recognizer, recordings, analysis: Analysis | None = None
     return an
 
 
+#: the check of the measuring chain: measured minus given, per Table II cell (issue 5)
+PHASING_TOLERANCE_MS = 20
+
+
 def accuracy(conf) -> float:
     conf = np.asarray(conf)
     return float(np.trace(conf) / max(conf.sum(), 1))
@@ -320,8 +397,9 @@ def summary(an: Analysis) -> dict:
           for k, arts in an.phasing.items()}
     gv = {k: {a: {e: (float(np.mean(v)) if v else None) for e, v in d.items()} for a, d in arts.items()}
           for k, arts in an.given.items()}
-    dev = {k: {a: {e: (abs(ph[k][a][e] - gv[k][a][e]) if ph[k][a][e] is not None else None)
-                   for e in ("onset", "target")} for a in ph[k]} for k in ph}
+    dev = {k: {a: {e: (ph[k][a][e] - gv[k][a][e] if ph[k][a][e] is not None else None)
+                   for e in ("onset", "offset", "target")} for a in ph[k]} for k in ph}
+    cells = [v for arts in dev.values() for d in arts.values() for v in d.values() if v is not None]
     counts = {k: {a: len(d["onset"]) for a, d in arts.items()} for k, arts in an.phasing.items()}
     return {
         "shape_accuracy": accuracy(an.shape_confusion),
@@ -333,14 +411,20 @@ def summary(an: Analysis) -> dict:
         "phasing_ms": ph,
         "phasing_given_ms": gv,
         "phasing_deviation_ms": dev,
+        "phasing_max_deviation_ms": float(max(map(abs, cells))) if cells else None,
+        "phasing_cells_within_20ms": sum(abs(v) <= PHASING_TOLERANCE_MS for v in cells),
+        "phasing_cells": len(cells),
+        "settings": dict(an.settings),
         "phasing_counts": counts,
         "dikey_counts": {"shape": an.shape_dikeys.tolist(), "placement": an.placement_dikeys.tolist()},
     }
 
 
-def run_reference(models, key, train_idx, test_idx, stride: int = 2, progress=None):
+def run_reference(models, key, train_idx, test_idx, stride: int = 2, progress=None, pooling: float = POOLING,
+                  competition: str = COMPETITION):
     """Train the recognizers on the training sentences of corpus 3 and analyse the test ones."""
     from . import corpus
-    rec = train(corpus.corpus3(train_idx, key), models)
-    an = analyze(rec, corpus.corpus3(test_idx, key), models=models, stride=stride, progress=progress)
+    rec = train(corpus.corpus3(train_idx, key), models, pooling)
+    an = analyze(rec, corpus.corpus3(test_idx, key), models=models, stride=stride, progress=progress,
+                 competition=competition)
     return rec, an

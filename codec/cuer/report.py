@@ -3,7 +3,9 @@
 input: recognize.Analysis / its summary, or models evaluation results;
 output: files in a folder: table1_confusion.md, table2_phasing.md,
 table3_dikeys.md, fig6_head_share.png, fig7_placements.png,
-fig8_probabilities.png, fig9_phasing.png.
+fig8_probabilities.png, fig9_phasing.png; and, for a comparison of
+instruments (covariance pooling x competition) on the same recordings,
+table2_instruments.md and fig9b_phasing_check.png.
 """
 
 from __future__ import annotations
@@ -18,6 +20,17 @@ PLACEMENT_NAMES = ["rest", "side", "mouth", "chin", "cheek", "throat"]
 PAPER_TABLE_II = {"CV": {"shape": (-191, 174, -24), "position": (-189, 218, -24)},
                   "C": {"shape": (-234, 24, -110), "position": (-386, 248, -110)},
                   "V": {"shape": (-517, 62, -177), "position": (-324, 15, -177)}}
+
+
+CELLS = [(k, a, e) for k in ("CV", "C", "V") for a in ("shape", "position") for e in ("onset", "offset", "target")]
+
+
+def _f1(v):
+    return "—" if v is None else f"{v:.1f}"
+
+
+def _signed(v):
+    return "—" if v is None else f"{v:+.1f}"
 
 
 def _plt():
@@ -42,14 +55,21 @@ def tables(summary: dict) -> dict[str, str]:
           "Rows: recognized, columns: expected.", "",
           _matrix_md(s["shape_confusion"], range(9), range(9), "shape"), "",
           _matrix_md(s["placement_confusion"], range(6), range(6), "placement")]
+    st = s.get("settings", {})
     t2 = ["# Table II: delays (ms) from the acoustic onset, measured / given to the cuer / paper", "",
-          "| kind | gesture | n | onset | offset | target |", "|---|---|---|---|---|---|"]
+          f"Instrument: covariance pooling {st.get('pooling', '?')}, competition {st.get('competition', '?')}. "
+          f"Measured minus given within {recognize.PHASING_TOLERANCE_MS} ms in {s.get('phasing_cells_within_20ms', '?')} "
+          f"of {s.get('phasing_cells', '?')} cells (largest {_f1(s.get('phasing_max_deviation_ms'))} ms).", "",
+          "| kind | gesture | n | onset | offset | target | measured − given: onset, offset, target |",
+          "|---|---|---|---|---|---|---|"]
     for k in ("CV", "C", "V"):
         for a in ("shape", "position"):
             m, g, p = s["phasing_ms"][k][a], s["phasing_given_ms"][k][a], PAPER_TABLE_II[k][a]
             f = lambda v: "—" if v is None else f"{v:.0f}"
+            dv = s.get("phasing_deviation_ms", {}).get(k, {}).get(a, {})
             t2.append(f"| {k} | {a} | {s['phasing_counts'][k][a]} | {f(m['onset'])} / {f(g['onset'])} / {p[0]} | "
-                      f"{f(m['offset'])} / {f(g['offset'])} / {p[1]} | {f(m['target'])} / {f(g['target'])} / {p[2]} |")
+                      f"{f(m['offset'])} / {f(g['offset'])} / {p[1]} | {f(m['target'])} / {f(g['target'])} / {p[2]} | "
+                      + ", ".join(_signed(dv.get(e)) for e in ("onset", "offset", "target")) + " |")
     t3 = ["# Table III: dikeys (successions of targets) in the corpus", "", "Rows: previous, columns: next.", "",
           _matrix_md(s["dikey_counts"]["shape"], range(9), range(9), "shape"), "",
           _matrix_md(s["dikey_counts"]["placement"], range(6), range(6), "placement")]
@@ -156,3 +176,52 @@ def write(an, summary: dict, directory) -> list[pathlib.Path]:
         fn(an, d / name)
         out.append(d / name)
     return out
+
+
+def instruments_table(rows: dict[str, dict]) -> str:
+    """Markdown: for each instrument (name -> its summary) the accuracies and measured minus given per cell."""
+    out = ["# Table II check: measured minus given (ms), per instrument, on the same recordings", "",
+           f"A cell passes within ±{recognize.PHASING_TOLERANCE_MS} ms. Covariance: per-class = one "
+           "Gaussian covariance per class, pooled = one shared (tied); competition: all = the key must "
+           "dominate every class, neighbours = the previous key before its target and the next one after.", "",
+           "| instrument | shapes % | placements % | cells within | largest | "
+           + " | ".join(f"{k} {a[:3]} {e[:3]}" for k, a, e in CELLS) + " |",
+           "|---" * (5 + len(CELLS)) + "|"]
+    for name, s in rows.items():
+        dv = s["phasing_deviation_ms"]
+        out.append(f"| {name} | {100 * s['shape_accuracy']:.2f} | {100 * s['placement_accuracy']:.2f} | "
+                   f"{s['phasing_cells_within_20ms']}/{s['phasing_cells']} | {_f1(s['phasing_max_deviation_ms'])} | "
+                   + " | ".join(_signed(dv[k][a][e]) for k, a, e in CELLS) + " |")
+    return "\n".join(out) + "\n"
+
+
+def fig9b(rows: dict[str, dict], path):
+    """Measured minus given per Table II cell, one bar per instrument, with the ±20 ms band."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(12, 3.8))
+    n = len(rows)
+    w = 0.8 / max(n, 1)
+    x = np.arange(len(CELLS))
+    tol = recognize.PHASING_TOLERANCE_MS
+    ax.axhspan(-tol, tol, color="0.92", zorder=0)
+    for j, (name, s) in enumerate(rows.items()):
+        dv = s["phasing_deviation_ms"]
+        v = [dv[k][a][e] if dv[k][a][e] is not None else np.nan for k, a, e in CELLS]
+        ax.bar(x + (j - (n - 1) / 2) * w, v, w, label=f"{name} ({s['phasing_cells_within_20ms']}/{s['phasing_cells']})")
+    ax.axhline(0, c="k", lw=0.8)
+    ax.set_xticks(x, [f"{k} {a[:3]}\n{e}" for k, a, e in CELLS], fontsize=7)
+    ax.set_ylabel("measured − given (ms)")
+    ax.legend(fontsize=7, ncol=2)
+    fig.suptitle(f"Table II check: the phasing the recognizer measures against what the cuer was given "
+                 f"(grey: ±{tol} ms)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def write_instruments(rows: dict[str, dict], directory) -> list[pathlib.Path]:
+    d = pathlib.Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    (d / "table2_instruments.md").write_text(instruments_table(rows), encoding="utf-8")
+    fig9b(rows, d / "fig9b_phasing_check.png")
+    return [d / "table2_instruments.md", d / "fig9b_phasing_check.png"]
