@@ -25,10 +25,17 @@ pieces, varied by gain, reversal, resampling, mixing, plus coloured noise,
 tone clusters and hum), ``CUECAST_BENCH_FALSE_HOURS`` hours of it (default
 10), and on marked audio with a wrong key.
 
-Environment: CUECAST_BENCH_FALSE_HOURS (float), CUECAST_BENCH_AUDIOMARK_POINTS
-(comma list of operating points, default "default,quiet").
+Trade-off: for every operating point of ``POINTS`` (the margin the mark may
+exceed the model-2 threshold by, and its lattice step), capacity, the share
+of masked band-frames and the frame loss after AAC 128k, AAC 96k, white
+noise at 30 dB SNR and the tandem, on the speech-over-music pieces; the
+whole matrix and ViSQOL for the default point.
 
-Writes: audiomark_robustness.{md,csv,json}, audiomark_quality.{md,csv},
+Environment: CUECAST_BENCH_FALSE_HOURS (float), CUECAST_BENCH_AUDIOMARK_POINTS
+(comma list of trade-off points, default all of POINTS), CUECAST_BENCH_LOCK_STARTS
+(starts per signal in the lock test, default 100).
+
+Writes: audiomark_robustness.{md,csv,json}, audiomark_quality.{md,csv}, audiomark_tradeoff.{md,csv,png},
 audiomark_false.md, audiomark_lock.md, audiomark_speed.md,
 audiomark_capacity.{md,json,png}, audiomark_loss.png, audiomark.json.
 """
@@ -57,11 +64,24 @@ PIECES = [("som-pop", "som", "pop", 1), ("som-ambient", "som", "ambient", 2), ("
           ("som-rock", "som", "rock", 4), ("speech-silence", "silence", None, 5),
           ("music-ambient", "music", "ambient", 6), ("music-rock", "music", "rock", 7)]
 
-#: operating points: the default (meets the robustness targets) and a quieter one
+#: operating points of the trade-off: the mark capped at the meter's model-2 threshold + margin
+#: (mask_margin_db), the lattice step (strength_db) set for that margin; "session1" is the first
+#: design (fixed strength re the spread energy, lowered only before onsets)
+def _point(margin: float, strength: float) -> Params:
+    return Params(mask_margin_db=margin, strength_db=strength, sync_strength_db=strength)
+
+
 POINTS = {
     "default": Params(),
-    "quiet": Params(strength_db=-21.0, sync_strength_db=-21.0),
+    "margin0": _point(0.0, -27.0),
+    "margin4": _point(4.0, -24.0),
+    "margin7": _point(7.0, -21.0),
+    "margin8": _point(8.0, -19.0),
+    "margin12": _point(12.0, -17.0),
+    "session1": Params(mask_mode="temporal", strength_db=-17.0, sync_strength_db=-17.0, mask_margin_db=0.0,
+                       usable_share=0.95),
 }
+TRADEOFF_ATTACKS = ("aac-128k", "aac-96k", "noise-30dB", "aac-128k+mp2-192k")
 
 
 def _material(cache: pathlib.Path) -> dict[str, np.ndarray]:
@@ -170,6 +190,46 @@ def quality(material, point: str, params: Params, pieces: list[str], excerpt_s: 
     return rows
 
 
+# ------------------------------------------------------------------ trade-off
+
+def tradeoff(material, points: list[str], attacks: dict, pieces: list[str]) -> list[dict]:
+    rows = []
+    for point in points:
+        params = POINTS[point]
+        m = AudioModem(SR, KEY, params)
+        t0 = time.process_time()
+        marked = {name: _embed_random(m, material[name], 100 + i) for i, name in enumerate(pieces)}
+        t_emb = time.process_time() - t0
+        dur = sum(len(material[n]) for n in pieces) / SR
+        row = {"point": point, "mask_margin_db": params.mask_margin_db if params.mask_mode == "model2" else None,
+               "strength_db": params.strength_db, "mode": params.mask_mode,
+               "payload_bps": round(8 * params.payload_bytes * sum(len(marked[n][1]) for n in pieces) / dur, 1)}
+        long_, short_ = [], []
+        for name in pieces:
+            x, (y, _, _) = material[name], marked[name]
+            xm = x.mean(axis=1)
+            r = nmr(xm, y.mean(axis=1) - xm, SR)
+            long_.append(100 * r.masked_share)
+            short_.append(100 * r.masked_share_short)
+        row["masked_pct_mean"] = round(float(np.mean(long_)), 2)
+        row["masked_pct_worst"] = round(float(np.min(long_)), 2)
+        row["masked_short_pct_mean"] = round(float(np.mean(short_)), 2)
+        for an in TRADEOFF_ATTACKS:
+            emb = found = 0
+            for i, name in enumerate(pieces):
+                y, frames, _ = marked[name]
+                z = attacks[an](y, SR, np.random.default_rng(1000 + i))
+                got = {f.payload for f in m.detect(z)}
+                want = {pl for _, pl in frames}
+                emb += len(want)
+                found += len(want & got)
+            row[f"loss_{an}_pct"] = round(100 * (1 - found / emb), 2) if emb else None
+        row["embed_x_realtime"] = round(dur / t_emb, 1)
+        rows.append(row)
+        print("  tradeoff " + " ".join(f"{k}={v}" for k, v in row.items()), flush=True)
+    return rows
+
+
 # ------------------------------------------------------------------ false packets
 
 def _unmarked_stream(material, hours: float, seed: int = 0):
@@ -233,7 +293,7 @@ def false_packets(material, params: Params, hours: float) -> dict:
 
 # ------------------------------------------------------------------ lock and speed
 
-def lock_time(material, params: Params, pieces, n_starts: int = 40) -> dict:
+def lock_time(material, params: Params, pieces, n_starts: int = 100) -> dict:
     m = AudioModem(SR, KEY, params)
     rng = np.random.default_rng(9)
     aac = A.codec("aac", "128k", "m4a")
@@ -244,7 +304,7 @@ def lock_time(material, params: Params, pieces, n_starts: int = 40) -> dict:
         for i, name in enumerate(pieces):
             y, frames, _ = _embed_random(m, material[name], 300 + i)
             z = attack(y, SR, None) if attack else y
-            for _ in range(n_starts // len(pieces)):
+            for _ in range(-(-n_starts // len(pieces))):
                 s = int(rng.integers(0, len(z) - 6 * SR))
                 det = m.detect(z[s:s + 6 * SR])
                 if not det:
@@ -316,12 +376,13 @@ def _dump(results_dir: pathlib.Path, summary: dict) -> None:
 def main(results_dir: pathlib.Path) -> None:
     results_dir = pathlib.Path(results_dir)
     hours = float(os.environ.get("CUECAST_BENCH_FALSE_HOURS", "10"))
-    points = [p for p in os.environ.get("CUECAST_BENCH_AUDIOMARK_POINTS", "default,quiet").split(",") if p]
+    points = [p for p in os.environ.get("CUECAST_BENCH_AUDIOMARK_POINTS", ",".join(POINTS)).split(",") if p]
+    n_starts = int(os.environ.get("CUECAST_BENCH_LOCK_STARTS", "100"))
     t0 = time.monotonic()
     material = _material(results_dir / "audiomark-material")
     som = [n for n in material if n.startswith("som-")]
     print(f"material ready ({time.monotonic() - t0:.0f} s)", flush=True)
-    summary = {"commit_params": {p: POINTS[p].__dict__ for p in points}}
+    summary = {"commit_params": {p: POINTS[p].__dict__ for p in POINTS}}
 
     cap = capacity(material, POINTS["default"])
     summary["capacity"] = {k: {kk: vv for kk, vv in v.items() if kk != "per_second_bps"} for k, v in cap.items()}
@@ -352,6 +413,36 @@ def main(results_dir: pathlib.Path) -> None:
         print(f"  no capacity plot ({e})")
 
     attacks = A.broadcast_chain()
+    trade = tradeoff(material, points, attacks, som)
+    summary["tradeoff"] = trade
+    _csv(results_dir / "audiomark_tradeoff.csv", trade)
+    tcols = ["point", "mode", "mask_margin_db", "strength_db", "payload_bps", "masked_pct_mean", "masked_pct_worst",
+             "masked_short_pct_mean"] + [f"loss_{a}_pct" for a in TRADEOFF_ATTACKS] + ["embed_x_realtime"]
+    (results_dir / "audiomark_tradeoff.md").write_text(
+        "# Audio mark: masking against robustness\n\nSpeech over music, 4 pieces x 45 s, random payloads in every "
+        "usable frame. masked: share of long (1024) band-frames where the mark is under the host's model-2 "
+        "threshold (mean and worst piece), short: 256 blocks. Targets: masked >= 99 %, loss <= 1 % after "
+        "each single attack, <= 5 % after the tandem, >= 200 bit/s. `python -m bench audiomark`.\n\n"
+        + _md_table(trade, tcols))
+    _dump(results_dir, summary)
+    try:
+        import matplotlib.pyplot as plt
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for r in trade:
+            ax.scatter(r["masked_pct_mean"], max(r["loss_aac-96k_pct"] or 0, 0.05), c="C0")
+            ax.scatter(r["masked_pct_mean"], max(r["loss_aac-128k+mp2-192k_pct"] or 0, 0.05), c="C1", marker="s")
+            ax.annotate(r["point"], (r["masked_pct_mean"], max(r["loss_aac-96k_pct"] or 0, 0.05)), fontsize=7)
+        ax.set_yscale("log")
+        ax.axhline(1.0, color="k", lw=0.8, ls="--")
+        ax.axvline(99.0, color="k", lw=0.8, ls=":")
+        ax.set_xlabel("band-frames masked (model 2, long blocks) %")
+        ax.set_ylabel("frame loss % (circles AAC 96k, squares tandem)")
+        fig.tight_layout()
+        fig.savefig(results_dir / "audiomark_tradeoff.png", dpi=100)
+        plt.close(fig)
+    except Exception as e:
+        print(f"  no trade-off plot ({e})")
+    points = ["default"]
     rob = []
     for p in points:
         rob += robustness(material, p, POINTS[p], attacks, som)
@@ -393,7 +484,7 @@ def main(results_dir: pathlib.Path) -> None:
         print(f"  no loss plot ({e})")
 
     qual = []
-    for p in points:
+    for p in ("default", "session1"):
         qual += quality(material, p, POINTS[p], som + ["speech-silence", "music-ambient", "music-rock"])
     _csv(results_dir / "audiomark_quality.csv", qual)
     qcols = ["point", "piece", "visqol_mark", "visqol_aac128", "mark_masked_model2_pct",
@@ -407,7 +498,7 @@ def main(results_dir: pathlib.Path) -> None:
     summary["quality"] = qual
     _dump(results_dir, summary)
 
-    lock = lock_time(material, POINTS["default"], som)
+    lock = lock_time(material, POINTS["default"], som, n_starts)
     summary["lock"] = lock
     (results_dir / "audiomark_lock.md").write_text(
         "# Audio mark: lock time from an arbitrary start\n\nTime from the start of a 6 s excerpt at a random "

@@ -73,6 +73,16 @@ def mclt(x: np.ndarray, N: int, start: int = 0, count: int | None = None, kmax: 
 
 def imdct_ola(C: np.ndarray, N: int, n_samples: int, start: int = 0) -> np.ndarray:
     """Overlap-add the inverse MDCT of real coefficients C (frames start.., bins 0..K-1) into n_samples."""
+    a, out = imdct_segment(C, N, start)
+    res = np.zeros(n_samples, dtype=np.float64)
+    lo, hi = max(a, 0), min(a + len(out), n_samples)
+    if hi > lo:
+        res[lo:hi] = out[lo - a:hi - a]
+    return res
+
+
+def imdct_segment(C: np.ndarray, N: int, start: int = 0) -> tuple[int, np.ndarray]:
+    """(a, y): the overlap-added inverse MDCT of C (frames start..) as samples a .. a + len(y) - 1."""
     _, _, _, ipre, ipost = _tables(N)
     T = C.shape[0]
     Z = np.zeros((T, 2 * N), dtype=np.complex128)
@@ -83,8 +93,4 @@ def imdct_ola(C: np.ndarray, N: int, n_samples: int, start: int = 0) -> np.ndarr
     out = np.zeros((T + 1) * N, dtype=np.float64)
     out[:T * N] += y[:, :N].reshape(-1)
     out[N:] += y[:, N:].reshape(-1)
-    res = np.zeros(n_samples, dtype=np.float64)
-    lo, hi = max(a, 0), min(a + len(out), n_samples)
-    if hi > lo:
-        res[lo:hi] = out[lo - a:hi - a]
-    return res
+    return a, out

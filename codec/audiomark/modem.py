@@ -109,7 +109,8 @@ class AudioModem:
         self._up, self._down = r.numerator, r.denominator
         self.model = ShapingModel(p.hop, p.sample_rate, p.pre_rise_db, tonal_sfm_db=p.tonal_sfm_db,
                                   n_bins=p.analysis_bins)
-        self.budget = MarkBudget(p.hop, p.sample_rate, p.analysis_bins)
+        self.budget = MarkBudget(p.hop, p.sample_rate, p.bin_lo + p.n_bins)   # caps for the band's bins
+        self._caps_memo = None      # (fingerprint, caps) of the last programme: capacity() then embed()
         self._tables()
 
     # ---------------------------------------------------------------- tables from the key
@@ -171,7 +172,7 @@ class AudioModem:
             return a.astype(np.float64)
         if a.ndim != 2 or a.shape[1] < 1:
             raise WatermarkError(f"audio must be (samples, channels); got shape {a.shape}")
-        return a.astype(np.float64).mean(axis=1)
+        return a.mean(axis=1, dtype=np.float64)
 
     # ---------------------------------------------------------------- frame bits
     def frame_bits(self, payload: bytes) -> np.ndarray:
@@ -237,7 +238,8 @@ class AudioModem:
     def capacity(self, audio: np.ndarray) -> CapacityProfile:
         x48 = self._to_internal(self._mid(audio))
         n = len(np.asarray(audio))
-        usable = [self._slot_usable(x48, s)[0] for s in range(self._slot_count(len(x48)))]
+        caps = self._programme_caps(x48) if self.params.mask_mode == "model2" else None
+        usable = [self._slot_usable(x48, s, caps)[0] for s in range(self._slot_count(len(x48)))]
         return self._profile(usable, n)
 
     def _profile(self, usable: list[bool], n: int) -> CapacityProfile:
@@ -258,7 +260,7 @@ class AudioModem:
                     bps[sec] += bits * ov / (b - a)
         return CapacityProfile(fs, int(round(fl)), starts, usable, p.payload_bytes, n, bps.tolist())
 
-    def _slot_usable(self, x48: np.ndarray, slot: int):
+    def _slot_usable(self, x48: np.ndarray, slot: int, caps: np.ndarray | None = None):
         p = self.params
         t0 = 1 + slot * p.frame_hops
         if p.mask_mode == "model2":
@@ -269,11 +271,25 @@ class AudioModem:
             W = self._slot_weights(S, M)
         if p.mask_mode == "model2":
             # the largest move of each coefficient (normalised units) the meter's threshold allows
-            cap = self.budget.caps(x48, t0, p.frame_hops) * 10 ** (p.mask_margin_db / 10)
+            if caps is None:
+                caps = self._programme_caps(x48)
+            cap = caps[t0:t0 + p.frame_hops] * 10 ** (p.mask_margin_db / 10)
             W = np.where(W > 0, np.sqrt(cap / S), 0.0)
         ok_s, ok_d = self._active(W)
         share = (ok_s.sum() + ok_d.sum()) / (ok_s.size + ok_d.size)
         return bool(share >= p.usable_share and self._loud_enough(X)), (X, S, W, ok_s, ok_d)
+
+    def _programme_caps(self, x48: np.ndarray) -> np.ndarray:
+        """MarkBudget caps for every hop of the programme (row t = hop t), computed once per programme."""
+        fp = (len(x48), float(np.sum(x48)), float(np.dot(x48, x48)), hash(x48[::331].tobytes()))
+        if self._caps_memo is None or self._caps_memo[0] != fp:
+            p = self.params
+            hops = self._slot_count(len(x48)) * p.frame_hops
+            caps = np.zeros((hops + 1, p.analysis_bins))      # nothing above the band
+            if hops:
+                caps[1:, :p.bin_lo + p.n_bins] = self.budget.caps(x48, 1, hops)
+            self._caps_memo = (fp, caps)
+        return self._caps_memo[1]
 
     def _loud_enough(self, X: np.ndarray) -> bool:
         """Is the quietest fifth of the slot (in ~107 ms blocks) at least quiet_db in the band?
@@ -317,11 +333,12 @@ class AudioModem:
         else:
             chunks = [bytes(c) for c in payload]
         x48 = self._to_internal(self._mid(audio))
+        caps = self._programme_caps(x48) if p.mask_mode == "model2" else None
         slots = []
         s = 0
         nslots = self._slot_count(len(x48))
         for c in chunks:
-            while s < nslots and not self._slot_usable(x48, s)[0]:
+            while s < nslots and not self._slot_usable(x48, s, caps)[0]:
                 s += 1
             if s >= nslots:
                 raise WatermarkError(
@@ -350,19 +367,25 @@ class AudioModem:
         p = self.params
         N, F = p.hop, p.frame_hops
         mark48 = np.zeros(len(x48))
+        caps = self._programme_caps(x48) if p.mask_mode == "model2" and slots else None
         for s, data in slots:
-            ok, (X, S, W, ok_s, ok_d) = self._slot_usable(x48, s)
+            ok, (X, S, W, ok_s, ok_d) = self._slot_usable(x48, s, caps)
             if check and not ok:
                 raise WatermarkError(f"the frame slot at {s * p.frame_samples / p.sample_rate:.2f} s is too quiet "
                                      f"to carry data (see `cuecast mark capacity`)")
             raw = self.frame_bits(data).reshape(F, p.data_bits_per_hop)
             dC = self._modulate(X.real, S, W, raw)
             t0 = 1 + s * F
-            mark48 += mdct.imdct_ola(dC, N, len(x48), start=t0)
+            a0, y = mdct.imdct_segment(dC, N, start=t0)
+            lo, hi = max(a0, 0), min(a0 + len(y), len(x48))
+            if hi > lo:
+                mark48[lo:hi] += y[lo - a0:hi - a0]
         mark = self._from_internal(mark48, len(np.asarray(audio)))
         a = np.asarray(audio)
-        out = a.astype(np.float64) + (mark[:, None] if a.ndim == 2 else mark)
-        return np.clip(out, -1.0, 1.0).astype(a.dtype if a.dtype.kind == "f" else np.float32)
+        out = a + (mark[:, None] if a.ndim == 2 else mark)          # float64
+        np.clip(out, -1.0, 1.0, out=out)
+        dt = a.dtype if a.dtype.kind == "f" else np.float32
+        return out if out.dtype == dt else out.astype(dt)
 
     def _modulate(self, C, S, W, raw) -> np.ndarray:
         """dC for one frame: input host MDCT C (F, K), scale S, weights W, raw bits (F, nb); output the change."""

@@ -177,11 +177,18 @@ class NMRResult:
 
 
 def _frames_fft(x: np.ndarray, nfft: int):
+    import scipy.fft
     hop = nfft // 4
-    win = np.hanning(nfft)
-    n = max(0, (len(x) - nfft) // hop + 1)
-    idx = np.arange(nfft)[None, :] + hop * np.arange(n)[:, None]
-    return np.fft.rfft(x[idx] * win, axis=1) if n else np.zeros((0, nfft // 2 + 1), complex), win
+    win = _hann(nfft)
+    if len(x) < nfft:
+        return np.zeros((0, nfft // 2 + 1), complex), win
+    fr = np.lib.stride_tricks.sliding_window_view(x, nfft)[::hop]
+    return scipy.fft.rfft(fr * win.astype(x.dtype), axis=1), win
+
+
+@lru_cache(maxsize=8)
+def _hann(n: int) -> np.ndarray:
+    return np.hanning(n)
 
 
 @lru_cache(maxsize=8)
@@ -208,7 +215,7 @@ def _bands(nfft: int, sr: int):
 
 def _band_sum(P: np.ndarray, band: np.ndarray, B: int = 25) -> np.ndarray:
     """(frames, lines) -> (frames, B): sum over each band's lines (bands are runs of lines)."""
-    out = np.zeros((P.shape[0], B))
+    out = np.zeros((P.shape[0], B), dtype=P.dtype)
     sel = np.flatnonzero(band >= 0)
     if len(sel) == 0:
         return out
@@ -231,7 +238,8 @@ def masking_threshold(host: np.ndarray, sr: int, nfft: int, model: str = "model2
     threshold; the meter never sets it). With it, T is valid only for bands
     well below fmax.
     """
-    Xc, win = _frames_fft(np.asarray(host, dtype=np.float64), nfft)
+    host = np.asarray(host)
+    Xc, win = _frames_fft(host if host.dtype == np.float32 else host.astype(np.float64), nfft)
     f, band, has_bins, S, ath, zc = _bands(nfft, sr)
     if fmax is not None:
         nl = int(np.searchsorted(f, fmax, side="right"))
@@ -244,6 +252,7 @@ def masking_threshold(host: np.ndarray, sr: int, nfft: int, model: str = "model2
     norm = (np.sum(win) / 2.0) ** 2
     Ph = (Xc.real ** 2 + Xc.imag ** 2) / norm
     Eh = _band_sum(Ph, band)
+    S = S.astype(Eh.dtype)
     C = Eh @ S.T
     if model == "johnston":
         # Johnston (1988): tonality from the whole-frame flatness up to 16 kHz, O = a(14.5 + z) + (1 - a)5.5
@@ -268,7 +277,7 @@ def masking_threshold(host: np.ndarray, sr: int, nfft: int, model: str = "model2
         cb = ct / (C + 1e-30)
         tb = np.clip(-0.299 - 0.43 * np.log(np.maximum(cb, 1e-6)), 0.0, 1.0)
         O = tb * 18.0 + (1.0 - tb) * 6.0
-    T = np.maximum(C * 10.0 ** (-O / 10.0), ath[None, :])
+    T = np.maximum(C * np.exp(O * (-np.log(10.0) / 10.0)), ath[None, :])
     live = (Eh.sum(axis=1) > 1e-12)[:, None] & has_bins[None, :]
     return T, Eh, live
 
@@ -381,17 +390,12 @@ class MarkBudget:
                  blocks: tuple[tuple[int, float], ...] = ((1024, 0.0), (256, 4.0))):
         self.N, self.sample_rate, self.n_bins = N, sample_rate, n_bins
         self.blocks = blocks        # (block length, allowance in dB over the block's share)
-        self._cache: dict = {}      # capacity() then embed() analyse the same slots
 
     def caps(self, x: np.ndarray, first: int, count: int, model: str = "model2") -> np.ndarray:
-        key = (first, count, model, len(x), hash(x[max(0, (first - 1) * self.N - 2048):(first + count + 1) * self.N + 2048].tobytes()))
-        hit = self._cache.get(key)
-        if hit is None:
-            hit = self._caps(x, first, count, model)
-            if len(self._cache) >= 128:
-                self._cache.pop(next(iter(self._cache)))
-            self._cache[key] = hit
-        return hit
+        """cap[t - first, k] for hops first..first+count-1 (in chunks of 360 hops)."""
+        step = 360
+        return np.concatenate([self._caps(x, t, min(step, first + count - t), model)
+                               for t in range(first, first + count, step)])
 
     def _caps(self, x: np.ndarray, first: int, count: int, model: str) -> np.ndarray:
         from scipy.ndimage import minimum_filter1d
@@ -404,11 +408,11 @@ class MarkBudget:
             # blocks from n + q (history of the unpredictability) before the first window to after the last
             a = (first - 1) * N - 2 * n
             b = (first + count) * N + N + n
-            seg = np.zeros(b - a)
+            seg = np.zeros(b - a, dtype=np.float32)   # single precision: the embedder's budget only
             lo, hi = max(a, 0), min(b, len(x))
             if hi > lo:
                 seg[lo - a:hi - a] = x[lo:hi]
-            fmax = (K + 0.5) * sr / (2 * N) + 3000.0
+            fmax = (K + 0.5) * sr / (2 * N) + 2000.0
             T, _, _ = masking_threshold(seg, sr, n, model, fmax=fmax)
             f, band, *_ = _bands(n, sr)
             nl = int(np.searchsorted(f, fmax, side="right"))
@@ -424,12 +428,11 @@ class MarkBudget:
             pos = a + q * np.arange(T.shape[0])
             cap_j[(pos < 0) | (pos + n > len(x))] = np.inf
             offs, gam = _overlap(N, n)
-            t = np.arange(count)
-            # block index of offset o for hop first + t: (window start - a + o) / q
-            j = ((first + t - 1) * N - a)[:, None] // q + (offs // q)[None, :]
-            ok = (j >= 0) & (j < T.shape[0])
-            jj = np.clip(j, 0, T.shape[0] - 1)
-            c = cap_j[jj] * (gam[None, :, None] * 10 ** (extra_db / 10))   # (count, blocks, K)
-            c[~ok] = np.inf
-            out = np.minimum(out, c.min(axis=1))
+            # the block at offset o from hop first + t's window start is block 2n/q + t N/q + o/q
+            # of the segment (always inside it: the segment reaches n + q before and n after)
+            r = N // q
+            g = 10 ** (extra_db / 10)
+            for o, gm in zip(offs, gam):
+                j0 = (2 * n + o) // q
+                out = np.minimum(out, cap_j[j0:j0 + r * (count - 1) + 1:r] * (gm * g))
         return out
