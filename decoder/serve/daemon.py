@@ -60,6 +60,7 @@ def serve(cfg: C.ServeConfig, config_path=None, overrides: dict | None = None,
         if new.key_file != old.key_file:
             from codec import rng
             eng.key = rng.load_key(new.key_file or None)
+        eng.reloads += 1
         log.info("reloaded %s%s", config_path or "(no config file)", ": restarting the input" if restart else "",
                  extra={"fields": {"event": "reload"}})
         if restart:

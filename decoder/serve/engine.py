@@ -97,6 +97,7 @@ class Engine:
         self.windows_total = 0
         self.cuer_source = None             # where the last cuer drawn came from: "P", "K"
         self._lat_max = 0.0
+        self.reloads = 0                    # SIGHUPs that loaded a configuration
         self.clock_check_ms = None          # the audio-alone clock minus the video clock, last K window
 
     # --- state ---------------------------------------------------------------------------
@@ -133,6 +134,7 @@ class Engine:
             "cuer_from": {"P": "P layer", "K": "resynthesized from K"}.get(self.cuer_source),
             "latency_ms": self.last_latency_ms,
             "renderer": self.renderer_name,
+            "reloads": self.reloads,
             "errors": self.errors[-5:],
         }
 
@@ -267,7 +269,7 @@ class Engine:
         self._event({"event": "epoch", "epoch": e.n, "why": why})
         if e.n > 1:
             self.m.restarts.labels(why).inc()
-        if self.state in ("starting", "no input"):
+        if self.state in ("starting", "no input", "no mark"):    # a new programme: decide afresh
             self._set_state("waiting for cues", why)
 
     def _end_epoch(self) -> None:
@@ -563,9 +565,12 @@ class Engine:
         from .outputs import OverlayWriter, ProgrammeWriter
         h, w = rgb.shape[:2]
         cfg = self.cfg
-        if self.sizes != (w, h, fps, cfg.corner, cfg.size):
+        sz = self.sizes                          # a reload (another thread) may set it to None
+        if sz != (w, h, fps, cfg.corner, cfg.size):
             kind, where = C.parse_output(cfg.output)
-            if self.programme is not None and self.sizes[:3] != (w, h, fps):
+            if sz is None:                       # first picture, or a reload that restarts: outputs anew
+                self._close_outputs()
+            elif self.programme is not None and sz[:3] != (w, h, fps):
                 self.programme.close()
                 self.programme = None
             if self.programme is None and kind != "none":

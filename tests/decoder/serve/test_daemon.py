@@ -1,8 +1,14 @@
 """cuecast serve, end to end on loopback: a marked programme sent in real time over UDP by ffmpeg,
 the daemon's output and event stream read back; the input cut for 5 s and resumed mid-programme
-(a restarted sender: a new time base); garbage bytes; an unmarked programme; SIGTERM.
+(a restarted sender: a new time base); garbage bytes; an unmarked programme; a reload to another key
+(the marked programme is then "no mark"); SIGTERM.
 
 One daemon for the whole module (a sequence of what a box lives through), about 80 s.
+
+Real-time checks are timed from what the daemon received, not from when the test started a sender:
+every sender goes through a UDP relay that notes when its first datagram went on to the daemon. Other
+waits are on conditions (health, metrics, events) with generous deadlines, so that a loaded machine
+makes the module slower, not wrong.
 """
 
 from __future__ import annotations
@@ -81,6 +87,38 @@ class Receiver(threading.Thread):
         self.sock.close()
 
 
+class Relay(threading.Thread):
+    """UDP in on ``port`` -> the daemon's port; ``first``: wall time the first datagram since ``arm()``
+    went through; ``last``: the latest."""
+
+    def __init__(self, to_port: int):
+        super().__init__(daemon=True)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.2)
+        self.port = self.sock.getsockname()[1]
+        self.to = ("127.0.0.1", to_port)
+        self.out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.first = self.last = None
+        self.stop = threading.Event()
+
+    def arm(self):
+        self.first = None
+
+    def run(self):
+        while not self.stop.is_set():
+            try:
+                b = self.sock.recv(65536)
+            except socket.timeout:
+                continue
+            self.out.sendto(b, self.to)
+            self.last = time.time()
+            if self.first is None:
+                self.first = self.last
+        self.sock.close()
+        self.out.close()
+
+
 def _send(src, port: int, *extra, seconds: float | None = None, start: float | None = None):
     args = [ffmpeg_exe(), "-hide_banner", "-v", "error", "-nostdin", "-re"]
     if start is not None:
@@ -89,7 +127,7 @@ def _send(src, port: int, *extra, seconds: float | None = None, start: float | N
     if seconds is not None:
         args += ["-t", str(seconds)]
     args += ["-c", "copy", *extra, "-f", "mpegts", f"udp://127.0.0.1:{port}?pkt_size=1316"]
-    subprocess.run(args, check=True, timeout=60)
+    subprocess.run(args, check=True, timeout=120)
 
 
 def _get(port: int, path: str):
@@ -139,16 +177,23 @@ def daemon(programme):
     conf = d / "serve.json"
     conf.write_text(json.dumps({"corner": "bottom-right", "log_level": "info"}))
     env = {**os.environ, "CUECAST_RENDER_BACKEND": os.environ.get("CUECAST_RENDER_BACKEND", "auto")}
-    proc = subprocess.Popen([PY, "-m", "cuecast", "serve", "--input", f"udp://127.0.0.1:{pin}", "--output",
-                             f"udp://127.0.0.1:{pout}", "--http", f"127.0.0.1:{phttp}", "--events", str(ev),
-                             "--overlay", str(ov), "--config", str(conf)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
-    assert _wait(lambda: (_try_health(phttp) or {}).get("ready"), 60), "the daemon never got ready"
-    info = {"conf": conf, "proc": proc, "in": pin, "http": phttp, "events": ev, "overlay": ov, "rec": rec}
+    log = d / "serve.log"                 # a file, not a pipe: a full pipe would stall the daemon's logging
+    with open(log, "wb") as err:
+        proc = subprocess.Popen([PY, "-m", "cuecast", "serve", "--input", f"udp://127.0.0.1:{pin}", "--output",
+                                 f"udp://127.0.0.1:{pout}", "--http", f"127.0.0.1:{phttp}", "--events", str(ev),
+                                 "--overlay", str(ov), "--config", str(conf)], stdout=subprocess.DEVNULL,
+                                stderr=err, env=env)
+    relay = Relay(pin)
+    relay.start()
+    assert _wait(lambda: (_try_health(phttp) or {}).get("ready"), 120), "the daemon never got ready"
+    info = {"conf": conf, "proc": proc, "in": relay.port, "relay": relay, "http": phttp, "events": ev,
+            "overlay": ov, "rec": rec, "log": log}
     yield info
     if proc.poll() is None:
         proc.kill()
         proc.wait()
     rec.stop.set()
+    relay.stop.set()
 
 
 def _try_health(port):
@@ -169,10 +214,12 @@ def _keys(events, epoch=None):
 
 def test_1_the_keys_out_are_the_encoders_and_the_programme_comes_out_cued(programme, daemon):
     sent = programme["sent"]
-    t0 = time.monotonic()
+    relay = daemon["relay"]
+    relay.arm()
     _send(programme["ts"], daemon["in"])
-    assert _wait(lambda: _health(daemon["http"])["state"] == "no input", 10)
-    time.sleep(0.5)
+    assert _wait(lambda: _health(daemon["http"])["state"] == "no input", 30)
+    # the session's end is written out once its last pictures are: the overlay's "hidden" event
+    assert _wait(lambda: _overlay_off(daemon["events"]), 30)
     ev = _events(daemon["events"])
     got = _keys(ev)
     want = [(k.placement_target_ms, k.shape, k.placement, k.kind) for k in sent.keys]
@@ -182,12 +229,18 @@ def test_1_the_keys_out_are_the_encoders_and_the_programme_comes_out_cued(progra
     assert "cueing" in states
     shown = [e for e in ev if e["event"] == "overlay"]
     assert shown and shown[0]["shown"] is True and shown[-1]["shown"] is False   # shown, then gone
-    # the first cue is drawn within 3 s of its key's time in the programme
+    # the first cue is drawn within 3 s of its key's time in the programme (timed from the first datagram)
     first_key_ms = min(k.shape_onset_ms for k in sent.keys if k.kind != "rest")
-    on = shown[0]["t"] - ev[0]["t"]
+    on = shown[0]["t"] - relay.first
     assert on < first_key_ms / 1000 + 3.0, (on, first_key_ms)
-    _, m = _get(daemon["http"], "/metrics")
-    m = m.decode()
+
+    def drained():                                   # every picture decoded is out (or counted late)
+        m = _get(daemon["http"], "/metrics")[1].decode()
+        n_in = _metric(m, "cuecast_frames_in_total")
+        return m if n_in and _metric(m, "cuecast_frames_out_total") + _metric(m, "cuecast_frames_late_total") \
+            == n_in else None
+    m = _wait(drained, 20)
+    assert m, "pictures decoded but neither written nor counted late"
     assert _metric(m, 'cuecast_packets_total{layer="K",outcome="good"}') >= 5
     assert _metric(m, "cuecast_overlay_frames_rendered_total") > 0
     # the video carrier brings the P layer: the cuer is drawn from it (K resynthesis only where P is missing)
@@ -198,7 +251,11 @@ def test_1_the_keys_out_are_the_encoders_and_the_programme_comes_out_cued(progra
     assert n_in >= 290 and n_out + _metric(m, "cuecast_frames_late_total") == n_in
     # bounded latency: every picture out within 1 s of being decoded
     assert _metric(m, 'cuecast_frame_latency_seconds_bucket{le="1.0"}') >= 0.98 * n_out
-    assert time.monotonic() - t0 < 30
+
+
+def _overlay_off(path) -> bool:
+    ov = [e for e in _events(path) if e["event"] == "overlay"]
+    return bool(ov) and ov[-1]["shown"] is False
 
 
 def test_2_the_output_is_a_playable_programme_with_the_cuer_on_it(programme, daemon):
@@ -223,26 +280,30 @@ def test_2_the_output_is_a_playable_programme_with_the_cuer_on_it(programme, dae
 
 
 def test_3_input_cut_for_5_s_then_resumed_mid_programme_cues_again_within_3_s(programme, daemon):
-    h = daemon["http"]
+    h, relay = daemon["http"], daemon["relay"]
     _send(programme["ts"], daemon["in"], seconds=4)
-    assert _wait(lambda: _health(h)["state"] == "no input", 4)
+    cut = relay.last                                    # the last datagram the daemon got
+    assert _wait(lambda: _health(h)["state"] == "no input", 20)
     code, _ = _get(h, "/health")
     assert code == 503
-    assert _wait(lambda: _health(h)["overlay"] == "hidden", 3)    # after the session's last pictures
-    time.sleep(3.5)                                     # 5 s without input in all
+    assert _wait(lambda: _health(h)["overlay"] == "hidden", 20)   # after the session's last pictures
+    time.sleep(max(0.0, cut + 5.0 - time.time()))       # 5 s without input in all
     epoch_before = _health(h)["epoch"]
-    t_resume = time.time()
+    relay.arm()
     sender = threading.Thread(target=_send, args=(programme["tail"], daemon["in"]))
     sender.start()
-    assert _wait(lambda: _health(h)["state"] == "cueing", 6)
     try:
+        assert _wait(lambda: _health(h)["state"] == "cueing", 30)
+
         def new_windows():
             ev[:] = _events(daemon["events"])
             return [e for e in ev if e["event"] == "window" and e["epoch"] > epoch_before]
         ev: list = []
-        _wait(lambda: bool(new_windows()), 6)            # the event file may lag the status a little
+        _wait(lambda: bool(new_windows()), 20)           # the event file may lag the status a little
         new = new_windows()
-        assert new and new[0]["t"] - t_resume < 3.0      # the event's own time: cueing again within 3 s
+        assert relay.first - cut >= 5.0                  # the cut was 5 s long
+        # the event's own time against the first datagram of the new sender: cueing again within 3 s
+        assert new and new[0]["t"] - relay.first < 3.0, new[0]["t"] - relay.first
     finally:
         sender.join()
     sent = programme["sent"]
@@ -267,24 +328,46 @@ def test_4_garbage_and_an_unmarked_programme_do_not_cue_and_it_says_so(programme
         time.sleep(0.005)
     s.close()
     assert daemon["proc"].poll() is None
-    _send(programme["plain"], daemon["in"], seconds=8)
-    st = _health(h)
-    assert st["windows_decoded"] == n_windows
-    ev = _events(daemon["events"])
-    assert "no mark" in [e["state"] for e in ev if e["event"] == "status"][-3:]
+    n_events = len(_events(daemon["events"]))
+    sender = threading.Thread(target=_send, args=(programme["plain"], daemon["in"]), kwargs={"seconds": 9})
+    sender.start()
+    try:
+        def no_mark():
+            return "no mark" in [e["state"] for e in _events(daemon["events"])[n_events:] if e["event"] == "status"]
+        assert _wait(no_mark, 30)                        # NO_MARK_MS (6 s) into its session
+        assert _health(h)["state"] == "no mark" and _health(h)["overlay"] == "hidden"
+    finally:
+        sender.join()
+    assert _health(h)["windows_decoded"] == n_windows
     assert daemon["proc"].poll() is None
 
 
-def test_5_sighup_reloads_sigterm_stops_it_within_2_s_and_the_logs_are_json_lines(daemon):
-    p = daemon["proc"]
-    daemon["conf"].write_text(json.dumps({"corner": "top-left", "log_level": "info"}))
+def test_5_sighup_to_another_key_makes_the_marked_programme_no_mark_sigterm_stops_it_within_2_s(
+        programme, daemon):
+    p, h = daemon["proc"], daemon["http"]
+    key = programme["dir"] / "other.key"
+    key.write_bytes(np.random.default_rng(9).integers(0, 256, 32, dtype=np.uint8).tobytes())
+    daemon["conf"].write_text(json.dumps({"corner": "top-left", "log_level": "info", "key_file": str(key)}))
     p.send_signal(signal.SIGHUP)
-    time.sleep(1.0)
+    assert _wait(lambda: _health(h)["reloads"] == 1, 20)
     assert p.poll() is None
+    n_windows = _health(h)["windows_decoded"]
+    n_events = len(_events(daemon["events"]))
+    sender = threading.Thread(target=_send, args=(programme["ts"], daemon["in"]), kwargs={"seconds": 9})
+    sender.start()
+    try:
+        def no_mark():
+            return "no mark" in [e["state"] for e in _events(daemon["events"])[n_events:] if e["event"] == "status"]
+        assert _wait(no_mark, 30)                        # marked, but with the key it was told before
+        assert _health(h)["overlay"] == "hidden"
+    finally:
+        sender.join()
+    assert _health(h)["windows_decoded"] == n_windows
     t = time.monotonic()
     p.send_signal(signal.SIGTERM)
-    out, err = p.communicate(timeout=5)
+    p.wait(timeout=10)
     assert time.monotonic() - t < 2.0 and p.returncode == 0
+    err = daemon["log"].read_bytes()
     lines = [json.loads(x) for x in err.decode().splitlines() if x.strip()]
     assert lines and all("level" in x and "msg" in x for x in lines)
     assert any(x.get("event") == "stopped" for x in lines)
@@ -292,34 +375,17 @@ def test_5_sighup_reloads_sigterm_stops_it_within_2_s_and_the_logs_are_json_line
     assert "Traceback" not in err.decode()
 
 
-def test_a_taken_port_or_a_bad_setting_is_one_line_on_stderr_exit_2():
+def test_a_taken_port_or_a_bad_setting_is_one_line_on_stderr_exit_2(capsys):
+    from cuecast.cli import main
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
     try:
-        r = subprocess.run([PY, "-m", "cuecast", "serve", "--input", f"udp://127.0.0.1:{port}", "--output", "none",
-                            "--http", "none"], capture_output=True, text=True, timeout=60)
+        code = main(["serve", "--input", f"udp://127.0.0.1:{port}", "--output", "none", "--http", "none"])
     finally:
         s.close()
-    assert r.returncode == 2 and "cannot listen there" in r.stderr and len(r.stderr.strip().splitlines()) == 1
-    r = subprocess.run([PY, "-m", "cuecast", "serve", "--input", "udp://127.0.0.1:9", "--output", "none",
-                        "--http", "0.0.0.0:8080"], capture_output=True, text=True, timeout=60)
-    assert r.returncode == 2 and "loopback" in r.stderr and "Traceback" not in r.stderr
-
-
-def test_a_programme_marked_with_another_key_is_no_mark(programme, tmp_path):
-    key = tmp_path / "other.key"
-    key.write_bytes(np.random.default_rng(9).integers(0, 256, 32, dtype=np.uint8).tobytes())
-    http = _free_port(socket.SOCK_STREAM)
-    ev = tmp_path / "ev.jsonl"
-    p = subprocess.Popen([PY, "-m", "cuecast", "serve", "--input", str(programme["ts"]), "--output", "none",
-                          "--http", f"127.0.0.1:{http}", "--key", str(key), "--events", str(ev)],
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        assert _wait(lambda: (_try_health(http) or {}).get("state") == "no mark", 40)
-        st = _health(http)
-        assert st["windows_decoded"] == 0 and st["overlay"] == "hidden"
-        assert not [e for e in _events(ev) if e["event"] == "window"]
-    finally:
-        p.send_signal(signal.SIGTERM)
-        p.wait(timeout=10)
+    err = capsys.readouterr().err
+    assert code == 2 and "cannot listen there" in err and len(err.strip().splitlines()) == 1
+    code = main(["serve", "--input", "udp://127.0.0.1:9", "--output", "none", "--http", "0.0.0.0:8080"])
+    err = capsys.readouterr().err
+    assert code == 2 and "loopback" in err and "Traceback" not in err
