@@ -20,7 +20,7 @@ Stages:
     ─► packets of both carriers by arrival ─► one Reassembler per layer
        (K again on the video is a duplicate the reassembler drops)
     ─► K layer ─► score; P layer ─► parameter track, or without it the
-       synthesizer on the K layer's score (codec.synth: the encoder's own)
+       synthesizer on the K layer's score (``cuer_track``: codec.synth, the encoder's own)
     ─► models ─► 113 markers per frame ─► renderer ─► composite
 
 Programme time 0 of the stream is the first sample of the audio track the

@@ -142,3 +142,24 @@ def test_decode_says_so_when_the_programme_is_not_marked(tmp_path):
     with pytest.raises(WatermarkError, match="not marked"):
         decode(src, tmp_path / "out.mp4")
     assert not (tmp_path / "out.mp4").exists()
+
+
+def test_cuer_track_is_the_encoders_synthesis_cut_or_held_to_length_and_at_rest_without_keys():
+    from codec.cuer import models
+    from codec.synth import Synthesizer
+    from decoder.pipeline import cuer_track
+    sc = _score(TEXT)
+    synth = Synthesizer(models.load())
+    x = cuer_track(sc, 25, synthesizer=synth)
+    assert x.shape[1] == 29 and np.isfinite(x).all()
+    assert len(x) >= sc.duration_ms * 25 // 1000
+    # the same as the encoder's own synthesizer (what it would have sent in the P layer)
+    ref = synth.synthesize(sc, fps=25, end_ms=sc.duration_ms).params
+    assert np.array_equal(x, ref)
+    longer = cuer_track(sc, 25, len(x) + 30, synthesizer=synth)
+    assert np.array_equal(longer[:len(x)], x) and (longer[len(x):] == x[-1]).all()
+    assert np.array_equal(cuer_track(sc, 25, 40, synthesizer=synth), x[:40])
+    # the hand moves while cueing; without keys it stays at rest, the face neutral
+    assert np.ptp(x[:, :5], axis=0).max() > 1.0
+    rest = cuer_track(Score(), 25, 10)
+    assert rest.shape == (10, 29) and np.ptp(rest, axis=0).max() == 0
