@@ -251,6 +251,13 @@ def test_1_the_keys_out_are_the_encoders_and_the_programme_comes_out_cued(progra
     assert n_in >= 290 and n_out + _metric(m, "cuecast_frames_late_total") == n_in
     # bounded latency: every picture out within 1 s of being decoded
     assert _metric(m, 'cuecast_frame_latency_seconds_bucket{le="1.0"}') >= 0.98 * n_out
+    within = _metric(m, 'cuecast_frame_latency_seconds_bucket{le="1.0"}') / n_out
+    top = 1000 * _metric(m, "cuecast_frame_latency_max_seconds")
+    from_p = _metric(m, 'cuecast_cuer_drawn_total{source="P"}')
+    from_k = _metric(m, 'cuecast_cuer_drawn_total{source="K"}')
+    print(f"\n[serve] first cue shown {on:.2f} s after the first datagram (first key at {first_key_ms} ms); "
+          f"{within:.3f} of {n_out:.0f} pictures out within 1 s, max {top:.0f} ms; cuer from P {from_p:.0f}, "
+          f"from K {from_k:.0f}")
 
 
 def _overlay_off(path) -> bool:
@@ -304,6 +311,8 @@ def test_3_input_cut_for_5_s_then_resumed_mid_programme_cues_again_within_3_s(pr
         assert relay.first - cut >= 5.0                  # the cut was 5 s long
         # the event's own time against the first datagram of the new sender: cueing again within 3 s
         assert new and new[0]["t"] - relay.first < 3.0, new[0]["t"] - relay.first
+        print(f"\n[serve] joined mid-programme after a {relay.first - cut:.1f} s cut: first K window "
+              f"{new[0]['t'] - relay.first:.2f} s after the first datagram")
     finally:
         sender.join()
     sent = programme["sent"]
