@@ -9,11 +9,16 @@ dictionary's dikey counts, the paper's Table III).
   (front end, duration model, Table II phasing), synthesized at 120 Hz; the
   recognizer of `codec.cuer.recognize`, trained on the labelled targets of
   corpus 3 recordings (it never sees a synthesis), reads the synthesized
-  markers at every key's target. Smoothed and raw concatenation.
+  markers at every key's target. The synthesizer as shipped (smoothed,
+  kinematic limit), without the limit, without the limit and the spread
+  warp, and the raw concatenation.
 - Joins: the largest marker speed and acceleration of each synthesis
-  against the 99.9th percentiles of corpus 3 as the models reproduce it
-  (the same differences at the same rate).
-- Speed: CPU time of one synthesis of about a minute of speech on one core,
+  against the 99.9th percentiles of corpus 3 as recorded (pooled over all
+  the frames of its 238 sentences, stored in the dictionary's meta: the same
+  central differences at 120 Hz), and against the stricter percentiles of
+  the dictionary's own motion; where the frames above them fall (near a
+  join, in a compressed dikey, inside a unit).
+- Speed: CPU time of one synthesis of about 100 s of speech on one core,
   parameters only and parameters + markers, at 120 and 25 fps.
 """
 
@@ -40,10 +45,31 @@ def _collapse(seq):
     return out
 
 
+def real_transits(rec, sentences=range(24, 96)) -> tuple[dict, list]:
+    """What the real cuer is read passing between two successive placements: corpus 3 recordings
+    (not the recognizer's training sentences), read as gestures between the labelled targets."""
+    from codec.cuer import corpus
+    from codec.synth import evaluate
+    readings, examples = [], []
+    for i, r in zip(sentences, corpus.corpus3(sentences)):
+        pp = rec.probabilities(r.markers, stride=1)[1].argmax(1)
+        for a, b in zip(r.keys, r.keys[1:]):
+            fa, fb = int(round(a.placement_target_ms * 120 / 1000)), int(round(b.placement_target_ms * 120 / 1000))
+            rd = evaluate.reading(pp[fa:fb + 1], 120)
+            readings.append((a.placement, b.placement, rd))
+            if a.placement == 0 and b.placement == 2:
+                examples.append({"sentence": i, "reading": rd})
+    return evaluate.transits(readings), examples
+
+
 def fig10(results: pathlib.Path, models, dic, rec) -> dict:
-    """'Bonjour !' with [00-24] taken out of the dictionary, as in the paper: raw vs smoothed."""
+    """'Bonjour !' with [00-24] taken out of the dictionary, as in the paper: raw vs smoothed.
+
+    Read as the paper reads its Fig. 10: the placements (and shapes) the recognizer finds frame
+    by frame, and the sequence of gestures that makes (evaluate.reading: a class found for less
+    than MIN_GESTURE_MS is a transit), over the whole word, against the intended keys."""
     from cuecast.commands.synth import plot_chronograph, score_for_text
-    from codec.synth import Synthesizer
+    from codec.synth import Synthesizer, evaluate
     score = score_for_text("Bonjour !")
     d = dic.without([((0, 0), (4, 2))])
     syn = Synthesizer(models, d)
@@ -55,22 +81,33 @@ def fig10(results: pathlib.Path, models, dic, rec) -> dict:
         keys = tr.keys
         m = tr.markers(models)
         ps, pp = rec.probabilities(m, stride=1)[:2]
-        # the interval of the dikey [00-24]: rest target to 24's target
         a = int(round(keys[0].placement_target_ms * 120 / 1000))
         b = int(round(keys[1].placement_target_ms * 120 / 1000))
         c = int(round(keys[-1].placement_target_ms * 120 / 1000))
         name = "smoothed" if smooth else "raw"
-        out[name] = {"placements_00_24": _collapse(pp[a:b + 1].argmax(1)),
-                     "placements_all": _collapse(pp[a:c + 1].argmax(1)),
-                     "shapes_all": _collapse(ps[a:c + 1].argmax(1)),
+        out[name] = {"placements_00_24_framewise": _collapse(pp[a:b + 1].argmax(1)),
+                     "placements_framewise": _collapse(pp[a:c + 1].argmax(1)),
+                     "placements_read": evaluate.reading(pp[a:c + 1].argmax(1), 120),
+                     "shapes_read": evaluate.reading(ps[a:c + 1].argmax(1), 120),
                      "replacements": [list(r) for r in tr.replacements]}
-        panels.append({"tracks": tr, "ps": ps, "pp": pp, "label": name, "color": color, "lw": lw})
+        panels.append({"tracks": tr, "ps": ps, "pp": pp, "label": f"{name}: reads {out[name]['placements_read']}",
+                       "color": color, "lw": lw})
     out["keys"] = [f"{k.placement}{k.shape}" for k in keys]
+    out["placements_intended"] = _collapse([k.placement for k in keys])
+    out["shapes_intended"] = _collapse([k.shape for k in keys])
+    out["min_gesture_ms"] = evaluate.MIN_GESTURE_MS
+    allowed, examples = real_transits(rec)
+    out["real_cuer_transits"] = {f"{a}-{b}": sorted(v) for (a, b), v in sorted(allowed.items())
+                                 if (a, b) in zip(out["placements_intended"], out["placements_intended"][1:])}
+    out["real_cuer_00_to_2"] = examples
+    for name in ("raw", "smoothed"):
+        out[name]["placements_right"] = evaluate.reads_as(out[name]["placements_read"], out["placements_intended"],
+                                                          allowed)
+        out[name]["placements_exact"] = out[name]["placements_read"] == out["placements_intended"]
     path = results / "fig10_bonjour.png"
     plot_chronograph(path, panels, "Bonjour ! — [00-24] missing, replaced by "
                      + ", ".join(u for w, u in panels[1]["tracks"].replacements if w == "00-24")
-                     + f"; placements over [00-24]: raw {out['raw']['placements_00_24']}, "
-                       f"smoothed {out['smoothed']['placements_00_24']}")
+                     + f"; intended placements {out['placements_intended']}")
     shutil.copy(path, DOCS / "fig10_bonjour.png")
     return out
 
@@ -87,62 +124,118 @@ def corpus_tempo(dic, texts) -> int:
     return int(round(100 * (1000.0 * n / ms) / dic.syllable_rate()))
 
 
+#: (name, synthesize(smooth=...), Synthesizer options)
+MODES = (("smoothed", True, {}),
+         ("smoothed, no limit", True, {"limit": False}),
+         ("smoothed, no limit, no spread", True, {"limit": False, "spread": False}),
+         ("raw", False, {}))
+#: a dikey the score gives less than this between its two targets is short (shorter than any
+#: recorded dikey but a handful: the score is faster than the corpus cuer ever moved)
+SHORT_MS = 100
+#: a frame this close to a dikey's target (a join) counts as a join's
+JOIN_MS = 25
+#: a dikey squeezed at least this much (unit duration / score span) is compressed
+COMPRESSED = 1.25
+WHERE = ("short span", "join", "compressed", "unit")
+
+
+def _where(tracks, frames) -> dict:
+    """Where frames fall: in a dikey the score gives less than SHORT_MS, else near a join, else
+    inside a compressed dikey, else elsewhere inside a unit."""
+    out = {k: 0 for k in WHERE}
+    spans = tracks.dikey_spans
+    if not spans:
+        return out
+    tg = np.array([spans[0][0]] + [b for _, b, _ in spans], float)
+    for f in np.asarray(frames).tolist():
+        t = f * 1000.0 / tracks.fps
+        j = int(np.clip(np.searchsorted(tg, t) - 1, 0, len(spans) - 1))
+        a, b, u = spans[j]
+        if b - a < SHORT_MS:
+            out["short span"] += 1
+        elif np.min(np.abs(tg - t)) <= JOIN_MS:
+            out["join"] += 1
+        else:
+            out["compressed" if u / max(b - a, 1) >= COMPRESSED else "unit"] += 1
+    return out
+
+
 def held_out(models, dic, rec, texts, tempo: int = 100):
     from cuecast.commands.synth import score_for_text
     from codec.synth import Synthesizer, evaluate
-    syn = Synthesizer(models, dic)
     from codec.synth.kinematics import marker_kinematics
-    rows = []
-    conf = {m: {"shape": np.zeros((9, 9), int), "placement": np.zeros((6, 6), int)} for m in ("smoothed", "raw")}
-    rest = {m: [0, 0] for m in conf}
-    frames = {m: [0, 0, 0] for m in conf}          # frames, above p99.9 speed, above p99.9 acceleration
+    syns = {name: Synthesizer(models, dic, **opts) for name, _, opts in MODES}
     p_s, p_a = dic.meta["corpus_speed_p999_mm_s"], dic.meta["corpus_accel_p999_mm_s2"]
+    rows = []
+    agg = {name: {"shape": np.zeros((9, 9), int), "placement": np.zeros((6, 6), int), "rest": [0, 0],
+                  "frames": 0, "above_speed": 0, "above_accel": 0,
+                  "where_speed": {k: 0 for k in WHERE}, "where_accel": {k: 0 for k in WHERE},
+                  "limited_frames": 0, "cpu_s": 0.0, "speech_s": 0.0} for name, _, _ in MODES}
     for i, text in enumerate(texts):
         score = score_for_text(text, tempo=tempo)
-        for mode in ("smoothed", "raw"):
-            tr = syn.synthesize(score, 120, smooth=mode == "smoothed")
+        for name, smooth, _ in MODES:
+            syn = syns[name]
+            t0 = time.process_time()
+            tr = syn.synthesize(score, 120, smooth=smooth)
+            agg[name]["cpu_s"] += time.process_time() - t0
+            agg[name]["speech_s"] += tr.n_frames / 120
             mk = tr.markers(models)
             intended, found, _, _ = evaluate.recognize_keys(tr, mk, rec)
             sp, ac = marker_kinematics(mk, 120)
-            frames[mode][0] += len(sp)
-            frames[mode][1] += int((sp > p_s).sum())
-            frames[mode][2] += int((ac > p_a).sum())
+            g = agg[name]
+            g["frames"] += len(sp)
+            g["above_speed"] += int((sp > p_s).sum())
+            g["above_accel"] += int((ac > p_a).sum())
+            for k, v in _where(tr, np.nonzero(sp > p_s)[0]).items():
+                g["where_speed"][k] += v
+            for k, v in _where(tr, np.nonzero(ac > p_a)[0]).items():
+                g["where_accel"][k] += v
+            if name == "smoothed" and syn.last_limit is not None:
+                g["limited_frames"] += syn.last_limit.frames_smoothed
             for (s_, p_), (rs, rp) in zip(intended, found):
-                conf[mode]["shape"][rs, s_] += 1
-                conf[mode]["placement"][rp, p_] += 1
+                g["shape"][rs, s_] += 1
+                g["placement"][rp, p_] += 1
             # rest between breath groups: the rest keys that are neither the first nor the last
             for j, (k, got) in enumerate(zip(tr.keys, found)):
                 if k.kind == "rest" and 0 < j < len(tr.keys) - 1:
-                    rest[mode][0] += 1
-                    rest[mode][1] += int(got[1] == 0)
+                    g["rest"][0] += 1
+                    g["rest"][1] += int(got[1] == 0)
             n = max(1, len(intended))
-            rows.append({"sentence": i, "text": text, "mode": mode, "keys": len(intended),
+            rows.append({"sentence": i, "text": text, "mode": name, "keys": len(intended),
                          "shape_accuracy": sum(a[0] == b[0] for a, b in zip(intended, found)) / n,
                          "placement_accuracy": sum(a[1] == b[1] for a, b in zip(intended, found)) / n,
                          "max_speed_mm_s": float(sp.max()), "max_accel_mm_s2": float(ac.max()),
                          "replaced": len(tr.replacements), "dikeys": len(tr.dikeys),
                          "duration_s": tr.n_frames / 120})
-    for mode in frames:
-        f = frames[mode]
-        rest[mode].append({"frames": f[0], "share_above_speed_p999": f[1] / f[0], "share_above_accel_p999": f[2] / f[0]})
-    return rows, conf, rest
+    return rows, agg
 
 
 def corpus_sentence_maxima(models, dic, n: int = 60) -> dict:
-    """Per-sentence largest marker speed and acceleration of corpus 3 as the models reproduce it."""
+    """Per-sentence largest marker speed and acceleration of corpus 3: as recorded (the yardstick's
+    own sentences), and as the models reproduce the dictionary's fitted tracks (the units)."""
+    from codec.cuer import corpus
     from codec.synth.dictionary import STEP_MS
     from codec.synth.kinematics import marker_kinematics
     from codec.synth.warp import resample_grid
-    sp, ac = [], []
-    for tk in [t for t in dic.takes if t.has_hand][:n]:
+    out = {}
+    rs, ra, us, ua = [], [], [], []
+    for i, rec in enumerate(corpus.corpus3(range(n))):
+        s, a = marker_kinematics(rec.markers, 120)
+        rs.append(float(np.max(s[np.isfinite(s)]))), ra.append(float(np.max(a[np.isfinite(a)])))
+        tk = dic.takes[i]
         p = resample_grid(tk.params, np.arange(0, (len(tk.params) - 1) * STEP_MS + 1, 1000 / 120))
         s, a = marker_kinematics(models.generate(p), 120)
-        sp.append(float(s.max())), ac.append(float(a.max()))
-    return {"sentences": len(sp), "speed_mm_s_p10_p50_p90": np.percentile(sp, [10, 50, 90]).tolist(),
-            "accel_mm_s2_p10_p50_p90": np.percentile(ac, [10, 50, 90]).tolist()}
+        us.append(float(s.max())), ua.append(float(a.max()))
+    for name, s, a, ps, pa in (("recorded", rs, ra, "corpus_speed_p999_mm_s", "corpus_accel_p999_mm_s2"),
+                               ("units", us, ua, "units_speed_p999_mm_s", "units_accel_p999_mm_s2")):
+        out[name] = {"sentences": len(s), "speed_mm_s_p10_p50_p90": np.percentile(s, [10, 50, 90]).tolist(),
+                     "accel_mm_s2_p10_p50_p90": np.percentile(a, [10, 50, 90]).tolist(),
+                     "sentences_speed_within_p999": float(np.mean(np.array(s) <= dic.meta[ps])),
+                     "sentences_accel_within_p999": float(np.mean(np.array(a) <= dic.meta[pa]))}
+    return out
 
 
-def speed(models, dic, seconds: float = 60.0) -> dict:
+def speed(models, dic, seconds: float = 100.0) -> dict:
     from codec.cuer.fitting import single_thread
     from codec.stream import corpus as scorpus
     from codec.synth import Synthesizer
@@ -184,81 +277,56 @@ def main(results_dir: pathlib.Path) -> None:
     texts = [f"{a} {b}" for a, b in zip(one[0::2], one[1::2])]
     tempo = corpus_tempo(dic, texts)
     sp = speed(models, dic)
-    res = {"dictionary": {"sentences": len(dic.meta.get("sentences", [])), "dikeys": len(dic.dikeys),
+    meta = dic.meta
+    res = {"dictionary": {"sentences": len(meta.get("sentences", [])), "dikeys": len(dic.dikeys),
                           "key_pairs": len(dic.by_keys), "diphones": len(dic.diphones),
                           "phoneme_pairs": len(dic.by_phones), "syllables_per_s": dic.syllable_rate()},
-           "corpus_speed_p999_mm_s": dic.meta.get("corpus_speed_p999_mm_s"),
-           "corpus_accel_p999_mm_s2": dic.meta.get("corpus_accel_p999_mm_s2"),
+           "yardstick": {k: meta.get(k) for k in ("corpus_speed_p999_mm_s", "corpus_accel_p999_mm_s2",
+                                                   "corpus_speed_max_mm_s", "corpus_accel_max_mm_s2",
+                                                   "corpus_frames", "corpus_sentences", "corpus_kinematics",
+                                                   "units_speed_p999_mm_s", "units_accel_p999_mm_s2")},
            "held_out_sentences": len(texts), "fig10": f10, "speed": sp, "tempi": {"corpus": tempo, "tv": 100}}
     res["corpus_sentence_max"] = corpus_sentence_maxima(models, dic)
+    p_s, p_a = meta["corpus_speed_p999_mm_s"], meta["corpus_accel_p999_mm_s2"]
+    u_s, u_a = meta["units_speed_p999_mm_s"], meta["units_accel_p999_mm_s2"]
     all_rows = []
     for tname, tp in (("corpus", tempo), ("tv", 100)):
-        rows, conf, rest = held_out(models, dic, rec, texts, tp)
+        rows, agg = held_out(models, dic, rec, texts, tp)
         for r_ in rows:
             r_["tempo"] = tname
         all_rows += rows
-        for mode in ("smoothed", "raw"):
-            rr = [r for r in rows if r["mode"] == mode]
-            cs, cp = conf[mode]["shape"], conf[mode]["placement"]
+        for name, _, _ in MODES:
+            rr = [r for r in rows if r["mode"] == name]
+            g = agg[name]
+            cs, cp = g["shape"], g["placement"]
             spd = np.array([r["max_speed_mm_s"] for r in rr])
             acc = np.array([r["max_accel_mm_s2"] for r in rr])
-            res[f"{tname}_{mode}"] = {
+            res[f"{tname}_{name}"] = {
                 "tempo_percent": tp, "targets": int(cs.sum()),
                 "shape_accuracy": float(np.trace(cs) / cs.sum()), "placement_accuracy": float(np.trace(cp) / cp.sum()),
-                "rest_between_groups": rest[mode][1] / rest[mode][0] if rest[mode][0] else None,
-                "rest_keys_between_groups": rest[mode][0],
+                "rest_between_groups": g["rest"][1] / g["rest"][0] if g["rest"][0] else None,
+                "rest_keys_between_groups": g["rest"][0],
                 "max_speed_mm_s": float(spd.max()), "max_accel_mm_s2": float(acc.max()),
-                "sentences_speed_within_p999": float(np.mean(spd <= res["corpus_speed_p999_mm_s"])),
-                "sentences_accel_within_p999": float(np.mean(acc <= res["corpus_accel_p999_mm_s2"])),
+                "sentences_speed_within_p999": float(np.mean(spd <= p_s)),
+                "sentences_accel_within_p999": float(np.mean(acc <= p_a)),
+                "sentences_speed_within_units_p999": float(np.mean(spd <= u_s)),
+                "sentences_accel_within_units_p999": float(np.mean(acc <= u_a)),
                 "median_max_speed_mm_s": float(np.median(spd)), "median_max_accel_mm_s2": float(np.median(acc)),
-                **rest[mode][2],
+                "frames": g["frames"], "share_above_speed_p999": g["above_speed"] / g["frames"],
+                "share_above_accel_p999": g["above_accel"] / g["frames"],
+                "frames_above_speed_where": g["where_speed"], "frames_above_accel_where": g["where_accel"],
+                "share_frames_limited": g["limited_frames"] / g["frames"],
+                "params_x_realtime": g["speech_s"] / max(g["cpu_s"], 1e-9),
                 "shape_confusion": cs.tolist(), "placement_confusion": cp.tolist(),
             }
-        print(tname, json.dumps({k: v for k, v in res[f"{tname}_smoothed"].items() if "confusion" not in k}), flush=True)
+            print(tname, name, json.dumps({k: v for k, v in res[f"{tname}_{name}"].items() if "confusion" not in k}),
+                  flush=True)
     (out / "synth.json").write_text(json.dumps(res, indent=1, ensure_ascii=False))
     with open(out / "per_sentence.csv", "w", newline="", encoding="utf-8") as f:
         w = csv.DictWriter(f, fieldnames=list(all_rows[0]))
         w.writeheader()
         w.writerows(all_rows)
-    pct = lambda v: "—" if v is None else f"{v:.1%}"
-    lines = ["# Synthesizer (paper §V)", "",
-             f"Held-out texts: {len(texts)}, each two sentences of `codec.stream.corpus.sentences({N_SENTENCES}, {SEED}, 'test')` "
-             f"(none in corpus 3), TEXT -> score as `cuecast synth TEXT --tempo T` (duration model, Table II); "
-             f"dictionary from {res['dictionary']['sentences']} sentences of corpus 3 "
-             f"({res['dictionary']['dikeys']} dikeys, {res['dictionary']['key_pairs']} key pairs, "
-             f"{res['dictionary']['diphones']} diphones); corpus cuer {res['dictionary']['syllables_per_s']:.2f} syllables/s. "
-             f"Tempo 'corpus' = {tempo} % of the duration model (the corpus cuer's syllable rate), 'tv' = 100 %.", "",
-             "| | corpus tempo, smoothed | corpus tempo, raw | TV tempo, smoothed | TV tempo, raw | target |",
-             "|---|---|---|---|---|---|"]
-    rows_md = (("shape recognized at targets", "shape_accuracy", pct, "≥ 98 %"),
-               ("placement recognized at targets", "placement_accuracy", pct, "≥ 96 %"),
-               ("rest recognized between breath groups", "rest_between_groups", pct, ""),
-               ("largest marker speed (mm/s)", "max_speed_mm_s", lambda v: f"{v:.0f}",
-                f"corpus p99.9 {res['corpus_speed_p999_mm_s']:.0f}"),
-               ("largest marker acceleration (mm/s²)", "max_accel_mm_s2", lambda v: f"{v:.0f}",
-                f"corpus p99.9 {res['corpus_accel_p999_mm_s2']:.0f}"),
-               ("frames above the corpus p99.9 speed", "share_above_speed_p999", lambda v: f"{v:.2%}", "corpus: 0.10 %"),
-               ("frames above the corpus p99.9 acceleration", "share_above_accel_p999", lambda v: f"{v:.2%}", "corpus: 0.10 %"),
-               ("sentences within p99.9 speed", "sentences_speed_within_p999", lambda v: f"{v:.0%}", ""),
-               ("sentences within p99.9 acceleration", "sentences_accel_within_p999", lambda v: f"{v:.0%}", ""))
-    for label, key, fmt, target in rows_md:
-        vals = [fmt(res[f"{t}_{m}"][key]) for t in ("corpus", "tv") for m in ("smoothed", "raw")]
-        lines.append(f"| {label} | " + " | ".join(vals) + f" | {target} |")
-    cm = res["corpus_sentence_max"]
-    lines += ["", f"Corpus 3 sentences ({cm['sentences']}), largest per sentence (10th/50th/90th percentile): speed "
-              + " / ".join(f"{v:.0f}" for v in cm["speed_mm_s_p10_p50_p90"]) + " mm/s, acceleration "
-              + " / ".join(f"{v:.0f}" for v in cm["accel_mm_s2_p10_p50_p90"]) + " mm/s²; synthesized (median): "
-              f"{res['corpus_smoothed']['median_max_speed_mm_s']:.0f} mm/s and {res['corpus_smoothed']['median_max_accel_mm_s2']:.0f} mm/s² at the corpus tempo."]
-    lines += ["", f"Targets: {res['corpus_smoothed']['targets']} per condition; rest keys between breath groups: "
-              f"{res['corpus_smoothed']['rest_keys_between_groups']} (corpus tempo), {res['tv_smoothed']['rest_keys_between_groups']} (TV tempo).",
-              "", "Speed (one core, CPU time, about a minute of speech):", "",
-              "| fps | parameters ×RT | parameters + markers ×RT |", "|---|---|---|"]
-    for k, v in sp.items():
-        lines.append(f"| {k} | {v['params_x_realtime']:.0f} | {v['with_markers_x_realtime']:.0f} |")
-    lines += ["", "Fig. 10 ('Bonjour !', [00-24] removed from the dictionary): placements recognized over the "
-              f"[00-24] interval: raw {f10['raw']['placements_00_24']}, smoothed {f10['smoothed']['placements_00_24']}; "
-              f"over the word: raw {f10['raw']['placements_all']}, smoothed {f10['smoothed']['placements_all']}.", ""]
-    (out / "synth.md").write_text("\n".join(lines), encoding="utf-8")
+    (out / "synth.md").write_text(markdown(res, texts, tempo), encoding="utf-8")
     cnt = dic.dikey_counts()
     t3 = ["# Dikeys in the dictionary (the paper's Table III)", "", "Shapes (row: previous, column: next)", "",
           "| | " + " | ".join(map(str, range(9))) + " |", "|" + "---|" * 10]
@@ -266,4 +334,74 @@ def main(results_dir: pathlib.Path) -> None:
     t3 += ["", "Placements", "", "| | " + " | ".join(map(str, range(6))) + " |", "|" + "---|" * 7]
     t3 += [f"| {i} | " + " | ".join(map(str, row)) + " |" for i, row in enumerate(cnt["placement"].tolist())]
     (out / "table3.md").write_text("\n".join(t3) + "\n", encoding="utf-8")
-    print("\n".join(lines))
+    print((out / "synth.md").read_text(encoding="utf-8"))
+
+
+def markdown(res: dict, texts, tempo: int) -> str:
+    pct = lambda v: "—" if v is None else f"{v:.1%}"
+    y = res["yardstick"]
+    lines = ["# Synthesizer (paper §V)", "",
+             f"Held-out texts: {len(texts)}, each two sentences of `codec.stream.corpus.sentences({N_SENTENCES}, {SEED}, 'test')` "
+             f"(none in corpus 3), TEXT -> score as `cuecast synth TEXT --tempo T` (duration model, Table II); "
+             f"dictionary from {res['dictionary']['sentences']} sentences of corpus 3 "
+             f"({res['dictionary']['dikeys']} dikeys, {res['dictionary']['key_pairs']} key pairs, "
+             f"{res['dictionary']['diphones']} diphones); corpus cuer {res['dictionary']['syllables_per_s']:.2f} syllables/s. "
+             f"Tempo 'corpus' = {tempo} % of the duration model (the corpus cuer's syllable rate), 'TV' = 100 %.", "",
+             f"Yardstick (\"no join is visible\"): the 99.9th percentile of the per-frame largest marker speed and "
+             f"acceleration of corpus 3 **as recorded** (noise, gaps, mislabelled frames), pooled over the "
+             f"{y['corpus_frames']} frames of all {y['corpus_sentences']} sentences, central differences at 120 Hz, "
+             f"the largest over the visible markers: **{y['corpus_speed_p999_mm_s']:.0f} mm/s, "
+             f"{y['corpus_accel_p999_mm_s2']:.0f} mm/s²** (the synthesis: the same differences of its 113 markers at "
+             f"120 Hz). Stricter, the dictionary's own motion (the fitted, cleaned tracks through the models): "
+             f"{y['units_speed_p999_mm_s']:.0f} mm/s, {y['units_accel_p999_mm_s2']:.0f} mm/s².", "",
+             "| tempo | synthesis | shape at targets | placement at targets | rest between groups | largest speed (mm/s) "
+             "| largest acceleration (mm/s²) | sentences within p99.9 speed | within p99.9 acceleration "
+             "| frames above p99.9 speed / acc. | within the units' p99.9 (speed / acc.) | ×RT (parameters) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for t in ("corpus", "tv"):
+        for name, _, _ in MODES:
+            r = res[f"{t}_{name}"]
+            lines.append(f"| {'corpus' if t == 'corpus' else 'TV'} | {name} | {pct(r['shape_accuracy'])} | "
+                         f"{pct(r['placement_accuracy'])} | {pct(r['rest_between_groups'])} | {r['max_speed_mm_s']:.0f} | "
+                         f"{r['max_accel_mm_s2']:.0f} | {r['sentences_speed_within_p999']:.0%} | "
+                         f"{r['sentences_accel_within_p999']:.0%} | {r['share_above_speed_p999']:.2%} / "
+                         f"{r['share_above_accel_p999']:.2%} | {r['sentences_speed_within_units_p999']:.0%} / "
+                         f"{r['sentences_accel_within_units_p999']:.0%} | {r['params_x_realtime']:.0f} |")
+    lines += ["", "Targets: ≥ 98 % shapes, ≥ 96 % placements, every sentence within the p99.9 speed and acceleration.", "",
+              "Where the frames above the yardstick fall (speed / acceleration; short span: in a dikey the score "
+              f"gives less than {SHORT_MS} ms between its targets; join: within {JOIN_MS} ms of a dikey's target; "
+              f"compressed: inside a dikey squeezed ≥ {COMPRESSED}× by the score):", "",
+              "| tempo | synthesis | short span | join | compressed dikey | inside a unit |", "|---|---|---|---|---|---|"]
+    for t in ("corpus", "tv"):
+        for name, _, _ in MODES:
+            r = res[f"{t}_{name}"]
+            ws, wa = r["frames_above_speed_where"], r["frames_above_accel_where"]
+            lines.append(f"| {'corpus' if t == 'corpus' else 'TV'} | {name} | " + " | ".join(
+                f"{ws[k]} / {wa[k]}" for k in WHERE) + " |")
+    lim = {t: res[f"{t}_smoothed"]["share_frames_limited"] for t in ("corpus", "tv")}
+    lines += ["", f"Frames the kinematic limit smoothed (undershoot): {lim['corpus']:.1%} at the corpus tempo, "
+              f"{lim['tv']:.1%} at the TV tempo."]
+    cm = res["corpus_sentence_max"]
+    for name, label in (("recorded", "as recorded"), ("units", "the units (fitted tracks through the models)")):
+        c = cm[name]
+        lines += ["", f"Corpus 3 sentences 0-{c['sentences'] - 1}, {label}: largest per sentence (10th/50th/90th "
+                  "percentile) speed " + " / ".join(f"{v:.0f}" for v in c["speed_mm_s_p10_p50_p90"])
+                  + " mm/s, acceleration " + " / ".join(f"{v:.0f}" for v in c["accel_mm_s2_p10_p50_p90"])
+                  + f" mm/s²; sentences within their own pooled p99.9: {c['sentences_speed_within_p999']:.0%} "
+                    f"(speed), {c['sentences_accel_within_p999']:.0%} (acceleration)."]
+    sp = res["speed"]
+    lines += ["", "Speed (one core, CPU time, `codec.stream.corpus.french_score(60, seed=3)`, about 100 s of speech):", "",
+              "| fps | parameters ×RT | parameters + markers ×RT |", "|---|---|---|"]
+    for k, v in sp.items():
+        lines.append(f"| {k} | {v['params_x_realtime']:.0f} | {v['with_markers_x_realtime']:.0f} |")
+    f10 = res["fig10"]
+    lines += ["", f"Fig. 10 ('Bonjour !', [00-24] removed from the dictionary; keys {' '.join(f10['keys'])}, intended "
+              f"placements {f10['placements_intended']}): read as gestures (a class found for less than "
+              f"{f10['min_gesture_ms']} ms is a transit): raw {f10['raw']['placements_read']}, smoothed "
+              f"{f10['smoothed']['placements_read']}; frame by frame: raw {f10['raw']['placements_framewise']}, "
+              f"smoothed {f10['smoothed']['placements_framewise']}. The real cuer's approaches from rest to the mouth "
+              "in corpus 3 read " + "; ".join(f"{e['reading']} (sentence {e['sentence']})" for e in f10["real_cuer_00_to_2"])
+              + f"; transits the real cuer is read making between the intended placements: {f10['real_cuer_transits']}. "
+              f"Right sequence (the intended one, with only the real cuer's transits): raw "
+              f"{'yes' if f10['raw']['placements_right'] else 'no'}, smoothed {'yes' if f10['smoothed']['placements_right'] else 'no'}.", ""]
+    return "\n".join(lines)

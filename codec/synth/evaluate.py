@@ -43,6 +43,59 @@ def recognizer(key: bytes | None = None, sentences=None, models=None):
     return _RECOGNIZER[ck]
 
 
+#: a placement (or shape) the recognizer finds for less than this is a transit, not a gesture: the
+#: real cuer's readings of its keys last 83 ms or more in 99 % of cases (corpus 3 sentences 24-47,
+#: the recognizer's held-out recordings), its transits 25 ms at the median
+MIN_GESTURE_MS = 60
+
+
+def reading(classes, rate: int, min_ms: float = MIN_GESTURE_MS) -> list[int]:
+    """The sequence of classes a frame-wise recognition reads as gestures: runs of one class
+    shorter than min_ms are transits and do not count; equal neighbours then merge."""
+    runs: list[list[int]] = []
+    for v in np.asarray(classes).tolist():
+        if runs and runs[-1][0] == v:
+            runs[-1][1] += 1
+        else:
+            runs.append([int(v), 1])
+    out: list[int] = []
+    for c, n in runs:
+        if n * 1000.0 / rate >= min_ms and (not out or out[-1] != c):
+            out.append(c)
+    return out
+
+
+def transits(readings) -> dict[tuple[int, int], set[int]]:
+    """The classes read *between* two successive keys (a, b): from readings [(a, b, reading of the
+    frames from a's target to b's target)], those that start with a and end with b (the keys
+    themselves recognized); what the real cuer is read passing on its way from a to b."""
+    out: dict[tuple[int, int], set[int]] = {}
+    for a, b, r in readings:
+        if a == b or not r or r[0] != a or r[-1] != b:
+            continue
+        out.setdefault((int(a), int(b)), set()).update(int(c) for c in r[1:-1])
+    return out
+
+
+def reads_as(reading, intended, allowed: dict | None = None) -> bool:
+    """True if a reading is the intended sequence, with between two intended classes (a, b) only
+    classes in allowed[(a, b)] (the transits the real cuer is read making there, ``transits``)."""
+    allowed = allowed or {}
+    want = [int(v) for v in intended]
+    if not want or not reading or int(reading[0]) != want[0]:
+        return False
+    j = 0
+    for c in list(reading)[1:]:
+        c = int(c)
+        if j + 1 < len(want) and c == want[j + 1]:
+            j += 1
+        elif j + 1 < len(want) and c in allowed.get((want[j], want[j + 1]), ()):
+            continue
+        else:
+            return False
+    return j == len(want) - 1
+
+
 def recognize_keys(tracks, markers, rec) -> tuple[list[list[int]], list[list[int]], np.ndarray, np.ndarray]:
     """(intended, recognized) [shape, placement] at each key's target, and the probabilities per frame."""
     if tracks.fps != RATE_HZ:

@@ -64,14 +64,17 @@ def _taper(n: int, a: int, b: int, reach: int, taper: int) -> np.ndarray:
     return np.where(d >= taper, 0.0, 0.5 + 0.5 * np.cos(np.pi * np.minimum(d / max(taper, 1), 1.0)))
 
 
-def _kinematics2(m: np.ndarray, idx: np.ndarray, rate: int) -> tuple[np.ndarray, np.ndarray]:
-    """Squared largest speed and acceleration over the markers at interior frames idx (the
-    differences of ``kinematics.marker_kinematics``, squared: no square roots)."""
-    a, b, c = m[idx - 1], m[idx], m[idx + 1]
+def _kinematics2(m: np.ndarray, idx: np.ndarray | None, rate: int) -> tuple[np.ndarray, np.ndarray]:
+    """Squared largest speed and acceleration over the markers at interior frames idx (all of them
+    if None): the differences of ``kinematics.marker_kinematics``, squared (no square roots)."""
+    if idx is None:
+        a, b, c = m[:-2], m[1:-1], m[2:]
+    else:
+        a, b, c = m[idx - 1], m[idx], m[idx + 1]
     v = c - a
-    w = c - 2.0 * b + a
-    v2 = (v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1] + v[..., 2] * v[..., 2]).max(-1)
-    w2 = (w[..., 0] * w[..., 0] + w[..., 1] * w[..., 1] + w[..., 2] * w[..., 2]).max(-1)
+    w = (c - b) - (b - a)
+    v2 = np.einsum("ijk,ijk->ij", v, v).max(-1)
+    w2 = np.einsum("ijk,ijk->ij", w, w).max(-1)
     return v2 * (rate / 2.0) ** 2, w2 * float(rate * rate) ** 2
 
 
@@ -105,13 +108,15 @@ def limit(params: np.ndarray, rate: int, generate, speed_max: float, accel_max: 
     out = p0
     m = np.asarray(generate(out), float)
     sp2, ac2 = np.empty(n), np.empty(n)
-    inner = np.arange(1, n - 1)
 
     def update(idx):
-        sp2[idx], ac2[idx] = _kinematics2(m, idx, rate)
+        if idx is None:
+            sp2[1:-1], ac2[1:-1] = _kinematics2(m, None, rate)
+        else:
+            sp2[idx], ac2[idx] = _kinematics2(m, idx, rate)
         sp2[0], ac2[0], sp2[-1], ac2[-1] = sp2[1], ac2[1], sp2[-2], ac2[-2]
 
-    update(inner)
+    update(None)
     v2, a2 = vmax * vmax, amax * amax
     for rnd in range(MAX_ROUNDS):
         bad = (sp2 > v2) | (ac2 > a2)
@@ -149,6 +154,7 @@ def limit(params: np.ndarray, rate: int, generate, speed_max: float, accel_max: 
             near = np.unique(np.clip(np.concatenate([changed - 1, changed, changed + 1]), 1, n - 2))
             update(near)
     sp, ac = np.sqrt(sp2), np.sqrt(ac2)
+    rep.within = bool(np.all(sp <= float(speed_max)) and np.all(ac <= float(accel_max)))
     rep.frames_smoothed = int(np.count_nonzero(lev > 0))
     rep.max_level = float(lev.max())
     return out

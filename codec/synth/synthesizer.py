@@ -57,6 +57,8 @@ class Tracks:
     keys: list[KeyGesture] = field(default_factory=list)       # the key sequence synthesized (rests included)
     dikeys: list[tuple[str, str]] = field(default_factory=list)    # (wanted, used) codes per dikey
     diphones: list[tuple[str, str]] = field(default_factory=list)  # (wanted, used) per diphone
+    #: per dikey: (score ms of its first placement target, of its second, the unit's own duration ms)
+    dikey_spans: list[tuple[int, int, float]] = field(default_factory=list)
 
     @property
     def n_frames(self) -> int:
@@ -132,14 +134,17 @@ class Synthesizer:
             # the kinematic limit is applied at the analysis rate; other rates read that motion
             ref = self.synthesize(score, RATE_HZ, smooth, end_ms)
             params = resample_grid(ref.params, t, 1000.0 / RATE_HZ)
-            return Tracks(int(fps), params, ref.keys, ref.dikeys, ref.diphones)
+            return Tracks(int(fps), params, ref.keys, ref.dikeys, ref.diphones, ref.dikey_spans)
         params = np.zeros((n, N_PARAMS))
         dk_log: list[tuple[str, str]] = []
+        spans: list[tuple[int, int, float]] = []
         if len(keys) >= 2:
             wanted = [((a.shape, a.placement), (b.shape, b.placement)) for a, b in zip(keys, keys[1:])]
             durs = [max(1, b.placement_target_ms - a.placement_target_ms) for a, b in zip(keys, keys[1:])]
             choices = self.sel.dikeys(wanted, durs)
             units = [self.d.dikeys[c.unit] for c in choices]
+            spans = [(int(a.placement_target_ms), int(b.placement_target_ms), float(u.duration_ms))
+                     for a, b, u in zip(keys, keys[1:], units)]
             dk_log = [(D.key_code(*c.wanted[0]) + "-" + D.key_code(*c.wanted[1]),
                        D.key_code(*c.used[0]) + "-" + D.key_code(*c.used[1])) for c in choices]
             for cols, which in ((SHAPE_COLS, "shape"), (MOTION_COLS, "placement")):
@@ -181,7 +186,7 @@ class Synthesizer:
             with single_thread():
                 params = kinematic_limit(params, RATE_HZ, self.models.generate, limits[0], limits[1], report=rep)
             self.last_limit = rep
-        return Tracks(int(fps), params, keys, dk_log, dp_log)
+        return Tracks(int(fps), params, keys, dk_log, dp_log, spans)
 
     def _limits(self) -> tuple[float, float] | None:
         """(speed, acceleration) the markers must stay within, or None (no models, no corpus figures,
@@ -230,11 +235,11 @@ class Synthesizer:
             ua, sa = anchors(u_ms, (bounds[i], s_ms[1], bounds[i + 1]), self.onset_weight)
             beta = spread_weight(ua[-1] - ua[0], sa[-1] - sa[0]) if spread else 0.0
             g, g0, g1 = spread_map(tk, ua[0], ua[-1], sd, beta)
-            sel = seg == i
-            if np.any(sel):
-                out[sel] = resample_grid(tk, g(monotone_map(ua, sa, t[sel])))
-            se = resample_grid(tk, np.array([ua[0], ua[-1]]))
-            starts[i], ends[i] = se[0], se[1]
+            sel = np.nonzero(seg == i)[0]
+            rd = resample_grid(tk, np.concatenate([g(monotone_map(ua, sa, t[sel])) if len(sel) else np.zeros(0),
+                                                   [ua[0], ua[-1]]]))
+            out[sel] = rd[:-2]
+            starts[i], ends[i] = rd[-2], rd[-1]
             warps.append((tk, ua, sa, g0, g1))
         if not smooth:
             return out

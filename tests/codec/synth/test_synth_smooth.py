@@ -36,3 +36,18 @@ def test_a_join_whose_next_unit_starts_on_a_replaced_key_keeps_the_previous_end(
     assert v[0, 0] == 2.0
     ej, sj = smooth.jumps(starts, ends, [True, False])
     assert ej[0, 0] == 0.0 and sj[1, 0] == -7.0
+
+
+def test_path_progress_never_goes_back_and_a_detour_keeps_the_time_progress():
+    n = 40
+    tp = np.linspace(0.0, 1.0, n)
+    seg = np.zeros(n, int)
+    sd = np.ones(2)
+    # a straight move that wobbles back a little half-way
+    x = np.stack([10.0 * tp - 0.8 * np.sin(np.pi * 6 * tp) * (tp > 0.3), np.zeros(n)], 1)
+    p = smooth.path_progress(x, seg, tp, x[:1], x[-1:], sd)
+    assert np.all(np.diff(p) >= 0) and p[0] == 0.0 and p[-1] == 1.0
+    # a detour (out 10 and back, the targets 2 apart: straightness 0.1): time progress
+    y = np.stack([2.0 * tp, 10.0 * np.sin(np.pi * tp)], 1)
+    q = smooth.path_progress(y, seg, tp, y[:1], y[-1:], sd)
+    np.testing.assert_allclose(q, tp)
