@@ -39,9 +39,10 @@ The cuer's parameters, per moment:
   as it arrives (``codec.stream.player.decode_window``) and placed on the
   programme clock by its time field and first frame;
 - otherwise resynthesized from the K layer (``decoder.pipeline.cuer_track``, the
-  encoder's own synthesizer) over the kept K windows; the resynthesis runs only
-  when a moment without P is asked for after a new K window arrived (a
-  programme whose P layer arrives whole never pays for it).
+  encoder's own synthesizer) over the kept K windows: as each K window arrives
+  while no P window has been seen (an audio-only programme), else only when a
+  moment without P is asked for after a new K window (a programme whose P layer
+  arrives whole never pays for it).
 
 Only the last ``KEEP_WINDOWS`` K windows and ``KEEP_P_WINDOWS`` P windows are
 kept (and the reassembler is pruned to match), so memory stays flat over hours.
@@ -280,6 +281,14 @@ class CueTrack:
             self.last_window_ms = max(self.last_window_ms or w.t_ms, w.t_ms)
         self._new.append(w)
         self._stale = True
+        if not self.p_windows:                   # no P layer (yet): resynthesize now, in the feeding thread
+            self._refresh()
+
+    def _refresh(self) -> None:
+        if self._stale:
+            with self._synth_lock:                # one resynthesis at a time, by whoever asks first
+                if self._stale:
+                    self._resynthesize()
 
     def _p_window(self, p: packet.Packet) -> None:
         from codec.stream import player
@@ -365,10 +374,7 @@ class CueTrack:
             return w.at(prog_ms), "P"
         if not self.covered(prog_ms):
             return None, None
-        if self._stale:
-            with self._synth_lock:                # one resynthesis at a time, by whoever asks first
-                if self._stale:
-                    self._resynthesize()
+        self._refresh()                           # a P window lost: the K layer's, brought up to date
         with self._lock:
             if self._params is None:
                 return None, None
