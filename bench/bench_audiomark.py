@@ -132,11 +132,11 @@ def robustness(material, point: str, params: Params, attacks: dict, pieces: list
             det = m.detect(z)
             want = {pl for s, pl in frames if s >= cut}
             allp = {pl for _, pl in frames}
-            got = {f.payload for f in det}
+            got = {f.payload for f in det if f.payload}       # beacons (zero bytes) are not payload
             emb += len(want)
             found += len(want & got)
             false += len(got - allp)
-            errs += [f.error_estimate for f in det if f.payload in allp]
+            errs += [f.error_estimate for f in det if f.payload and f.payload in allp]
             dur += len(z) / SR
         loss = 1 - found / emb if emb else float("nan")
         rows.append({"point": point, "attack": an, "embedded_frames": emb, "found_frames": found,
@@ -219,7 +219,7 @@ def tradeoff(material, points: list[str], attacks: dict, pieces: list[str]) -> l
             for i, name in enumerate(pieces):
                 y, frames, _ = marked[name]
                 z = attacks[an](y, SR, np.random.default_rng(1000 + i))
-                got = {f.payload for f in m.detect(z)}
+                got = {f.payload for f in m.detect(z) if f.payload}
                 want = {pl for _, pl in frames}
                 emb += len(want)
                 found += len(want & got)
@@ -294,28 +294,36 @@ def false_packets(material, params: Params, hours: float) -> dict:
 # ------------------------------------------------------------------ lock and speed
 
 def lock_time(material, params: Params, pieces, n_starts: int = 100) -> dict:
+    """From random starts: time to the end of the first frame decoded (beacon or data) and of the first data frame."""
     m = AudioModem(SR, KEY, params)
     rng = np.random.default_rng(9)
     aac = A.codec("aac", "128k", "m4a")
     res = {}
+    per = -(-n_starts // len(pieces))
     for label, attack in (("clean", None), ("aac-128k", aac)):
-        times = []
+        times, data_times = [], []
         misses = 0
         for i, name in enumerate(pieces):
             y, frames, _ = _embed_random(m, material[name], 300 + i)
             z = attack(y, SR, None) if attack else y
-            for _ in range(-(-n_starts // len(pieces))):
+            for _ in range(per):
                 s = int(rng.integers(0, len(z) - 6 * SR))
                 det = m.detect(z[s:s + 6 * SR])
                 if not det:
                     misses += 1
+                    times.append(np.inf)
+                    data_times.append(np.inf)
                     continue
-                f = det[0]
-                times.append((f.start_sample + params.frame_samples) / SR)
-        t = np.array(times)
-        res[label] = {"starts": len(times) + misses, "no_lock_in_6s": misses,
+                times.append((det[0].start_sample + params.frame_samples) / SR)
+                d = [f for f in det if f.payload]
+                data_times.append((d[0].start_sample + params.frame_samples) / SR if d else np.inf)
+        t, td = np.array(times), np.array(data_times)
+        res[label] = {"starts": len(t), "no_lock_in_6s": misses,
                       "median_s": round(float(np.median(t)), 3), "p95_s": round(float(np.percentile(t, 95)), 3),
-                      "max_s": round(float(t.max()), 3), "within_2s_pct": round(100 * float(np.mean(t <= 2.0)), 1)}
+                      "max_s": round(float(t.max()), 3), "within_2s_pct": round(100 * float(np.mean(t <= 2.0)), 1),
+                      "first_data_median_s": round(float(np.median(td)), 3),
+                      "first_data_max_s": round(float(td.max()), 3),
+                      "first_data_within_2s_pct": round(100 * float(np.mean(td <= 2.0)), 1)}
     return res
 
 
@@ -502,9 +510,11 @@ def main(results_dir: pathlib.Path) -> None:
     summary["lock"] = lock
     (results_dir / "audiomark_lock.md").write_text(
         "# Audio mark: lock time from an arbitrary start\n\nTime from the start of a 6 s excerpt at a random "
-        "position to the end of the first frame decoded.\n\n"
+        "position (speech over music, default point) to the end of the first frame decoded (a beacon or a data "
+        "frame: the receiver is locked), and to the end of the first frame that carries payload.\n\n"
         + _md_table([{"signal": k, **v} for k, v in lock.items()],
-                    ["signal", "starts", "no_lock_in_6s", "median_s", "p95_s", "max_s", "within_2s_pct"]))
+                    ["signal", "starts", "no_lock_in_6s", "median_s", "p95_s", "max_s", "within_2s_pct",
+                     "first_data_median_s", "first_data_max_s", "first_data_within_2s_pct"]))
 
     sp = speed(material, POINTS["default"], "som-pop")
     summary["speed"] = sp

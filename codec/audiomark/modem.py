@@ -49,7 +49,7 @@ class DetectedFrame:
 
     def as_dict(self, sample_rate: int) -> dict:
         return {"start_sample": self.start_sample, "time_ms": self.start_sample * 1000 // sample_rate,
-                "payload_hex": self.payload.hex(), "bytes": len(self.payload),
+                "payload_hex": self.payload.hex(), "bytes": len(self.payload), "beacon": not self.payload,
                 "sync_score": round(self.sync_score, 4), "error_estimate": round(self.error_estimate, 4)}
 
 
@@ -145,6 +145,7 @@ class AudioModem:
         self.scramble = generator(key, "audiomark/scramble").integers(0, 2, p.info_bits).astype(np.uint8)
         self.filler = generator(key, "audiomark/filler").integers(0, 2, p.raw_bits - p.coded_bits).astype(np.uint8)
         self._crc_mask = int.from_bytes(generator(key, "audiomark/crc-mask").bytes(4), "little")
+        self._beacon_sign = 2.0 * self.frame_bits(b"").astype(np.float64) - 1.0
 
     # ---------------------------------------------------------------- rates
     def _to_internal(self, x: np.ndarray) -> np.ndarray:
@@ -265,7 +266,11 @@ class AudioModem:
         t0 = 1 + slot * p.frame_hops
         if p.mask_mode == "model2":
             X, S, _ = self._analyse(x48, t0, p.frame_hops)
-            W = (S >= 2.0 * 10 ** (p.silence_db / 10)).astype(np.float64)
+            # nothing added to silence: no mark where the hop's own window (not only its smoothed
+            # neighbourhood) holds less than the floor
+            floor = 2.0 * 10 ** (p.silence_db / 10)
+            own = self.model.spread(X.real ** 2 + X.imag ** 2)
+            W = ((S >= floor) & (own >= floor)).astype(np.float64)
         else:
             X, S, M = self._analyse(x48, t0, p.frame_hops, mask=True)
             W = self._slot_weights(S, M)
@@ -366,13 +371,18 @@ class AudioModem:
     def _embed_slots(self, audio, x48, slots, check: bool = False) -> np.ndarray:
         p = self.params
         N, F = p.hop, p.frame_hops
+        if p.beacons:
+            used = {s for s, _ in slots}
+            slots = sorted(list(slots) + [(s, b"") for s in range(self._slot_count(len(x48))) if s not in used])
         mark48 = np.zeros(len(x48))
         caps = self._programme_caps(x48) if p.mask_mode == "model2" and slots else None
         for s, data in slots:
             ok, (X, S, W, ok_s, ok_d) = self._slot_usable(x48, s, caps)
-            if check and not ok:
+            if check and not ok and data:
                 raise WatermarkError(f"the frame slot at {s * p.frame_samples / p.sample_rate:.2f} s is too quiet "
                                      f"to carry data (see `cuecast mark capacity`)")
+            if not W.any():
+                continue                                            # silence: nothing to add
             raw = self.frame_bits(data).reshape(F, p.data_bits_per_hop)
             dC = self._modulate(X.real, S, W, raw)
             t0 = 1 + s * F
@@ -562,10 +572,16 @@ class AudioModem:
         a = _soft(v[:, self.sync_bins] @ self.sync_u, self.delta_sync, self.sync_dither) * self.sync_sign
         k = p.pilot_hops
         r = np.convolve(np.r_[a[k - 1::-1], a, a[:-k - 1:-1]], np.ones(2 * k + 1) / (2 * k + 1), "valid")
+        raw_soft = soft.reshape(-1)
         soft = (soft * np.clip(r, 0.05, 1.0)[:, None]).reshape(-1)
         data, err = self._frame_decode(soft)
         if data is None:
-            return None
+            # a beacon is a frame whose every raw bit is known: all 540 of them act as a long sync word
+            # (unmarked audio: mean ~0, sd 0.025), so it is found where the code would fail
+            agree = raw_soft * self._beacon_sign
+            if float(agree.mean()) < p.beacon_threshold:
+                return None
+            return DetectedFrame(q, b"", score, float(np.mean(agree < 0)))
         return DetectedFrame(q, data, score, err)
 
 

@@ -64,6 +64,12 @@ class Params:
     # and only if the quietest fifth of it (107 ms blocks) reaches this band level (dBFS, 0.2-4.3 kHz):
     # the embedder's rule for "quiet passages carry nothing" (programmes at -23 LUFS)
     quiet_db: float = -49.0
+    # every slot that is given no frame and is not silent carries a zero-byte frame (a beacon):
+    # a receiver that tunes in locks on it even where the slot is too weak to be scheduled
+    beacons: bool = True
+    # a frame whose CRC fails is taken for a beacon when its raw soft bits agree with the beacon's
+    # known bits by this much on average (unmarked audio: 0 +- 0.025)
+    beacon_threshold: float = 0.25
     # detection: normalised sync score (mean soft value along the sync word)
     sync_threshold: float = 0.30
     pilot_hops: int = 3           # data reliability from the sync bits of +-3 hops

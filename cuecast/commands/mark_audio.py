@@ -115,8 +115,8 @@ def _detect(args) -> int:
         for fr in m.detect_blocks(blocks()):
             found.append(fr)
             if not args.json:
-                print(f"{fr.start_sample / sr:9.3f} s  {fr.payload.hex()}  sync {fr.sync_score:.3f}  "
-                      f"error {fr.error_estimate:.3f}", flush=True)
+                print(f"{fr.start_sample / sr:9.3f} s  {fr.payload.hex() or '(beacon, no bytes)'}  "
+                      f"sync {fr.sync_score:.3f}  error {fr.error_estimate:.3f}", flush=True)
     if args.json:
         print_json({"input": args.input, "sample_rate": sr, "frames": [fr.as_dict(sr) for fr in found],
                     "payload_hex": b"".join(fr.payload for fr in found).hex()})
@@ -157,6 +157,7 @@ COMMANDS = [
             add_arguments=_detect_args, run=_detect, side="decoder",
             description="Find every watermark frame in IN.wav: its time, payload, sync score (1 = perfect, "
                         "0 = unmarked) and error estimate (share of raw bits the code corrected). "
+                        "Slots that carry no payload hold beacons (frames of zero bytes) to lock on. "
                         "Exit status 1 when nothing is found."),
     Command(name="mark capacity", help="how many bits per second a WAV file's sound can carry",
             add_arguments=_capacity_args, run=_capacity, side="any",

@@ -24,7 +24,10 @@ def test_embed_then_detect_round_trips_a_payload_file(tmp_path, capsys):
     assert main(["mark", "detect", str(out), "--json"]) == 0
     det = json.loads(capsys.readouterr().out)
     assert bytes.fromhex(det["payload_hex"]) == bytes(range(60))
-    assert [f["start_sample"] for f in det["frames"]] == [f["start_sample"] for f in res["frames"]]
+    data = [f for f in det["frames"] if not f["beacon"]]
+    assert [f["start_sample"] for f in data] == [f["start_sample"] for f in res["frames"]]
+    # the slot after the payload holds a beacon (a frame of zero bytes)
+    assert [f["bytes"] for f in det["frames"] if f["beacon"]] == [0] * (len(det["frames"]) - len(data))
     assert all({"time_ms", "sync_score", "error_estimate"} <= set(f) for f in det["frames"])
 
 
