@@ -95,7 +95,13 @@ class Reassembler:
             self.report.good += 1
             if recv_ms is not None:
                 self._recv[(p.ptype, u)] = recv_ms
-            return [(u, p)]
+            out = [(u, p)]
+            # parity that came before the rest of its group restores once enough of it is here
+            for first in range(u - packet.MAX_GROUP + 1, u + 1):
+                g = self._parity.get((p.ptype, first))
+                if g is not None and first + g["k"] > u:
+                    out += self._try_restore(p.ptype, first, recv_ms)
+            return out
         try:
             if p.ptype == packet.T_PARITY:
                 layer, j, m, k, row, tag = packet.parity_info(p)
@@ -108,7 +114,7 @@ class Reassembler:
                 g["rows"][j] = row
                 if recv_ms is not None:
                     g["recv"] = recv_ms
-                return self._try_restore(layer, u)
+                return self._try_restore(layer, u, recv_ms)
             if p.ptype == packet.T_MAC:
                 layer, k, tag = packet.mac_info(p)
                 u = self._useq(layer, p.seq)
@@ -117,7 +123,9 @@ class Reassembler:
             self.report.damaged += 1
         return []
 
-    def _try_restore(self, layer: int, first: int) -> list[tuple[int, Packet]]:
+    def _try_restore(self, layer: int, first: int, recv_ms: int | None = None) -> list[tuple[int, Packet]]:
+        """Restore what the group starting at ``first`` can; restored packets count as received at
+        ``recv_ms`` (the arrival that completed the group)."""
         g = self._parity[(layer, first)]
         k, m = g["k"], g["m"]
         rows = self._rows[layer]
@@ -138,8 +146,8 @@ class Reassembler:
                 continue
             rows[first + i] = (p, raw, True)
             self.report.repaired += 1
-            if g["recv"] is not None:
-                self._recv[(layer, first + i)] = g["recv"]
+            if recv_ms is not None or g["recv"] is not None:
+                self._recv[(layer, first + i)] = recv_ms if recv_ms is not None else g["recv"]
             out.append((first + i, p))
         return out
 

@@ -36,6 +36,23 @@ class StreamConfig:
     fec_m: int = 2
     interleave: int = 1
     mac_key: bytes | None = None
+    #: None: a group's parity follows its last data packet (due with it). An int R: every repair is
+    #: due R ms before the window it repairs: a group's parity, and its data packets after the first,
+    #: by its first window's time - R (so the FEC restores any of them in time)
+    repair_lead_ms: int | None = None
+    #: K data packets sent a second time, due this long before their window (None: once): the
+    #: data a joining decoder needs for now, and an in-time repair of a lost first copy
+    repeat_lead_ms: int | None = None
+    #: parity packets spread over the next group's span instead of sent back to back after their group
+    #: (a burst of parity pushes the data before it early, which a joining decoder waits out)
+    parity_spread: bool = True
+
+    @property
+    def min_lead_ms(self) -> int:
+        """Every packet that makes a K window available is due at least this long before the
+        window's time (what a decoder may assume of arrivals to estimate programme time)."""
+        leads = [self.lookahead_ms] + [x for x in (self.repair_lead_ms, self.repeat_lead_ms) if x is not None]
+        return min(leads)
 
 
 @dataclass
@@ -49,6 +66,7 @@ class Out:
     group: int = -1
     start_ms: int = 0
     end_ms: int = 0
+    repeat: bool = False  #: the second copy of a data packet (``repeat_lead_ms``)
 
     @property
     def late(self) -> bool:
@@ -87,18 +105,60 @@ def protect(layer: int, pkts: Sequence[tuple[Packet, int]], cfg: StreamConfig) -
             mp = packet.mac_packet(cfg.mac_key, layer, rows, g[0].pkt.seq, g[0].pkt.time)
             ex.append(Out(mp, mp.to_bytes(), layer, last_t, last_t - L, g[0].group))
         extras.append(ex)
-    order: list[Out] = []
     D = max(1, cfg.interleave)
+    data: list[Out] = []
     for b in range(0, len(groups), D):
         blk = groups[b:b + D]
         for i in range(max(len(g) for g in blk)):
             for g in blk:
                 if i < len(g):
-                    order.append(g[i])
-        for ex in extras[b:b + D]:
-            order.extend(ex)
-    # within a block the deadlines of the interleaved packets are those of the earliest ones
-    return order
+                    data.append(g[i])
+    if cfg.repair_lead_ms is not None:
+        # every packet of an interleaved block of groups, parity included, due by the block's first
+        # window's time - R: any packet the code can restore is restored by then
+        R = cfg.repair_lead_ms
+        for b in range(0, len(groups), D):
+            t0 = min(g[0].window_ms for g in groups[b:b + D]) - R
+            for o in [o for g in groups[b:b + D] for o in g] + [o for ex in extras[b:b + D] for o in ex]:
+                o.deadline_ms = min(o.deadline_ms, t0)
+    elif cfg.parity_spread:
+        # parity j of m due at (j+1)/(m+1) of the way through the next block's span, so that it rides
+        # between the next block's data instead of in one burst right after its own
+        for b in range(0, len(groups), D):
+            blk = groups[b:b + D]
+            t_last = max(g[-1].window_ms for g in blk)
+            span = max(1, t_last - min(g[0].window_ms for g in blk) + cfg.window_ms)
+            ex = [o for e in extras[b:b + D] for o in e]
+            for j, o in enumerate(ex):
+                o.deadline_ms = t_last - L + (j + 1) * span // (len(ex) + 1)
+    more = [o for ex in extras for o in ex]
+    if cfg.repeat_lead_ms is not None and layer == packet.T_K:
+        more += [Out(o.pkt, o.data, layer, o.window_ms, o.window_ms - cfg.repeat_lead_ms, -1, repeat=True)
+                 for o in data]
+    if cfg.repair_lead_ms is None and not cfg.parity_spread and cfg.repeat_lead_ms is None:
+        # each block's parity (and MAC) right after the block's data, due with its last packet
+        order = []
+        i = 0
+        for b in range(0, len(groups), D):
+            n = sum(len(g) for g in groups[b:b + D])
+            order.extend(data[i:i + n])
+            i += n
+            for ex in extras[b:b + D]:
+                order.extend(ex)
+        return order
+    return _merge(data, sorted(more, key=lambda o: o.deadline_ms))
+
+
+def _merge(data: list[Out], more: list[Out]) -> list[Out]:
+    """Data packets in their order, the others (sorted by deadline) each before the first data
+    packet due after it (after the data packets due with it)."""
+    out, j = [], 0
+    for d in data:
+        while j < len(more) and more[j].deadline_ms < d.deadline_ms:
+            out.append(more[j])
+            j += 1
+        out.append(d)
+    return out + more[j:]
 
 
 def schedule(outs: list[Out], rate_bps: float, start_ms: int = 0) -> list[Out]:
@@ -135,6 +195,114 @@ def build(score, cfg: StreamConfig = StreamConfig(), rate_bps: float = 400.0, ta
     wins = klayer.split_score(score, cfg.window_ms)
     outs = protect(packet.T_K, k_packets(wins, tabs), cfg)
     return schedule(outs, rate_bps)
+
+
+# --- a carrier whose capacity comes in slots (the audio modem's frames, the picture's packets) ------
+
+@dataclass
+class SlotPlaced:
+    """Where one packet went on a slotted carrier."""
+    out: Out
+    pos: int | None             #: its first byte in the carrier's byte space (None: never sent)
+    arrival_ms: int | None      #: end of the slot that carries its last byte
+    first_slot: int = -1
+    last_slot: int = -1
+
+    @property
+    def late(self) -> bool:
+        return self.arrival_ms is None or self.arrival_ms > self.out.deadline_ms
+
+
+def place_slots(outs: Sequence[Out], slots, repeat_lead_ms: int | None = None,
+                gap_slots: int = 1) -> tuple[list[bytes], list[SlotPlaced]]:
+    """Packets (transmission order) into slots (``start_ms``, ``end_ms``, ``capacity`` bytes each)
+    -> (payload per slot, placements).
+
+    The look-ahead rule of ``encoder.pipeline.place``: backward, each packet ends in the last slot
+    that finishes by its deadline and before the next packet starts; forward, no overlap and
+    nothing before the first slot. Then, with ``repeat_lead_ms`` R, the **spare** bytes carry a
+    second copy of K data packets (a carousel that costs the stream nothing it needs): each copy
+    goes into the latest run of free bytes that ends by its window's time − R and starts at least
+    ``gap_slots`` whole slots after its first copy's last slot (one burst does not take both);
+    windows without such a run get no copy. The payloads are the used bytes of each slot in
+    order: copies sit between packets, and a receiver concatenating the payloads reads them as
+    packets like any other (a copy is the same bytes; the reassembler keeps the first).
+    """
+    import bisect
+    import numpy as np
+    cum = [0]
+    for sl in slots:
+        cum.append(cum[-1] + int(sl.capacity))
+    total = cum[-1]
+    ends = [int(sl.end_ms) for sl in slots]
+    lens = [len(o.data) for o in outs]
+
+    def room_by(t: int) -> int:
+        return cum[bisect.bisect_right(ends, t)]
+
+    def slot_of(position: int) -> int:
+        return bisect.bisect_right(cum, position) - 1
+
+    n = len(outs)
+    e = [0] * n
+    nxt = total
+    for i in range(n - 1, -1, -1):
+        e[i] = min(room_by(outs[i].deadline_ms), nxt)
+        nxt = e[i] - lens[i]
+    used = np.zeros(total, bool)
+    buf = bytearray(total)
+    placed: list[SlotPlaced] = []
+    pos = 0
+    for i, o in enumerate(outs):
+        st = max(e[i] - lens[i], pos)
+        if st + lens[i] > total:
+            placed.append(SlotPlaced(o, None, None))
+            continue
+        buf[st:st + lens[i]] = o.data
+        used[st:st + lens[i]] = True
+        pos = st + lens[i]
+        j0, j1 = slot_of(st), slot_of(pos - 1)
+        placed.append(SlotPlaced(o, st, ends[j1], j0, j1))
+    if repeat_lead_ms is not None and total:
+        # free runs as (start, end) of unused positions, kept sorted; copies for the latest windows first
+        free = np.flatnonzero(~used)
+        runs: list[list[int]] = []
+        if len(free):
+            cuts = np.flatnonzero(np.diff(free) > 1)
+            a = np.concatenate([[free[0]], free[cuts + 1]])
+            b = np.concatenate([free[cuts] + 1, [free[-1] + 1]])
+            runs = [[int(x), int(y)] for x, y in zip(a, b)]
+        firsts = [p for p in placed if p.pos is not None and p.out.pkt.ptype == packet.T_K and not p.out.repeat]
+        extra: list[SlotPlaced] = []
+        for p in sorted(firsts, key=lambda q: -q.out.window_ms):
+            ln = len(p.out.data)
+            limit = room_by(p.out.window_ms - repeat_lead_ms)
+            lo = cum[min(len(slots), p.last_slot + 1 + gap_slots)]
+            for r in range(len(runs) - 1, -1, -1):
+                a, b = runs[r]
+                if a >= limit:
+                    continue
+                end = min(b, limit)
+                if end - max(a, lo) < ln:
+                    if b <= lo:
+                        break
+                    continue
+                st = end - ln
+                buf[st:end] = p.out.data
+                used[st:end] = True
+                left, right = [a, st], [end, b]
+                runs[r:r + 1] = [x for x in (left, right) if x[1] > x[0]]
+                cp = Out(p.out.pkt, p.out.data, p.out.layer, p.out.window_ms,
+                         p.out.window_ms - repeat_lead_ms, -1, repeat=True)
+                j0, j1 = slot_of(st), slot_of(end - 1)
+                extra.append(SlotPlaced(cp, st, ends[j1], j0, j1))
+                break
+        placed = sorted(placed + extra, key=lambda q: (q.pos is None, q.pos if q.pos is not None else 0))
+    frames = []
+    for j in range(len(slots)):
+        a, b = cum[j], cum[j + 1]
+        frames.append(bytes(np.frombuffer(bytes(buf[a:b]), np.uint8)[used[a:b]]))
+    return frames, placed
 
 
 def to_bytes(outs: Sequence[Out]) -> bytes:

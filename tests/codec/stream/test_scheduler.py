@@ -1,4 +1,6 @@
-from codec.stream import packet, scheduler
+import random
+
+from codec.stream import klayer, packet, reassembly, scheduler
 
 
 def _speech(score):
@@ -19,11 +21,85 @@ def test_data_arrives_a_lookahead_before_its_window(french_score):
 
 
 def test_parity_follows_its_group_and_interleaving_alternates_groups(french_score):
-    cfg = scheduler.StreamConfig(fec_k=4, fec_m=1, interleave=2)
+    cfg = scheduler.StreamConfig(fec_k=4, fec_m=1, interleave=2, parity_spread=False)
     outs = scheduler.build(french_score, cfg, rate_bps=4000)
     groups = [o.group for o in outs[:8]]
     assert groups == [0, 1, 0, 1, 0, 1, 0, 1]
     assert outs[8].pkt.ptype == packet.T_PARITY
+
+
+def test_spread_parity_rides_between_the_next_blocks_data(french_score):
+    cfg = scheduler.StreamConfig(fec_k=4, fec_m=2, interleave=2)
+    assert cfg.parity_spread
+    outs = scheduler.build(french_score, cfg, rate_bps=4000)
+    data = [o for o in outs if o.pkt.ptype == packet.T_K]
+    assert [o.group for o in data[:8]] == [0, 1, 0, 1, 0, 1, 0, 1]      # interleaving kept
+    pos = {id(o): i for i, o in enumerate(outs)}
+    for gi in (0, 1):
+        par = [o for o in outs if o.pkt.ptype == packet.T_PARITY and o.group == gi]
+        assert len(par) == 2
+        nxt = [pos[id(o)] for o in data if o.group in (2, 3)]
+        # after its own block, among the next block's data, and not back to back
+        assert all(min(nxt) < pos[id(p)] < max(nxt) for p in par), (par, nxt)
+    blocks = {}
+    for o in outs:
+        if o.pkt.ptype == packet.T_PARITY:
+            blocks.setdefault(o.group // 2, []).append(pos[id(o)])
+    assert all(max(v) - min(v) > 1 for v in blocks.values() if len(v) == 4)
+
+
+def _restore_times(outs, drop):
+    """Reassemble in arrival order: unwrapped seq -> when its window became available."""
+    r = reassembly.Reassembler()
+    got = {}
+    for o in sorted((o for o in outs if not drop(o)), key=lambda o: o.end_ms):
+        for u, _ in r.push(o.data, o.end_ms):
+            got.setdefault(u, o.end_ms)
+    return r, got
+
+
+def test_with_a_repair_lead_every_restoration_is_in_time(french_score):
+    cfg = scheduler.StreamConfig(window_ms=1250, lookahead_ms=3000, fec_k=3, fec_m=1, repair_lead_ms=200)
+    outs = scheduler.build(french_score, cfg, rate_bps=400)
+    data = [o for o in outs if o.pkt.ptype == packet.T_K]
+    first = {}
+    for o in data:
+        first[o.group] = min(first.get(o.group, o.window_ms), o.window_ms)
+    assert all(o.deadline_ms <= first[o.group] - 200 for o in outs if o.group >= 0)
+    rnd = random.Random(4)
+    # one data packet of every group lost (the most a 3+1 code restores)
+    lost = {}
+    for o in data:
+        lost.setdefault(o.group, [])
+        lost[o.group].append(id(o))
+    gone = {rnd.choice(v) for v in lost.values()}
+    r, got = _restore_times(outs, lambda o: id(o) in gone)
+    r.score()
+    assert r.report.lost == 0 and r.report.repaired == len(gone)
+    late_by_deadline = sum(o.late for o in outs)
+    assert r.report.repaired_late <= late_by_deadline      # only what the carrier could not fit in time
+    assert r.report.repaired_late <= len(gone) // 20
+    by_seq = {i: o for i, o in enumerate(data)}
+    assert all(got[u] <= by_seq[u].window_ms for u in got if not by_seq[u].late)
+
+
+def test_repeated_k_packets_serve_a_decoder_that_lost_every_first_copy(french_score):
+    cfg = scheduler.StreamConfig(fec_m=0, repeat_lead_ms=0)
+    assert cfg.min_lead_ms == 0 and scheduler.StreamConfig().min_lead_ms == 1000
+    outs = scheduler.build(french_score, cfg, rate_bps=4000)
+    data = [o for o in outs if o.pkt.ptype == packet.T_K]
+    firsts = [o for o in data if not o.repeat]
+    copies = [o for o in data if o.repeat]
+    assert len(copies) == len(firsts) and all(c.deadline_ms == c.window_ms for c in copies)
+    assert [c.data for c in copies] == [f.data for f in firsts]
+    r, got = _restore_times(outs, lambda o: not o.repeat)
+    sc = r.score()
+    assert r.report.lost == 0 and len(got) == len(firsts)
+    assert [klayer._ident(k) for k in sc.keys] == [klayer._ident(k) for k in french_score.keys]
+    assert sum(got[i] > f.window_ms for i, f in enumerate(firsts)) <= 2      # the programme's start
+    # everything received: every copy is a duplicate
+    r2, _ = _restore_times(outs, lambda o: False)
+    assert r2.report.duplicates == len(copies)
 
 
 def test_a_decoder_joining_mid_speech_cues_within_3_s_on_the_video_carrier(french_score):
