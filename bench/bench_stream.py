@@ -351,6 +351,292 @@ def _front(rows):
 
 # --- main -----------------------------------------------------------------------------------
 
+# --- the live decoder on a slotted carrier: joining, repairs in time (real capacity profile) -----
+
+LIVE_S = 300 if QUICK else 900
+#: the lock model: the modem decodes the first usable frame that starts this long after tuning in ...
+LOCK_EPS_MS = 130
+#: ... and misses it (locks one frame later) this often; calibrated on audiomark_lock.md (median
+#: 1.57 s = 0.13 s + half a 0.96 s frame on average + one frame; about 5 % of starts beyond 2 s)
+LOCK_MISS = 0.05
+SOM_PIECES = ("som-pop", "som-ambient", "som-piano", "som-rock")
+VIDEO_SLOT = (40, 32)        # a 25 fps picture: 32 bytes a frame (issue 9: 6.4 kbit/s)
+
+
+def audio_slots(duration_ms: int) -> tuple[list, dict]:
+    """Usable slots of the audio carrier over ``duration_ms``: the modem's capacity profile
+    (``AudioModem.capacity``) of the speech-over-music bench pieces, one after the other, repeated."""
+    from bench import bench_audiomark as ba
+    from codec.audiomark import AudioModem
+    from encoder.pipeline import Slot
+    here = pathlib.Path(__file__).resolve().parent
+    material = ba._material(here / "results" / "audiomark-material")
+    m = AudioModem(ba.SR, ba.KEY)
+    profs, info = [], {}
+    for name in SOM_PIECES:
+        c = m.capacity(material[name])
+        profs.append((name, c))
+        info[name] = {"usable": int(sum(c.usable)), "slots": len(c.usable), "mean_bps": round(c.mean_bps, 1)}
+    slots, t0 = [], 0
+    while t0 < duration_ms + 60000:
+        for name, c in profs:
+            for s, u in zip(c.slot_starts, c.usable):
+                if u:
+                    a = t0 + s * 1000 // c.sample_rate
+                    slots.append(Slot(a, t0 + (s + c.frame_samples) * 1000 // c.sample_rate, c.payload_bytes))
+            t0 += c.duration_samples * 1000 // c.sample_rate
+    cap = 8 * sum(s.capacity for s in slots) * 1000 / max(1, t0)
+    info["_mean_bps"] = round(cap, 1)
+    return slots, info
+
+
+def _speech_of(score) -> list[tuple[int, int]]:
+    grp: dict[int, list] = {}
+    for p in score.phonemes:
+        grp.setdefault(p.group, []).append(p)
+    return [(v[0].start_ms, v[-1].end_ms) for v in grp.values()]
+
+
+def live_join(placed, slots, windows, speech, lock: bool, step_ms: int = 97, seed: int = 1) -> dict:
+    """A decoder tuning in at tau, every ``step_ms`` of speech: it decodes the carrier's frames from
+    the first it locks on (``lock``: the modem's lock model; else the first slot starting at tau), and
+    cues from the first K window it holds whole, at max(arrival, window time), provided that is
+    before the window's end. A packet begun in a frame before the lock is lost to it."""
+    starts = np.array([s.start_ms for s in slots])
+    ends = sorted(w.t_ms for w in windows)
+    wend = dict(zip(ends, ends[1:] + [ends[-1] + 3000]))
+    data = sorted((p.first_slot, p.arrival_ms, p.out.window_ms) for p in placed
+                  if p.arrival_ms is not None and p.out.pkt.ptype == packet.T_K)
+    fs = np.array([d[0] for d in data])
+    ready = np.array([max(a, t) if a < wend.get(t, t + 3000) else np.inf for _, a, t in data], float)
+    best = np.minimum.accumulate(ready[::-1])[::-1] if len(ready) else ready
+    sp = sorted(speech)
+    sa, sb = np.array([a for a, _ in sp]), np.array([b for _, b in sp])
+    cum = np.concatenate([[0], np.cumsum(sb - sa)])
+
+    def speech_before(t):
+        i = int(np.searchsorted(sa, t, "right"))
+        return 0.0 if i == 0 else float(cum[i - 1] + min(t, sb[i - 1]) - sa[i - 1])
+
+    rnd = random.Random(seed)
+    wait, share, locks, missed, missed_share = [], [], [], [], []
+    for a, b in sp:
+        for tau in range(a, b, step_ms):
+            i = int(np.searchsorted(starts, tau + (LOCK_EPS_MS if lock else 0)))
+            if lock and rnd.random() < LOCK_MISS:
+                i += 1
+            if i >= len(slots):
+                continue
+            lam = slots[i].end_ms if lock else tau
+            j = int(np.searchsorted(fs, i))
+            if j >= len(best) or not np.isfinite(best[j]):
+                continue
+            c = float(best[j])
+            wait.append(c - tau)
+            share.append(c - lam)
+            locks.append(lam - tau)
+            missed.append(speech_before(c) - speech_before(tau))
+            missed_share.append(speech_before(c) - speech_before(lam))
+
+    def st(x):
+        x = np.array(x, float)
+        return (float(x.mean()), float(np.percentile(x, 95)), float(x.max())) if len(x) else (0.0, 0.0, 0.0)
+    return {"joins": len(wait), "wait": st(wait), "stream_wait": st(share), "lock": st(locks),
+            "speech_missed": st(missed), "stream_speech_missed": st(missed_share)}
+
+
+def live_loss(placed, slots, mode: str, seed: int) -> dict:
+    """Packets lost (``random``: 5 % of them; ``burst``: every frame a 300 ms burst overlaps, one burst
+    every 10 s on average, each packet lost with any of its frames); reassembled in arrival order:
+    for every K window whose first copy was lost, restored (by parity or a repeated copy) before its
+    window's time, later, or never."""
+    rnd = random.Random(seed)
+    if mode == "random":
+        lost_ids = {id(p) for p in placed if rnd.random() < 0.05}
+    else:
+        rng = np.random.default_rng(seed)
+        end, t, st = slots[-1].end_ms, 0, []
+        while t < end:
+            t += int(rng.exponential(10000))
+            st.append(t)
+        st = np.array(st)
+        bad = set()
+        for k, s in enumerate(slots):
+            i = int(np.searchsorted(st, s.end_ms))
+            if i > 0 and st[i - 1] + 300 > s.start_ms:
+                bad.add(k)
+        lost_ids = {id(p) for p in placed if p.arrival_ms is not None
+                    and any(k in bad for k in range(p.first_slot, p.last_slot + 1))}
+    got = sorted((p for p in placed if p.arrival_ms is not None and id(p) not in lost_ids),
+                 key=lambda p: p.arrival_ms)
+    r = reassembly.Reassembler()
+    avail: dict[int, int] = {}
+    for p in got:
+        for u, _ in r.push(p.out.data, p.arrival_ms):
+            avail.setdefault(u, p.arrival_ms)
+    firsts = sorted((p for p in placed if p.out.pkt.ptype == packet.T_K and not p.out.repeat),
+                    key=lambda p: p.out.window_ms)
+    n = len(firsts)
+    dropped = [(i, p) for i, p in enumerate(firsts) if p.arrival_ms is None or id(p) in lost_ids]
+    restored = [(i, p) for i, p in dropped if i in avail]
+    in_time = sum(avail[i] <= p.out.window_ms for i, p in restored)
+    return {"data_packets": n, "dropped": len(dropped), "restored": len(restored), "restored_in_time": in_time,
+            "lost": len(dropped) - len(restored),
+            "uncued_live": len(dropped) - in_time}
+
+
+def live_configs():
+    SC = scheduler.StreamConfig
+    audio = [
+        ("session 1 default: window 1250, FEC 8+2 after each group", SC(parity_spread=False), None),
+        ("default: window 1250, FEC 8+2 spread", SC(), None),
+        ("encoder window 2000, FEC 8+2 after each group (session 1)", SC(window_ms=2000, parity_spread=False), None),
+        ("encoder window 2000, FEC 8+2 spread (encoder default)", SC(window_ms=2000), None),
+        ("window 1250, no FEC", SC(fec_m=0), None),
+        ("in-time FEC: window 1250, look-ahead 3000, 4+1, repair lead 0", SC(lookahead_ms=3000, fec_k=4, fec_m=1,
+                                                                            repair_lead_ms=0), None),
+        ("repeated K: window 3000, look-ahead 3000, copy due at the window, no RS",
+         SC(window_ms=3000, lookahead_ms=3000, fec_m=0, repeat_lead_ms=0), None),
+        ("repeated K: window 2000, look-ahead 2000, copy due at the window, no RS",
+         SC(window_ms=2000, lookahead_ms=2000, fec_m=0, repeat_lead_ms=0), None),
+    ]
+    return audio
+
+
+def live_section(results_dir: pathlib.Path, plt=None) -> tuple[list[str], dict]:
+    """Join and repair timing on the audio carrier's real capacity profile and placement, and on the
+    video carrier. Writes stream_live.{md,csv,json,png}; returns the Markdown lines and the results."""
+    from encoder.pipeline import Slot, place
+    t0 = time.monotonic()
+    with tempfile.TemporaryDirectory() as td:
+        srt = pathlib.Path(td) / "live.srt"
+        subtitle_hour(LIVE_S, 17, srt)
+        sc = real_pipeline_score(srt) or corpus.french_score(LIVE_S, seed=17, split="test")
+    speech = _speech_of(sc)
+    dur = sc.duration_ms / 1000
+    a_slots, a_info = audio_slots(sc.duration_ms)
+    log(f"live: {dur:.0f} s of programme, audio capacity {a_info['_mean_bps']} bit/s "
+        "(" + ", ".join(f"{k} {v['mean_bps']}" for k, v in a_info.items() if not k.startswith("_")) + ")")
+    carriers = {"audio": a_slots,
+                "video": [Slot(i * VIDEO_SLOT[0], (i + 1) * VIDEO_SLOT[0], VIDEO_SLOT[1])
+                          for i in range(sc.duration_ms // VIDEO_SLOT[0] + 2000)],
+                "audio, 10x the bytes per frame (a bound)": [Slot(s.start_ms, s.end_ms, 10 * s.capacity)
+                                                             for s in a_slots]}
+    rows = []
+    runs = [("audio", name, cfg, rep) for name, cfg, rep in live_configs()]
+    runs += [("audio, 10x the bytes per frame (a bound)", "repeated K: window 1250, copy due at the window",
+              scheduler.StreamConfig(fec_m=0, repeat_lead_ms=0), None),
+             ("video", "default: window 1250, FEC 8+2 spread", scheduler.StreamConfig(), None),
+             ("video", "encoder window 2000, FEC 8+2 spread", scheduler.StreamConfig(window_ms=2000), None),
+             ("video", "encoder window 2000, FEC 8+2 spread + spare-byte K copies due at the window",
+              scheduler.StreamConfig(window_ms=2000), 0)]
+    for carrier, name, cfg, rep in runs:
+        slots = carriers[carrier]
+        wins = klayer.split_score(sc, cfg.window_ms)
+        outs = scheduler.protect(packet.T_K, scheduler.k_packets(wins), cfg)
+        frames, placed = scheduler.place_slots(outs, slots, rep)
+        if rep is None:           # the slotted placement is the encoder's own
+            f2, p2 = place(outs, slots)
+            assert f2 == frames and [q.arrival_ms for q in p2] == [q.arrival_ms for q in placed]
+        sent = [p for p in placed if p.arrival_ms is not None]
+        bits = 8 * sum(len(p.out.data) for p in sent) / dur
+        cap = 8 * sum(s.capacity for s in slots if s.end_ms <= sc.duration_ms) / dur
+        firsts = [p for p in placed if p.out.pkt.ptype == packet.T_K and not p.out.repeat]
+        row = {"carrier": carrier, "setting": name, "bit_s": round(bits, 1), "load_pct": round(100 * bits / cap, 1),
+               "k_copies": sum(p.out.repeat for p in placed),
+               "late": sum(p.arrival_ms is None or p.arrival_ms > p.out.deadline_ms for p in firsts),
+               "after_window_time": sum(p.arrival_ms is None or p.arrival_ms > p.out.window_ms for p in firsts)}
+        lock = carrier.startswith("audio")
+        j = live_join(placed, slots, wins, speech, lock)
+        for k in ("wait", "stream_wait", "lock", "speech_missed", "stream_speech_missed"):
+            for q, v in zip(("mean", "p95", "max"), j[k]):
+                row[f"{k}_{q}_s"] = round(v / 1000, 2)
+        row["joins"] = j["joins"]
+        for mode in ("random", "burst"):
+            agg = None
+            for seed in range(3 if QUICK else 5):
+                x = live_loss(placed, slots, mode, seed)
+                agg = x if agg is None else {k: agg[k] + x[k] for k in x}
+            for k, v in agg.items():
+                row[f"{mode}_{k}"] = v
+            row[f"{mode}_in_time_pct"] = round(100 * agg["restored_in_time"] / max(1, agg["restored"]), 1)
+            row[f"{mode}_uncued_pct"] = round(100 * agg["uncued_live"] / max(1, agg["data_packets"]), 2)
+            row[f"{mode}_lost_pct"] = round(100 * agg["lost"] / max(1, agg["data_packets"]), 2)
+        rows.append(row)
+        log(f"live {carrier} | {name}: {bits:.0f} bit/s ({row['load_pct']} %), speech missed after tuning in "
+            f"{row['speech_missed_mean_s']}/{row['speech_missed_p95_s']}/{row['speech_missed_max_s']} s "
+            f"(stream's part {row['stream_speech_missed_mean_s']}/{row['stream_speech_missed_p95_s']}), "
+            f"repairs in time {row['random_in_time_pct']} % / {row['burst_in_time_pct']} %")
+    lock_meas = {}
+    try:
+        lock_meas = json.loads((results_dir / "audiomark.json").read_text())["lock"]
+    except Exception:
+        pass
+    res = {"programme_s": round(dur, 1), "syllables_per_s": round(corpus.syllables_per_second(sc), 2),
+           "audio_capacity": a_info, "lock_model": {"eps_ms": LOCK_EPS_MS, "miss": LOCK_MISS},
+           "lock_measured": lock_meas, "rows": rows, "seconds": round(time.monotonic() - t0, 1)}
+    _write_csv(results_dir / "stream_live.csv", rows)
+    (results_dir / "stream_live.json").write_text(json.dumps(res, indent=1), encoding="utf-8")
+    md = live_markdown(res)
+    (results_dir / "stream_live.md").write_text("\n".join(md) + "\n", encoding="utf-8")
+    if plt is not None:
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        for r in rows:
+            mk = "o" if r["carrier"] == "audio" else ("s" if r["carrier"] == "video" else "^")
+            ax.scatter(r["speech_missed_p95_s"], r["random_uncued_pct"], marker=mk)
+            ax.annotate(r["setting"][:38], (r["speech_missed_p95_s"], r["random_uncued_pct"]), fontsize=5)
+        ax.axvline(3.0, color="r", lw=0.8, ls="--")
+        ax.set_xlabel("speech missed after tuning in, p95 (s, modem lock included on audio)")
+        ax.set_ylabel("K windows uncued live at 5 % packet loss (%)")
+        ax.set_title("Live decoder: joining against in-time repair (o audio, s video, ^ bound)", fontsize=9)
+        fig.tight_layout()
+        fig.savefig(results_dir / "stream_live.png", dpi=130)
+        plt.close(fig)
+    return md, res
+
+
+def live_markdown(res: dict) -> list[str]:
+    rows = res["rows"]
+    lm = res.get("lock_measured") or {}
+    meas = "; ".join(f"{k}: median {v['median_s']} s, p95 {v['p95_s']} s, max {v['max_s']} s" for k, v in lm.items())
+    cap = res["audio_capacity"]
+    md = ["## The live decoder: joining and repairs in time (slotted carriers)", "",
+          f"{res['programme_s']:.0f} s of generated subtitles ({res['syllables_per_s']} syllables/s), encoder "
+          f"timing. Audio carrier: the modem's capacity profile (`AudioModem.capacity`) of the four speech-over-"
+          f"music bench pieces in turn ({cap['_mean_bps']} bit/s on average, quiet slots carrying nothing: "
+          + ", ".join(f"{k} {v['mean_bps']}" for k, v in cap.items() if not k.startswith("_")) +
+          "), packets placed by the encoder's own rule (`encoder.pipeline.place`; `scheduler.place_slots` "
+          "gives the same bytes). Video carrier: 32 bytes every 40 ms.", "",
+          f"Joining: a decoder tunes in every 97 ms of speech. On audio it decodes frames from the first it "
+          f"locks on — lock model: the first usable frame starting {res['lock_model']['eps_ms']} ms after "
+          f"tuning in, {100 * res['lock_model']['miss']:.0f} % of the time the next one (modelled lock below; "
+          f"measured, `audiomark_lock.md`: {meas or 'n/a'}); a packet begun before that frame is lost to "
+          "it. It cues from the first K window it holds whole (at max(arrival, window time), before the "
+          "window's end). 'Speech missed' counts speech only (a wait across a pause is not missed cueing); "
+          "'wait' is wall clock. 'Stream' columns start at the lock (the stream's part alone).", ""]
+    md += _md_table(rows, ["carrier", "setting", "bit_s", "load_pct", "lock_mean_s", "lock_p95_s",
+                           "speech_missed_mean_s", "speech_missed_p95_s", "speech_missed_max_s",
+                           "stream_speech_missed_mean_s", "stream_speech_missed_p95_s",
+                           "stream_speech_missed_max_s", "wait_mean_s", "wait_p95_s", "stream_wait_mean_s"])
+    md += ["", "Loss on the same placements, live: 5 % of packets dropped at random, or every frame a 300 ms "
+           "burst overlaps (one burst per 10 s on average; a packet is lost with any of its frames); "
+           f"sums over {3 if QUICK else 5} seeds. 'restored' = K windows whose first copy was lost and that the "
+           "FEC (or a repeated copy) gave back; 'in time' = before the window's programme time; 'uncued live' "
+           "= lost or restored too late, in % of the K windows.", ""]
+    lrows = []
+    for r in rows:
+        for mode, cond in (("random", "5 % random"), ("burst", "300 ms bursts, one per 10 s")):
+            lrows.append({"carrier": r["carrier"], "setting": r["setting"], "condition": cond,
+                          "data_packets": r[f"{mode}_data_packets"], "dropped": r[f"{mode}_dropped"],
+                          "restored": r[f"{mode}_restored"], "restored_in_time": r[f"{mode}_restored_in_time"],
+                          "in_time_pct": r[f"{mode}_in_time_pct"], "lost_pct": r[f"{mode}_lost_pct"],
+                          "uncued_live_pct": r[f"{mode}_uncued_pct"]})
+    md += _md_table(lrows, ["carrier", "setting", "condition", "data_packets", "dropped", "restored",
+                            "restored_in_time", "in_time_pct", "lost_pct", "uncued_live_pct"])
+    md += ["", "Plot: `stream_live.png`; every figure: `stream_live.csv`, `stream_live.json`.", ""]
+    return md
+
+
 def _write_csv(path: pathlib.Path, rows: list[dict]) -> None:
     if not rows:
         return
@@ -514,12 +800,18 @@ def main(results_dir: pathlib.Path) -> None:
     res["join"] = jrows
     _write_csv(results_dir / "stream_join.csv", jrows)
     md += ["## Joining mid-stream", "",
-           f"Default settings (window {klayer.DEFAULT_WINDOW_MS} ms, look-ahead 1000 ms, FEC 8+2). A decoder "
+           f"Default settings (window {klayer.DEFAULT_WINDOW_MS} ms, look-ahead 1000 ms, FEC 8+2) on a "
+           "constant-rate carrier, no modem lock (the slotted carriers with the lock: next section). A decoder "
            "joins at a random moment of speech and cues from the first window it receives whole; "
            "'speech missed' is the speech time until then (pauses not counted).", ""]
     md += _md_table(jrows, ["carrier_bit_s", "wait_mean_ms", "wait_p95_ms", "speech_missed_mean_ms",
                             "speech_missed_p95_ms", "speech_missed_max_ms"])
     md.append("")
+
+    # --- the live decoder on slotted carriers (real audio capacity profile, modem lock)
+    lmd, lres = live_section(results_dir, plt)
+    res["live"] = lres
+    md += lmd
 
     # --- P layer
     prows, front, dist_name = p_layer(src, plt, results_dir)
@@ -555,4 +847,12 @@ def main(results_dir: pathlib.Path) -> None:
 
 
 if __name__ == "__main__":
-    main(pathlib.Path(__file__).resolve().parent / "results")
+    import sys
+    here = pathlib.Path(__file__).resolve().parent / "results"
+    if sys.argv[1:] == ["live"]:           # the live-decoder section alone: python -m bench.bench_stream live
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        live_section(here, plt)
+    else:
+        main(here)

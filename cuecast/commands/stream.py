@@ -22,6 +22,17 @@ def _stream_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fec-k", type=int, default=d.fec_k, help=f"data packets per FEC group (default {d.fec_k})")
     p.add_argument("--fec-m", type=int, default=d.fec_m, help=f"parity packets per group, 0 for none (default {d.fec_m})")
     p.add_argument("--interleave", type=int, default=d.interleave, help="FEC groups sent interleaved (default 1)")
+    p.add_argument("--repair-lead-ms", type=int, default=None,
+                   help="send each FEC group whole (data and parity) by its first window's time minus this, so "
+                        "that every repair is in time for a live decoder; needs --lookahead-ms of about the "
+                        "group's span (default: parity after its group, repairs for recordings)")
+    p.add_argument("--repeat-lead-ms", type=int, default=None,
+                   help="send every K packet a second time, due this long before its window: data for now for a "
+                        "decoder that tunes in, and an in-time repair (costs the K layer's rate again; "
+                        "default: once)")
+    p.add_argument("--parity-after-group", action="store_true",
+                   help="send parity right after its group (format version 1's first schedule) instead of "
+                        "spread over the next group")
     p.add_argument("--rate", type=float, default=400.0, help="carrier capacity in bit/s for the schedule (default 400)")
     p.add_argument("--key", help="key file: authenticate packet groups with a MAC (omit: no MAC)")
 
@@ -30,8 +41,13 @@ def _config(a):
     from codec.stream import scheduler
     if not (1 <= a.fec_k <= 32) or not (0 <= a.fec_m <= 8) or a.window_ms < 100 or a.interleave < 1:
         raise InputError("--fec-k must be 1..32, --fec-m 0..8, --window-ms at least 100, --interleave at least 1")
+    for name, v in (("--repair-lead-ms", a.repair_lead_ms), ("--repeat-lead-ms", a.repeat_lead_ms)):
+        if v is not None and not -a.window_ms <= v <= a.lookahead_ms:
+            raise InputError(f"{name} {v}: give 0 (due at the window's time) up to --lookahead-ms "
+                             f"({a.lookahead_ms}); negative values, down to minus the window, arrive inside it")
     return scheduler.StreamConfig(a.window_ms, a.lookahead_ms, a.fec_k, a.fec_m, a.interleave,
-                                  rng.load_key(a.key) if a.key else None)
+                                  rng.load_key(a.key) if a.key else None, repair_lead_ms=a.repair_lead_ms,
+                                  repeat_lead_ms=a.repeat_lead_ms, parity_spread=not a.parity_after_group)
 
 
 def _pack_args(p):
@@ -69,7 +85,8 @@ def _pack(a) -> int:
         raise InputError(f"{out}: cannot write the stream ({e.strerror})") from None
     dur = max(1, score.duration_ms) / 1000
     res = {"output": str(out), "packets": len(outs), "bytes": len(data),
-           "k_packets": sum(o.pkt.ptype == packet.T_K for o in outs),
+           "k_packets": sum(o.pkt.ptype == packet.T_K and not o.repeat for o in outs),
+           "k_copies": sum(o.repeat for o in outs),
            "p_packets": sum(o.pkt.ptype == packet.T_P for o in outs),
            "parity_packets": sum(o.pkt.ptype == packet.T_PARITY for o in outs),
            "bits_per_s": 8 * len(data) / dur, "late_packets": sum(o.late for o in outs)}

@@ -107,3 +107,59 @@ def test_a_decoder_joining_mid_speech_cues_within_3_s_on_the_video_carrier(frenc
     j = scheduler.join_times(outs, _speech(french_score))
     assert j.n > 100
     assert j.mean_ms <= 3000 and j.speech_missed_p95_ms <= 3000
+
+
+class _Slot:
+    def __init__(self, a, b, c):
+        self.start_ms, self.end_ms, self.capacity = a, b, c
+
+
+def _slots(score, ms, nbytes):
+    return [_Slot(i * ms, (i + 1) * ms, nbytes) for i in range(score.duration_ms // ms + 200)]
+
+
+def test_slotted_placement_meets_deadlines_and_its_frames_read_back(french_score):
+    cfg = scheduler.StreamConfig()
+    outs = scheduler.protect(packet.T_K, scheduler.k_packets(klayer.split_score(french_score)), cfg)
+    slots = _slots(french_score, 960, 28)                       # the audio modem's frames
+    frames, placed = scheduler.place_slots(outs, slots)
+    assert len(frames) == len(slots) and all(len(f) <= 28 for f in frames)
+    assert all(p.arrival_ms is not None for p in placed)
+    late = [p for p in placed if p.late]
+    assert all(p.out.window_ms < 6000 for p in late)             # only where nothing can be sent earlier
+    assert all(slots[p.last_slot].end_ms == p.arrival_ms for p in placed)
+    r = reassembly.Reassembler()
+    r.push_stream(b"".join(frames))
+    sc = r.score()
+    assert r.report.lost == 0 and r.report.damaged == 0
+    assert [klayer._ident(k) for k in sc.keys] == [klayer._ident(k) for k in french_score.keys]
+
+
+def test_spare_bytes_carry_k_copies_in_time_without_moving_anything(french_score):
+    cfg = scheduler.StreamConfig(window_ms=2000)
+    outs = scheduler.protect(packet.T_K, scheduler.k_packets(klayer.split_score(french_score, 2000)), cfg)
+    slots = _slots(french_score, 40, 32)                        # a 25 fps picture's packets
+    f0, p0 = scheduler.place_slots(outs, slots)
+    frames, placed = scheduler.place_slots(outs, slots, repeat_lead_ms=0)
+    first = {id(p.out): p for p in placed if not p.out.repeat}
+    assert [(p.pos, p.arrival_ms) for p in p0] == [(first[id(p.out)].pos, first[id(p.out)].arrival_ms) for p in p0]
+    data = [p for p in placed if p.out.pkt.ptype == packet.T_K and not p.out.repeat]
+    copies = [p for p in placed if p.out.repeat]
+    assert len(copies) >= 0.9 * len(data)
+    by_seq = {(p.out.pkt.seq, p.out.window_ms): p for p in data}
+    for c in copies:
+        d = by_seq[(c.out.pkt.seq, c.out.window_ms)]
+        assert c.out.data == d.out.data and c.arrival_ms <= c.out.window_ms
+        assert c.first_slot >= d.last_slot + 2                  # a slot between: one burst takes one copy
+    # the payloads read back as one stream: every copy a duplicate, nothing damaged
+    r = reassembly.Reassembler()
+    r.push_stream(b"".join(frames))
+    r.score()
+    assert r.report.damaged == 0 and r.report.duplicates == len(copies) and r.report.lost == 0
+    # a decoder that lost every first copy still has the copied windows before their time
+    r2 = reassembly.Reassembler()
+    got = {}
+    for p in sorted((p for p in placed if p.out.repeat or p.out.pkt.ptype != packet.T_K), key=lambda p: p.arrival_ms):
+        for u, q in r2.push(p.out.data, p.arrival_ms):
+            got.setdefault(u, (p.arrival_ms, q))
+    assert sum(a <= packet.unwrap(q.time, 0) * packet.TICK_MS for a, q in got.values()) >= 0.9 * len(copies)
