@@ -76,8 +76,6 @@ POINTS = {
     "margin0": _point(0.0, -27.0),
     "margin4": _point(4.0, -24.0),
     "margin7": _point(7.0, -21.0),
-    "margin8": _point(8.0, -19.0),
-    "margin12": _point(12.0, -17.0),
     "session1": Params(mask_mode="temporal", strength_db=-17.0, sync_strength_db=-17.0, mask_margin_db=0.0,
                        usable_share=0.95),
 }
@@ -161,11 +159,13 @@ def quality(material, point: str, params: Params, pieces: list[str], excerpt_s: 
         print(f"  ViSQOL unavailable ({e})")
         api = None
     aac = A.codec("aac", "128k", "m4a")
+    aac96 = A.codec("aac", "96k", "m4a")
     rows = []
     for i, name in enumerate(pieces):
         x = material[name]
         y, frames, _ = _embed_random(m, x, 200 + i)
         z = aac(x, SR, None)[:len(x)]
+        z96 = aac96(x, SR, None)[:len(x)]
         xm, ym, zm = x.mean(axis=1), y.mean(axis=1), z.mean(axis=1)
         row = {"point": point, "piece": name}
         for model in ("model2", "johnston"):
@@ -175,6 +175,9 @@ def quality(material, point: str, params: Params, pieces: list[str], excerpt_s: 
             row[f"mark_masked_short_{model}_pct"] = round(100 * r.masked_share_short, 2)
             row[f"mark_p99_nmr_{model}_db"] = round(r.worst_db, 1)
             row[f"aac128_masked_{model}_pct"] = round(100 * ra.masked_share, 2)
+            if model == "model2":
+                row["aac128_masked_short_model2_pct"] = round(100 * ra.masked_share_short, 2)
+                row["aac96_masked_model2_pct"] = round(100 * nmr(xm, z96.mean(axis=1) - xm, SR, model).masked_share, 2)
         row["segsnr_mark_db"], row["segsnr_mark_median_db"] = (round(v, 1) for v in segmental_snr(xm, ym, SR))
         row["segsnr_aac128_db"] = round(segmental_snr(xm, zm, SR)[0], 1)
         silent = np.abs(xm) == 0
@@ -497,6 +500,7 @@ def main(results_dir: pathlib.Path) -> None:
     _csv(results_dir / "audiomark_quality.csv", qual)
     qcols = ["point", "piece", "visqol_mark", "visqol_aac128", "mark_masked_model2_pct",
              "mark_masked_short_model2_pct", "mark_p99_nmr_model2_db", "aac128_masked_model2_pct",
+             "aac128_masked_short_model2_pct", "aac96_masked_model2_pct",
              "mark_masked_johnston_pct", "aac128_masked_johnston_pct", "segsnr_mark_db", "segsnr_aac128_db",
              "added_to_silence_max"]
     (results_dir / "audiomark_quality.md").write_text(

@@ -153,3 +153,37 @@ def test_params_describe_the_rate():
     p = Params()
     assert p.payload_bytes == 28 and p.frame_samples == 46080
     assert p.payload_bps > 200
+
+
+def test_a_bit_is_moved_with_the_least_energy_its_caps_allow():
+    from codec.audiomark.modem import _move
+    rng = np.random.default_rng(3)
+    u = rng.standard_normal((200, 13))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    cmax = rng.uniform(0.0, 0.3, (200, 13))
+    d = rng.uniform(-0.8, 0.8, 200)
+    x = _move(u, cmax, d)
+    assert np.all(np.abs(x) <= cmax + 1e-12)
+    reach = (np.abs(u) * cmax).sum(axis=1)
+    ok = reach >= np.abs(d)
+    assert ok.any() and (~ok).any()
+    # feasible: exactly there; the free coefficients are one multiple of u (water-filling)
+    assert np.allclose((x * u).sum(axis=1)[ok], d[ok])
+    for i in np.flatnonzero(ok)[:20]:
+        free = np.abs(x[i]) < cmax[i] - 1e-9
+        if free.sum() > 1:
+            lam = x[i][free] / u[i][free]
+            assert np.allclose(lam, lam[0])
+    # infeasible: every coefficient at its cap, towards d
+    assert np.allclose(np.abs(x[~ok]), cmax[~ok])
+    assert np.all(np.sign((x * u).sum(axis=1)[~ok]) == np.sign(d[~ok]))
+
+
+def test_with_no_margin_the_mark_is_masked_by_construction(host):
+    from codec.audiomark.psycho import nmr
+    m = AudioModem(48000, KEY_A, Params(mask_margin_db=0.0, strength_db=-27.0, sync_strength_db=-27.0))
+    cap = m.capacity(host)
+    y = m.embed(host, [b"z" * 20] * sum(cap.usable))
+    r = nmr(host.mean(axis=1), (y - host).mean(axis=1), 48000)
+    assert r.masked_share >= 0.99
+    assert [f.payload for f in m.detect(y) if f.payload] == [b"z" * 20] * sum(cap.usable)

@@ -44,3 +44,31 @@ def test_segmental_snr_of_a_known_error():
     y = x * (1 + 10 ** (-20 / 20))  # error 20 dB below everywhere
     mean, median = segmental_snr(x, y, 48000)
     assert abs(mean - 20) < 0.1 and abs(median - 20) < 0.1
+
+
+def test_model_2_takes_a_steady_tone_for_tonal_and_white_noise_for_noise():
+    from codec.audiomark.psycho import masking_threshold
+    sr = 48000
+    t = np.arange(2 * sr) / sr
+    tone = 0.1 * np.sin(2 * np.pi * 1000 * t)
+    noise = 0.05 * np.random.default_rng(0).standard_normal(len(t))
+    ratio = {}
+    for name, x in (("tone", tone), ("noise", noise)):
+        T, Eh, live = masking_threshold(x, sr, 1024)
+        ratio[name] = 10 * np.log10(np.median(T[8:, 8] / Eh[8:, 8]))      # band 8: 920-1080 Hz
+    # TMN = 18 dB under a tone, NMT = 6 dB under noise (plus the spreading's renormalisation)
+    assert ratio["tone"] < -17 and -8 < ratio["noise"] < -5
+
+
+def test_a_mark_that_fills_the_budget_is_masked_and_ten_db_more_is_not():
+    from codec.audiomark import mdct
+    from codec.audiomark.psycho import MarkBudget
+    from cuecast.material.music import music
+    sr = 48000
+    x = music(4000, sr, "pop", seed=2).mean(axis=1)
+    cap = MarkBudget(512, sr, 92).caps(x, 1, len(x) // 512 - 2)
+    cap[:, :4] = 0.0
+    dC = np.sqrt(cap) * np.sign(np.random.default_rng(1).standard_normal(cap.shape))
+    at_caps = nmr(x, mdct.imdct_ola(dC, 512, len(x), start=1), sr)
+    louder = nmr(x, mdct.imdct_ola(dC * np.sqrt(10.0), 512, len(x), start=1), sr)
+    assert at_caps.masked_share > 0.97 and louder.masked_share < 0.8
