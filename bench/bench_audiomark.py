@@ -520,11 +520,13 @@ def main(results_dir: pathlib.Path) -> None:
                     ["signal", "starts", "no_lock_in_6s", "median_s", "p95_s", "max_s", "within_2s_pct",
                      "first_data_median_s", "first_data_max_s", "first_data_within_2s_pct"]))
 
-    sp = speed(material, POINTS["default"], "som-pop")
+    sp = [{"point": p, **speed(material, POINTS[p], "som-pop")} for p in ("default", "session1")]
     summary["speed"] = sp
     _dump(results_dir, summary)
     (results_dir / "audiomark_speed.md").write_text(
-        "# Audio mark: speed (one process, CPU time)\n\n" + _md_table([sp], list(sp)))
+        "# Audio mark: speed (one process, CPU time)\n\nEmbedding includes the capacity analysis "
+        "(`capacity()` then `embed_frames()`, as the encoder runs them). The session-1 point, measured in the "
+        "same run, shows what the machine's load does to the figures.\n\n" + _md_table(sp, list(sp[0])))
 
     fp = false_packets(material, POINTS["default"], hours)
     summary["false_packets"] = fp
