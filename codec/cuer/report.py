@@ -174,7 +174,8 @@ def write(an, summary: dict, directory) -> list[pathlib.Path]:
     for name, fn in (("fig6_head_share.png", fig6), ("fig7_placements.png", fig7),
                      ("fig8_probabilities.png", fig8), ("fig9_phasing.png", fig9)):
         fn(an, d / name)
-        out.append(d / name)
+        if (d / name).exists():          # Fig. 8 needs an example sentence
+            out.append(d / name)
     return out
 
 

@@ -5,6 +5,11 @@ reference cuer's corpus 3 and the 170 others are analysed. With CORPUS (a
 .c3d file or a folder of them, each with its labels in <name>.truth.npz):
 the first 2/7 of the files (at least one) train, the rest are analysed (a
 single file is used for both, and says so).
+
+The instrument: class Gaussians with one covariance pooled over the classes,
+and a gesture's extension measured against the neighbouring keys (defaults);
+--covariance per-class --competition all is session 1's instrument, whose
+placement onsets come out ~30 ms late (docs/models.md).
 """
 
 from __future__ import annotations
@@ -24,6 +29,10 @@ def _args(p):
     p.add_argument("--stride", type=int, default=2, help="fit the hand model every N-th frame (default 2: 60 Hz)")
     p.add_argument("--count", type=int, default=170, help="test sentences of the reference corpus (default 170)")
     p.add_argument("--key", metavar="FILE", help="random key of the reference corpora (default: the public test key)")
+    p.add_argument("--covariance", choices=("pooled", "per-class"), default="pooled",
+                   help="class Gaussians: one covariance pooled over the classes (default) or one per class")
+    p.add_argument("--competition", choices=("neighbours", "all"), default="neighbours",
+                   help="a gesture extends while its key dominates the neighbouring keys (default) or every class")
     add_json(p)
 
 
@@ -35,6 +44,7 @@ def _run(args) -> int:
     if args.stride < 1:
         raise InputError("--stride must be at least 1")
     note = ""
+    pooling = 1.0 if args.covariance == "pooled" else 0.0
     if args.corpus:
         from cuecast.commands.models import _recordings
         path = pathlib.Path(args.corpus)
@@ -53,12 +63,14 @@ def _run(args) -> int:
         if len(recs) == 1:
             note = "one recording: trained and analysed on the same data"
         with Progress(len(test_r), "analysing") as pr:
-            rec = recognize.train(train_r, m)
-            an = recognize.analyze(rec, test_r, models=m, stride=args.stride, progress=pr.update)
+            rec = recognize.train(train_r, m, pooling)
+            an = recognize.analyze(rec, test_r, models=m, stride=args.stride, progress=pr.update,
+                                   competition=args.competition)
     else:
         test = range(68, min(68 + args.count, len(corpus.sentences())))
         with Progress(len(test), "analysing corpus 3") as pr:
-            rec, an = recognize.run_reference(m, key, range(68), test, args.stride, pr.update)
+            rec, an = recognize.run_reference(m, key, range(68), test, args.stride, pr.update, pooling,
+                                              args.competition)
     s = recognize.summary(an)
     if note:
         s["note"] = note
@@ -68,7 +80,9 @@ def _run(args) -> int:
         print_json(s)
     else:
         print(f"shapes {100 * s['shape_accuracy']:.2f} %, placements {100 * s['placement_accuracy']:.2f} % "
-              f"on {s['n_targets']} targets; head share {100 * (s['head_share_mean'] or 0):.1f} %")
+              f"on {s['n_targets']} targets; head share {100 * (s['head_share_mean'] or 0):.1f} %; phasing "
+              f"within {recognize.PHASING_TOLERANCE_MS} ms of what was given in {s['phasing_cells_within_20ms']} "
+              f"of {s['phasing_cells']} cells")
     return 0
 
 
