@@ -397,12 +397,28 @@ def _speech_of(score) -> list[tuple[int, int]]:
     return [(v[0].start_ms, v[-1].end_ms) for v in grp.values()]
 
 
-def live_join(placed, slots, windows, speech, lock: bool, step_ms: int = 97, seed: int = 1) -> dict:
+def lock_quantiles(measured: dict | None) -> list[tuple[float, float]] | None:
+    """A quantile function (u, s) through the modem's measured lock (median, p95, max of
+    ``audiomark.json``, the clean and AAC rows pooled), from one frame (0.96 s) at u = 0."""
+    if not measured:
+        return None
+    rows = [v for v in measured.values() if isinstance(v, dict) and "median_s" in v]
+    if not rows:
+        return None
+    med = float(np.mean([r["median_s"] for r in rows]))
+    p95 = float(np.mean([r["p95_s"] for r in rows]))
+    mx = float(max(r["max_s"] for r in rows))
+    return [(0.0, min(0.96, med)), (0.5, med), (0.95, p95), (1.0, mx)]
+
+
+def live_join(placed, slots, windows, speech, lock: bool, step_ms: int = 97, seed: int = 1,
+              lock_q: list[tuple[float, float]] | None = None) -> dict:
     """A decoder tuning in at tau, every ``step_ms`` of speech: it decodes the carrier's frames from
     the first it locks on (``lock``: the modem's lock model; else the first slot starting at tau), and
     cues from the first K window it holds whole, at max(arrival, window time), provided that is
     before the window's end. A packet begun in a frame before the lock is lost to it."""
     starts = np.array([s.start_ms for s in slots])
+    slot_ends = np.array([s.end_ms for s in slots])
     ends = sorted(w.t_ms for w in windows)
     wend = dict(zip(ends, ends[1:] + [ends[-1] + 3000]))
     data = sorted((p.first_slot, p.arrival_ms, p.out.window_ms) for p in placed
@@ -422,9 +438,15 @@ def live_join(placed, slots, windows, speech, lock: bool, step_ms: int = 97, see
     wait, share, locks, missed, missed_share = [], [], [], [], []
     for a, b in sp:
         for tau in range(a, b, step_ms):
-            i = int(np.searchsorted(starts, tau + (LOCK_EPS_MS if lock else 0)))
-            if lock and rnd.random() < LOCK_MISS:
-                i += 1
+            if lock and lock_q:        # the measured lock: the first frame ending that long after tau
+                u = rnd.random()
+                d = float(np.interp(u, [q[0] for q in lock_q], [q[1] for q in lock_q])) * 1000
+                i = int(np.searchsorted(slot_ends, tau + d - 480))      # the frame ending nearest then
+                i = max(i, int(np.searchsorted(starts, tau)))               # ... and heard whole
+            else:
+                i = int(np.searchsorted(starts, tau + (LOCK_EPS_MS if lock else 0)))
+                if lock and rnd.random() < LOCK_MISS:
+                    i += 1
             if i >= len(slots):
                 continue
             lam = slots[i].end_ms if lock else tau
@@ -499,6 +521,8 @@ def live_configs():
          SC(window_ms=3000, lookahead_ms=3000, fec_m=0, repeat_lead_ms=0), None),
         ("repeated K: window 2000, look-ahead 2000, copy due at the window, no RS",
          SC(window_ms=2000, lookahead_ms=2000, fec_m=0, repeat_lead_ms=0), None),
+        ("window 2000, look-ahead 4000, no RS, spare-byte K copies due at the window",
+         SC(window_ms=2000, lookahead_ms=4000, fec_m=0), 0),
     ]
     return audio
 
@@ -522,6 +546,12 @@ def live_section(results_dir: pathlib.Path, plt=None) -> tuple[list[str], dict]:
                           for i in range(sc.duration_ms // VIDEO_SLOT[0] + 2000)],
                 "audio, 10x the bytes per frame (a bound)": [Slot(s.start_ms, s.end_ms, 10 * s.capacity)
                                                              for s in a_slots]}
+    lock_meas = {}
+    try:
+        lock_meas = json.loads((results_dir / "audiomark.json").read_text())["lock"]
+    except Exception:
+        pass
+    lock_q = lock_quantiles(lock_meas)
     rows = []
     runs = [("audio", name, cfg, rep) for name, cfg, rep in live_configs()]
     runs += [("audio, 10x the bytes per frame (a bound)", "repeated K: window 1250, copy due at the window",
@@ -551,6 +581,11 @@ def live_section(results_dir: pathlib.Path, plt=None) -> tuple[list[str], dict]:
         for k in ("wait", "stream_wait", "lock", "speech_missed", "stream_speech_missed"):
             for q, v in zip(("mean", "p95", "max"), j[k]):
                 row[f"{k}_{q}_s"] = round(v / 1000, 2)
+        if lock and lock_q:
+            jm = live_join(placed, slots, wins, speech, lock, lock_q=lock_q)
+            for k in ("lock", "speech_missed"):
+                for q, v in zip(("mean", "p95", "max"), jm[k]):
+                    row[f"mlock_{k}_{q}_s"] = round(v / 1000, 2)
         row["joins"] = j["joins"]
         for mode in ("random", "burst"):
             agg = None
@@ -567,14 +602,9 @@ def live_section(results_dir: pathlib.Path, plt=None) -> tuple[list[str], dict]:
             f"{row['speech_missed_mean_s']}/{row['speech_missed_p95_s']}/{row['speech_missed_max_s']} s "
             f"(stream's part {row['stream_speech_missed_mean_s']}/{row['stream_speech_missed_p95_s']}), "
             f"repairs in time {row['random_in_time_pct']} % / {row['burst_in_time_pct']} %")
-    lock_meas = {}
-    try:
-        lock_meas = json.loads((results_dir / "audiomark.json").read_text())["lock"]
-    except Exception:
-        pass
     res = {"programme_s": round(dur, 1), "syllables_per_s": round(corpus.syllables_per_second(sc), 2),
            "audio_capacity": a_info, "lock_model": {"eps_ms": LOCK_EPS_MS, "miss": LOCK_MISS},
-           "lock_measured": lock_meas, "rows": rows, "seconds": round(time.monotonic() - t0, 1)}
+           "lock_measured": lock_meas, "lock_quantiles": lock_q, "rows": rows, "seconds": round(time.monotonic() - t0, 1)}
     _write_csv(results_dir / "stream_live.csv", rows)
     (results_dir / "stream_live.json").write_text(json.dumps(res, indent=1), encoding="utf-8")
     md = live_markdown(res)
@@ -618,6 +648,13 @@ def live_markdown(res: dict) -> list[str]:
                            "speech_missed_mean_s", "speech_missed_p95_s", "speech_missed_max_s",
                            "stream_speech_missed_mean_s", "stream_speech_missed_p95_s",
                            "stream_speech_missed_max_s", "wait_mean_s", "wait_p95_s", "stream_wait_mean_s"])
+    lq = res.get("lock_quantiles") or []
+    md += ["", "The same joins with the lock drawn from the modem's measured lock instead (quantile function "
+           "through " + ", ".join(f"({u:g}, {v:.2f} s)" for u, v in lq) + "; the decoder starts from the usable "
+           "frame ending nearest that moment, heard whole):", ""]
+    md += _md_table([r for r in rows if "mlock_lock_mean_s" in r],
+                    ["carrier", "setting", "mlock_lock_mean_s", "mlock_lock_p95_s", "mlock_lock_max_s",
+                     "mlock_speech_missed_mean_s", "mlock_speech_missed_p95_s", "mlock_speech_missed_max_s"])
     md += ["", "Loss on the same placements, live: 5 % of packets dropped at random, or every frame a 300 ms "
            "burst overlaps (one burst per 10 s on average; a packet is lost with any of its frames); "
            f"sums over {3 if QUICK else 5} seeds. 'restored' = K windows whose first copy was lost and that the "
