@@ -6,7 +6,8 @@ of four styles (pop, ambient, piano, rock; 12-20 dB under the speech, pauses
 between sentences), a speech-and-silence stretch (digital silence between
 sentences), and music alone (ambient, rock), all at -23 LUFS, 48 kHz stereo.
 
-Robustness: every usable frame slot carries a random 28-byte payload; each
+Robustness: every usable frame slot carries a random 28-byte payload (the
+other slots a beacon, a frame of zero bytes, which is not counted); each
 attack of ``bench.audiomark_attacks.broadcast_chain`` (ffmpeg's encoders)
 is applied; a frame is counted found when its payload comes back. Frame loss
 = 1 - found / embedded (after a cut, only frames wholly after the cut
@@ -33,7 +34,9 @@ whole matrix and ViSQOL for the default point.
 
 Environment: CUECAST_BENCH_FALSE_HOURS (float), CUECAST_BENCH_AUDIOMARK_POINTS
 (comma list of trade-off points, default all of POINTS), CUECAST_BENCH_LOCK_STARTS
-(starts per signal in the lock test, default 100).
+(starts per signal in the lock test, default 100), CUECAST_BENCH_AUDIOMARK_PARTS (comma list of
+capacity, tradeoff, robustness, quality, lock, speed, false; default all; a partial run updates
+audiomark.json in place, so two processes can share the work).
 
 Writes: audiomark_robustness.{md,csv,json}, audiomark_quality.{md,csv}, audiomark_tradeoff.{md,csv,png},
 audiomark_false.md, audiomark_lock.md, audiomark_speed.md,
@@ -74,8 +77,8 @@ def _point(margin: float, strength: float) -> Params:
 POINTS = {
     "default": Params(),
     "margin0": _point(0.0, -27.0),
-    "margin4": _point(4.0, -24.0),
-    "margin7": _point(7.0, -21.0),
+    "margin6": _point(6.0, -22.0),
+    "margin9": _point(9.0, -19.0),
     "session1": Params(mask_mode="temporal", strength_db=-17.0, sync_strength_db=-17.0, mask_margin_db=0.0,
                        usable_share=0.95),
 }
@@ -107,7 +110,8 @@ def _embed_random(m: AudioModem, x: np.ndarray, seed: int):
     rng = np.random.default_rng(seed)
     slots = [s for s, u in zip(cap.slot_starts, cap.usable) if u]
     frames = [(s, rng.bytes(m.params.payload_bytes)) for s in slots]
-    y = m.embed_frames(x, frames) if frames else x.copy()
+    # beacons (zero-byte frames) in the other slots, as the product sends them
+    y = m.embed_frames(x, m.with_beacons(cap, frames))
     return y, frames, cap
 
 
@@ -195,7 +199,7 @@ def quality(material, point: str, params: Params, pieces: list[str], excerpt_s: 
 
 # ------------------------------------------------------------------ trade-off
 
-def tradeoff(material, points: list[str], attacks: dict, pieces: list[str]) -> list[dict]:
+def tradeoff(material, points: list[str], attacks: dict, pieces: list[str], write=None) -> list[dict]:
     rows = []
     for point in points:
         params = POINTS[point]
@@ -230,6 +234,8 @@ def tradeoff(material, points: list[str], attacks: dict, pieces: list[str]) -> l
         row["embed_x_realtime"] = round(dur / t_emb, 1)
         rows.append(row)
         print("  tradeoff " + " ".join(f"{k}={v}" for k, v in row.items()), flush=True)
+        if write:
+            write(rows)
     return rows
 
 
@@ -380,8 +386,17 @@ def _csv(path: pathlib.Path, rows: list[dict]) -> None:
 
 
 def _dump(results_dir: pathlib.Path, summary: dict) -> None:
-    with open(results_dir / "audiomark.json", "w") as f:
-        json.dump(summary, f, indent=1, default=float)
+    """Write audiomark.json, keeping the keys another (partial) run wrote meanwhile."""
+    path = results_dir / "audiomark.json"
+    try:
+        merged = json.loads(path.read_text()) if path.exists() else {}
+    except ValueError:
+        merged = {}
+    merged.update(summary)
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+    with open(tmp, "w") as f:
+        json.dump(merged, f, indent=1, default=float)
+    os.replace(tmp, path)
 
 
 def main(results_dir: pathlib.Path) -> None:
@@ -393,144 +408,158 @@ def main(results_dir: pathlib.Path) -> None:
     material = _material(results_dir / "audiomark-material")
     som = [n for n in material if n.startswith("som-")]
     print(f"material ready ({time.monotonic() - t0:.0f} s)", flush=True)
-    summary = {"commit_params": {p: POINTS[p].__dict__ for p in POINTS}}
+    parts = os.environ.get("CUECAST_BENCH_AUDIOMARK_PARTS", "capacity,tradeoff,robustness,quality,lock,speed,false")
+    parts = set(parts.split(","))
+    summary = {}
+    summary["commit_params"] = {p: POINTS[p].__dict__ for p in POINTS}
 
-    cap = capacity(material, POINTS["default"])
-    summary["capacity"] = {k: {kk: vv for kk, vv in v.items() if kk != "per_second_bps"} for k, v in cap.items()}
-    som_bps = float(np.mean([cap[n]["mean_bps"] for n in som]))
-    summary["capacity_speech_over_music_mean_bps"] = round(som_bps, 1)
-    with open(results_dir / "audiomark_capacity.json", "w") as f:
-        json.dump(cap, f, indent=1)
-    lines = ["# Audio mark: capacity profile (default point)\n",
-             f"Mean over the speech-over-music pieces: **{som_bps:.1f} bit/s**.\n",
-             _md_table([{"piece": k, **{kk: vv for kk, vv in v.items() if kk != 'per_second_bps'}}
-                        for k, v in cap.items()], ["piece", "mean_bps", "usable", "frames", "zero_stretches_ms"])]
-    (results_dir / "audiomark_capacity.md").write_text("\n".join(lines))
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-        fig, ax = plt.subplots(len(cap), 1, figsize=(9, 1.3 * len(cap)), sharex=True)
-        for a, (k, v) in zip(np.atleast_1d(ax), cap.items()):
-            a.step(np.arange(len(v["per_second_bps"])), v["per_second_bps"], where="post")
-            a.set_ylabel(k, rotation=0, ha="right", fontsize=8)
-            a.set_ylim(0, 260)
-        np.atleast_1d(ax)[-1].set_xlabel("s")
-        fig.suptitle("payload bit/s each second")
-        fig.tight_layout()
-        fig.savefig(results_dir / "audiomark_capacity.png", dpi=100)
-        plt.close(fig)
-    except Exception as e:
-        print(f"  no capacity plot ({e})")
+    if "capacity" in parts:
+        cap = capacity(material, POINTS["default"])
+        summary["capacity"] = {k: {kk: vv for kk, vv in v.items() if kk != "per_second_bps"} for k, v in cap.items()}
+        som_bps = float(np.mean([cap[n]["mean_bps"] for n in som]))
+        summary["capacity_speech_over_music_mean_bps"] = round(som_bps, 1)
+        with open(results_dir / "audiomark_capacity.json", "w") as f:
+            json.dump(cap, f, indent=1)
+        lines = ["# Audio mark: capacity profile (default point)\n",
+                 f"Mean over the speech-over-music pieces: **{som_bps:.1f} bit/s**.\n",
+                 _md_table([{"piece": k, **{kk: vv for kk, vv in v.items() if kk != 'per_second_bps'}}
+                            for k, v in cap.items()], ["piece", "mean_bps", "usable", "frames", "zero_stretches_ms"])]
+        (results_dir / "audiomark_capacity.md").write_text("\n".join(lines))
+        try:
+            import matplotlib
+            matplotlib.use("Agg")
+            import matplotlib.pyplot as plt
+            fig, ax = plt.subplots(len(cap), 1, figsize=(9, 1.3 * len(cap)), sharex=True)
+            for a, (k, v) in zip(np.atleast_1d(ax), cap.items()):
+                a.step(np.arange(len(v["per_second_bps"])), v["per_second_bps"], where="post")
+                a.set_ylabel(k, rotation=0, ha="right", fontsize=8)
+                a.set_ylim(0, 260)
+            np.atleast_1d(ax)[-1].set_xlabel("s")
+            fig.suptitle("payload bit/s each second")
+            fig.tight_layout()
+            fig.savefig(results_dir / "audiomark_capacity.png", dpi=100)
+            plt.close(fig)
+        except Exception as e:
+            print(f"  no capacity plot ({e})")
 
-    attacks = A.broadcast_chain()
-    trade = tradeoff(material, points, attacks, som)
-    summary["tradeoff"] = trade
-    _csv(results_dir / "audiomark_tradeoff.csv", trade)
-    tcols = ["point", "mode", "mask_margin_db", "strength_db", "payload_bps", "masked_pct_mean", "masked_pct_worst",
-             "masked_short_pct_mean"] + [f"loss_{a}_pct" for a in TRADEOFF_ATTACKS] + ["embed_x_realtime"]
-    (results_dir / "audiomark_tradeoff.md").write_text(
-        "# Audio mark: masking against robustness\n\nSpeech over music, 4 pieces x 45 s, random payloads in every "
-        "usable frame. masked: share of long (1024) band-frames where the mark is under the host's model-2 "
-        "threshold (mean and worst piece), short: 256 blocks. Targets: masked >= 99 %, loss <= 1 % after "
-        "each single attack, <= 5 % after the tandem, >= 200 bit/s. `python -m bench audiomark`.\n\n"
-        + _md_table(trade, tcols))
-    _dump(results_dir, summary)
-    try:
-        import matplotlib.pyplot as plt
-        fig, ax = plt.subplots(figsize=(6, 4))
-        for r in trade:
-            ax.scatter(r["masked_pct_mean"], max(r["loss_aac-96k_pct"] or 0, 0.05), c="C0")
-            ax.scatter(r["masked_pct_mean"], max(r["loss_aac-128k+mp2-192k_pct"] or 0, 0.05), c="C1", marker="s")
-            ax.annotate(r["point"], (r["masked_pct_mean"], max(r["loss_aac-96k_pct"] or 0, 0.05)), fontsize=7)
-        ax.set_yscale("log")
-        ax.axhline(1.0, color="k", lw=0.8, ls="--")
-        ax.axvline(99.0, color="k", lw=0.8, ls=":")
-        ax.set_xlabel("band-frames masked (model 2, long blocks) %")
-        ax.set_ylabel("frame loss % (circles AAC 96k, squares tandem)")
-        fig.tight_layout()
-        fig.savefig(results_dir / "audiomark_tradeoff.png", dpi=100)
-        plt.close(fig)
-    except Exception as e:
-        print(f"  no trade-off plot ({e})")
-    points = ["default"]
-    rob = []
-    for p in points:
-        rob += robustness(material, p, POINTS[p], attacks, som)
-    side = {k: attacks[k] for k in ("none", "aac-96k", "aac-128k+mp2-192k", "noise-30dB", "mono")}
-    rob_other = []
-    for name in ("speech-silence", "music-ambient", "music-rock"):
-        for r in robustness(material, "default", POINTS["default"], side, [name]):
-            rob_other.append({"piece": name, **r})
-    _csv(results_dir / "audiomark_robustness.csv", rob + rob_other)
-    with open(results_dir / "audiomark_robustness.json", "w") as f:
-        json.dump({"speech_over_music": rob, "other": rob_other}, f, indent=1)
-    cols = ["point", "attack", "payload_bps_embedded", "payload_bps_delivered", "frame_loss_pct",
-            "raw_ber_est_pct", "false_frames", "embedded_frames"]
-    md = ["# Audio mark: robustness matrix\n",
-          f"Speech over music, {len(som)} pieces x {SOM_MS // 1000} s, random payloads in every usable frame; "
-          "HE-AAC is absent (this ffmpeg has no libfdk_aac). `python -m bench audiomark`.\n",
-          _md_table(rob, cols), "\n## Other material (default point)\n",
-          _md_table(rob_other, ["piece"] + cols)]
-    (results_dir / "audiomark_robustness.md").write_text("\n".join(md))
-    summary["robustness"] = rob
-    summary["robustness_other"] = rob_other
-    _dump(results_dir, summary)
-    try:
-        import matplotlib.pyplot as plt
-        fig, ax = plt.subplots(figsize=(10, 4))
-        names = list(attacks)
-        w = 0.8 / len(points)
-        for j, p in enumerate(points):
-            vals = [next(r["frame_loss_pct"] for r in rob if r["point"] == p and r["attack"] == a) for a in names]
-            ax.bar(np.arange(len(names)) + j * w, vals, w, label=p)
-        ax.axhline(1.0, color="k", lw=0.8, ls="--")
-        ax.set_xticks(np.arange(len(names)) + w / 2, names, rotation=40, ha="right", fontsize=8)
-        ax.set_ylabel("frame loss %")
-        ax.legend()
-        fig.tight_layout()
-        fig.savefig(results_dir / "audiomark_loss.png", dpi=100)
-        plt.close(fig)
-    except Exception as e:
-        print(f"  no loss plot ({e})")
+    if "tradeoff" in parts:
+        attacks = A.broadcast_chain()
+        tcols = ["point", "mode", "mask_margin_db", "strength_db", "payload_bps", "masked_pct_mean", "masked_pct_worst",
+                 "masked_short_pct_mean"] + [f"loss_{a}_pct" for a in TRADEOFF_ATTACKS] + ["embed_x_realtime"]
 
-    qual = []
-    for p in ("default", "session1"):
-        qual += quality(material, p, POINTS[p], som + ["speech-silence", "music-ambient", "music-rock"])
-    _csv(results_dir / "audiomark_quality.csv", qual)
-    qcols = ["point", "piece", "visqol_mark", "visqol_aac128", "mark_masked_model2_pct",
-             "mark_masked_short_model2_pct", "mark_p99_nmr_model2_db", "aac128_masked_model2_pct",
-             "aac128_masked_short_model2_pct", "aac96_masked_model2_pct",
-             "mark_masked_johnston_pct", "aac128_masked_johnston_pct", "segsnr_mark_db", "segsnr_aac128_db",
-             "added_to_silence_max"]
-    (results_dir / "audiomark_quality.md").write_text(
-        "# Audio mark: quality\n\nViSQOL audio mode on 10 s excerpts (5-15 s); NMR: share of band-frames "
-        "(25 critical bands x frames where the host is not silent) with the mark below the masking threshold, "
-        "long (1024) and short (256) blocks; the same for AAC 128k's coding noise.\n\n" + _md_table(qual, qcols))
-    summary["quality"] = qual
-    _dump(results_dir, summary)
+        def write(trade):
+            summary["tradeoff"] = trade
+            _csv(results_dir / "audiomark_tradeoff.csv", trade)
+            (results_dir / "audiomark_tradeoff.md").write_text(
+                "# Audio mark: masking against robustness\n\nSpeech over music, 4 pieces x 45 s, random payloads in "
+                "every usable frame (beacons in the others). masked: share of long (1024) band-frames where the mark "
+                "is under the host's model-2 threshold (mean and worst piece), short: 256 blocks. Targets: masked "
+                ">= 99 %, loss <= 1 % after each single attack, <= 5 % after the tandem, >= 200 bit/s. "
+                "`python -m bench audiomark`.\n\n" + _md_table(trade, tcols))
+            _dump(results_dir, summary)
 
-    lock = lock_time(material, POINTS["default"], som, n_starts)
-    summary["lock"] = lock
-    (results_dir / "audiomark_lock.md").write_text(
-        "# Audio mark: lock time from an arbitrary start\n\nTime from the start of a 6 s excerpt at a random "
-        "position (speech over music, default point) to the end of the first frame decoded (a beacon or a data "
-        "frame: the receiver is locked), and to the end of the first frame that carries payload.\n\n"
-        + _md_table([{"signal": k, **v} for k, v in lock.items()],
-                    ["signal", "starts", "no_lock_in_6s", "median_s", "p95_s", "max_s", "within_2s_pct",
-                     "first_data_median_s", "first_data_max_s", "first_data_within_2s_pct"]))
+        trade = tradeoff(material, points, attacks, som, write)
+        try:
+            import matplotlib.pyplot as plt
+            fig, ax = plt.subplots(figsize=(6, 4))
+            for r in trade:
+                ax.scatter(r["masked_pct_mean"], max(r["loss_aac-96k_pct"] or 0, 0.05), c="C0")
+                ax.scatter(r["masked_pct_mean"], max(r["loss_aac-128k+mp2-192k_pct"] or 0, 0.05), c="C1", marker="s")
+                ax.annotate(r["point"], (r["masked_pct_mean"], max(r["loss_aac-96k_pct"] or 0, 0.05)), fontsize=7)
+            ax.set_yscale("log")
+            ax.axhline(1.0, color="k", lw=0.8, ls="--")
+            ax.axvline(99.0, color="k", lw=0.8, ls=":")
+            ax.set_xlabel("band-frames masked (model 2, long blocks) %")
+            ax.set_ylabel("frame loss % (circles AAC 96k, squares tandem)")
+            fig.tight_layout()
+            fig.savefig(results_dir / "audiomark_tradeoff.png", dpi=100)
+            plt.close(fig)
+        except Exception as e:
+            print(f"  no trade-off plot ({e})")
+    if "robustness" in parts:
+        attacks = A.broadcast_chain()
+        points = ["default"]
+        rob = []
+        for p in points:
+            rob += robustness(material, p, POINTS[p], attacks, som)
+        side = {k: attacks[k] for k in ("none", "aac-96k", "aac-128k+mp2-192k", "noise-30dB", "mono")}
+        rob_other = []
+        for name in ("speech-silence", "music-ambient", "music-rock"):
+            for r in robustness(material, "default", POINTS["default"], side, [name]):
+                rob_other.append({"piece": name, **r})
+        _csv(results_dir / "audiomark_robustness.csv", rob + rob_other)
+        with open(results_dir / "audiomark_robustness.json", "w") as f:
+            json.dump({"speech_over_music": rob, "other": rob_other}, f, indent=1)
+        cols = ["point", "attack", "payload_bps_embedded", "payload_bps_delivered", "frame_loss_pct",
+                "raw_ber_est_pct", "false_frames", "embedded_frames"]
+        md = ["# Audio mark: robustness matrix\n",
+              f"Speech over music, {len(som)} pieces x {SOM_MS // 1000} s, random payloads in every usable frame; "
+              "HE-AAC is absent (this ffmpeg has no libfdk_aac). `python -m bench audiomark`.\n",
+              _md_table(rob, cols), "\n## Other material (default point)\n",
+              _md_table(rob_other, ["piece"] + cols)]
+        (results_dir / "audiomark_robustness.md").write_text("\n".join(md))
+        summary["robustness"] = rob
+        summary["robustness_other"] = rob_other
+        _dump(results_dir, summary)
+        try:
+            import matplotlib.pyplot as plt
+            fig, ax = plt.subplots(figsize=(10, 4))
+            names = list(attacks)
+            w = 0.8 / len(points)
+            for j, p in enumerate(points):
+                vals = [next(r["frame_loss_pct"] for r in rob if r["point"] == p and r["attack"] == a) for a in names]
+                ax.bar(np.arange(len(names)) + j * w, vals, w, label=p)
+            ax.axhline(1.0, color="k", lw=0.8, ls="--")
+            ax.set_xticks(np.arange(len(names)) + w / 2, names, rotation=40, ha="right", fontsize=8)
+            ax.set_ylabel("frame loss %")
+            ax.legend()
+            fig.tight_layout()
+            fig.savefig(results_dir / "audiomark_loss.png", dpi=100)
+            plt.close(fig)
+        except Exception as e:
+            print(f"  no loss plot ({e})")
 
-    sp = [{"point": p, **speed(material, POINTS[p], "som-pop")} for p in ("default", "session1")]
-    summary["speed"] = sp
-    _dump(results_dir, summary)
-    (results_dir / "audiomark_speed.md").write_text(
-        "# Audio mark: speed (one process, CPU time)\n\nEmbedding includes the capacity analysis "
-        "(`capacity()` then `embed_frames()`, as the encoder runs them). The session-1 point, measured in the "
-        "same run, shows what the machine's load does to the figures.\n\n" + _md_table(sp, list(sp[0])))
+    if "quality" in parts:
+        qual = []
+        for p in ("default", "session1"):
+            qual += quality(material, p, POINTS[p], som + ["speech-silence", "music-ambient", "music-rock"])
+        _csv(results_dir / "audiomark_quality.csv", qual)
+        qcols = ["point", "piece", "visqol_mark", "visqol_aac128", "mark_masked_model2_pct",
+                 "mark_masked_short_model2_pct", "mark_p99_nmr_model2_db", "aac128_masked_model2_pct",
+                 "aac128_masked_short_model2_pct", "aac96_masked_model2_pct",
+                 "mark_masked_johnston_pct", "aac128_masked_johnston_pct", "segsnr_mark_db", "segsnr_aac128_db",
+                 "added_to_silence_max"]
+        (results_dir / "audiomark_quality.md").write_text(
+            "# Audio mark: quality\n\nViSQOL audio mode on 10 s excerpts (5-15 s); NMR: share of band-frames "
+            "(25 critical bands x frames where the host is not silent) with the mark below the masking threshold, "
+            "long (1024) and short (256) blocks; the same for AAC 128k's coding noise.\n\n" + _md_table(qual, qcols))
+        summary["quality"] = qual
+        _dump(results_dir, summary)
 
-    fp = false_packets(material, POINTS["default"], hours)
-    summary["false_packets"] = fp
-    (results_dir / "audiomark_false.md").write_text(
-        "# Audio mark: false packets\n\n" + _md_table([fp], list(fp)))
-    _dump(results_dir, summary)
+    if "lock" in parts:
+        lock = lock_time(material, POINTS["default"], som, n_starts)
+        summary["lock"] = lock
+        (results_dir / "audiomark_lock.md").write_text(
+            "# Audio mark: lock time from an arbitrary start\n\nTime from the start of a 6 s excerpt at a random "
+            "position (speech over music, default point) to the end of the first frame decoded (a beacon or a data "
+            "frame: the receiver is locked), and to the end of the first frame that carries payload.\n\n"
+            + _md_table([{"signal": k, **v} for k, v in lock.items()],
+                        ["signal", "starts", "no_lock_in_6s", "median_s", "p95_s", "max_s", "within_2s_pct",
+                         "first_data_median_s", "first_data_max_s", "first_data_within_2s_pct"]))
+
+    if "speed" in parts:
+        sp = [{"point": p, **speed(material, POINTS[p], "som-pop")} for p in ("default", "session1")]
+        summary["speed"] = sp
+        _dump(results_dir, summary)
+        (results_dir / "audiomark_speed.md").write_text(
+            "# Audio mark: speed (one process, CPU time)\n\nEmbedding includes the capacity analysis "
+            "(`capacity()` then `embed_frames()`, as the encoder runs them). The session-1 point, measured in the "
+            "same run, shows what the machine's load does to the figures.\n\n" + _md_table(sp, list(sp[0])))
+
+    if "false" in parts:
+        fp = false_packets(material, POINTS["default"], hours)
+        summary["false_packets"] = fp
+        (results_dir / "audiomark_false.md").write_text(
+            "# Audio mark: false packets\n\n" + _md_table([fp], list(fp)))
+        _dump(results_dir, summary)
     print(f"audiomark bench done in {time.monotonic() - t0:.0f} s", flush=True)

@@ -368,12 +368,19 @@ class AudioModem:
             slots.append((starts[start], bytes(data)))
         return self._embed_slots(audio, x48, slots, check=True)
 
+    def with_beacons(self, profile: CapacityProfile, frames: Sequence[tuple[int, bytes]]) -> list[tuple[int, bytes]]:
+        """frames plus a beacon (a frame of zero bytes) in every other slot of the profile, for embed_frames.
+
+        A receiver that tunes in locks on the first frame it reads, beacon or data; the detector
+        finds a beacon by its known bits even where the slot is too weak for data (it adds nothing
+        to silence: a silent slot's beacon is empty).
+        """
+        used = {s for s, _ in frames}
+        return sorted(list(frames) + [(s, b"") for s in profile.slot_starts if s not in used])
+
     def _embed_slots(self, audio, x48, slots, check: bool = False) -> np.ndarray:
         p = self.params
         N, F = p.hop, p.frame_hops
-        if p.beacons:
-            used = {s for s, _ in slots}
-            slots = sorted(list(slots) + [(s, b"") for s in range(self._slot_count(len(x48))) if s not in used])
         mark48 = np.zeros(len(x48))
         caps = self._programme_caps(x48) if p.mask_mode == "model2" and slots else None
         for s, data in slots:

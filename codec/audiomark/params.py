@@ -39,11 +39,11 @@ class Params:
     # strength: mark energy per coefficient relative to the local spread energy S
     # (both sides normalise by S); the embedder lowers it where the masking
     # threshold M is below strength + mask_margin (weights, receiver-blind)
-    strength_db: float = -18.0
-    sync_strength_db: float = -18.0
+    strength_db: float = -17.0
+    sync_strength_db: float = -17.0
     # "model2" mode: how far above the meter's threshold a coefficient may go (dB); 0 = masked by
     # construction (and lost to AAC 96k), see docs/audiomark.md for the trade-off
-    mask_margin_db: float = 10.0
+    mask_margin_db: float = 12.0
     # "temporal": the strength is fixed re S and lowered only where the next or
     # previous frame is much quieter (pre-echo); "tonal": also kept under the
     # embedder's tonality-dependent threshold (quieter, far less capacity)
@@ -64,9 +64,7 @@ class Params:
     # and only if the quietest fifth of it (107 ms blocks) reaches this band level (dBFS, 0.2-4.3 kHz):
     # the embedder's rule for "quiet passages carry nothing" (programmes at -23 LUFS)
     quiet_db: float = -49.0
-    # every slot that is given no frame and is not silent carries a zero-byte frame (a beacon):
-    # a receiver that tunes in locks on it even where the slot is too weak to be scheduled
-    beacons: bool = True
+    # beacons: frames of zero bytes in the slots that carry no payload (AudioModem.with_beacons);
     # a frame whose CRC fails is taken for a beacon when its raw soft bits agree with the beacon's
     # known bits by this much on average (unmarked audio: 0 +- 0.025)
     beacon_threshold: float = 0.25

@@ -44,6 +44,9 @@ def _embed_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--random-bits", metavar="N", type=int, help="carry N random bits (rounded up to bytes), "
                    "or 0 for as many as the audio holds")
     p.add_argument("--seed", type=int, default=0, help="seed of --random-bits (default 0)")
+    p.add_argument("--no-beacons", action="store_true",
+                   help="leave the slots that carry no payload unmarked (default: a beacon, a frame of zero "
+                        "bytes, in each, so that a receiver locks from any start)")
     _add_common(p)
 
 
@@ -69,13 +72,16 @@ def _embed(args) -> int:
         data = np.random.default_rng(args.seed).bytes(n)
     frames = [data[i:i + pb] for i in range(0, len(data), pb)]
     with Progress(None, "embedding"):
-        y = m.embed(x, frames)
+        cap = m.capacity(x)
+        starts = [s for s, u in zip(cap.slot_starts, cap.usable) if u][:len(frames)]
+        if len(starts) < len(frames):
+            m.embed(x, frames)              # raises: the audio has room for only ... frames
+        placed = list(zip(starts, frames))
+        y = m.embed_frames(x, placed if args.no_beacons else m.with_beacons(cap, placed))
     try:
         sf.write(args.output, y, sr, subtype=subtype if subtype in ("PCM_16", "PCM_24", "FLOAT") else "PCM_16")
     except Exception as e:
         raise MediaError(f"{args.output}: cannot write ({e})") from None
-    cap = m.capacity(x)
-    starts = [s for s, u in zip(cap.slot_starts, cap.usable) if u][:len(frames)]
     res = {"input": args.input, "output": args.output, "sample_rate": sr, "bytes": len(data),
            "frames": [{"start_sample": s, "time_ms": s * 1000 // sr, "payload_hex": f.hex()}
                       for s, f in zip(starts, frames)],

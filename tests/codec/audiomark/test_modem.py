@@ -127,14 +127,13 @@ def test_too_much_payload_and_bad_slots_are_refused_with_a_reason(host):
 def test_scheduled_frames_land_in_their_slots_and_the_other_slots_hold_beacons(host):
     m = AudioModem(48000, KEY_A)
     fs = m.params.frame_samples
-    y = m.embed_frames(host, [(fs, b"second slot"), (3 * fs, b"fourth")])
-    found = m.detect(y)
-    assert [(f.start_sample, f.payload) for f in found if f.payload] == [(fs, b"second slot"), (3 * fs, b"fourth")]
-    # every other slot carries a frame of zero bytes, to lock on
-    slots = len(m.capacity(host).usable)
-    assert [f.start_sample for f in found if not f.payload] == [s * fs for s in range(slots) if s not in (1, 3)]
-    quiet = AudioModem(48000, KEY_A, Params(beacons=False)).embed_frames(host, [(fs, b"second slot")])
-    assert [f.start_sample for f in m.detect(quiet)] == [fs]
+    frames = [(fs, b"second slot"), (3 * fs, b"fourth")]
+    assert [(f.start_sample, f.payload) for f in m.detect(m.embed_frames(host, frames))] == frames
+    # with beacons: every other slot carries a frame of zero bytes, to lock on
+    cap = m.capacity(host)
+    found = m.detect(m.embed_frames(host, m.with_beacons(cap, frames)))
+    assert [(f.start_sample, f.payload) for f in found if f.payload] == frames
+    assert [f.start_sample for f in found if not f.payload] == [s for s in cap.slot_starts if s not in (fs, 3 * fs)]
 
 
 def test_frame_bits_carry_the_length_and_a_keyed_check():
