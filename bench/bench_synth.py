@@ -107,7 +107,8 @@ def fig10(results: pathlib.Path, models, dic, rec) -> dict:
     path = results / "fig10_bonjour.png"
     plot_chronograph(path, panels, "Bonjour ! — [00-24] missing, replaced by "
                      + ", ".join(u for w, u in panels[1]["tracks"].replacements if w == "00-24")
-                     + f"; intended placements {out['placements_intended']}")
+                     + f"; intended placements {out['placements_intended']}",
+                     span_ms=(keys[0].placement_target_ms, keys[1].placement_target_ms))
     shutil.copy(path, DOCS / "fig10_bonjour.png")
     return out
 
@@ -235,7 +236,10 @@ def corpus_sentence_maxima(models, dic, n: int = 60) -> dict:
     return out
 
 
-def speed(models, dic, seconds: float = 100.0) -> dict:
+SPEED_S = 100
+
+
+def speed(models, dic, seconds: float = SPEED_S) -> dict:
     from codec.cuer.fitting import single_thread
     from codec.stream import corpus as scorpus
     from codec.synth import Synthesizer
@@ -390,7 +394,8 @@ def markdown(res: dict, texts, tempo: int) -> str:
                   + f" mm/s²; sentences within their own pooled p99.9: {c['sentences_speed_within_p999']:.0%} "
                     f"(speed), {c['sentences_accel_within_p999']:.0%} (acceleration)."]
     sp = res["speed"]
-    lines += ["", "Speed (one core, CPU time, `codec.stream.corpus.french_score(60, seed=3)`, about 100 s of speech):", "",
+    lines += ["", f"Speed (one core, CPU time, `codec.stream.corpus.french_score({SPEED_S}, seed=3)`, "
+              f"{sp['120fps']['speech_s']:.0f} s of speech, the selection's caches warmed by one synthesis):", "",
               "| fps | parameters ×RT | parameters + markers ×RT |", "|---|---|---|"]
     for k, v in sp.items():
         lines.append(f"| {k} | {v['params_x_realtime']:.0f} | {v['with_markers_x_realtime']:.0f} |")

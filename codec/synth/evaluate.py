@@ -44,8 +44,8 @@ def recognizer(key: bytes | None = None, sentences=None, models=None):
 
 
 #: a placement (or shape) the recognizer finds for less than this is a transit, not a gesture: the
-#: real cuer's readings of its keys last 83 ms or more in 99 % of cases (corpus 3 sentences 24-47,
-#: the recognizer's held-out recordings), its transits 25 ms at the median
+#: real cuer's readings of its keys last 100 ms or more in 99 % of cases (corpus 3 sentences 24-47,
+#: the recognizer's held-out recordings), its transits 33 ms at the median
 MIN_GESTURE_MS = 60
 
 

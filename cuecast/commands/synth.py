@@ -36,6 +36,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="for TEXT: durations in percent of the duration model's (default 100; 180 is about "
                         "the reference cuer's cued-speech tempo)")
     p.add_argument("--raw", action="store_true", help="no anticipatory smoothing (raw concatenation)")
+    p.add_argument("--no-limit", action="store_true",
+                   help="no kinematic limit (by default the hand undershoots where the score would make the "
+                        "markers faster than the corpus cuer's 99.9th percentile)")
     p.add_argument("--dictionary", metavar="FILE", help="unit dictionary (default: the shipped one)")
     b = p.add_argument_group("cuecast synth build")
     b.add_argument("--sentences", type=int, default=None, help="corpus 3 sentences to build from (default: all 238)")
@@ -50,7 +53,7 @@ def score_for_text(text: str, timing: str = "gibert2005", start_ms: int = 600, t
     return score_text(text, timing, start_ms, tempo)
 
 
-def plot_chronograph(path, panels, title: str = "") -> None:
+def plot_chronograph(path, panels, title: str = "", span_ms=None) -> None:
     """panels: list of dicts {"tracks": Tracks (120 Hz), "ps": (T, 9), "pp": (T, 6), "label": str, "color": str};
     top: recognized shape and placement (argmax) per frame; below: hand motion, hand shape and face
     parameters; the score's targets as dotted lines."""
@@ -72,6 +75,9 @@ def plot_chronograph(path, panels, title: str = "") -> None:
         for j in range(22, 24):
             ax[4].plot(t, tr.params[:, j], **dict(kw, label=""))
     keys = panels[0]["tracks"].keys
+    if span_ms is not None:             # the interval on the score the figure is about (the paper's dotted box)
+        for a in ax[:2]:
+            a.axvspan(span_ms[0], span_ms[1], color="0.9", zorder=0)
     for a in ax:
         for k in keys:
             a.axvline(k.placement_target_ms, color="0.6", ls=":", lw=0.8)
@@ -143,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"{args.score or 'TEXT'}: the score has no keys to synthesize")
     models = cmodels.load()
     dic = D.load(args.dictionary)
-    syn = Synthesizer(models, dic)
+    syn = Synthesizer(models, dic, limit=not args.no_limit)
     quiet = getattr(args, "quiet", False)
     need_eval = args.json or args.png
     with Progress(None, "synthesizing", enabled=None if not quiet else False):
@@ -163,6 +169,10 @@ def run(args: argparse.Namespace) -> int:
         with Progress(None, "training the recognizer on corpus 3 targets", enabled=None if not quiet else False):
             rec = evaluate.recognizer()
         res.update(evaluate.report(ev, models, rec, dic.meta))
+        if syn.last_limit is not None and not args.raw:
+            lim = syn.last_limit
+            res["kinematic_limit"] = {"frames_smoothed": lim.frames_smoothed, "max_level": lim.max_level,
+                                      "within": lim.within}
         if args.png:
             markers = ev.markers(models)
             ps, pp = rec.probabilities(markers, stride=1)[:2]

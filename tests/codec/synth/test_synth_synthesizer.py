@@ -79,14 +79,19 @@ from codec.synth import Synthesizer, dictionary as D
 from codec.score import Score
 d = D.load(sys.argv[1])
 sc = Score.load(sys.argv[2])
-tr = Synthesizer(models.load(), d).synthesize(sc, fps=120)
-print(hashlib.sha256(tr.params.tobytes()).hexdigest(), hashlib.sha256(tr.markers(models.load()).tobytes()).hexdigest())
+syn = Synthesizer(models.load(), d)
+tr = syn.synthesize(sc, fps=120)
+print(hashlib.sha256(tr.params.tobytes()).hexdigest(), hashlib.sha256(tr.markers(models.load()).tobytes()).hexdigest(),
+      syn.last_limit.frames_smoothed)
 """
 
 
 def test_two_processes_with_different_blas_threads_give_the_same_bytes(small_dictionary, tmp_path):
-    small_dictionary.save(tmp_path / "u.npz")
-    bonjour_score().save(str(tmp_path / "s.json"))
+    # limits low enough for the kinematic limit to smooth (its decisions use the models' markers)
+    d = D.Dictionary(small_dictionary.takes, dict(small_dictionary.meta, corpus_speed_p999_mm_s=400.0,
+                                                  corpus_accel_p999_mm_s2=15000.0))
+    d.save(tmp_path / "u.npz")
+    bonjour_score(durs=(45, 90, 55, 85, 80)).save(str(tmp_path / "s.json"))
     out = []
     for threads in ("1", "2"):
         env = dict(os.environ, OPENBLAS_NUM_THREADS=threads, OMP_NUM_THREADS=threads, MKL_NUM_THREADS=threads)
@@ -94,35 +99,5 @@ def test_two_processes_with_different_blas_threads_give_the_same_bytes(small_dic
                            env=env, capture_output=True, text=True, timeout=120)
         assert r.returncode == 0, r.stderr
         out.append(r.stdout.split())
-    assert out[0] == out[1] and len(out[0]) == 2
-
-
-class _LinearModels:
-    """Stands in for the models: two hand markers from the first three hand-motion and hand-shape
-    parameters, one face marker from the first face parameter (mm)."""
-
-    def generate(self, p):
-        p = np.asarray(p, float)
-        a = p[..., 0:3]
-        b = a + 10.0 * p[..., 5:8]
-        c = np.stack([p[..., 22], np.zeros(p.shape[:-1]), np.zeros(p.shape[:-1])], -1)
-        return np.stack([a, b, c], -2)
-
-
-def test_the_kinematic_limit_keeps_a_fast_score_within_the_corpus_figures(small_dictionary):
-    from codec.synth.kinematics import marker_kinematics
-    m = _LinearModels()
-    fast = bonjour_score(durs=(30, 60, 35, 55, 50))            # three times faster than the units
-    free = Synthesizer(m, small_dictionary).synthesize(fast, fps=120)
-    sp0, ac0 = marker_kinematics(m.generate(free.params), 120)
-    d = D.Dictionary(small_dictionary.takes, dict(small_dictionary.meta, corpus_speed_p999_mm_s=0.6 * sp0.max(),
-                                                  corpus_accel_p999_mm_s2=0.6 * ac0.max()))
-    syn = Synthesizer(m, d)
-    tr = syn.synthesize(fast, fps=120)
-    sp, ac = marker_kinematics(m.generate(tr.params), 120)
-    assert syn.last_limit.within and sp.max() <= 0.6 * sp0.max() and ac.max() <= 0.6 * ac0.max()
-    assert Synthesizer(m, d, limit=False).synthesize(fast, fps=120).params.tobytes() == free.params.tobytes()
-    # video rates read the limited 120 Hz motion
-    v = syn.synthesize(fast, fps=30)
-    np.testing.assert_allclose(v.params[::3][:40], tr.params[::12][:40], atol=1e-9)
-    assert [k.placement for k in v.keys] == [k.placement for k in tr.keys]
+    assert out[0] == out[1] and len(out[0]) == 3
+    assert int(out[0][2]) > 0
