@@ -212,6 +212,11 @@ class SlotPlaced:
     def late(self) -> bool:
         return self.arrival_ms is None or self.arrival_ms > self.out.deadline_ms
 
+    @property
+    def undelivered(self) -> bool:
+        """Arrives after its window's time (or never)."""
+        return self.arrival_ms is None or self.arrival_ms > self.out.window_ms
+
 
 def place_slots(outs: Sequence[Out], slots, repeat_lead_ms: int | None = None,
                 gap_slots: int = 1) -> tuple[list[bytes], list[SlotPlaced]]:
