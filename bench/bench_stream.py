@@ -602,7 +602,17 @@ def live_section(results_dir: pathlib.Path, plt=None) -> tuple[list[str], dict]:
             f"{row['speech_missed_mean_s']}/{row['speech_missed_p95_s']}/{row['speech_missed_max_s']} s "
             f"(stream's part {row['stream_speech_missed_mean_s']}/{row['stream_speech_missed_p95_s']}), "
             f"repairs in time {row['random_in_time_pct']} % / {row['burst_in_time_pct']} %")
-    res = {"programme_s": round(dur, 1), "syllables_per_s": round(corpus.syllables_per_second(sc), 2),
+    modem = "unknown"
+    try:
+        import subprocess
+        root = pathlib.Path(__file__).resolve().parent.parent
+        modem = subprocess.run(["git", "log", "-1", "--format=%h", "--", "codec/audiomark"], cwd=root,
+                               capture_output=True, text=True, timeout=10).stdout.strip() or "unknown"
+        if subprocess.run(["git", "diff", "--quiet", "--", "codec/audiomark"], cwd=root, timeout=10).returncode:
+            modem += " (with uncommitted changes)"
+    except Exception:
+        pass
+    res = {"modem_commit": modem, "programme_s": round(dur, 1), "syllables_per_s": round(corpus.syllables_per_second(sc), 2),
            "audio_capacity": a_info, "lock_model": {"eps_ms": LOCK_EPS_MS, "miss": LOCK_MISS},
            "lock_measured": lock_meas, "lock_quantiles": lock_q, "rows": rows, "seconds": round(time.monotonic() - t0, 1)}
     _write_csv(results_dir / "stream_live.csv", rows)
@@ -632,7 +642,7 @@ def live_markdown(res: dict) -> list[str]:
     cap = res["audio_capacity"]
     md = ["## The live decoder: joining and repairs in time (slotted carriers)", "",
           f"{res['programme_s']:.0f} s of generated subtitles ({res['syllables_per_s']} syllables/s), encoder "
-          f"timing. Audio carrier: the modem's capacity profile (`AudioModem.capacity`) of the four speech-over-"
+          f"timing. Audio carrier (modem of commit {res.get('modem_commit')}): the modem's capacity profile (`AudioModem.capacity`) of the four speech-over-"
           f"music bench pieces in turn ({cap['_mean_bps']} bit/s on average, quiet slots carrying nothing: "
           + ", ".join(f"{k} {v['mean_bps']}" for k, v in cap.items() if not k.startswith("_")) +
           "), packets placed by the encoder's own rule (`encoder.pipeline.place`; `scheduler.place_slots` "

@@ -1,20 +1,28 @@
 """Look-ahead scheduling: windows -> packets -> send times on a carrier.
 
 input: K windows (``klayer.split_score``) and/or P windows, the stream settings
-(``StreamConfig``) and the carrier's capacity (bit/s); output: every packet
-(data, FEC parity, MAC) with its send interval, in transmission order.
+(``StreamConfig``) and the carrier's capacity (bit/s, or slots of bytes);
+output: every packet (data, FEC parity, MAC, repeated K copies) with its
+deadline and send interval (``schedule``) or slot (``place_slots``), in
+transmission order.
 
-Rules:
+Rules (``docs/stream.md``, Scheduling):
 - the data for window time T is fully sent by T - L (``lookahead_ms``;
   default 1000 ms: a decoder's 400 ms plus the 600 ms a gesture may start
   before its sound); packets are sent as late as that allows (so a decoder
   that joins receives current data soon), back to back when the carrier is
   full; what cannot make its deadline is sent as soon as possible and
   counted late;
-- FEC: every ``fec_k`` data packets of a layer, ``fec_m`` parity packets,
-  sent right after the group's last data packet; with ``interleave`` D > 1
-  the packets of D consecutive groups are sent interleaved (packet i of each
-  group in turn) so that a burst hits each group at most once per D packets;
+- FEC: every ``fec_k`` data packets of a layer, ``fec_m`` parity packets;
+  with ``interleave`` D > 1 the data of D consecutive groups is sent
+  interleaved (packet i of each group in turn). Parity is spread over the
+  next block's data (default ``parity_spread``; else right after its block);
+  with ``repair_lead_ms`` R a block's data and parity are all due by its first
+  window's time - R, so that every restoration is in time for a live decoder;
+- ``repeat_lead_ms`` R: every K data packet is sent again, due R before its
+  window (data for now for a decoder tuning in, an in-time repair);
+  ``place_slots(..., repeat_lead_ms=R)`` instead fits such copies into the
+  bytes a slotted carrier leaves free, never moving another packet;
 - MAC: with a key, the group's tag rides in each of its parity packets (or,
   without FEC, in one MAC packet after the group).
 """
