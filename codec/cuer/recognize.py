@@ -41,7 +41,7 @@ Why pooled covariances: the onset of a gesture is where its key starts to
 dominate the previous one, i.e. where the hand crosses the boundary between
 the two classes. With one covariance per class that boundary is a quadric
 that hugs the narrower class: a move from the broad rest or side classes to a
-face placement (3-5 mm spread) is counted as the old key until it is nearly
+face placement (4-9 mm spread) is counted as the old key until it is nearly
 there, and the onset comes out late (about 30 ms for CV and V placements).
 With a covariance pooled over the classes the boundary between two keys is
 the hyperplane half-way between their means in that metric, and a move from
