@@ -29,6 +29,9 @@ _R_THUMB = (15.5, 12.0, 10.8, 9.4)
 #: the right shoulder (renderer frame)
 SHOULDER = np.array([-172.0, -236.0, -30.0])
 FOREARM_MM = 245.0
+#: the knuckles: a ball of this fraction of the finger's radius, its centre this far (mm) behind the
+#: knuckle's joint centre on the back of the hand, and this much further when the finger bends down
+KNUCKLE_R, KNUCKLE_MM, KNUCKLE_FIST_MM = 0.78, 3.0, 2.0
 
 MAT_SKIN, MAT_SHIRT, MAT_NAIL, MAT_BROW, MAT_PHALANX = 0.0, 1.0, 2.0, 3.0, 4.0
 
@@ -93,6 +96,16 @@ def hand_frame(points) -> HandFrame:
         L = np.linalg.norm(d)
         end = j[3] + d * max(0.2, (L - 0.75 * r[3]) / max(L, 1e-6))
         rows.append(_row(j[3], end, r[2], r[3], z, MAT_NAIL))
+    # the knuckles: the metacarpal heads stand out of the back of the hand, the more so as the finger
+    # bends down (a fist); with the nails, what tells the back of a right hand from the palm of a left
+    for f in FINGERS:
+        mcp, pip = g(f"{f}_mcp"), g(f"{f}_pip")
+        d = pip - mcp
+        d /= np.linalg.norm(d) + 1e-9
+        flex = float(np.clip(-(d @ z), 0.0, 1.0))          # 0 straight on, 1 bent down at a right angle
+        k = mcp + (KNUCKLE_MM + KNUCKLE_FIST_MM * flex) * z - 3.0 * x
+        r = KNUCKLE_R * _R[f][0]
+        inner.append(_row(k, k + 0.01 * x, r, r, z, MAT_SKIN))
     # the webs between neighbouring fingers, near the knuckles
     for fa, fb in zip(FINGERS[:-1], FINGERS[1:]):
         pa = g(f"{fa}_mcp") + 0.22 * (g(f"{fa}_pip") - g(f"{fa}_mcp"))

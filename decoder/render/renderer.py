@@ -26,7 +26,7 @@ from .face import EYES, FaceRig
 from .gl import GLUnavailable, collect, shared_context
 from .hand import MAT_BROW, hand_frame
 from .meshes import capsule_template, palm_template
-from .scene import BACKGROUND, Camera, Lights, material
+from .scene import BACKGROUND, HAND_DORSAL_TINT, HAND_PALMAR_TINT, Camera, Lights, material
 
 _LIGHTING = """
 uniform vec3 u_eye; uniform vec3 u_ldir[3]; uniform vec3 u_lint; uniform float u_amb;
@@ -100,6 +100,7 @@ uniform vec3 u_palette[5];     // capsule materials: skin, shirt, last phalanx, 
 uniform vec3 u_teeth; uniform vec3 u_tongue; uniform vec3 u_nail; uniform vec3 u_iris;
 uniform vec4 u_mouthp;         // upper teeth edge y, lower teeth edge y, opening, -
 uniform vec3 u_gaze; uniform vec3 u_skin; uniform float u_lid; uniform vec3 u_hair;
+uniform vec3 u_palmar; uniform vec3 u_dorsal; uniform vec3 u_nailedge;
 in vec3 v_pos; in vec3 v_nrm; in vec3 v_local; in vec4 v_aux; in vec3 v_lit;
 out vec4 f_color;
 """ + _LIGHTING + """
@@ -175,10 +176,15 @@ void main() {
             base *= 1.0 - 0.20 * near * smoothstep(0.25, 0.7, dorsal) * (0.6 + 0.4 * lines);
             base = mix(base, base * vec3(1.04, 0.90, 0.88), 0.5 * near * smoothstep(0.2, 0.8, dorsal));
         }
+        if (m == 0 || m == 2 || m == 4) {
+            // the back of the hand a shade darker than the palm's side (scene.HAND_*_TINT)
+            base *= mix(u_palmar, u_dorsal, smoothstep(-0.35, 0.35, dorsal));
+        }
         if (m == 2) {
             // the nail: a pale, glossy plate on the back of the last phalanx, with a darker rim
             float nail = smoothstep(0.42, 0.52, dorsal) * smoothstep(0.30, 0.42, along) * (1.0 - smoothstep(0.55, 0.7, axial));
             base = mix(base, u_nail, nail);
+            base = mix(base, u_nailedge, nail * smoothstep(0.40, 0.58, axial));   // its free edge, whiter
             base *= 1.0 - 0.25 * (smoothstep(0.36, 0.44, dorsal) - smoothstep(0.44, 0.52, dorsal)) * step(0.3, along);
             spec = mix(spec, 0.45, nail); shin = mix(shin, 60.0, nail);
             // the fingertip a little pinker
@@ -409,6 +415,9 @@ class Renderer:
         pc = self.p_caps
         pc["u_palette"].write(self._palette.tobytes())
         pc["u_nail"].value = self._mat["nail"][0]
+        pc["u_nailedge"].value = self._mat["nail_edge"][0]
+        pc["u_palmar"].value = HAND_PALMAR_TINT
+        pc["u_dorsal"].value = HAND_DORSAL_TINT
         self._cap_inst.orphan(len(caps) * 48)
         self._cap_inst.write(caps.tobytes())
         self._material(pc, "hand", 4)

@@ -37,8 +37,14 @@ MATERIALS = {
     "shirt":     ((44, 84, 112), 0.06, 10.0),
     "lash":      ((40, 26, 20), 0.0, 1.0),
     "nail":      ((240, 196, 186), 0.35, 40.0),
+    "nail_edge": ((239, 235, 230), 0.35, 40.0),
     "outline":   ((96, 52, 40), 0.0, 1.0),
 }
+
+#: the hand's skin a shade lighter on the palm's side, darker on the back (linear RGB factors), as on
+#: a real hand: with the nails and the knuckles, it tells the back of the hand from the palm
+HAND_PALMAR_TINT = (1.05, 1.00, 0.98)
+HAND_DORSAL_TINT = (0.95, 0.92, 0.90)
 
 #: background used where a flat picture is wanted (docs, the legibility
 #: detector); the renderer itself returns transparency
@@ -79,11 +85,11 @@ class Camera:
     #: a little to the viewer's left of the face and below it, so that the hand at the side and at the
     #: cheek is seen whole with its wrist and forearm, away from the picture's edge (measured by
     #: ``python -m bench.bench_render --legibility``: at (-38, -48) and 380 mm, 186-188 of 200 keys were read
-    #: back; here 196)
-    target: tuple[float, float, float] = (-66.0, -64.0, 20.0)
+    #: back; at (-66, -64) and 440 mm, 196-197; here, with the knuckles and the hand's two tones, 198)
+    target: tuple[float, float, float] = (-72.0, -70.0, 20.0)
     distance: float = 1250.0
     #: height of the framed field at the target (mm)
-    field_mm: float = 440.0
+    field_mm: float = 480.0
     yaw_deg: float = 0.0
     pitch_deg: float = 4.0
     roll_deg: float = 0.0
