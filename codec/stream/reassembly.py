@@ -151,6 +151,13 @@ class Reassembler:
             out.append((first + i, p))
         return out
 
+    def restored(self, layer: int, useq: int) -> bool:
+        """Was data packet ``useq`` (unwrapped, as ``push`` returns it) restored by the FEC rather than
+        received? A restored packet's arrival says nothing of the look-ahead (it comes with the
+        packet that completed its group): a decoder estimating programme time from arrivals skips it."""
+        r = self._rows.get(layer, {}).get(useq)
+        return bool(r is not None and r[2])
+
     def prune(self, keep: int, above: int | None = None) -> int:
         """Forget what a live decoder no longer needs; returns the data packets forgotten.
 

@@ -26,6 +26,9 @@ def test_five_percent_dropped_packets_are_repaired_or_reported(french_score):
     n_data = sum(o.pkt.ptype == packet.T_K for o in outs)
     rep = r.report
     assert rep.good + rep.repaired + rep.lost == n_data
+    seqs = [s for s, p in r.windows() if p is not None]
+    assert sum(r.restored(packet.T_K, s) for s in seqs) == rep.repaired
+    assert not r.restored(packet.T_K, 10 ** 6) and not r.restored(packet.T_P, seqs[0])
     assert rep.repaired > 0
     assert rep.good == sum(o.pkt.ptype == packet.T_K and id(o) not in dropped for o in outs)
     # the windows that came through carry exactly their keys: count phonemes of the survivors
