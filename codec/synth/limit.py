@@ -56,12 +56,15 @@ def gaussian(params: np.ndarray, sigma_frames: float) -> np.ndarray:
     return out
 
 
-def _taper(n: int, a: int, b: int, reach: int, taper: int) -> np.ndarray:
-    """1 on [a - reach, b + reach], falling to 0 by a raised cosine over `taper` frames either side."""
-    i = np.arange(n, dtype=float)
+def _taper(n: int, a: int, b: int, reach: int, taper: int) -> tuple[slice, np.ndarray]:
+    """(frames, weights): 1 on [a - reach, b + reach], falling to 0 by a raised cosine over `taper`
+    frames either side (the weights of the frames of the slice; 0 elsewhere)."""
     lo, hi = a - reach, b + reach
+    s0, s1 = max(0, lo - taper), min(n, hi + taper + 1)
+    i = np.arange(s0, s1, dtype=float)
     d = np.maximum(np.maximum(lo - i, i - hi), 0.0)
-    return np.where(d >= taper, 0.0, 0.5 + 0.5 * np.cos(np.pi * np.minimum(d / max(taper, 1), 1.0)))
+    w = np.where(d >= taper, 0.0, 0.5 + 0.5 * np.cos(np.pi * np.minimum(d / max(taper, 1), 1.0)))
+    return slice(s0, s1), w
 
 
 def _kinematics2(m: np.ndarray, idx: np.ndarray | None, rate: int) -> tuple[np.ndarray, np.ndarray]:
@@ -135,7 +138,8 @@ def limit(params: np.ndarray, rate: int, generate, speed_max: float, accel_max: 
                 continue
             want = min(float(max_level), math.floor(cur) + 1.0)
             reach = int(math.ceil(3.0 * want * LEVEL_MS / step)) + 1
-            new = np.maximum(new, want * _taper(n, int(a), int(b), reach, taper))
+            sl, w = _taper(n, int(a), int(b), reach, taper)
+            new[sl] = np.maximum(new[sl], want * w)
             raised = True
         if not raised:
             break

@@ -54,8 +54,13 @@ def path_progress(values, segment, time_progress, starts, ends, sd, min_move: fl
     length, from straight[1] down to straight[0]): the projection of a detour or of a fit glitch
     on a short chord swings back and forth, and the correction with it."""
     out = np.asarray(time_progress, float).copy()
+    segment = np.asarray(segment)
+    ordered = bool(np.all(segment[1:] >= segment[:-1]))
     for i in range(len(starts)):
-        sel = np.nonzero(segment == i)[0]
+        if ordered:                   # the synthesizer's frames: each unit's are one run
+            sel = np.arange(np.searchsorted(segment, i, "left"), np.searchsorted(segment, i, "right"))
+        else:
+            sel = np.nonzero(segment == i)[0]
         if len(sel) < 2:
             continue
         d = (ends[i] - starts[i]) / sd

@@ -235,7 +235,7 @@ class Synthesizer:
             ua, sa = anchors(u_ms, (bounds[i], s_ms[1], bounds[i + 1]), self.onset_weight)
             beta = spread_weight(ua[-1] - ua[0], sa[-1] - sa[0]) if spread else 0.0
             g, g0, g1 = spread_map(tk, ua[0], ua[-1], sd, beta)
-            sel = np.nonzero(seg == i)[0]
+            sel = np.arange(np.searchsorted(seg, i, "left"), np.searchsorted(seg, i, "right"))
             rd = resample_grid(tk, np.concatenate([g(monotone_map(ua, sa, t[sel])) if len(sel) else np.zeros(0),
                                                    [ua[0], ua[-1]]]))
             out[sel] = rd[:-2]

@@ -21,21 +21,23 @@ from .dictionary import STEP_MS
 
 def resample_grid(params: np.ndarray, t_ms, step_ms: float = STEP_MS) -> np.ndarray:
     """Catmull-Rom read of rows sampled every step_ms (default STEP_MS) from 0 at times t_ms
-    (clamped to the ends)."""
+    (clamped to the ends); beyond the first and last rows the track continues in a straight line."""
     p = np.asarray(params, float)
     n = len(p)
     x = np.clip(np.asarray(t_ms, float) / step_ms, 0.0, n - 1.0)
-    i = np.minimum(np.floor(x).astype(np.int64), n - 2)
+    i = np.minimum(x.astype(np.int64), n - 2)            # x >= 0: truncation is the floor
     f = (x - i)[:, None]
     p1 = p[i]
     p2 = p[i + 1]
-    # beyond the ends the track continues in a straight line
-    p0 = np.where((i > 0)[:, None], p[np.maximum(i - 1, 0)], 2.0 * p1 - p2)
-    p3 = np.where((i + 2 < n)[:, None], p[np.minimum(i + 2, n - 1)], 2.0 * p2 - p1)
-    f2 = f * f
-    f3 = f2 * f
-    return 0.5 * ((2.0 * p1) + (p2 - p0) * f + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * f2
-                  + (3.0 * p1 - p0 - 3.0 * p2 + p3) * f3)
+    p0 = p[np.maximum(i - 1, 0)]
+    p3 = p[np.minimum(i + 2, n - 1)]
+    first = i == 0
+    if first.any():
+        p0[first] = 2.0 * p1[first] - p2[first]
+    last = i + 2 >= n
+    if last.any():
+        p3[last] = 2.0 * p2[last] - p1[last]
+    return p1 + 0.5 * f * ((p2 - p0) + f * ((2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) + f * (3.0 * p1 - p0 - 3.0 * p2 + p3)))
 
 
 def monotone_map(src, dst, t):
