@@ -153,11 +153,10 @@ def _load_track(path):
 
 
 def _pcfg(fps: int, source: int = 0):
-    """The default P settings, key spacing scaled from 120 Hz."""
+    """The default P settings, the window scaled from 120 Hz."""
     from codec.stream import player
     d = player.PConfig()
-    return player.PConfig(fps=fps, window_frames=max(8, d.window_frames * fps // 120),
-                          d=tuple(max(1, v * fps // 120) for v in d.d), quality=d.quality, source=source)
+    return player.PConfig(fps=fps, window_frames=max(8, d.window_frames * fps // 120), source=source)
 
 
 def _synthesize(score):
@@ -174,10 +173,10 @@ def _synthesize(score):
 def _stats_args(p):
     p.add_argument("score", help="gestural score (JSON)")
     p.add_argument("--track", help="model-parameter track (.npz with 'params' (frames, 29) and 'fps') for the P layer")
-    p.add_argument("--quality", type=int, default=17, help="P quantizer (0 finest .. 31 coarsest; default 17)")
-    p.add_argument("--d", type=int, nargs=4, default=[4, 4, 8, 3], metavar=("HM", "HS", "HEAD", "FACE"),
-                   help="P key-frame spacing in frames (at 120 Hz) per group: hand motion, hand shape, head, face "
-                        "(default 4 4 8 3)")
+    from codec.stream.player import DEFAULT_QUALITY, N_QUALITY
+    p.add_argument("--quality", type=int, default=DEFAULT_QUALITY,
+                   help=f"P quantizer step, 2^(1/8) apart (0 finest .. {N_QUALITY - 1} coarsest; default "
+                        f"{DEFAULT_QUALITY}: about 1 mm of marker error under 2 kbit/s)")
     add_json(p)
 
 
@@ -205,8 +204,7 @@ def _stats(a) -> int:
             x = corpus.synthetic_track(score, fps, seed=0)
             res["p_track"] = f"synthetic stand-in (codec.synth unavailable: {type(e).__name__})"
     dist, unit = player.default_distortion()
-    d = tuple(max(1, v * fps // 120) for v in a.d)
-    cfg = player.PConfig(fps=fps, window_frames=max(8, 96 * fps // 120), d=d, quality=a.quality,
+    cfg = player.PConfig(fps=fps, window_frames=max(8, 96 * fps // 120), quality=a.quality,
                          model_version=1 if unit == "mm" else 0)
     with Progress(None, "P layer"):
         rate, err = player.measure(x, cfg, dist)
