@@ -1,7 +1,7 @@
 """Benchmark of the synthesizer (paper §V): recognition on held-out sentences, joins, Fig. 10, speed.
 
 Writes under results_dir/synth/: synth.json, synth.md, per_sentence.csv,
-confusion.md, fig10_bonjour.png (also copied to docs/), and table3.md (the
+fig10_bonjour.png (also copied to docs/), and table3.md (the
 dictionary's dikey counts, the paper's Table III).
 
 - Held-out sentences: `codec.stream.corpus.sentences(N, seed, "test")` (not
