@@ -530,7 +530,7 @@ def live_configs():
 def live_section(results_dir: pathlib.Path, plt=None) -> tuple[list[str], dict]:
     """Join and repair timing on the audio carrier's real capacity profile and placement, and on the
     video carrier. Writes stream_live.{md,csv,json,png}; returns the Markdown lines and the results."""
-    from encoder.pipeline import Slot, place
+    from encoder.pipeline import Slot
     t0 = time.monotonic()
     with tempfile.TemporaryDirectory() as td:
         srt = pathlib.Path(td) / "live.srt"
@@ -564,10 +564,7 @@ def live_section(results_dir: pathlib.Path, plt=None) -> tuple[list[str], dict]:
         slots = carriers[carrier]
         wins = klayer.split_score(sc, cfg.window_ms)
         outs = scheduler.protect(packet.T_K, scheduler.k_packets(wins), cfg)
-        frames, placed = scheduler.place_slots(outs, slots, rep)
-        if rep is None:           # the slotted placement is the encoder's own
-            f2, p2 = place(outs, slots)
-            assert f2 == frames and [q.arrival_ms for q in p2] == [q.arrival_ms for q in placed]
+        frames, placed = scheduler.place_slots(outs, slots, rep)    # the encoder's own placement
         sent = [p for p in placed if p.arrival_ms is not None]
         bits = 8 * sum(len(p.out.data) for p in sent) / dur
         cap = 8 * sum(s.capacity for s in slots if s.end_ms <= sc.duration_ms) / dur
@@ -645,8 +642,7 @@ def live_markdown(res: dict) -> list[str]:
           f"timing. Audio carrier (modem of commit {res.get('modem_commit')}): the modem's capacity profile (`AudioModem.capacity`) of the four speech-over-"
           f"music bench pieces in turn ({cap['_mean_bps']} bit/s on average, quiet slots carrying nothing: "
           + ", ".join(f"{k} {v['mean_bps']}" for k, v in cap.items() if not k.startswith("_")) +
-          "), packets placed by the encoder's own rule (`encoder.pipeline.place`; `scheduler.place_slots` "
-          "gives the same bytes). Video carrier: 32 bytes every 40 ms.", "",
+          "), packets placed by the encoder's own rule (`scheduler.place_slots`). Video carrier: 32 bytes every 40 ms.", "",
           f"Joining: a decoder tunes in every 97 ms of speech. On audio it decodes frames from the first it "
           f"locks on — lock model: the first usable frame starting {res['lock_model']['eps_ms']} ms after "
           f"tuning in, {100 * res['lock_model']['miss']:.0f} % of the time the next one (modelled lock below; "

@@ -28,18 +28,18 @@ the packets it held, which the stream's FEC restores. Every video frame is
 marked (empty payload when there is nothing to send), so a receiver that sees
 no mark in the first seconds knows there is no video carrier.
 
-Placement (``place``) is the stream scheduler's rule on a carrier whose
+Placement (``codec.stream.scheduler.place_slots``) is the stream scheduler's rule on a carrier whose
 capacity comes in slots: each packet ends in the last slot that finishes by
 its deadline (window time minus the look-ahead) and before the next packet,
 then a forward pass keeps packets from overlapping and from starting before
 the first slot. A packet whose last byte lands in a slot ending after its
 deadline is late; after its window's own time it is undelivered (its cues
-miss their start); with no capacity left it is never sent.
+miss their start); with no capacity left it is never sent. On the picture the spare bytes
+carry a second copy of each K packet (a joining decoder cues sooner).
 """
 
 from __future__ import annotations
 
-import bisect
 import os
 import tempfile
 import time
@@ -53,7 +53,8 @@ from codec import rng
 from codec.errors import InputError, MediaError, WatermarkError
 from codec.score import Score
 from codec.stream import klayer, packet
-from codec.stream.scheduler import Out, StreamConfig, k_packets, merge_by_deadline, p_packets, protect
+from codec.stream.scheduler import (Out, SlotPlaced, StreamConfig, k_packets, merge_by_deadline, p_packets,
+                                    place_slots, protect)
 
 CARRIERS = ("audio", "video")
 #: frame rates the P layer can carry (``docs/stream.md``, P payload)
@@ -97,63 +98,6 @@ class Slot:
     start_ms: int
     end_ms: int
     capacity: int            # bytes
-
-
-@dataclass
-class Placed:
-    out: Out
-    arrival_ms: int | None   # end of the slot that carries its last byte; None: never sent
-    first_slot: int = -1
-    last_slot: int = -1
-
-    @property
-    def late(self) -> bool:
-        return self.arrival_ms is None or self.arrival_ms > self.out.deadline_ms
-
-    @property
-    def undelivered(self) -> bool:
-        """Arrives after its window's time (or never): the cues of the window start uncued."""
-        return self.arrival_ms is None or self.arrival_ms > self.out.window_ms
-
-
-def place(outs: Sequence[Out], slots: Sequence[Slot]) -> tuple[list[bytes], list[Placed]]:
-    """Packets (transmission order) into slots -> (payload per slot, placement per packet)."""
-    cum = [0]
-    for s in slots:
-        cum.append(cum[-1] + s.capacity)
-    total = cum[-1]
-    ends = [s.end_ms for s in slots]
-    lens = [len(o.data) for o in outs]
-
-    def room_by(t: int) -> int:          # bytes of the slots that finish by t
-        return cum[bisect.bisect_right(ends, t)]
-
-    n = len(outs)
-    e = [0] * n
-    nxt = total
-    for i in range(n - 1, -1, -1):       # backward: as late as the deadline and the next packet allow
-        e[i] = min(room_by(outs[i].deadline_ms), nxt)
-        nxt = e[i] - lens[i]
-    pos = 0
-    placed: list[Placed] = []
-    buf = bytearray(total)
-    used = np.zeros(total, bool)
-    for i, o in enumerate(outs):          # forward: no overlap, nothing before the first slot
-        s = max(e[i] - lens[i], pos)
-        if s + lens[i] > total:
-            placed.append(Placed(o, None))
-            continue
-        buf[s:s + lens[i]] = o.data
-        used[s:s + lens[i]] = True
-        pos = s + lens[i]
-        j0 = bisect.bisect_right(cum, s) - 1
-        j1 = bisect.bisect_right(cum, pos - 1) - 1
-        placed.append(Placed(o, slots[j1].end_ms, j0, j1))
-    frames = []
-    for j in range(len(slots)):
-        a, b = cum[j], cum[j + 1]
-        frames.append(bytes(np.frombuffer(bytes(buf[a:b]), np.uint8)[used[a:b]]))
-    return frames, placed
 
 
 # --- the audio carrier, chunk by chunk ----------------------------------------------------------
@@ -311,7 +255,7 @@ def _k_windows(score: Score, cfg: StreamConfig) -> list[tuple[int, int | None, i
     return out
 
 
-def _arrivals(placed: Sequence[Placed]) -> dict[int, int | None]:
+def _arrivals(placed: Sequence[SlotPlaced]) -> dict[int, int | None]:
     """K window time -> earliest arrival of its data packet on any carrier (None: never)."""
     out: dict[int, int | None] = {}
     for pl in placed:
@@ -350,7 +294,7 @@ def fit_k_to_audio(score: Score, cfg: StreamConfig, slots: Sequence[Slot]):
     for w, m in ((cfg.window_ms, cfg.fec_m),) + tuple(a for a in ADAPT if a[0] > cfg.window_ms):
         c = replace(cfg, window_ms=w, fec_m=m)
         outs = protect(packet.T_K, k_packets(klayer.split_score(score, c.window_ms)), c)
-        frames, placed = place(outs, slots)
+        frames, placed = place_slots(outs, slots)
         wins, arr = _k_windows(score, c), _arrivals(placed)
         bad, _ = judge(wins, arr, c.lookahead_ms)
         never = [(a, b) for t, need, a, b in wins if need is not None and arr.get(t) is None]
@@ -473,12 +417,12 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
     else:
         cfg_k = cfg
         k_outs, _ = build_streams(score, None, cfg, p_fps)
-        a_frames, a_placed = place(k_outs, a_slots)
+        a_frames, a_placed = place_slots(k_outs, a_slots)
     audio_frames = {starts[i]: f for i, f in zip(a_slots_idx, a_frames) if f}
     times["capacity"] = time.monotonic() - t
 
     # video slots
-    v_placed: list[Placed] = []
+    v_placed: list[SlotPlaced] = []
     v_payloads: list[bytes] = []
     repeat = 1
     vmodem = None
@@ -494,7 +438,9 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
         fms = lambda f: f * 1000 * rate.denominator // rate.numerator
         v_slots = [Slot(fms(k * repeat), fms((k + 1) * repeat), cap) for k in range(n_pk)]
         v_outs = merge_by_deadline(k_outs, p_outs or [])
-        v_payloads, v_placed = place(v_outs, v_slots)
+        # the picture's spare bytes carry a second copy of each K packet, before its window's time:
+        # a decoder that tunes in (or lost the first copy) is cueing sooner
+        v_payloads, v_placed = place_slots(v_outs, v_slots, repeat_lead_ms=0)
 
     # write
     t = time.monotonic()
@@ -529,7 +475,7 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
     # report
     spans = _k_windows(score, cfg_k)
     bad_spans, late_spans = judge(spans, _arrivals(a_placed + v_placed), cfg_k.lookahead_ms)
-    def layer_stats(placed: list[Placed], layer: int) -> dict:
+    def layer_stats(placed: list[SlotPlaced], layer: int) -> dict:
         mine = [p for p in placed if p.out.layer == layer]
         return {"packets": len(mine), "bytes": sum(len(p.out.data) for p in mine if p.arrival_ms is not None),
                 "bits_per_s": round(8 * sum(len(p.out.data) for p in mine if p.arrival_ms is not None)

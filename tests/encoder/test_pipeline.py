@@ -15,7 +15,8 @@ from codec.stream import packet
 from codec.stream.packet import Packet
 from codec.stream.scheduler import Out
 from encoder import pipeline
-from encoder.pipeline import EncodeOptions, Slot, audio_capacity, marked_audio, place
+from codec.stream.scheduler import place_slots as place
+from encoder.pipeline import EncodeOptions, Slot, audio_capacity, marked_audio
 
 
 def _outs(n: int, size: int, every_ms: int, lookahead: int = 1000, seed: int = 0) -> list[Out]:
