@@ -68,19 +68,20 @@ PIECES = [("som-pop", "som", "pop", 1), ("som-ambient", "som", "ambient", 2), ("
           ("music-ambient", "music", "ambient", 6), ("music-rock", "music", "rock", 7)]
 
 #: operating points of the trade-off: the mark capped at the meter's model-2 threshold + margin
-#: (mask_margin_db), the lattice step (strength_db) set for that margin; "session1" is the first
+#: (mask_margin_db), the lattice step (strength_db) set for that margin; the default is the first
 #: design (fixed strength re the spread energy, lowered only before onsets)
 def _point(margin: float, strength: float) -> Params:
-    return Params(mask_margin_db=margin, strength_db=strength, sync_strength_db=strength)
+    return Params(mask_mode="model2", mask_margin_db=margin, strength_db=strength, sync_strength_db=strength,
+                  usable_share=0.6)
 
 
 POINTS = {
-    "default": Params(),
+    "default": Params(),            # = session 1's design (with beacons): the point that meets the loss targets
     "margin0": _point(0.0, -27.0),
     "margin6": _point(6.0, -22.0),
     "margin9": _point(9.0, -19.0),
-    "session1": Params(mask_mode="temporal", strength_db=-17.0, sync_strength_db=-17.0, mask_margin_db=0.0,
-                       usable_share=0.95),
+    "margin10": _point(10.0, -18.0),
+    "margin12": _point(12.0, -17.0),
 }
 TRADEOFF_ATTACKS = ("aac-128k", "aac-96k", "noise-30dB", "aac-128k+mp2-192k")
 
@@ -521,7 +522,7 @@ def main(results_dir: pathlib.Path) -> None:
 
     if "quality" in parts:
         qual = []
-        for p in ("default", "session1"):
+        for p in ("default", "margin12"):
             qual += quality(material, p, POINTS[p], som + ["speech-silence", "music-ambient", "music-rock"])
         _csv(results_dir / "audiomark_quality.csv", qual)
         qcols = ["point", "piece", "visqol_mark", "visqol_aac128", "mark_masked_model2_pct",
@@ -548,13 +549,13 @@ def main(results_dir: pathlib.Path) -> None:
                          "first_data_median_s", "first_data_max_s", "first_data_within_2s_pct"]))
 
     if "speed" in parts:
-        sp = [{"point": p, **speed(material, POINTS[p], "som-pop")} for p in ("default", "session1")]
+        sp = [{"point": p, **speed(material, POINTS[p], "som-pop")} for p in ("default", "margin12")]
         summary["speed"] = sp
         _dump(results_dir, summary)
         (results_dir / "audiomark_speed.md").write_text(
             "# Audio mark: speed (one process, CPU time)\n\nEmbedding includes the capacity analysis "
-            "(`capacity()` then `embed_frames()`, as the encoder runs them). The session-1 point, measured in the "
-            "same run, shows what the machine's load does to the figures.\n\n" + _md_table(sp, list(sp[0])))
+            "(`capacity()` then `embed_frames()`, as the encoder runs them); margin12 is the model-2-capped mark "
+            "(the caps cost most of its time).\n\n" + _md_table(sp, list(sp[0])))
 
     if "false" in parts:
         fp = false_packets(material, POINTS["default"], hours)

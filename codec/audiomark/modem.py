@@ -274,6 +274,7 @@ class AudioModem:
         else:
             X, S, M = self._analyse(x48, t0, p.frame_hops, mask=True)
             W = self._slot_weights(S, M)
+            W[self.model.spread(X.real ** 2 + X.imag ** 2) < 2.0 * 10 ** (p.silence_db / 10)] = 0.0
         if p.mask_mode == "model2":
             # the largest move of each coefficient (normalised units) the meter's threshold allows
             if caps is None:

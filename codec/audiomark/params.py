@@ -43,13 +43,14 @@ class Params:
     sync_strength_db: float = -17.0
     # "model2" mode: how far above the meter's threshold a coefficient may go (dB); 0 = masked by
     # construction (and lost to AAC 96k), see docs/audiomark.md for the trade-off
-    mask_margin_db: float = 12.0
+    mask_margin_db: float = 0.0
     # "temporal": the strength is fixed re S and lowered only where the next or
     # previous frame is much quieter (pre-echo); "tonal": also kept under the
     # embedder's tonality-dependent threshold (quieter, far less capacity)
-    # "model2" (default): every coefficient capped by the meter's own model-2 threshold
-    # (psycho.MarkBudget, + mask_margin_db), each bit moved with the least energy under the caps
-    mask_mode: str = "model2"
+    # "temporal" (default, measured to meet the loss targets); "model2": every coefficient capped by
+    # the meter's own model-2 threshold (psycho.MarkBudget, + mask_margin_db), each bit moved with
+    # the least energy under the caps (the trade-off in docs/audiomark.md)
+    mask_mode: str = "temporal"
     tonal_sfm_db: float = -30.0   # local flatness taken as fully tonal (shaping model, "tonal" mode)
     pre_rise_db: float = 10.0
     # no mark where the host's local power per bin is below this (dB re the
@@ -60,7 +61,7 @@ class Params:
     # (weighted) bins is e is moved min(1, e / min_active) of the way; a frame is usable
     # if that share, averaged over its bits, reaches usable_share
     min_active: float = 0.5
-    usable_share: float = 0.6
+    usable_share: float = 0.95      # "model2" points use 0.6
     # and only if the quietest fifth of it (107 ms blocks) reaches this band level (dBFS, 0.2-4.3 kHz):
     # the embedder's rule for "quiet passages carry nothing" (programmes at -23 LUFS)
     quiet_db: float = -49.0

@@ -180,7 +180,8 @@ def test_a_bit_is_moved_with_the_least_energy_its_caps_allow():
 
 def test_with_no_margin_the_mark_is_masked_by_construction(host):
     from codec.audiomark.psycho import nmr
-    m = AudioModem(48000, KEY_A, Params(mask_margin_db=0.0, strength_db=-27.0, sync_strength_db=-27.0))
+    m = AudioModem(48000, KEY_A, Params(mask_mode="model2", mask_margin_db=0.0, strength_db=-27.0,
+                                        sync_strength_db=-27.0, usable_share=0.6))
     cap = m.capacity(host)
     y = m.embed(host, [b"z" * 20] * sum(cap.usable))
     r = nmr(host.mean(axis=1), (y - host).mean(axis=1), 48000)
