@@ -48,6 +48,11 @@ FADE_MS = 300
 NO_MARK_MS = 6000
 #: what compositing, encoding and sending one picture may take (the drop decision leaves this much)
 WRITE_MARGIN_MS = 200
+#: items (pictures and audio frames) waiting for the output: about 2 s of 25 fps pictures and 48 kHz AAC
+#: frames, twice the latency budget (a picture older than that is dropped as late anyway). Bigger, a
+#: stall of the output leaves a larger high-water mark in the allocator (the 1 h soak: each new worst
+#: stall raised the resident memory by a step, with 400 items).
+OUT_QUEUE_ITEMS = 150
 
 
 @dataclass
@@ -75,7 +80,7 @@ class Engine:
         self.events = events
         self.epoch: Epoch | None = None
         self._epochs = 0
-        self.out_q: queue.Queue = queue.Queue(maxsize=400)
+        self.out_q: queue.Queue = queue.Queue(maxsize=OUT_QUEUE_ITEMS)
         self.newest = None                  # (epoch n, local ms, track) of the newest picture
         self.drawn: collections.deque = collections.deque(maxlen=12)   # (epoch n, local ms, rgba | None)
         self._draw_cv = threading.Condition()
