@@ -6,7 +6,8 @@ and ``.face.generate(pmF, paF)`` -> markers in mm) and two parameter tracks
 tracks give, over frames and markers (hand and face together).
 
 Training (``python -m codec.stream.pmeasure --train``): the rotation of a model
-version (``stream_p_transform.tsv``) from the models' marker metric and the
+version (``stream_p_transform.tsv``) from the models' marker metric (weighted so
+that squared error follows the mean marker error, ``mae_metric``) and the
 principal axes of training tracks, then the coder's starting context
 probabilities (``stream_p_contexts.tsv``) from coding those tracks. Training
 tracks: the synthesizer on the "train" split of ``codec.stream.corpus``, and
@@ -36,7 +37,8 @@ TRAIN_SENTENCES = range(100, 130)
 TRAIN_SCORE_SEEDS = (101, 102, 103, 104)
 TRAIN_QUALITIES = (38, 42, 46, 50)
 #: context training passes: dead-zone rounding first, then the rate-distortion search on the last pass's rates
-TRAIN_LAMBDAS = (0.0, 0.3, 0.3)
+TRAIN_LAMBDAS = (0.0, 0.3)
+MAE_ITERATIONS = 4
 
 
 def markers(models, x: np.ndarray) -> np.ndarray:
@@ -62,10 +64,38 @@ def jacobians(models, poses: np.ndarray, rel_step: float = 1e-3) -> np.ndarray:
     return out
 
 
-def marker_metric(models, poses: np.ndarray) -> np.ndarray:
-    """G (29, 29) = mean over poses of J^T J / markers: dp^T G dp is the mean squared marker motion."""
+def marker_metrics(models, poses: np.ndarray) -> np.ndarray:
+    """(markers, 29, 29): G_m = mean over poses of J_m^T J_m, J_m the (3, 29) Jacobian of marker m;
+    dp^T G_m dp is marker m's mean squared motion for a parameter change dp."""
     J = jacobians(models, poses)
-    return np.einsum("nij,nik->jk", J, J) / len(J) / (J.shape[1] // 3)
+    J = J.reshape(len(J), -1, 3, J.shape[2])
+    return np.einsum("pmij,pmik->mjk", J, J) / len(J)
+
+
+def marker_metric(models, poses: np.ndarray) -> np.ndarray:
+    """G (29, 29) = mean over markers of G_m: dp^T G dp is the mean squared marker motion."""
+    return marker_metrics(models, poses).mean(axis=0)
+
+
+def _whitener(G: np.ndarray) -> np.ndarray:
+    w, V = np.linalg.eigh((G + G.T) / 2)
+    return (V * np.sqrt(np.maximum(w, 1e-12 * w.max()))) @ V.T
+
+
+def mae_metric(Gm: np.ndarray, iterations: int = MAE_ITERATIONS) -> np.ndarray:
+    """The metric whose squared error tracks the *mean* marker error (not the RMS): the markers'
+    metrics weighted by 1 / (each marker's RMS error under noise that is white in the metric),
+    iterated to a fixed point. (d/dS of sum_m sqrt(tr(G_m S)) is sum_m G_m / (2 sqrt(tr(G_m S))):
+    markers that move a lot per unit already dominate their error; the weights even them.)
+    Scaled to the trace of the plain mean metric."""
+    G0 = Gm.mean(axis=0)
+    G = G0
+    for _ in range(iterations):
+        Wi = np.linalg.inv(_whitener(G))
+        r = np.sqrt(np.maximum(np.einsum("mjk,kj->m", Gm, Wi @ Wi.T), 1e-30))
+        G = np.einsum("m,mjk->jk", r.mean() / r, Gm) / len(Gm)
+        G *= np.trace(G0) / np.trace(G)
+    return G
 
 
 def sensitivity(models, track: np.ndarray, every: int = 25) -> np.ndarray:
@@ -92,13 +122,14 @@ def marker_error_fn(models) -> Callable[[np.ndarray, np.ndarray], float]:
 
 # --- training -----------------------------------------------------------------------------
 
-def train_transform(models, tracks: Sequence[np.ndarray], every: int = 6) -> tuple[np.ndarray, np.ndarray]:
-    """(mu, fwd): the rotation whitening the marker metric, then onto the principal axes of the
-    whitened tracks (decreasing variance; each axis' sign: its largest entry positive)."""
+def train_transform(models, tracks: Sequence[np.ndarray], every: int = 12,
+                    iterations: int = MAE_ITERATIONS) -> tuple[np.ndarray, np.ndarray]:
+    """(mu, fwd): the rotation whitening the models' marker metric (``mae_metric`` of the poses of
+    every ``every``-th frame; ``iterations=0``: the plain mean squared metric), then onto the
+    principal axes of the whitened tracks (decreasing variance; each axis' sign: its largest
+    entry positive)."""
     x = np.vstack([np.asarray(t, float) for t in tracks])
-    G = marker_metric(models, x[::every])
-    w, V = np.linalg.eigh((G + G.T) / 2)
-    W = (V * np.sqrt(np.maximum(w, 1e-12 * w.max()))) @ V.T
+    W = _whitener(mae_metric(marker_metrics(models, x[::every]), iterations))
     mu = x.mean(axis=0)
     y = (x - mu) @ W.T
     ev, U = np.linalg.eigh(np.cov(y.T))
@@ -117,8 +148,9 @@ def transform_rows(version: int, mu: np.ndarray, fwd: np.ndarray) -> list[str]:
     return rows
 
 
-def context_counts(tracks: Iterable[np.ndarray], cfgs) -> np.ndarray:
-    """(contexts, 2) counts of zeros and ones each context sees coding ``tracks`` with each config."""
+def context_counts(tracks: Iterable[np.ndarray], cfgs, tf=None) -> np.ndarray:
+    """(contexts, 2) counts of zeros and ones each context sees coding ``tracks`` with each config
+    (and the rotation ``tf``, by default the configs' model version's)."""
     from . import player
     from .arith import Encoder
 
@@ -136,9 +168,9 @@ def context_counts(tracks: Iterable[np.ndarray], cfgs) -> np.ndarray:
     total = np.zeros((len(player.initial_contexts()), 2), np.int64)
     for x in tracks:
         for cfg in cfgs:
-            tf = player.transform(cfg.model_version)
+            t = tf or player.transform(cfg.model_version)
             for a in range(0, len(x), cfg.window_frames):
-                q = player.quantize_window(x[a:a + cfg.window_frames], cfg, tf)
+                q = player.quantize_window(x[a:a + cfg.window_frames], cfg, t)
                 ctx = player._contexts()
                 e = Counting({id(c): i for i, c in enumerate(ctx)})
                 player._code_coefficients(e, q, ctx)
@@ -178,29 +210,32 @@ def main(argv=None) -> int:
     ap.add_argument("--train", action="store_true", help="build stream_p_transform.tsv and stream_p_contexts.tsv")
     ap.add_argument("--contexts-only", action="store_true", help="keep the rotation, retrain the contexts")
     ap.add_argument("--version", type=int, default=1, help="model version of the rotation (default 1)")
-    ap.add_argument("--out", type=pathlib.Path, default=pathlib.Path(__file__).resolve().parent.parent / "data")
     a = ap.parse_args(argv)
+    out = pathlib.Path(__file__).resolve().parent.parent / "data"   # the tables the coder reads
     if not (a.train or a.contexts_only):
         ap.print_help()
         return 0
     m = cmodels.load()
     tracks = training_tracks(m, log=print)
-    path = a.out / "stream_p_transform.tsv"
+    path = out / "stream_p_transform.tsv"
+    tf = player.transform(a.version)
     if not a.contexts_only:
         mu, fwd = train_transform(m, tracks)
         head = ["# P layer rotation per model version: mu (29 means), fwd (component c: 29 weights, encoder only),",
                 "# inv (parameter j: shift S_j, 29 integers = the inverse's row times 2^S_j). Built by",
                 "# python -m codec.stream.pmeasure --train (marker metric of codec/data/models/cuer.npz)."]
         path.write_text("\n".join(head + transform_rows(a.version, mu, fwd)) + "\n", encoding="utf-8")
+        inv_int, sh = player.integer_inverse(np.linalg.inv(fwd))
+        tf = player.Transform(a.version, mu, fwd, inv_int, sh)
         player.transform.cache_clear()
         print(f"wrote {path}")
-    cpath = a.out / "stream_p_contexts.tsv"
+    cpath = out / "stream_p_contexts.tsv"
     head = ["# P layer: starting P(1) (1/4096) of the coder's contexts: component, band (7 = the empty flag),",
             f"# then {player.CTX_PER_BAND} slots: sig after 0/1/more, last, gt1, gt2, sign, {player.N_MAG_CTX} magnitude prefix.",
             "# Built by python -m codec.stream.pmeasure --train."]
     for lam in TRAIN_LAMBDAS:
         cfgs = [player.PConfig(quality=q, model_version=a.version, rdo_lambda=lam) for q in TRAIN_QUALITIES]
-        counts = context_counts(tracks, cfgs)
+        counts = context_counts(tracks, cfgs, tf)
         cpath.write_text("\n".join(head + context_rows(counts)) + "\n", encoding="utf-8")
         player.initial_contexts.cache_clear()
         player._bit_costs.cache_clear()

@@ -149,40 +149,46 @@ def test_the_integer_decoder_matches_the_exact_inverse():
     assert err_mm < 0.002, err_mm
 
 
-def test_a_component_unit_moves_the_markers_a_millimetre_rms(cuer):
+def test_noise_white_in_the_components_moves_the_markers_by_its_size(cuer):
     m, x, _ = cuer
     from codec.stream import pmeasure
     tf = player.transform(1)
     rng = np.random.default_rng(7)
     poses = x[::97]
     inv = np.linalg.inv(tf.fwd)
-    for c in (0, 5, 20):
-        dp = inv[:, c] * 0.05                      # 0.05 of a component unit
-        d = pmeasure.markers(m, poses + dp) - pmeasure.markers(m, poses)
-        rms = np.sqrt((d ** 2).sum(axis=2).mean())
-        assert 0.035 < rms < 0.065, (c, rms)
     dp = rng.normal(0, 0.02, (len(poses), player.N_PARAMS)) @ inv.T
     d = pmeasure.markers(m, poses + dp) - pmeasure.markers(m, poses)
-    assert np.sqrt((d ** 2).sum(axis=2).mean()) == pytest.approx(0.02 * np.sqrt(player.N_PARAMS), rel=0.3)
+    # the components' unit is the marker metric's (reweighted for the mean error): about 1 mm RMS
+    assert np.sqrt((d ** 2).sum(axis=2).mean()) == pytest.approx(0.02 * np.sqrt(player.N_PARAMS), rel=0.35)
+    assert np.linalg.norm(d, axis=2).mean() > 0.02 * np.sqrt(player.N_PARAMS) * 0.4
 
 
 def test_a_linear_model_trains_a_rotation_that_whitens_its_markers():
     from codec.stream import pmeasure
     rng = np.random.default_rng(8)
     M = rng.normal(0, 1, (30 * 3, player.N_PARAMS)) * rng.uniform(0.1, 10, player.N_PARAMS)
+    M[:15 * 3] *= 8                       # half the markers move far more than the others
 
     class Linear:
         def generate(self, p):
             return (np.asarray(p) @ M.T).reshape(*np.shape(p)[:-1], 30, 3)
 
     tracks = [np.cumsum(rng.normal(0, 1, (400, player.N_PARAMS)), axis=0) for _ in range(2)]
-    mu, fwd = pmeasure.train_transform(Linear(), tracks, every=20)
+    mu, fwd = pmeasure.train_transform(Linear(), tracks, every=20, iterations=0)
     inv = np.linalg.inv(fwd)
-    # one unit of each component: 1 mm RMS over the 30 markers
+    # plain metric: one unit of each component is 1 mm RMS over the 30 markers
     rms = np.sqrt(((M @ inv) ** 2).reshape(30, 3, -1).sum(axis=1).mean(axis=0))
     assert np.allclose(rms, 1.0, rtol=1e-3)
     var = np.var((np.vstack(tracks) - mu) @ fwd.T, axis=0)
     assert np.all(np.diff(var) <= 1e-9 * var[0])   # decreasing variance
+
+    # at equal rate (equal |det fwd|: the same step gives the same bits), the mean-error metric
+    # leaves a lower mean marker error under noise white in the components
+    def mean_error(f):
+        e = (M @ np.linalg.inv(f)).reshape(30, 3, -1)
+        return np.sqrt((e ** 2).sum(axis=(1, 2))).mean() * abs(np.linalg.det(f)) ** (1 / player.N_PARAMS)
+    _, fwd_mae = pmeasure.train_transform(Linear(), tracks, every=20)
+    assert mean_error(fwd_mae) < 0.995 * mean_error(fwd)
 
 
 def test_the_default_operating_point_meets_the_target_on_both_kinds_of_track(cuer):
