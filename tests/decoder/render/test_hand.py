@@ -58,3 +58,26 @@ def test_a_frame_from_the_models_markers(renderer):
         pytest.skip(f"no trained models: {e}")
     img = renderer.render_markers(m.generate(np.zeros(29)))
     assert img.shape == (160, 160, 4) and (img[..., 3] > 0).mean() > 0.25
+
+
+def _knuckle_height(shape: int, finger: str = "middle") -> float:
+    """How far the finger's knuckle reaches out of its joint centre, toward the back of the hand (mm)."""
+    pts = to_render(drive.hand_points(shape, 2))
+    hf = hand.hand_frame(drive.hand_points(shape, 2))
+    g = lambda n: pts[handskel.POINTS.index(n)]
+    x = g("middle_mcp") - g("wrist")
+    y = g("index_mcp") - g("little_mcp")
+    back = np.cross(x / np.linalg.norm(x), y - (y @ x) / (x @ x) * x)
+    back /= np.linalg.norm(back)
+    balls = hf.capsules[np.linalg.norm(hf.capsules[:, 3:6] - hf.capsules[:, 0:3], axis=1) < 0.1]
+    mcp = g(f"{finger}_mcp")
+    k = balls[np.argmin(np.linalg.norm(balls[:, 0:3] - mcp, axis=1))]
+    assert np.linalg.norm(k[0:3] - mcp) < 12.0             # a knuckle ball sits at every knuckle
+    return float((k[0:3] - mcp) @ back + k[6])
+
+
+def test_the_knuckles_stand_out_of_the_back_of_the_hand_more_in_a_fist():
+    open_, fist = _knuckle_height(5), _knuckle_height(1)     # shape 1: the middle finger bent into the fist
+    r = hand._R["middle"][0]
+    assert open_ > r                                         # out of the finger's own surface
+    assert fist > open_ + 1.0
