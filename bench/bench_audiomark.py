@@ -36,7 +36,8 @@ Environment: CUECAST_BENCH_FALSE_HOURS (float), CUECAST_BENCH_AUDIOMARK_POINTS
 (comma list of trade-off points, default all of POINTS), CUECAST_BENCH_LOCK_STARTS
 (starts per signal in the lock test, default 100), CUECAST_BENCH_AUDIOMARK_PARTS (comma list of
 capacity, tradeoff, robustness, quality, lock, speed, false; default all; a partial run updates
-audiomark.json in place, so two processes can share the work).
+audiomark.json in place, so two processes can share the work), CUECAST_BENCH_AUDIOMARK_QUALITY_POINTS
+(points of the quality table, default "default,margin12"; ViSQOL is the slow part).
 
 Writes: audiomark_robustness.{md,csv,json}, audiomark_quality.{md,csv}, audiomark_tradeoff.{md,csv,png},
 audiomark_false.md, audiomark_lock.md, audiomark_speed.md,
@@ -522,7 +523,7 @@ def main(results_dir: pathlib.Path) -> None:
 
     if "quality" in parts:
         qual = []
-        for p in ("default", "margin12"):
+        for p in os.environ.get("CUECAST_BENCH_AUDIOMARK_QUALITY_POINTS", "default,margin12").split(","):
             qual += quality(material, p, POINTS[p], som + ["speech-silence", "music-ambient", "music-rock"])
         _csv(results_dir / "audiomark_quality.csv", qual)
         qcols = ["point", "piece", "visqol_mark", "visqol_aac128", "mark_masked_model2_pct",
