@@ -49,6 +49,10 @@ N_PARAMS = sum(n for _, n in GROUPS)
 GROUP_OF = np.repeat(np.arange(len(GROUPS)), [n for _, n in GROUPS])
 FPS_CODES = (25, 30, 50, 60, 100, 120, 24, 48)
 PAYLOAD_FORMAT = 2          #: the P syntax of this module (format 1: key frames and splines)
+#: the payload's first field is the model version plus this: format 1 sent 0 and 1 there, so
+#: either decoder refuses the other's packets with a message (the packet header's version is
+#: the whole stream's)
+MODEL_FIELD_OFFSET = 2
 MAX_WINDOW_FRAMES = 255
 FRAME_MOD = 1 << 8            #: the window's first frame is sent mod 256 (the packet time places it)
 N_QUALITY = 64
@@ -399,7 +403,8 @@ def _decode_coefficients(d: Decoder, n: int, ctx: list[BitContext]) -> np.ndarra
 def _check(cfg: PConfig, n: int) -> None:
     if not (1 <= n <= MAX_WINDOW_FRAMES):
         raise StreamError(f"P window of {n} frames: need 1..{MAX_WINDOW_FRAMES}")
-    if cfg.fps not in FPS_CODES or not (0 <= cfg.quality < N_QUALITY) or not (0 <= cfg.model_version < 256):
+    if cfg.fps not in FPS_CODES or not (0 <= cfg.quality < N_QUALITY) \
+            or not (0 <= cfg.model_version < 256 - MODEL_FIELD_OFFSET):
         raise StreamError(f"P settings fps={cfg.fps} quality={cfg.quality} model={cfg.model_version} "
                           f"cannot be carried (fps one of {FPS_CODES}, quality 0..{N_QUALITY - 1})")
 
@@ -416,7 +421,7 @@ def encode_indices(q: np.ndarray, cfg: PConfig, frame0: int = 0) -> bytes:
     n = len(q)
     _check(cfg, n)
     e = Encoder()
-    e.uniform(cfg.model_version, 256)
+    e.uniform(cfg.model_version + MODEL_FIELD_OFFSET, 256)
     e.uniform(FPS_CODES.index(cfg.fps), len(FPS_CODES))
     e.uniform(cfg.quality, N_QUALITY)
     e.uniform(frame0 % FRAME_MOD, FRAME_MOD)
@@ -444,7 +449,10 @@ def quantize_window(x: np.ndarray, cfg: PConfig, tf: Transform | None = None) ->
 
 
 def decode_header(d: Decoder) -> tuple[int, int, int, int, int]:
-    mv = d.uniform(256)
+    mv = d.uniform(256) - MODEL_FIELD_OFFSET
+    if mv < 0:
+        raise StreamError("P packet of payload format 1 (an older cuecast); this decoder reads format "
+                          f"{PAYLOAD_FORMAT}: pack the stream again with this version")
     fps = FPS_CODES[d.uniform(len(FPS_CODES))]
     q = d.uniform(N_QUALITY)
     f0 = d.uniform(FRAME_MOD)

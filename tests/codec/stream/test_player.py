@@ -209,3 +209,12 @@ def test_the_rate_distortion_search_saves_bits_for_little_error(cuer):
     r0, e0 = player.measure(x, player.PConfig(rdo_lambda=0, deadzone=0.5), dist)
     r1, e1 = player.measure(x, player.PConfig(), dist)
     assert r1 < 0.85 * r0 and e1 < 1.35 * e0, (r0, e0, r1, e1)
+
+
+def test_a_format_1_payload_is_refused_with_advice():
+    from codec.stream.arith import Encoder
+    e = Encoder()
+    e.uniform(1, 256)              # format 1 began with the model version: 0 or 1
+    e.uniform(5, 8)
+    with pytest.raises(StreamError, match="format 1"):
+        player.decode_window(e.finish())
