@@ -3,6 +3,7 @@
     python -m bench render            (or: make bench)
     python -m bench.bench_render --legibility     (the legibility sweep alone, about 4 min)
     python -m bench.bench_render --speed          (the speed measurement alone)
+    python -m bench.bench_render --fine           (the cheek's 8 keys under 9 small camera turns per condition)
 
 Writes under ``bench/results/render/``:
 - ``speed.md/.csv/.json``: frames per second and ms per frame at 360x360 (and
@@ -16,7 +17,9 @@ Writes under ``bench/results/render/``:
   lightings, read back by mediapipe (hands + face mesh, its own venv, no
   access to the models) through ``bench/legibility_detect.py``; recognition
   rates of shape, placement and key, confusion matrices;
-- ``legibility_sheet.png``: what the detector was shown, with what it read.
+- ``legibility_sheet.png``: what the detector was shown, with what it read;
+- ``legibility_fine.md/.json`` (``--fine``): the 8 shapes at the cheek, where the
+  misses were, under each condition and 9 small camera turns around it.
 """
 
 from __future__ import annotations
@@ -143,8 +146,9 @@ def detector_python() -> str | None:
     return str(ROOT / r.stdout.strip().splitlines()[-1])
 
 
-def legibility_images(folder: pathlib.Path, conditions=CONDITIONS, size=(360, 360)) -> list[dict]:
-    """Draw every key under every condition; returns the manifest entries."""
+def legibility_images(folder: pathlib.Path, conditions=CONDITIONS, size=(360, 360),
+                      keys=tuple((s, p) for s in range(1, 9) for p in range(1, 6))) -> list[dict]:
+    """Draw every key (shape, placement) under every condition; returns the manifest entries."""
     from PIL import Image
     from decoder.render import sheets
     from decoder.render.renderer import Renderer, composite
@@ -154,14 +158,58 @@ def legibility_images(folder: pathlib.Path, conditions=CONDITIONS, size=(360, 36
     for ci, (name, yaw, pitch, key, expo) in enumerate(conditions):
         cam = Camera(yaw_deg=yaw, pitch_deg=pitch)
         li = Lights(key_dir=key, exposure=expo)
-        for s in range(1, 9):
-            for p in range(1, 6):
-                img = composite(sheets.key_picture(r, s, p, camera=cam, lights=li))
-                path = folder / f"c{ci}_k{s}{p}.png"
-                Image.fromarray(img).save(path)
-                items.append({"id": f"c{ci}_k{s}{p}", "path": str(path), "shape": s, "placement": p,
-                              "condition": name})
+        for s, p in keys:
+            img = composite(sheets.key_picture(r, s, p, camera=cam, lights=li))
+            path = folder / f"c{ci}_k{s}{p}.png"
+            Image.fromarray(img).save(path)
+            items.append({"id": f"c{ci}_k{s}{p}", "path": str(path), "shape": s, "placement": p,
+                          "condition": name})
     return items
+
+
+#: the fine sweep: each condition again, the camera turned by these few degrees (yaw, pitch)
+FINE_OFFSETS = tuple((dy, dp) for dy in (-1.5, 0.0, 1.5) for dp in (-1.0, 0.0, 1.0))
+
+
+def legibility_fine(results: pathlib.Path, placement: int = 4) -> dict | None:
+    """The 8 shapes at one placement (the cheek, where every miss of the main sweep was) under each
+    condition and 9 small camera turns around it (``FINE_OFFSETS``): how steady the reading is.
+
+    Writes ``legibility_fine.md/.json``: keys right out of 9 views, per shape and condition."""
+    py = detector_python()
+    if py is None:
+        (results / "legibility_fine.md").write_text("legibility (fine): skipped, no mediapipe environment\n")
+        return None
+    conds = [(f"{name}|{dy:+.1f}|{dp:+.1f}", yaw + dy, pitch + dp, key, expo)
+             for name, yaw, pitch, key, expo in CONDITIONS for dy, dp in FINE_OFFSETS]
+    with tempfile.TemporaryDirectory() as td:
+        folder = pathlib.Path(td)
+        items = legibility_images(folder, conds, keys=[(s, placement) for s in range(1, 9)])
+        man, out = folder / "manifest.json", folder / "out.json"
+        json.dump({"images": items}, open(man, "w"))
+        subprocess.run([py, str(HERE / "legibility_detect.py"), str(man), str(out)], check=True,
+                       capture_output=True, timeout=3600)
+        got = {r["id"]: r for r in json.load(open(out))["results"]}
+    table = {c[0]: {s: 0 for s in range(1, 9)} for c in CONDITIONS}
+    for it in items:
+        g = got[it["id"]]
+        if g["shape"] == it["shape"] and g["placement"] == it["placement"]:
+            table[it["condition"].split("|")[0]][it["shape"]] += 1
+    n = len(FINE_OFFSETS)
+    total = sum(sum(v.values()) for v in table.values())
+    with open(results / "legibility_fine.md", "w") as f:
+        f.write(f"# Legibility, fine sweep: the 8 shapes at placement {placement}, each condition and {n} "
+                f"small camera turns (yaw -1.5/0/+1.5 deg x pitch -1/0/+1 deg)\n\n")
+        f.write("Keys read right out of " + str(n) + " views.\n\n| condition | " +
+                " | ".join(f"shape {s}" for s in range(1, 9)) + " | all |\n|" + "---|" * 10 + "\n")
+        for c, v in table.items():
+            f.write(f"| {c} | " + " | ".join(str(v[s]) for s in range(1, 9)) +
+                    f" | {sum(v.values())}/{8 * n} |\n")
+        f.write(f"| **all** | " + " | ".join(str(sum(table[c][s] for c in table)) for s in range(1, 9)) +
+                f" | **{total}/{len(items)}** |\n")
+    res = {"placement": placement, "offsets": FINE_OFFSETS, "right": table, "total": total, "views": len(items)}
+    json.dump(res, open(results / "legibility_fine.json", "w"), indent=1)
+    return res
 
 
 def legibility(results: pathlib.Path, conditions=CONDITIONS) -> dict | None:
@@ -278,6 +326,7 @@ def _report(rows, results: pathlib.Path, conditions) -> dict:
 
 
 def main(results_dir: pathlib.Path, parts=("speed", "legibility")) -> None:
+    """``make bench``: speed and the main legibility sweep (``--fine`` adds the fine sweep, ~8 min)."""
     results = pathlib.Path(results_dir) / "render"
     results.mkdir(parents=True, exist_ok=True)
     if "speed" in parts:
@@ -290,6 +339,9 @@ def main(results_dir: pathlib.Path, parts=("speed", "legibility")) -> None:
         t = leg["total"]
         print(f"legibility: shape {t['shape_ok']}/{t['keys']}, placement {t['placement_ok']}/{t['keys']}, "
               f"key {t['key_ok']}/{t['keys']}")
+    fine = legibility_fine(results) if "fine" in parts else None
+    if fine is not None:
+        print(f"legibility, fine sweep at the cheek: {fine['total']}/{fine['views']} keys right")
 
 
 if __name__ == "__main__":
@@ -297,6 +349,8 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(prog="python -m bench.bench_render", description=__doc__.split("\n")[0])
     ap.add_argument("--legibility", action="store_true", help="only the legibility sweep")
     ap.add_argument("--speed", action="store_true", help="only the speed measurement")
+    ap.add_argument("--fine", action="store_true",
+                    help="the fine legibility sweep: the cheek's 8 keys under 9 small camera turns per condition")
     a = ap.parse_args()
-    chosen = tuple(n for n in ("speed", "legibility") if getattr(a, n)) or ("speed", "legibility")
+    chosen = tuple(n for n in ("speed", "legibility", "fine") if getattr(a, n)) or ("speed", "legibility")
     main(ROOT / "bench" / "results", chosen)
