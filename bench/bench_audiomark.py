@@ -387,6 +387,19 @@ def _csv(path: pathlib.Path, rows: list[dict]) -> None:
         w.writerows(rows)
 
 
+def _num(v: str):
+    """A CSV cell back to a number where it is one."""
+    if v == "":
+        return None
+    try:
+        return int(v)
+    except ValueError:
+        try:
+            return float(v)
+        except ValueError:
+            return v
+
+
 def _dump(results_dir: pathlib.Path, summary: dict) -> None:
     """Write audiomark.json, keeping the keys another (partial) run wrote meanwhile."""
     path = results_dir / "audiomark.json"
@@ -449,7 +462,15 @@ def main(results_dir: pathlib.Path) -> None:
         tcols = ["point", "mode", "mask_margin_db", "strength_db", "payload_bps", "masked_pct_mean", "masked_pct_worst",
                  "masked_short_pct_mean"] + [f"loss_{a}_pct" for a in TRADEOFF_ATTACKS] + ["embed_x_realtime"]
 
-        def write(trade):
+        # rows of other points from an earlier (partial) run are kept, in POINTS order
+        earlier = []
+        if (results_dir / "audiomark_tradeoff.csv").exists():
+            with open(results_dir / "audiomark_tradeoff.csv") as f:
+                earlier = [{k: _num(v) for k, v in r.items()} for r in csv.DictReader(f) if r["point"] not in points]
+
+        def write(rows):
+            order = list(POINTS)
+            trade = sorted(earlier + rows, key=lambda r: order.index(r["point"]) if r["point"] in order else 99)
             summary["tradeoff"] = trade
             _csv(results_dir / "audiomark_tradeoff.csv", trade)
             (results_dir / "audiomark_tradeoff.md").write_text(
@@ -460,7 +481,8 @@ def main(results_dir: pathlib.Path) -> None:
                 "`python -m bench audiomark`.\n\n" + _md_table(trade, tcols))
             _dump(results_dir, summary)
 
-        trade = tradeoff(material, points, attacks, som, write)
+        tradeoff(material, points, attacks, som, write)
+        trade = summary["tradeoff"]
         try:
             import matplotlib.pyplot as plt
             fig, ax = plt.subplots(figsize=(6, 4))
