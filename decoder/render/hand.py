@@ -30,8 +30,11 @@ _R_THUMB = (15.5, 12.0, 10.8, 9.4)
 SHOULDER = np.array([-172.0, -236.0, -30.0])
 FOREARM_MM = 245.0
 #: the knuckles: a ball of this fraction of the finger's radius, its centre this far (mm) behind the
-#: knuckle's joint centre on the back of the hand, and this much further when the finger bends down
-KNUCKLE_R, KNUCKLE_MM, KNUCKLE_FIST_MM = 0.78, 3.0, 2.0
+#: knuckle's joint centre on the back of the hand, and this much further when the finger bends down at a
+#: right angle: inside a straight finger, out of the back of a fist (measured by ``python -m
+#: bench.bench_render --fine`` and the main sweep: standing out on straight fingers too, 3 mm + 2 mm when
+#: bent, read a folded thumb into the fist more often)
+KNUCKLE_R, KNUCKLE_MM, KNUCKLE_FIST_MM = 0.78, 0.0, 5.0
 
 MAT_SKIN, MAT_SHIRT, MAT_NAIL, MAT_BROW, MAT_PHALANX = 0.0, 1.0, 2.0, 3.0, 4.0
 
@@ -96,8 +99,8 @@ def hand_frame(points) -> HandFrame:
         L = np.linalg.norm(d)
         end = j[3] + d * max(0.2, (L - 0.75 * r[3]) / max(L, 1e-6))
         rows.append(_row(j[3], end, r[2], r[3], z, MAT_NAIL))
-    # the knuckles: the metacarpal heads stand out of the back of the hand, the more so as the finger
-    # bends down (a fist); with the nails, what tells the back of a right hand from the palm of a left
+    # the knuckles: the metacarpal heads stand out of the back of the hand as the finger bends down
+    # (a fist); with the nails, what tells the back of a right hand from the palm of a left
     for f in FINGERS:
         mcp, pip = g(f"{f}_mcp"), g(f"{f}_pip")
         d = pip - mcp

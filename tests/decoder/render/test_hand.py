@@ -76,8 +76,9 @@ def _knuckle_height(shape: int, finger: str = "middle") -> float:
     return float((k[0:3] - mcp) @ back + k[6])
 
 
-def test_the_knuckles_stand_out_of_the_back_of_the_hand_more_in_a_fist():
+def test_the_knuckles_stand_out_of_the_back_of_a_fist_not_of_a_straight_finger():
     open_, fist = _knuckle_height(5), _knuckle_height(1)     # shape 1: the middle finger bent into the fist
     r = hand._R["middle"][0]
-    assert open_ > r                                         # out of the finger's own surface
-    assert fist > open_ + 1.0
+    assert fist > r + 1.5                                    # out of the finger's own surface
+    assert open_ < r                                         # inside it
+    assert fist > open_ + 3.0
