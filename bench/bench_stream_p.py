@@ -33,8 +33,8 @@ from codec.stream import corpus, player
 QUICK = bool(os.environ.get("CUECAST_BENCH_QUICK"))
 SYN_SECONDS = 15 if QUICK else 60
 HUMAN_SENTENCES = (200, 201) if QUICK else tuple(range(200, 210))
-QUALITIES = (30, 41, 52, 63) if QUICK else (24, 28, 32, 35, 38, 40, 41, 42, 44, 47, 50, 54, 58, 63)
-ROUNDING_QUALITIES = (41,) if QUICK else (32, 36, 41, 44, 50)
+QUALITIES = (32, 44, 54, 63) if QUICK else (24, 28, 32, 36, 40, 42, 44, 46, 48, 52, 56, 60, 63)
+ROUNDING_QUALITIES = (44,) if QUICK else (36, 40, 44, 50)
 #: past the coarsest step: a heavier rate-distortion search at quality 63
 COARSE_LAMBDAS = (2.0,) if QUICK else (1.0, 2.0, 4.0, 10.0)
 TARGET_BPS, TARGET_MM = 2000, 1.0
