@@ -49,9 +49,8 @@ NO_MARK_MS = 6000
 #: what compositing, encoding and sending one picture may take (the drop decision leaves this much)
 WRITE_MARGIN_MS = 200
 #: items (pictures and audio frames) waiting for the output: about 2 s of 25 fps pictures and 48 kHz AAC
-#: frames, twice the latency budget (a picture older than that is dropped as late anyway). Bigger, a
-#: stall of the output leaves a larger high-water mark in the allocator (the 1 h soak: each new worst
-#: stall raised the resident memory by a step, with 400 items).
+#: frames, twice the latency budget (a picture older than that is dropped as late anyway); it bounds
+#: what a stalled output can hold (400 items was up to ~280 MB of 640x360 pictures).
 OUT_QUEUE_ITEMS = 150
 
 
