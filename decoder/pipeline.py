@@ -65,6 +65,7 @@ class DecodeOptions:
     aa: str = "fxaa"
     video_settings: object = None          # decoder.mux video settings (default x264 veryfast)
     render: bool = True                    # False: extract and reassemble only (no OUT)
+    keep_band: bool = False                # True: leave the video carrier's band (dashes) in the picture
 
 
 @dataclass
@@ -311,10 +312,16 @@ def decode(src: str | os.PathLike, out: str | os.PathLike | None, options: Decod
         stats = {"frames": 0, "render_s": 0.0}
         frames = _overlay(models, renderer, params, fps, n, rate, offset, stats,
                           lambda k: say("drawing", k * rate.denominator / rate.numerator, dur_ms / 1000))
+        # the video carrier's band is of no use to the viewer: hidden where the picture carries one
+        marked = any(r.carrier == "video" and r.packets for r in received)
+        blank = 0
+        if marked and not options.keep_band:
+            from codec.videomark.params import embed_lines
+            blank = embed_lines(v.height)
         crep = dmux.composite(src, out, frames, place, video_stream=options.video_stream,
-                              video_settings=options.video_settings, info=info)
+                              video_settings=options.video_settings, info=info, blank_top=blank)
         times["render_and_write"] = time.monotonic() - t
-        report["overlay"] = {"placement": place.to_json(), "frames": crep.frames,
+        report["overlay"] = {"placement": place.to_json(), "frames": crep.frames, "band_hidden_lines": blank,
                              "render_s": round(stats["render_s"], 3),
                              "render_fps": round(stats["frames"] / stats["render_s"], 1) if stats["render_s"] else None,
                              "backend": type(made[0]).__name__ if made else None}

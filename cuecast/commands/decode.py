@@ -37,6 +37,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="carriers to read (default audio,video: whatever is there)")
     p.add_argument("--backend", choices=("auto", "gl", "cpu"), default=None,
                    help="draw with OpenGL (EGL) or on the CPU (default auto)")
+    p.add_argument("--keep-band", action="store_true",
+                   help="leave the video carrier's band (the dashes in the top lines) in the picture; by "
+                        "default it is hidden under the line below it")
     add_json(p)
 
 
@@ -56,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
         if path and not Path(path).resolve().parent.is_dir():
             raise InputError(f"{path}: the folder {Path(path).resolve().parent} does not exist")
     opts = DecodeOptions(key=rng.load_key(args.key), corner=args.corner, size=args.size, carriers=carriers,
-                         backend=args.backend)
+                         backend=args.backend, keep_band=args.keep_band)
     bar = StageBar(not getattr(args, "quiet", False))
     try:
         report, score = decode(args.programme, args.output, opts, args.score, args.c3d, progress=bar)

@@ -90,6 +90,8 @@ def test_round_trip_through_a_broadcast_transcode_gives_back_the_keys_and_their_
     assert worst <= 40
     info = probe(cued, scan=True)
     assert info.video_stream().frames == probe(tx, scan=True).video_stream().frames
+    from codec.videomark.io import detect_file
+    assert dec["overlay"]["band_hidden_lines"] > 0 and not detect_file(cued)   # the viewer sees no dashes
     from codec.cuer import c3d_io
     mk, labels, rate = c3d_io.read(tmp_path / "cuer.c3d")
     assert mk.shape[1:] == (113, 3) and rate == 25
