@@ -1,8 +1,9 @@
 """Stream benchmark: K-layer bit rate and round trip, packet loss and bursts, join time,
-MAC cost, P-layer rate-distortion, and a 10^6-input fuzz of the parser.
+MAC cost, the live decoder on slotted carriers, and a 10^6-input fuzz of the parser
+(the P layer's rate-distortion is ``bench_stream_p``).
 
 Writes under results_dir: stream.md (all tables), stream.json, stream_*.csv and
-stream_k_rate.png, stream_loss.png, stream_p_rd.png.
+stream_k_rate.png, stream_loss.png, stream_live.png.
 
     python -m bench stream                 (CUECAST_BENCH_QUICK=1: a short run)
 """
@@ -21,7 +22,7 @@ import tracemalloc
 import numpy as np
 
 from codec import chart
-from codec.stream import corpus, fuzz, klayer, packet, player, reassembly, scheduler
+from codec.stream import corpus, fuzz, klayer, packet, reassembly, scheduler
 
 QUICK = bool(os.environ.get("CUECAST_BENCH_QUICK"))
 HOUR_S = 600 if QUICK else 3600
@@ -237,117 +238,6 @@ def run_fuzz(n: int) -> dict:
 
 
 # --- P layer ---------------------------------------------------------------------------------
-
-P_SECONDS = 15 if QUICK else 40
-
-
-def p_layer(src, plt, results_dir):
-    """Rate-distortion (and recognition) of the P layer on synthesized and fitted-human tracks."""
-    try:
-        from codec.cuer import models as cmodels
-        from codec.stream import pmeasure
-        from codec.synth import Synthesizer
-        from codec.synth import evaluate as sev
-        m = cmodels.load()
-        dist = pmeasure.marker_error_fn(m)
-        dist_name = "mean marker error (mm)"
-    except Exception as e:
-        log(f"no cuer models / synthesizer ({type(e).__name__}: {e}): P on the stand-in track, parameter units")
-        track = corpus.synthetic_track(src, 50, seed=3)[:50 * P_SECONDS]
-        rows = []
-        for d in ((1, 1, 2, 1), (2, 2, 4, 2), (4, 4, 8, 3)):
-            for q in (12, 16, 20, 24, 28):
-                r, e = player.measure(track, player.PConfig(d=d, quality=q, model_version=0))
-                rows.append({"track": "stand-in", "d": "/".join(map(str, d)), "quality": q,
-                             "p_bits_per_s": r, "distortion": e, "shape_acc": "", "placement_acc": ""})
-        return rows, _front(rows), "mean abs parameter error (stand-in track)"
-    lim = P_SECONDS * 1000
-    psc = type(src)(timing=src.timing, duration_ms=lim, phonemes=[p for p in src.phonemes if p.end_ms < lim],
-                    keys=[k for k in src.keys if max(k.shape_offset_ms, k.placement_offset_ms) < lim])
-    tr = Synthesizer(m).synthesize(psc, fps=120)
-    try:
-        rec = sev.recognizer()
-    except Exception as e:
-        log(f"no recognizer ({type(e).__name__}: {e})")
-        rec = None
-
-    def accuracy(params):
-        if rec is None:
-            return "", ""
-        t2 = type(tr)(fps=tr.fps, params=params, keys=tr.keys)
-        intended, found, _, _ = sev.recognize_keys(t2, pmeasure.markers(m, params), rec)
-        n = max(1, len(intended))
-        return (100.0 * sum(a[0] == b[0] for a, b in zip(intended, found)) / n,
-                100.0 * sum(a[1] == b[1] for a, b in zip(intended, found)) / n)
-
-    base = accuracy(tr.params)
-    rows = [{"track": "synthesized 120 Hz", "d": "unquantized", "quality": "", "p_bits_per_s": 0.0,
-             "distortion": 0.0, "shape_acc": base[0], "placement_acc": base[1]}]
-    grid = ((2, 2, 4, 2), (3, 3, 6, 3), (4, 4, 8, 3), (6, 6, 12, 4), (8, 8, 16, 6)) if not QUICK \
-        else ((2, 2, 4, 2), (4, 4, 8, 3))
-    for d in grid:
-        for q in ((14, 16, 17, 18, 20, 22, 24, 28, 31) if not QUICK else (17, 28)):
-            cfg = player.PConfig(fps=120, d=d, quality=q)
-            enc = player.encode_track(tr.params, cfg)
-            dec = player.decode_track(enc, len(tr.params))
-            r = player.rate_bps([p for _, p in enc], len(dec), 120, packet.OVERHEAD)
-            sa, pa = accuracy(dec)
-            rows.append({"track": "synthesized 120 Hz", "d": "/".join(map(str, d)), "quality": q,
-                         "p_bits_per_s": r, "distortion": dist(tr.params, dec), "shape_acc": sa, "placement_acc": pa})
-            log(f"P synth d {d} q {q}: {r:.0f} bit/s, {rows[-1]['distortion']:.2f} mm, shapes {sa} placements {pa}")
-    # human-like motion: recordings of the reference cuer fitted by the models
-    try:
-        from codec.cuer import corpus as ccorpus
-        recs = [ccorpus.corpus3_sentence(i) for i in ((200,) if QUICK else (200, 201, 202))]
-        hx = np.vstack([m.fit(r.markers) for r in recs])
-        for d in ((2, 2, 4, 2), (4, 4, 8, 3), (6, 6, 12, 4)):
-            for q in (14, 16, 17, 18, 20, 24, 28):
-                cfg = player.PConfig(fps=120, d=d, quality=q, source=1)
-                r, e = player.measure(hx, cfg, dist)
-                rows.append({"track": "fitted motion capture 120 Hz", "d": "/".join(map(str, d)), "quality": q,
-                             "p_bits_per_s": r, "distortion": e, "shape_acc": "", "placement_acc": ""})
-    except Exception as e:
-        log(f"no fitted motion ({type(e).__name__}: {e})")
-    _write_csv(results_dir / "stream_p_rd.csv", rows)
-    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(10, 4))
-    for (trk, d) in sorted({(r["track"], r["d"]) for r in rows if r["d"] != "unquantized"}):
-        rr = [r for r in rows if r["d"] == d and r["track"] == trk]
-        ax.plot([r["p_bits_per_s"] for r in rr], [r["distortion"] for r in rr], "o-" if "synth" in trk else "s--",
-                ms=3, label=f"{trk.split()[0]} D {d}")
-        if rr and rr[0]["shape_acc"] != "":
-            ax2.plot([r["p_bits_per_s"] for r in rr], [r["shape_acc"] for r in rr], "o-", ms=3, label=f"shape D {d}")
-            ax2.plot([r["p_bits_per_s"] for r in rr], [r["placement_acc"] for r in rr], "x:", ms=3,
-                     label=f"placement D {d}")
-    for a_ in (ax, ax2):
-        a_.axvline(2000, color="r", lw=0.8, ls="--")
-        a_.set_xlabel("P layer bit/s (payload + packet header)")
-    ax.axhline(1.0, color="r", lw=0.8, ls="--")
-    ax.set_ylabel(dist_name)
-    ax.set_yscale("log")
-    ax.legend(fontsize=6)
-    ax.set_title("P layer rate-distortion")
-    if base[0] != "":
-        ax2.axhline(base[0], color="k", lw=0.6)
-        ax2.axhline(base[1], color="k", lw=0.6, ls=":")
-    ax2.set_ylabel("recognized at the targets (%)")
-    ax2.legend(fontsize=6)
-    ax2.set_title("recognition on the decoded track")
-    fig.tight_layout()
-    fig.savefig(results_dir / "stream_p_rd.png", dpi=120)
-    plt.close(fig)
-    return rows, _front([r for r in rows if r["d"] != "unquantized"]) + rows[:1], dist_name
-
-
-def _front(rows):
-    out = []
-    for trk in sorted({r["track"] for r in rows}):
-        best = []
-        for r in sorted((r for r in rows if r["track"] == trk), key=lambda r: r["p_bits_per_s"]):
-            if not best or r["distortion"] < best[-1]["distortion"]:
-                best.append(r)
-        out += best
-    return out
-
 
 # --- main -----------------------------------------------------------------------------------
 
@@ -856,19 +746,7 @@ def main(results_dir: pathlib.Path) -> None:
     res["live"] = lres
     md += lmd
 
-    # --- P layer
-    prows, front, dist_name = p_layer(src, plt, results_dir)
-    res["p_layer"] = {"distortion": dist_name, "grid": prows}
-    md += ["## P layer rate-distortion", "",
-           f"Tracks: the synthesizer's (``codec.synth``, 120 Hz) for the first {P_SECONDS} s of the generated "
-           "subtitles, and human-like motion: the reference cuer's corpus-3 recordings (markers with noise and "
-           "occlusions) fitted by the models (``models.fit``). Distortion: " + dist_name + " against the "
-           "unquantized track; recognition: the codec.cuer recognizer's shape and placement accuracy at the key "
-           "targets on the decoded track's markers (on the synthesized track). D = key-frame spacing in frames "
-           "(hand motion/hand shape/head/face), quality = quantizer (step x 2^((q-16)/4)).", ""]
-    md += ["Best rate for each distortion (lower envelope):", ""]
-    md += _md_table(front, ["track", "d", "quality", "p_bits_per_s", "distortion", "shape_acc", "placement_acc"])
-    md += ["", "Every point: `stream_p_rd.csv`; plot: `stream_p_rd.png`.", ""]
+    md += ["The P layer's rate-distortion is `python -m bench stream_p` (`stream_p.md`).", ""]
 
     # --- fuzz
     log(f"fuzz: {FUZZ_N} inputs")

@@ -85,8 +85,6 @@ class PConfig:
     #: 1: the shipped cuer models (codec/data/models/cuer.npz); 0: generic unit-scale parameters (a unit = 10 mm)
     model_version: int = 1
     source: int = 0             #: 0 synthesized, 1 human motion
-    #: format 1's key-frame spacing; format 2 has no key frames and ignores it (old callers still run)
-    d: int | tuple[int, ...] | None = None
     #: encoder only: the rate-distortion trade-off of the quantizer's search (squared steps per bit);
     #: 0 = plain dead-zone rounding (``deadzone``)
     rdo_lambda: float = DEFAULT_LAMBDA

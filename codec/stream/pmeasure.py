@@ -98,20 +98,6 @@ def mae_metric(Gm: np.ndarray, iterations: int = MAE_ITERATIONS) -> np.ndarray:
     return G
 
 
-def sensitivity(models, track: np.ndarray, every: int = 25) -> np.ndarray:
-    """Mean marker displacement (mm, over all 113 markers) per unit of each parameter, around the
-    poses of ``track`` (forward differences)."""
-    p0 = np.asarray(track, float)[::every]
-    base = markers(models, p0)
-    out = np.zeros(p0.shape[1])
-    for j in range(p0.shape[1]):
-        d = max(1e-3, 1e-3 * float(np.std(track[:, j])))
-        q = p0.copy()
-        q[:, j] += d
-        out[j] = float(np.linalg.norm(markers(models, q) - base, axis=2).mean()) / d
-    return out
-
-
 def marker_error_fn(models) -> Callable[[np.ndarray, np.ndarray], float]:
     def err(ref: np.ndarray, dec: np.ndarray) -> float:
         ok = ~np.isnan(dec).any(axis=1)
