@@ -23,11 +23,13 @@ The clock, local -> programme:
   so a detected frame's start gives the offset modulo 960 ms (to the
   detector's precision). Which multiple comes from the K layer's deadline: the
   encoder puts a K packet's last byte in the last slot that ends by its
-  window time − 1 s when the carrier has room (``encoder.pipeline.place``),
-  so (window time − 1 s − arrival) is the offset plus a slack of 0 .. 960 ms,
+  window time − the minimum lead (``StreamConfig.min_lead_ms``, 1 s by default)
+  when the carrier has room (``encoder.pipeline.place``), so (window time −
+  lead − arrival) is the offset plus a slack of 0 .. 960 ms,
   less the lateness of a late packet, more when the carrier was full and the
   packet went early. Each such bound is floored onto the grid and the median
-  taken. The error is therefore a whole number of slots, between the
+  taken; a packet the FEC restored is skipped (it arrives with the parity that
+  completed its group, late, and says nothing of the lead). The error is therefore a whole number of slots, between the
   smallest slack (minus a slot) and the largest: 0 on a carrier with room,
   up to a few slots on one saturated by dense speech (``docs/serve.md``
   has the figures measured against the video clock).
@@ -68,8 +70,9 @@ log = logging.getLogger(__name__)
 
 #: windows kept for the synthesis (and in the reassembler)
 KEEP_WINDOWS = 6
-#: the encoder's look-ahead deadline: a K packet is in this long before its window, as late as it can
-LOOKAHEAD_MS = StreamConfig().lookahead_ms
+#: every packet that makes a K window available is due at least this long before the window
+#: (the look-ahead, or a repair/repeat lead if shorter): the audio-alone clock's deadline bound
+MIN_LEAD_MS = StreamConfig().min_lead_ms
 #: the audio carrier's frame slot (960 ms): slots start on this grid from programme time 0
 AUDIO_FRAME_MS = AudioParams().frame_samples * 1000 // AudioParams().sample_rate
 #: slack below the deadline bound a frame start may show (detector jitter, ms rounding)
@@ -267,9 +270,10 @@ class CueTrack:
         except StreamError:
             return
         self._k_ref = t if self._k_ref is None else max(self._k_ref, t)
-        bound = w.t_ms - LOOKAHEAD_MS - local_ms
-        self._offset_audio = bound if self._offset_audio is None else min(self._offset_audio, bound)
-        self._votes.append(bound)
+        if not self.reasm.restored(packet.T_K, u):  # a restored packet came late, with its group's parity
+            bound = w.t_ms - MIN_LEAD_MS - local_ms
+            self._offset_audio = bound if self._offset_audio is None else min(self._offset_audio, bound)
+            self._votes.append(bound)
         with self._lock:
             self.windows[u] = w
             for old in sorted(self.windows)[:-KEEP_WINDOWS]:

@@ -59,8 +59,7 @@ class Epoch:
     n: int
     track: CueTrack
     started: float = field(default_factory=time.monotonic)
-    audio_q: "queue.Queue | None" = None
-    audio_thread: threading.Thread | None = None
+    audio_q: "queue.Queue | None" = None   # the engine's audio queue while this epoch is current
     audio_t0: int | None = None        # local ms of the first audio sample fed
     samples: int = 0
     last_v: int | None = None
@@ -80,6 +79,8 @@ class Engine:
         self.epoch: Epoch | None = None
         self._epochs = 0
         self.out_q: queue.Queue = queue.Queue(maxsize=OUT_QUEUE_ITEMS)
+        self._audio_q: queue.Queue = queue.Queue(maxsize=200)     # (epoch, block | None) to the audio thread
+        self._audio_thread: threading.Thread | None = None
         self.newest = None                  # (epoch n, local ms, track) of the newest picture
         self.drawn: collections.deque = collections.deque(maxlen=12)   # (epoch n, local ms, rgba | None)
         self._draw_cv = threading.Condition()
@@ -264,10 +265,8 @@ class Engine:
         self._end_epoch()
         self._epochs += 1
         e = Epoch(self._epochs, CueTrack(self.key, self._synth), sample_rate=sample_rate)
-        e.audio_q = queue.Queue(maxsize=200)
-        e.audio_thread = threading.Thread(target=self._audio_guard, args=(e, e.audio_q), name=f"audio-{e.n}",
-                                          daemon=True)
-        e.audio_thread.start()
+        self._audio_worker()
+        e.audio_q = self._audio_q
         self.epoch = e
         log.info("epoch %d (%s)", e.n, why, extra={"fields": {"event": "epoch", "epoch": e.n, "why": why}})
         self._event({"event": "epoch", "epoch": e.n, "why": why})
@@ -280,10 +279,19 @@ class Engine:
         e = self.epoch
         if e is not None and e.audio_q is not None:
             try:
-                e.audio_q.put(None, timeout=0.5)
+                e.audio_q.put((e, None), timeout=0.5)
             except queue.Full:
-                pass
+                pass                               # the next epoch's first block ends it as well
             e.audio_q = None
+
+    def _audio_worker(self) -> None:
+        """The one audio detection thread (started at the first epoch, restarted only if it died):
+        not one per epoch, since every new thread may get a C allocator arena of its own that
+        glibc seldom gives back (the soak's resident memory rose in steps at epochs)."""
+        t = self._audio_thread
+        if t is None or not t.is_alive():
+            self._audio_thread = threading.Thread(target=self._audio_worker_loop, name="audio", daemon=True)
+            self._audio_thread.start()
 
     def _check_jump(self, e: Epoch, local: int, attr: str) -> Epoch:
         last = getattr(e, attr)
@@ -341,40 +349,62 @@ class Engine:
             e.sample_rate = fr.sample_rate
         if e.audio_q is not None:
             try:
-                e.audio_q.put(x, timeout=0.5)
+                e.audio_q.put((e, x), timeout=0.5)
             except queue.Full:
                 pass
         self._put(("a", time.monotonic(), e, local, fr, 0))
 
-    def _audio_guard(self, e: Epoch, q) -> None:
+    def _audio_worker_loop(self) -> None:
+        """Items ``(epoch, block)`` from the demuxer, ``(epoch, None)`` at an epoch's end: each epoch's
+        blocks through its own detector; a block of another epoch also ends the current one."""
+        q = self._audio_q
+        pending = None
+        while not self.stop.is_set():
+            if pending is None:
+                try:
+                    pending = q.get(timeout=0.2)
+                except queue.Empty:
+                    continue
+            e, x = pending
+            pending = None
+            if x is None:                            # the end of an epoch already finished (or empty)
+                continue
+            pending = self._audio_epoch(e, x, q)
+
+    def _audio_epoch(self, e: Epoch, first, q):
+        """Detect epoch ``e``'s carrier from ``first`` on; returns the next epoch's first item, if one
+        came before this epoch's end."""
+        nxt = []
+
+        def blocks():
+            yield first
+            while not self.stop.is_set():
+                try:
+                    item = q.get(timeout=0.2)
+                except queue.Empty:
+                    continue
+                if item[0] is not e:
+                    if item[1] is not None:
+                        nxt.append(item)
+                    return
+                if item[1] is None:
+                    return
+                yield item[1]
+        it = blocks()
         try:
-            self._audio_loop(e, q)
+            self._audio_loop(e, it)
         except Exception as ex:                  # this epoch's audio carrier only: the next epoch starts afresh
             log.exception("audio carrier of epoch %d stopped: %s", e.n, ex)
             self.errors.append(f"audio-{e.n}: {ex}")
-            while True:                          # keep draining so the demuxer never blocks on it
-                try:
-                    if q.get(timeout=0.5) is None or self.stop.is_set():
-                        return
-                except queue.Empty:
-                    if self.stop.is_set() or e.audio_q is None:
-                        return
+            for _ in it:                          # keep draining so the demuxer never blocks on it
+                pass
+        return nxt[0] if nxt else None
 
-    def _audio_loop(self, e: Epoch, q) -> None:
+    def _audio_loop(self, e: Epoch, blocks) -> None:
         from codec.audiomark import AudioModem
         modem = AudioModem(e.sample_rate, self.key)
         fl = modem.params.frame_samples * e.sample_rate // modem.params.sample_rate
-
-        def blocks():
-            while not self.stop.is_set():
-                try:
-                    b = q.get(timeout=0.2)
-                except queue.Empty:
-                    continue
-                if b is None:
-                    return
-                yield b
-        for f in modem.detect_blocks(blocks(), chunk_frames=2):
+        for f in modem.detect_blocks(blocks, chunk_frames=2):
             if self.stop.is_set():
                 return
             local = (e.audio_t0 or 0) + (f.start_sample + fl) * 1000 // e.sample_rate

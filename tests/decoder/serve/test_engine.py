@@ -1,0 +1,99 @@
+"""decoder.serve.engine: the audio carrier's thread across epochs (no daemon, no media)."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+
+from decoder.serve import config as C
+from decoder.serve.engine import Engine
+
+
+def _engine(monkeypatch, seen):
+    eng = Engine(C.ServeConfig(input="udp://127.0.0.1:9", output="none", http=""))
+
+    def fake_loop(e, blocks):                 # what the detector would be handed, per epoch
+        for b in blocks:
+            seen.append((e.n, int(b[0, 0])))
+    monkeypatch.setattr(eng, "_audio_loop", fake_loop)
+    return eng
+
+
+def _wait(cond, s=5.0):
+    t = time.monotonic() + s
+    while time.monotonic() < t and not cond():
+        time.sleep(0.01)
+    return cond()
+
+
+def test_one_audio_thread_for_all_epochs_and_each_epochs_blocks_go_to_its_own_detector(monkeypatch):
+    seen: list = []
+    eng = _engine(monkeypatch, seen)
+    before = {t.ident for t in threading.enumerate()}
+    rng = np.random.default_rng(1)
+    want = []
+    try:
+        for n in range(1, 6):
+            eng._new_epoch("test", 48000)
+            e = eng.epoch
+            for i in range(3):
+                x = rng.normal(0, 0.1, (1024, 2)).astype(np.float32)
+                x[0, 0] = 100 * n + i             # a tag: which epoch, which block
+                e.audio_q.put((e, x))
+                want.append((n, 100 * n + i))
+        assert _wait(lambda: len(seen) == len(want))
+        assert seen == want
+        new = [t for t in threading.enumerate() if t.ident not in before]
+        assert [t.name for t in new] == ["audio"]
+    finally:
+        eng.stop.set()
+        eng._end_epoch()
+    assert _wait(lambda: not eng._audio_thread.is_alive(), 2.0)
+
+
+def test_an_epoch_whose_end_was_not_queued_is_ended_by_the_next_epochs_first_block(monkeypatch):
+    seen: list = []
+    eng = _engine(monkeypatch, seen)
+    try:
+        eng._new_epoch("test", 48000)
+        e1 = eng.epoch
+        e1.audio_q.put((e1, np.full((8, 1), 1, np.float32)))
+        e1.audio_q = None                         # its end marker lost (the queue was full)
+        eng.epoch = None
+        eng._new_epoch("test", 48000)
+        e2 = eng.epoch
+        e2.audio_q.put((e2, np.full((8, 1), 2, np.float32)))
+        e2.audio_q.put((e2, np.full((8, 1), 3, np.float32)))
+        assert _wait(lambda: len(seen) == 3)
+        assert seen == [(1, 1), (2, 2), (2, 3)]
+    finally:
+        eng.stop.set()
+
+
+def test_a_failing_detector_stays_in_its_epoch_and_the_thread_carries_on(monkeypatch):
+    seen: list = []
+    eng = Engine(C.ServeConfig(input="udp://127.0.0.1:9", output="none", http=""))
+
+    def loop(e, blocks):
+        for b in blocks:
+            if e.n == 1:
+                raise RuntimeError("detector bug")
+            seen.append((e.n, int(b[0, 0])))
+    monkeypatch.setattr(eng, "_audio_loop", loop)
+    try:
+        eng._new_epoch("test", 48000)
+        e1 = eng.epoch
+        for v in (1, 2, 3):                       # the rest of epoch 1 is drained, not handed on
+            e1.audio_q.put((e1, np.full((8, 1), v, np.float32)))
+        eng._new_epoch("test", 48000)
+        e2 = eng.epoch
+        e2.audio_q.put((e2, np.full((8, 1), 7, np.float32)))
+        assert _wait(lambda: len(seen) == 1)
+        time.sleep(0.3)
+        assert seen == [(2, 7)]
+        assert any("audio-1" in x for x in eng.errors)
+        assert eng._audio_thread.is_alive()
+    finally:
+        eng.stop.set()
