@@ -7,7 +7,8 @@ The daemon reads the programme as a file input with --loop (ffmpeg -re -stream_l
 every loop is a new time base for the daemon (a sender restart). Output: MPEG-TS over UDP to a loopback
 port nobody reads (the encoding is done all the same), the RGBA overlay to /dev/null.
 
-Writes serve_soak.csv (one row per sample), serve_soak.json (summary), serve_soak.md, serve_soak.png.
+Writes serve_work/samples.jsonl as it goes (one sample a line: a run cut short keeps its curve), then
+serve_soak.csv (one row per sample), serve_soak.json (summary), serve_soak.md, serve_soak.png.
 Each sample also records the machine's load average and the daemon's CPU time (the machine is shared:
 dropped frames are read against the load). The latency percentiles are interpolated in the daemon's
 histogram buckets (25 ms wide around the 300 ms delay); the maximum is exact.
@@ -105,6 +106,16 @@ def _cpu_s(pid: int) -> float:
         return float("nan")
 
 
+def _threads(pid: int) -> int | None:
+    try:
+        for line in open(f"/proc/{pid}/status"):
+            if line.startswith("Threads:"):
+                return int(line.split()[1])
+    except (OSError, ValueError):
+        pass
+    return None
+
+
 def _key_match(work: Path) -> dict:
     """Per loop (epoch) of the programme: keys in the event stream against the encoder's (same key, ±10 ms)."""
     import collections
@@ -143,6 +154,8 @@ def main(results_dir: Path) -> None:
     http, out = _port(), _port(socket.SOCK_DGRAM)
     (work / "events.jsonl").unlink(missing_ok=True)
     log = open(work / "serve.log", "w")
+    # every sample as it is taken (a run cut short still has its curve): one JSON object a line
+    live = open(work / "samples.jsonl", "w", encoding="utf-8")
     proc = subprocess.Popen([sys.executable, "-m", "cuecast", "serve", "--input", str(ts), "--loop", "--output",
                              f"udp://127.0.0.1:{out}", "--overlay", "/dev/null", "--events",
                              str(work / "events.jsonl"), "--http", f"127.0.0.1:{http}"], stderr=log)
@@ -175,7 +188,7 @@ def main(results_dir: Path) -> None:
                    "cuer_from_k": int(m.get('cuecast_cuer_drawn_total{source="K"}', 0)),
                    "latency_max_ms": round(1000 * m.get("cuecast_frame_latency_max_seconds", 0)),
                    "load1": round(os.getloadavg()[0], 2),
-                   "cpu_s": round(_cpu_s(proc.pid), 1)}
+                   "cpu_s": round(_cpu_s(proc.pid), 1), "threads": _threads(proc.pid)}
             if prev is not None and row["frames_out"] > prev["frames_out"]:
                 c = m.get("cuecast_frame_latency_seconds_count", 0) - prev["_lat_count"]
                 s = m.get("cuecast_frame_latency_seconds_sum", 0) - prev["_lat_sum"]
@@ -188,6 +201,8 @@ def main(results_dir: Path) -> None:
             row["_lat_buckets"] = _buckets(m, "cuecast_frame_latency_seconds")
             row["_clock"] = _buckets(m, "cuecast_audio_clock_error_seconds")
             rows.append(row)
+            live.write(json.dumps({k: v for k, v in row.items() if not k.startswith("_")}) + "\n")
+            live.flush()
             prev = row
             if time.monotonic() - t0 >= seconds:
                 break
@@ -198,6 +213,7 @@ def main(results_dir: Path) -> None:
         except subprocess.TimeoutExpired:
             proc.kill()
         log.close()
+        live.close()
     if not rows:
         raise RuntimeError("no sample taken")
     cols = [k for k in rows[-1] if not k.startswith("_")] + ["mean_latency_ms"]
@@ -229,6 +245,8 @@ def main(results_dir: Path) -> None:
                                                      max(1.0, last["t_s"] - warm["t_s"]), 1),
         "rss_slope_mb_per_hour_after_warmup": round(slope, 2) if slope is not None else None,
         "warmup_s": warm["t_s"],
+        "daemon_threads_first": rows[0].get("threads"), "daemon_threads_last": last.get("threads"),
+        "daemon_threads_max": max((r.get("threads") or 0) for r in rows),
         "frames_out": last["frames_out"], "frames_dropped_late": last["frames_late_dropped"],
         "share_within_1s": round(last["_le1"] / last["frames_out"], 4) if last["frames_out"] else None,
         "mean_latency_ms": round(1000 * last["_lat_sum"] / last["_lat_count"]) if last["_lat_count"] else None,
