@@ -23,6 +23,7 @@ import numpy as np
 
 from codec import chart
 from codec.stream import corpus, fuzz, klayer, packet, reassembly, scheduler
+from cuecast.material.programmes import srt_time
 
 QUICK = bool(os.environ.get("CUECAST_BENCH_QUICK"))
 HOUR_S = 600 if QUICK else 3600
@@ -37,13 +38,6 @@ def log(*a):
 
 # --- material --------------------------------------------------------------------------
 
-def _srt_time(ms: int) -> str:
-    h, ms = divmod(ms, 3600000)
-    m, ms = divmod(ms, 60000)
-    s, ms = divmod(ms, 1000)
-    return f"{h:02d}:{m:02d}:{s:02d},{ms:03d}"
-
-
 def subtitle_hour(seconds: int, seed: int, path: pathlib.Path) -> None:
     """An SRT of generated French subtitles (test split): 1-2 lines, 1.5-6 s, gaps, sound cues."""
     rng = np.random.default_rng(seed)
@@ -54,11 +48,11 @@ def subtitle_hour(seconds: int, seed: int, path: pathlib.Path) -> None:
             break
         if rng.random() < 0.04:
             d = int(rng.integers(2000, 8000))
-            lines += [str(len(lines) // 4 + 1), f"{_srt_time(t)} --> {_srt_time(t + d)}", "[Musique]", ""]
+            lines += [str(len(lines) // 4 + 1), f"{srt_time(t)} --> {srt_time(t + d)}", "[Musique]", ""]
             t += d + int(rng.integers(200, 900))
         n_syl = max(3, len(s) // 3)
         d = int(n_syl / rng.uniform(4.5, 7.0) * 1000)
-        lines += [str(len(lines) // 4 + 1), f"{_srt_time(t)} --> {_srt_time(t + d)}", s, ""]
+        lines += [str(len(lines) // 4 + 1), f"{srt_time(t)} --> {srt_time(t + d)}", s, ""]
         t += d + int(rng.integers(0, 1200))
         i += 1
     path.write_text("\n".join(lines), encoding="utf-8")

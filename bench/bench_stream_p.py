@@ -29,6 +29,7 @@ import types
 import numpy as np
 
 from codec.stream import corpus, player
+from cuecast.material.programmes import srt_time
 
 QUICK = bool(os.environ.get("CUECAST_BENCH_QUICK"))
 SYN_SECONDS = 15 if QUICK else 60
@@ -45,13 +46,6 @@ def log(*a):
     print("  [stream_p]", *a, flush=True)
 
 
-def _srt_time(ms: int) -> str:
-    h, ms = divmod(ms, 3600000)
-    m, ms = divmod(ms, 60000)
-    s, ms = divmod(ms, 1000)
-    return f"{h:02d}:{m:02d}:{s:02d},{ms:03d}"
-
-
 def subtitles(seconds: int, seed: int, path: pathlib.Path) -> None:
     """An SRT of generated French subtitles (test split): 1.5-6 s cues at 4.5-7 syllables/s, gaps."""
     rng = np.random.default_rng(seed)
@@ -60,7 +54,7 @@ def subtitles(seconds: int, seed: int, path: pathlib.Path) -> None:
         if t > seconds * 1000:
             break
         d = int(max(3, len(s) // 3) / rng.uniform(4.5, 7.0) * 1000)
-        lines += [str(len(lines) // 4 + 1), f"{_srt_time(t)} --> {_srt_time(t + d)}", s, ""]
+        lines += [str(len(lines) // 4 + 1), f"{srt_time(t)} --> {srt_time(t + d)}", s, ""]
         t += d + int(rng.integers(0, 1200))
     path.write_text("\n".join(lines), encoding="utf-8")
 

@@ -326,7 +326,8 @@ def subtitles(p: Programme, utts: list[Utterance], seed: int | None = None) -> l
     return sorted(cues, key=lambda c: c.start_ms)
 
 
-def _srt_time(ms: int) -> str:
+def srt_time(ms: int) -> str:
+    """Milliseconds as an SRT time stamp (HH:MM:SS,mmm)."""
     h, r = divmod(ms, 3600000)
     m, r = divmod(r, 60000)
     s, r = divmod(r, 1000)
@@ -334,7 +335,7 @@ def _srt_time(ms: int) -> str:
 
 
 def srt_text(cues: list[Cue]) -> str:
-    return "\n".join(f"{n}\n{_srt_time(c.start_ms)} --> {_srt_time(c.end_ms)}\n{c.text}\n"
+    return "\n".join(f"{n}\n{srt_time(c.start_ms)} --> {srt_time(c.end_ms)}\n{c.text}\n"
                      for n, c in enumerate(cues, 1))
 
 

@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from cuecast.material.programmes import srt_time
+
 SR = 48000
 LOOP_S = 47
 
@@ -100,18 +102,11 @@ class Programme:
     info: dict = field(default_factory=dict)
 
     def srt(self) -> str:
-        return "".join(f"{c.index}\n{_srt_time(c.start_ms)} --> {_srt_time(c.end_ms)}\n{c.text}\n\n"
+        return "".join(f"{c.index}\n{srt_time(c.start_ms)} --> {srt_time(c.end_ms)}\n{c.text}\n\n"
                        for c in self.cues)
 
     def truth(self) -> list[tuple[str, int, int]]:
         return [p for u in self.utterances for p in u.phonemes]
-
-
-def _srt_time(ms: int) -> str:
-    h, ms = divmod(ms, 3_600_000)
-    m, ms = divmod(ms, 60_000)
-    s, ms = divmod(ms, 1000)
-    return f"{h:02d}:{m:02d}:{s:02d},{ms:03d}"
 
 
 # --- beds ------------------------------------------------------------------
