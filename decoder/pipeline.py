@@ -167,17 +167,7 @@ def reassemble(received: list[Received], key: bytes | None = None) -> dict[int, 
     layers = {packet.T_K: Reassembler(key), packet.T_P: Reassembler(key)}
     allp = sorted((t, i, p) for r in received for i, (t, p) in enumerate(r.packets))
     for t, _, p in allp:
-        layer = p.ptype
-        if p.ptype == packet.T_PARITY:
-            try:
-                layer = packet.parity_info(p)[0]
-            except Exception:
-                continue
-        elif p.ptype == packet.T_MAC:
-            try:
-                layer = packet.mac_info(p)[0]
-            except Exception:
-                continue
+        layer = packet.layer_of(p)
         if layer in layers:
             layers[layer].push(p.to_bytes(), t)
     return layers

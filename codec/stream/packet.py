@@ -238,5 +238,17 @@ def mac_info(p: Packet) -> tuple[int, int, bytes]:
     return layer, k, p.payload[2:]
 
 
+def layer_of(p: Packet) -> int | None:
+    """The layer (T_K, T_P) a data, parity or MAC packet serves; None when its header is damaged."""
+    try:
+        if p.ptype == T_PARITY:
+            return parity_info(p)[0]
+        if p.ptype == T_MAC:
+            return mac_info(p)[0]
+    except StreamError:
+        return None
+    return p.ptype if p.ptype in LAYERS else None
+
+
 def mac_ok(key: bytes, group: Sequence[bytes], tag: bytes) -> bool:
     return hmac.compare_digest(mac_tag(key, group), tag)

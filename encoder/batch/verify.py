@@ -109,15 +109,7 @@ def self_check(path: str | os.PathLike, sent: Score, key: bytes, carriers=("audi
         pk += vp                                           # K again: the reassembler drops duplicates
     r = Reassembler(key)
     for p in pk:
-        layer = p.ptype
-        try:
-            if p.ptype == packet.T_PARITY:
-                layer = packet.parity_info(p)[0]
-            elif p.ptype == packet.T_MAC:
-                layer = packet.mac_info(p)[0]
-        except Exception:                                  # a damaged header: the packet is of no use
-            continue
-        if layer == packet.T_K:
+        if packet.layer_of(p) == packet.T_K:               # (None: a damaged header, of no use)
             r.push(p.to_bytes())
     wins = r.k_windows()
     lost = sum(w is None for w in wins)

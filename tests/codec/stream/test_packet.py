@@ -83,3 +83,12 @@ def test_split_resynchronizes_after_damage():
     got = [p for _, p in packet.split(bytes(data))]
     good = [p for p in got if p is not None]
     assert pk[0] in good and pk[2] in good and pk[4] in good and pk[1] not in good
+
+
+def test_layer_of_names_the_layer_a_data_parity_or_mac_packet_serves():
+    from codec.stream.packet import T_K, T_MAC, T_P, T_PARITY, Packet, layer_of, mac_packet
+    assert layer_of(Packet(T_K, 1, 0, b"abc", 0)) == T_K
+    assert layer_of(Packet(T_P, 1, 0, b"abc", 0)) == T_P
+    assert layer_of(mac_packet(b"key", T_P, [b"x", b"y"], 3, 0)) == T_P
+    assert layer_of(Packet(T_PARITY, 1, 0, b"\xff", 0)) is None        # too short: damaged
+    assert layer_of(Packet(T_MAC, 1, 0, b"\x00" * 3, 0)) is None
