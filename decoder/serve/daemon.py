@@ -15,6 +15,7 @@ import threading
 import time
 
 from . import config as C
+from . import memory
 from .engine import Engine
 from .outputs import EventWriter
 from .status import Metrics, StatusServer, setup_logging
@@ -26,34 +27,12 @@ STOP_GRACE_S = 1.5
 #: glibc malloc arenas at most (default 8 per core): each thread may get an arena of its own, which
 #: glibc seldom gives back to the system; a daemon of a dozen threads running for days keeps few
 ARENA_MAX = 2
-#: glibc's mallopt parameter number for the arena limit (malloc.h)
-_M_ARENA_MAX = -8
-
-
-def cap_malloc_arenas(n: int = ARENA_MAX) -> bool:
-    """Cap glibc's malloc arenas (``mallopt(M_ARENA_MAX, n)``); True if applied. Another C library
-    (musl, macOS) has no such call or no such arenas: skipped, False. ``MALLOC_ARENA_MAX`` in the
-    environment (the systemd unit sets it) wins: left alone."""
-    import ctypes
-    import ctypes.util
-    import os
-    if os.environ.get("MALLOC_ARENA_MAX"):
-        return False
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        mallopt = libc.mallopt
-        libc.gnu_get_libc_version               # glibc only: mallopt(-8) means something else elsewhere
-    except (OSError, AttributeError):
-        return False
-    mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
-    mallopt.restype = ctypes.c_int
-    return mallopt(_M_ARENA_MAX, int(n)) == 1
 
 
 def serve(cfg: C.ServeConfig, config_path=None, overrides: dict | None = None,
           ready: threading.Event | None = None) -> int:
     import os
-    capped = cap_malloc_arenas()                # before the engine's threads exist
+    capped = memory.cap_arenas(ARENA_MAX)       # before the engine's threads exist
     _check_input_port(cfg)
     setup_logging(cfg.log_level)
     log.debug("malloc arenas capped at %d: %s", ARENA_MAX, capped)

@@ -52,6 +52,9 @@ WRITE_MARGIN_MS = 200
 #: frames, twice the latency budget (a picture older than that is dropped as late anyway); it bounds
 #: what a stalled output can hold (400 items was up to ~280 MB of 640x360 pictures).
 OUT_QUEUE_ITEMS = 150
+#: the free pages the C allocator holds are given back this often (``memory.trim``): a stall's
+#: pictures would otherwise stay resident for good (a step in the soak's memory at each worse stall)
+TRIM_EVERY_MS = 30000
 
 
 @dataclass
@@ -629,7 +632,15 @@ class Engine:
 
     # --- watch: states that come from the absence of things ------------------------------------
     def _watch_loop(self) -> None:
+        from . import memory
+        next_trim = time.monotonic() + TRIM_EVERY_MS / 1000
         while not self.stop.wait(0.25):
+            if time.monotonic() >= next_trim:       # what a stall's pictures left in the arenas, back
+                next_trim = time.monotonic() + TRIM_EVERY_MS / 1000
+                held = memory.held_free_bytes()
+                if held is not None:
+                    self.m.heap_free.set(held)
+                memory.trim()
             e = self.epoch
             q = self.reader.q if self.reader else None
             if q is None or not q.last_data or time.monotonic() - q.last_data > self.cfg.loss_ms / 1000:

@@ -57,6 +57,8 @@ class Metrics:
                                  "from (P: the P layer; K: resynthesized from the K layer)", ["source"], registry=r)
         self.render_s = Gauge("cuecast_render_seconds", "time to draw the last cuer frame", registry=r)
         self.rss = Gauge("cuecast_resident_bytes", "resident memory of the daemon", registry=r)
+        self.heap_free = Gauge("cuecast_malloc_held_free_bytes", "bytes freed that the C allocator still "
+                               "held, measured before its last trim (glibc only)", registry=r)
         self.up = Gauge("cuecast_uptime_seconds", "seconds since start", registry=r)
         self.t0 = time.monotonic()
 

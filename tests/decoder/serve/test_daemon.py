@@ -22,7 +22,6 @@ import sys
 import threading
 import time
 import urllib.request
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -400,41 +399,3 @@ def test_a_taken_port_or_a_bad_setting_is_one_line_on_stderr_exit_2(capsys):
     err = capsys.readouterr().err
     assert code == 2 and "loopback" in err and "Traceback" not in err
 
-
-_ARENAS = r"""
-import ctypes, sys, threading
-from decoder.serve.daemon import cap_malloc_arenas
-capped = cap_malloc_arenas() if sys.argv[1] == "cap" else False
-libc = ctypes.CDLL("libc.so.6")
-libc.malloc.restype = ctypes.c_void_p
-go = threading.Barrier(12)
-def work():
-    go.wait()                                  # all at once: contention makes glibc hand out arenas
-    ps = [libc.malloc(2000) for _ in range(2000)]
-    for p in ps:
-        libc.free(ctypes.c_void_p(p))
-ts = [threading.Thread(target=work) for _ in range(12)]
-[t.start() for t in ts]; [t.join() for t in ts]
-sys.stderr.flush()
-libc.malloc_stats()                            # one 'Arena N:' block per arena, on stderr
-print(capped)
-"""
-
-
-@pytest.mark.skipif(not sys.platform.startswith("linux") or os.confstr("CS_GNU_LIBC_VERSION") is None,
-                    reason="glibc only")
-def test_the_daemon_caps_glibc_malloc_arenas_which_threads_otherwise_multiply():
-    env = {k: v for k, v in os.environ.items() if k != "MALLOC_ARENA_MAX"}
-    n = {}
-    for mode in ("cap", "free"):
-        r = subprocess.run([sys.executable, "-c", _ARENAS, mode], capture_output=True, text=True, env=env,
-                           timeout=60)
-        assert r.returncode == 0, r.stderr
-        n[mode] = r.stderr.count("Arena ")
-        assert r.stdout.strip() == str(mode == "cap")
-    assert 1 <= n["cap"] <= 2 < n["free"], n
-    r = subprocess.run([sys.executable, "-c", _ARENAS, "cap"], capture_output=True, text=True,
-                       env={**env, "MALLOC_ARENA_MAX": "2"}, timeout=60)
-    assert r.stdout.strip() == "False" and r.stderr.count("Arena ") <= 2      # the unit's setting is left alone
-    unit = (Path(__file__).parents[3] / "decoder" / "serve" / "cuecast-serve.service").read_text()
-    assert "Environment=MALLOC_ARENA_MAX=2" in unit

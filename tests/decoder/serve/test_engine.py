@@ -97,3 +97,23 @@ def test_a_failing_detector_stays_in_its_epoch_and_the_thread_carries_on(monkeyp
         assert eng._audio_thread.is_alive()
     finally:
         eng.stop.set()
+
+
+def test_the_watch_thread_gives_the_allocators_free_pages_back_periodically(monkeypatch):
+    from decoder.serve import engine as E
+    from decoder.serve import memory
+    calls = []
+    monkeypatch.setattr(E, "TRIM_EVERY_MS", 100)
+    monkeypatch.setattr(memory, "trim", lambda: calls.append(time.monotonic()) or True)
+    eng = Engine(C.ServeConfig(input="udp://127.0.0.1:9", output="none", http=""))
+    t = threading.Thread(target=eng._watch_loop, daemon=True)
+    t.start()
+    try:
+        assert _wait(lambda: len(calls) >= 3, 5.0)
+    finally:
+        eng.stop.set()
+        t.join(2.0)
+    assert min(b - a for a, b in zip(calls, calls[1:])) >= 0.09
+    if memory.held_free_bytes() is not None:          # glibc: the gauge says what was held before a trim
+        assert b"cuecast_malloc_held_free_bytes" in eng.m.text()
+        assert eng.m.heap_free._value.get() > 0
