@@ -398,7 +398,7 @@ class AudioModem:
             lo, hi = max(a0, 0), min(a0 + len(y), len(x48))
             if hi > lo:
                 mark48[lo:hi] += y[lo - a0:hi - a0]
-        mark = self._from_internal(mark48, len(np.asarray(audio)))
+        mark = self._from_internal(mark48, len(np.asarray(audio))) * _sound_gate(self._mid(audio), self.sample_rate)
         a = np.asarray(audio)
         out = a + (mark[:, None] if a.ndim == 2 else mark)          # float64
         np.clip(out, -1.0, 1.0, out=out)
@@ -591,6 +591,38 @@ class AudioModem:
                 return None
             return DetectedFrame(q, b"", score, float(np.mean(agree < 0)))
         return DetectedFrame(q, data, score, err)
+
+
+def _sound_gate(x: np.ndarray, sample_rate: int) -> np.ndarray:
+    """1 where the host sounds, 0 in its digital silence (runs of >= 2 ms of zeros), 2 ms raised-cosine edges.
+
+    The mark of a hop spreads over its whole window; where that window reaches into digital
+    silence the gate takes it out (nothing is added to silence), fading it over the last 2 ms.
+    """
+    n = max(1, sample_rate // 500)
+    zero = np.asarray(x) == 0.0
+    if not zero.any():
+        return np.ones(len(x))
+    # runs of zeros of at least n samples
+    run = np.convolve(zero.astype(np.float64), np.ones(n), "full")[n - 1:]      # zeros in [i, i + n)
+    start = run >= n - 0.5
+    silent = np.zeros(len(x), dtype=bool)
+    for k in range(n):                      # mark the whole run (every window of n zeros)
+        silent[k:] |= start[:len(x) - k]
+    ramp = 0.5 - 0.5 * np.cos(np.pi * np.arange(1, n + 1) / (n + 1))
+    g = (~silent).astype(np.float64)
+    # fade out before each silence and in after it (inside the sounding side)
+    edge = np.convolve(silent.astype(np.float64), np.ones(2 * n + 1), "same") > 0
+    if edge.any():
+        d = np.full(len(x), n, dtype=np.int64)
+        idx = np.flatnonzero(silent)
+        pos = np.arange(len(x))
+        j = np.searchsorted(idx, pos)
+        lo = np.abs(pos - idx[np.clip(j - 1, 0, len(idx) - 1)])
+        hi = np.abs(idx[np.clip(j, 0, len(idx) - 1)] - pos)
+        d = np.minimum(np.minimum(lo, hi), n)
+        g = np.where(silent, 0.0, np.where(d >= n, 1.0, ramp[np.clip(d - 1, 0, n - 1)]))
+    return g
 
 
 def _move(u: np.ndarray, cmax: np.ndarray, d: np.ndarray) -> np.ndarray:

@@ -98,8 +98,11 @@ def test_nothing_is_added_to_silence_and_silence_has_no_capacity():
     m = AudioModem(48000, KEY_A)
     cap = m.capacity(x)
     y = m.embed(x, [b"x" * 5] * sum(cap.usable))
-    # beyond the reach of the last marked frame's windows, silence stays exactly silent
-    assert np.all(y[2 * 48000 + 1024:] == 0.0)
+    assert np.all(y[2 * 48000:] == 0.0)             # silence stays exactly silent
+    # beacons too, and in a gap of silence between two sounds
+    x[3 * 48000 + 7000:] = x[:48000 - 7000]
+    yb = m.embed_frames(x, m.with_beacons(m.capacity(x), []))
+    assert np.all(yb[2 * 48000:3 * 48000 + 7000] == 0.0) and np.any(yb[:2 * 48000] != x[:2 * 48000])
     silent = AudioModem(48000, KEY_A).capacity(np.zeros((48000 * 3, 2), np.float32))
     assert not any(silent.usable) and silent.mean_bps == 0 and silent.zero_stretches_ms() == [(0, 3000)]
     assert all(b == 0 for b in silent.per_second_bps)
