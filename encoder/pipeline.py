@@ -182,7 +182,8 @@ def audio_capacity(blocks: Iterator[np.ndarray], channels: int, modem,
 
 def marked_audio(blocks: Iterator[np.ndarray], channels: int, modem, frames: dict[int, bytes]
                  ) -> Iterator[np.ndarray]:
-    """The track with ``frames`` ({slot start sample: payload}) embedded, as float32 blocks.
+    """The track with ``frames`` ({slot start sample: payload}; an empty payload is a beacon)
+    embedded, as float32 blocks.
 
     Marks are additive and local: each chunk of slots is embedded with a slot of
     context on either side and the marks overlap-added, which gives the
@@ -203,7 +204,7 @@ def marked_audio(blocks: Iterator[np.ndarray], channels: int, modem, frames: dic
         b = ((c + 1) * CHUNK_SLOTS + MARGIN_SLOTS) * L
         seg = src.get(a, b)
         lo, hi = c * CHUNK_SLOTS * L, (c + 1) * CHUNK_SLOTS * L
-        mine = [(s - a, d) for s, d in frames.items() if lo <= s < hi and d and s - a + L <= len(seg)]
+        mine = [(s - a, d) for s, d in frames.items() if lo <= s < hi and s - a + L <= len(seg)]
         seg_end = a + len(seg)
         if len(acc) < seg_end - emitted:
             acc = np.concatenate([acc, np.zeros(seg_end - emitted - len(acc), np.float32)])
@@ -418,7 +419,10 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
         cfg_k = cfg
         k_outs, _ = build_streams(score, None, cfg, p_fps)
         a_frames, a_placed = place_slots(k_outs, a_slots)
-    audio_frames = {starts[i]: f for i, f in zip(a_slots_idx, a_frames) if f}
+    # every slot carries a frame: the K packets' bytes, or a beacon (no bytes, every bit known) that
+    # lets a receiver tuning in lock within a slot or two even where nothing is sent
+    data_frames = {starts[i]: f for i, f in zip(a_slots_idx, a_frames) if f}
+    audio_frames = {s: data_frames.get(s, b"") for s in starts}
     times["capacity"] = time.monotonic() - t
 
     # video slots
@@ -486,7 +490,8 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
 
     carriers = {"audio": {"sample_rate": sr, "slots": len(usable), "usable_slots": len(a_slots),
                           "capacity_bps": round(8 * modem.params.payload_bytes * len(a_slots) / max(total_s, 1e-3), 1),
-                          "frames_sent": len(audio_frames), "K": layer_stats(a_placed, packet.T_K)}}
+                          "frames_sent": len(data_frames), "beacons": len(audio_frames) - len(data_frames),
+                          "K": layer_stats(a_placed, packet.T_K)}}
     if use_video:
         carriers["video"] = {"frames": v_info.frames, "repeat": repeat,
                              "capacity_bps": vmodem.bitrate_bps if hasattr(vmodem, "bitrate_bps") else None,

@@ -109,6 +109,22 @@ def test_marked_audio_chunk_by_chunk_is_the_whole_track_embedding(sr, monkeypatc
     assert got == frames
 
 
+def test_free_slots_carry_beacons_a_receiver_locks_on(monkeypatch):
+    monkeypatch.setattr(pipeline, "CHUNK_SLOTS", 5)
+    x = _programme_audio(14, 48000)
+    m = AudioModem(48000)
+    starts, usable, _ = audio_capacity(_blocks(x), 2, m)
+    g = np.random.default_rng(6)
+    data = {s: g.integers(0, 256, 20).astype(np.uint8).tobytes() for k, s in enumerate(starts) if usable[k] and k % 3 == 0}
+    frames = {s: data.get(s, b"") for s in starts}             # as the encoder sends them
+    y = np.concatenate(list(marked_audio(_blocks(x), 2, m, frames)))
+    found = {f.start_sample: f.payload for f in m.detect(y)}
+    assert {s: p for s, p in found.items() if p} == data           # the bytes, exactly
+    beacons = {s for s, p in found.items() if not p}
+    free_usable = {s for k, s in enumerate(starts) if usable[k] and s not in data}
+    assert beacons >= free_usable and not beacons & set(data)     # and a beacon in every free slot
+
+
 def _ffmpeg(*args):
     subprocess.run([ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y", *args], check=True)
 
