@@ -78,6 +78,56 @@ def _elbow(wrist: np.ndarray, forearm_pt: np.ndarray) -> np.ndarray:
     return (1 - w) * ik + w * own
 
 
+#: a folded thumb is drawn lying against the palm or across the folded fingers: its tip this far (mm) from
+#: the wrist along the palm and toward the thumb (negative: toward the little finger), resting on what is
+#: under it (the palm's skin, or the folded fingers' middle phalanges)
+TUCK_TIP_MM = (50.0, -15.0)
+#: the palm's palmar skin (mm along the back-of-hand normal, from the plane of the knuckles' joint centres)
+PALM_SKIN_MM = -14.0
+#: the folded thumb's metacarpal head no deeper than this (mm) under what its tip rests on
+TUCK_MCP_MM = 14.0
+#: the folded thumb's metacarpal this far (mm) toward the thumb's side and its head this far toward the
+#: knuckles: the thumb lies along the index's side, its outline ending at the index's knuckle (measured by
+#: ``python -m bench.bench_render --legibility``; with the metacarpal where the models put it, or pulled
+#: inside the palm's edge, the thumb's outline was read as a thumb out of the fist: shape 8 as 7)
+TUCK_OUT_MM, TUCK_UP_MM = 6.0, 14.0
+
+
+def _tuck_thumb(t, g, wrist, x, yv, z):
+    """The thumb's cmc, mcp, ip, tip as drawn: where the models fold it (shapes 1, 2, 4, 8: its tip
+    far out of the palm's side, 60-70 mm under the back of the hand, toward the face), its phalanges
+    are drawn lying against the palm or across the folded fingers (the way a cuer holds them), its
+    metacarpal along the index's side: seen from the back of the hand, the thumb's outline runs along
+    the hand's edge up to the index's knuckle instead of standing out of the palm's side, where it
+    read as a thumb out of the fist. An extended thumb (shapes 5, 6, 7), and a thumb that the folded
+    index holds (shape 3, the fist at rest), are drawn where they are.
+
+    Returns the four points and how far the thumb was tucked (0 .. 1)."""
+    loc = lambda q: np.array([(q - wrist) @ x, (q - wrist) @ yv, (q - wrist) @ z])
+    world = lambda l: wrist + l[0] * x + l[1] * yv + l[2] * z
+    lt = [loc(q) for q in t]
+    folded = float(np.clip((-lt[3][2] - 45.0) / 20.0, 0.0, 1.0))       # its tip deep on the palm's side
+    index_out = float(np.clip((loc(g("index_tip"))[0] - 90.0) / 30.0, 0.0, 1.0))   # the index not folded
+    w = folded * index_out
+    if w <= 0.0:
+        return t, 0.0
+    # what the thumb rests on: the palm's skin, or the folded middle and ring fingers' middle phalanges
+    under = PALM_SKIN_MM
+    for f in ("middle", "ring"):
+        for k, rr in (("pip", _R[f][1]), ("dip", _R[f][2])):
+            under = min(under, loc(g(f"{f}_{k}"))[2] - rr)
+    tip = np.array([TUCK_TIP_MM[0], TUCK_TIP_MM[1], under - _R_THUMB[3]])
+    cmc, mcp = lt[0].copy(), lt[1].copy()
+    mcp[2] = max(mcp[2], under - TUCK_MCP_MM)
+    mcp[0] += TUCK_UP_MM
+    cmc[1] += TUCK_OUT_MM
+    mcp[1] += TUCK_OUT_MM
+    ip = mcp + 0.55 * (tip - mcp)
+    ip[2] -= 4.0
+    new = [cmc, mcp, ip, tip]
+    return [world((1 - w) * a + w * b) for a, b in zip(lt, new)], w
+
+
 def hand_frame(points) -> HandFrame:
     p = to_render(np.asarray(points, float))
     g = lambda n: p[P[n]]
@@ -114,7 +164,7 @@ def hand_frame(points) -> HandFrame:
         pa = g(f"{fa}_mcp") + 0.22 * (g(f"{fa}_pip") - g(f"{fa}_mcp"))
         pb = g(f"{fb}_mcp") + 0.22 * (g(f"{fb}_pip") - g(f"{fb}_mcp"))
         inner.append(_row(pa - 2.0 * z, pb - 2.0 * z, 6.5, 6.5, z, MAT_SKIN))
-    t = [g(f"thumb_{k}") for k in ("cmc", "mcp", "ip", "tip")]
+    t, tuck = _tuck_thumb([g(f"thumb_{k}") for k in ("cmc", "mcp", "ip", "tip")], g, wrist, x, yv, z)
     # the thumb is turned about its own axis against the fingers: its nail faces away from the palm,
     # between the back of the hand and the radial side
     ax = t[3] - t[1]
@@ -134,7 +184,7 @@ def hand_frame(points) -> HandFrame:
     inner.append(_row(t[0] + 0.45 * (t[1] - t[0]), icmc + 0.45 * (imcp - icmc) - 3.0 * z, 13.0, 12.0, z, MAT_SKIN))
     inner.append(_row(t[0] + 0.8 * (t[1] - t[0]), icmc + 0.8 * (imcp - icmc) - 3.0 * z, 10.0, 9.5, z, MAT_SKIN))
     # the thenar eminence: from the palm's base to the thumb's metacarpal head
-    base = wrist + 14 * x + 14 * yv - 8 * z
+    base = wrist + 14 * x + (14 + TUCK_OUT_MM * tuck) * yv - 8 * z
     rows.append(_row(base, 0.6 * t[1] + 0.4 * t[0], 15.0, 12.0, z, MAT_SKIN))
     n_hand = len(rows)              # outlined: the fingers, the thumb and its eminence
     rows += inner                   # the metacarpals' knuckles, mostly inside the palm

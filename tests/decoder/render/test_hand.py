@@ -82,3 +82,35 @@ def test_the_knuckles_stand_out_of_the_back_of_a_fist_not_of_a_straight_finger()
     assert fist > r + 1.5                                    # out of the finger's own surface
     assert open_ < r                                         # inside it
     assert fist > open_ + 3.0
+
+
+def _thumb_drawn(shape):
+    """The drawn thumb's ip and tip (the distal capsule's ends), and the models' thumb joints, in the
+    palm's frame (x wrist -> knuckles, y toward the thumb, z out of the back of the hand)."""
+    pts = to_render(drive.hand_points(shape, 3))
+    g = lambda n: pts[handskel.POINTS.index(n)]
+    w = g("wrist")
+    x = g("middle_mcp") - w
+    x /= np.linalg.norm(x)
+    y = g("index_mcp") - g("little_mcp")
+    y -= (y @ x) * x
+    y /= np.linalg.norm(y)
+    z = np.cross(x, y)
+    loc = lambda q: np.array([(q - w) @ x, (q - w) @ y, (q - w) @ z])
+    hf = hand.hand_frame(drive.hand_points(shape, 3))
+    distal = hf.capsules[hf.n_hand - 2]           # the thumb's distal capsule (before the thenar)
+    return loc(distal[0:3]), loc(distal[3:6]), loc(g("thumb_ip")), loc(g("thumb_tip"))
+
+
+def test_a_folded_thumb_is_drawn_against_the_folded_fingers_an_extended_one_where_it_is():
+    for s in (1, 2, 8):          # the models fold the thumb 60-80 mm out of the palm's side
+        ip, end, ip_m, tip_m = _thumb_drawn(s)
+        assert tip_m[2] < -70.0
+        assert end[2] > tip_m[2] + 10.0           # nearer the palm than the models' tip
+        assert 40.0 < end[0] < 75.0 and -20.0 < end[1] < 10.0   # over the folded middle and ring fingers
+    ip, end, ip_m, tip_m = _thumb_drawn(4)        # the four fingers out: the thumb lies on the palm
+    assert end[2] > -45.0
+    for s in (5, 6, 7, 3, 0):    # extended; held by the folded index (3); the fist at rest
+        ip, end, ip_m, tip_m = _thumb_drawn(s)
+        assert np.linalg.norm(ip - ip_m) < 1e-3
+        assert np.linalg.norm(end - tip_m) < 12.0   # shortened by the tip's rounded end only
