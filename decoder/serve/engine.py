@@ -52,6 +52,8 @@ WRITE_MARGIN_MS = 200
 #: frames, twice the latency budget (a picture older than that is dropped as late anyway); it bounds
 #: what a stalled output can hold (400 items was up to ~280 MB of 640x360 pictures).
 OUT_QUEUE_ITEMS = 150
+#: the video carrier's band is hidden while a mark was read in the picture this recently (s)
+BAND_HOLD_S = 2.0
 #: the free pages the C allocator holds are given back this often (``memory.trim``): a stall's
 #: pictures would otherwise stay resident for good (a step in the soak's memory at each worse stall)
 TRIM_EVERY_MS = 30000
@@ -107,6 +109,7 @@ class Engine:
         self._lat_max = 0.0
         self.reloads = 0                    # SIGHUPs that loaded a configuration
         self.clock_check_ms = None          # the audio-alone clock minus the video clock, last K window
+        self.band = (0, 0.0)                # (lines, monotonic s): the video carrier's band, when last seen
 
     # --- state ---------------------------------------------------------------------------
     def _set_state(self, s: str, why: str = "") -> None:
@@ -318,6 +321,8 @@ class Engine:
         if vmodem:
             p = vmodem.detect_frame(y[:vmodem.band_lines + 2])
             if p is not None:
+                from codec.videomark.params import embed_lines
+                self.band = (embed_lines(fr.height), time.monotonic())
                 self.m.carrier_frames.labels("video").inc()
                 tr = e.track
                 with tr_lock(tr):
@@ -620,6 +625,10 @@ class Engine:
         if self.overlay is not None:
             self.overlay.frame(img if alpha >= 1 or img is None else _fade(img, alpha), out_ms)
         if self.programme is not None:
+            lines, seen = self.band
+            if lines and time.monotonic() - seen < BAND_HOLD_S and lines < h:
+                rgb = rgb.copy() if not rgb.flags.writeable else rgb
+                rgb[:lines] = rgb[lines]             # the carrier's dashes are of no use to the viewer
             if img is not None:
                 rgb = _composite(rgb, img, self.place, alpha)
             self.programme.video(rgb, out_ms)

@@ -278,6 +278,11 @@ def test_2_the_output_is_a_playable_programme_with_the_cuer_on_it(programme, dae
     # the cuer's corner changes with the cues; the opposite corner (the programme's own picture) less so
     br = np.array([f[-72:, -72:].astype(float).mean() for f in frames])
     assert br.std() > 1.0
+    # the video carrier's dashes are hidden once the mark is read: the band repeats the line below it
+    from codec.videomark.params import embed_lines
+    band = embed_lines(240)
+    late = frames[len(frames) // 2:]
+    assert all(np.abs(f[:band].astype(int) - f[band].astype(int)).mean() < 30 for f in late)
     # the overlay stream: RGBA, transparent when off, drawn while cueing
     with av.open(str(daemon["overlay"])) as c:
         a = [f.to_ndarray(format="rgba")[..., 3] for f in c.decode(video=0)]
