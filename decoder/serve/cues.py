@@ -232,15 +232,8 @@ class CueTrack:
                 self._packet(p, local_ms)
 
     def _packet(self, p: packet.Packet, local_ms: int) -> None:
-        layer = p.ptype
-        try:
-            if p.ptype == packet.T_PARITY:
-                layer = packet.parity_info(p)[0]
-            elif p.ptype == packet.T_MAC:
-                layer = packet.mac_info(p)[0]
-        except StreamError:
-            return
-        if layer not in packet.LAYERS:
+        layer = packet.layer_of(p)
+        if layer is None:                   # a damaged parity or MAC header, or no layer of ours
             return
         before = self.reasm.report.repaired
         got = self.reasm.push(p.to_bytes(), local_ms)
