@@ -4,6 +4,7 @@
     python -m bench.bench_render --legibility     (the legibility sweep alone, about 4 min)
     python -m bench.bench_render --speed          (the speed measurement alone)
     python -m bench.bench_render --fine           (the cheek's 8 keys under 9 small camera turns per condition)
+    python -m bench.bench_render --fine --placement 3   (the same at the chin: legibility_fine_p3.md)
 
 Writes under ``bench/results/render/``:
 - ``speed.md/.csv/.json``: frames per second and ms per frame at 360x360 (and
@@ -178,7 +179,8 @@ def legibility_fine(results: pathlib.Path, placement: int = 4) -> dict | None:
     Writes ``legibility_fine.md/.json``: keys right out of 9 views, per shape and condition."""
     py = detector_python()
     if py is None:
-        (results / "legibility_fine.md").write_text("legibility (fine): skipped, no mediapipe environment\n")
+        (results / f"legibility_fine{'' if placement == 4 else f'_p{placement}'}.md").write_text(
+            "legibility (fine): skipped, no mediapipe environment\n")
         return None
     conds = [(f"{name}|{dy:+.1f}|{dp:+.1f}", yaw + dy, pitch + dp, key, expo)
              for name, yaw, pitch, key, expo in CONDITIONS for dy, dp in FINE_OFFSETS]
@@ -197,7 +199,8 @@ def legibility_fine(results: pathlib.Path, placement: int = 4) -> dict | None:
             table[it["condition"].split("|")[0]][it["shape"]] += 1
     n = len(FINE_OFFSETS)
     total = sum(sum(v.values()) for v in table.values())
-    with open(results / "legibility_fine.md", "w") as f:
+    stem = "legibility_fine" if placement == 4 else f"legibility_fine_p{placement}"
+    with open(results / f"{stem}.md", "w") as f:
         f.write(f"# Legibility, fine sweep: the 8 shapes at placement {placement}, each condition and {n} "
                 f"small camera turns (yaw -1.5/0/+1.5 deg x pitch -1/0/+1 deg)\n\n")
         f.write("Keys read right out of " + str(n) + " views.\n\n| condition | " +
@@ -208,7 +211,7 @@ def legibility_fine(results: pathlib.Path, placement: int = 4) -> dict | None:
         f.write(f"| **all** | " + " | ".join(str(sum(table[c][s] for c in table)) for s in range(1, 9)) +
                 f" | **{total}/{len(items)}** |\n")
     res = {"placement": placement, "offsets": FINE_OFFSETS, "right": table, "total": total, "views": len(items)}
-    json.dump(res, open(results / "legibility_fine.json", "w"), indent=1)
+    json.dump(res, open(results / f"{stem}.json", "w"), indent=1)
     return res
 
 
@@ -325,7 +328,7 @@ def _report(rows, results: pathlib.Path, conditions) -> dict:
     return out
 
 
-def main(results_dir: pathlib.Path, parts=("speed", "legibility")) -> None:
+def main(results_dir: pathlib.Path, parts=("speed", "legibility"), fine_placement: int = 4) -> None:
     """``make bench``: speed and the main legibility sweep (``--fine`` adds the fine sweep, ~8 min)."""
     results = pathlib.Path(results_dir) / "render"
     results.mkdir(parents=True, exist_ok=True)
@@ -339,9 +342,9 @@ def main(results_dir: pathlib.Path, parts=("speed", "legibility")) -> None:
         t = leg["total"]
         print(f"legibility: shape {t['shape_ok']}/{t['keys']}, placement {t['placement_ok']}/{t['keys']}, "
               f"key {t['key_ok']}/{t['keys']}")
-    fine = legibility_fine(results) if "fine" in parts else None
+    fine = legibility_fine(results, fine_placement) if "fine" in parts else None
     if fine is not None:
-        print(f"legibility, fine sweep at the cheek: {fine['total']}/{fine['views']} keys right")
+        print(f"legibility, fine sweep at placement {fine_placement}: {fine['total']}/{fine['views']} keys right")
 
 
 if __name__ == "__main__":
@@ -351,6 +354,9 @@ if __name__ == "__main__":
     ap.add_argument("--speed", action="store_true", help="only the speed measurement")
     ap.add_argument("--fine", action="store_true",
                     help="the fine legibility sweep: the cheek's 8 keys under 9 small camera turns per condition")
+    ap.add_argument("--placement", type=int, default=4, choices=range(1, 6),
+                    help="the placement of the fine sweep (default 4, the cheek; others write "
+                         "legibility_fine_p<N>.md/.json)")
     a = ap.parse_args()
     chosen = tuple(n for n in ("speed", "legibility", "fine") if getattr(a, n)) or ("speed", "legibility")
-    main(ROOT / "bench" / "results", chosen)
+    main(ROOT / "bench" / "results", chosen, a.placement)
