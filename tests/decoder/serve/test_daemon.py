@@ -241,7 +241,10 @@ def test_1_the_keys_out_are_the_encoders_and_the_programme_comes_out_cued(progra
             == n_in else None
     m = _wait(drained, 20)
     assert m, "pictures decoded but neither written nor counted late"
-    assert _metric(m, 'cuecast_packets_total{layer="K",outcome="good"}') >= 5
+    # K packets counted as they came: received whole, or restored by the FEC (a loaded machine may drop a
+    # few audio blocks, and the parity puts them back)
+    assert _metric(m, 'cuecast_packets_total{layer="K",outcome="good"}') \
+        + _metric(m, 'cuecast_packets_total{layer="K",outcome="repaired"}') >= 5
     assert _metric(m, "cuecast_overlay_frames_rendered_total") > 0
     # the video carrier brings the P layer: the cuer is drawn from it (K resynthesis only where P is missing)
     assert _metric(m, 'cuecast_p_windows_total{outcome="decoded"}') >= 10
