@@ -94,15 +94,19 @@ def parse_input(url: str) -> tuple[str, object]:
     return "file", path
 
 
+def _udp_address(u, url: str, what: str) -> tuple[str, int]:
+    if not u.hostname or not u.port:
+        raise InputError(f"--{what} {url}: give udp://HOST:PORT")
+    return u.hostname, u.port
+
+
 def parse_output(url: str) -> tuple[str, object]:
     """("udp", (host, port)) | ("hls", folder) | ("none", None)."""
     if url in ("", "none"):
         return "none", None
     u = urlsplit(url)
     if u.scheme == "udp":
-        if not u.hostname or not u.port:
-            raise InputError(f"--output {url}: give udp://HOST:PORT")
-        return "udp", (u.hostname, u.port)
+        return "udp", _udp_address(u, url, "output")
     if u.scheme == "hls" or url.endswith(".m3u8"):
         p = Path(url[4:] if url.startswith("hls:") else url)
         folder = p if not url.endswith(".m3u8") else p.parent
@@ -120,9 +124,7 @@ def parse_sink(url: str, what: str) -> tuple[str, object]:
         return "stdout", None
     u = urlsplit(url)
     if u.scheme == "udp":
-        if not u.hostname or not u.port:
-            raise InputError(f"--{what} {url}: give udp://HOST:PORT")
-        return "udp", (u.hostname, u.port)
+        return "udp", _udp_address(u, url, what)
     p = Path(url)
     if not p.resolve().parent.is_dir():
         raise InputError(f"--{what} {url}: the folder {p.resolve().parent} does not exist")
