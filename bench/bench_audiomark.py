@@ -56,6 +56,7 @@ import numpy as np
 import soundfile as sf
 
 from bench import audiomark_attacks as A
+from bench.tables import md_table, write_csv
 from codec.audiomark import AudioModem, Params
 from codec.audiomark.psycho import nmr, segmental_snr
 
@@ -370,23 +371,6 @@ def capacity(material, params: Params) -> dict:
 
 # ------------------------------------------------------------------ writing
 
-def _md_table(rows: list[dict], cols: list[str]) -> str:
-    out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for r in rows:
-        out.append("| " + " | ".join("" if r.get(c) is None else str(r.get(c)) for c in cols) + " |")
-    return "\n".join(out) + "\n"
-
-
-def _csv(path: pathlib.Path, rows: list[dict]) -> None:
-    if not rows:
-        return
-    cols = list(dict.fromkeys(k for r in rows for k in r))
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, cols)
-        w.writeheader()
-        w.writerows(rows)
-
-
 def _num(v: str):
     """A CSV cell back to a number where it is one."""
     if v == "":
@@ -437,8 +421,8 @@ def main(results_dir: pathlib.Path) -> None:
             json.dump(cap, f, indent=1)
         lines = ["# Audio mark: capacity profile (default point)\n",
                  f"Mean over the speech-over-music pieces: **{som_bps:.1f} bit/s**.\n",
-                 _md_table([{"piece": k, **{kk: vv for kk, vv in v.items() if kk != 'per_second_bps'}}
-                            for k, v in cap.items()], ["piece", "mean_bps", "usable", "frames", "zero_stretches_ms"])]
+                 md_table([{"piece": k, **{kk: vv for kk, vv in v.items() if kk != 'per_second_bps'}}
+                           for k, v in cap.items()], ["piece", "mean_bps", "usable", "frames", "zero_stretches_ms"]) + "\n"]
         (results_dir / "audiomark_capacity.md").write_text("\n".join(lines))
         try:
             import matplotlib
@@ -472,13 +456,13 @@ def main(results_dir: pathlib.Path) -> None:
             order = list(POINTS)
             trade = sorted(earlier + rows, key=lambda r: order.index(r["point"]) if r["point"] in order else 99)
             summary["tradeoff"] = trade
-            _csv(results_dir / "audiomark_tradeoff.csv", trade)
+            write_csv(results_dir / "audiomark_tradeoff.csv", trade)
             (results_dir / "audiomark_tradeoff.md").write_text(
                 "# Audio mark: masking against robustness\n\nSpeech over music, 4 pieces x 45 s, random payloads in "
                 "every usable frame (beacons in the others). masked: share of long (1024) band-frames where the mark "
                 "is under the host's model-2 threshold (mean and worst piece), short: 256 blocks. Targets: masked "
                 ">= 99 %, loss <= 1 % after each single attack, <= 5 % after the tandem, >= 200 bit/s. "
-                "`python -m bench audiomark`.\n\n" + _md_table(trade, tcols))
+                "`python -m bench audiomark`.\n\n" + md_table(trade, tcols) + "\n")
             _dump(results_dir, summary)
 
         tradeoff(material, points, attacks, som, write)
@@ -511,7 +495,7 @@ def main(results_dir: pathlib.Path) -> None:
         for name in ("speech-silence", "music-ambient", "music-rock"):
             for r in robustness(material, "default", POINTS["default"], side, [name]):
                 rob_other.append({"piece": name, **r})
-        _csv(results_dir / "audiomark_robustness.csv", rob + rob_other)
+        write_csv(results_dir / "audiomark_robustness.csv", rob + rob_other)
         with open(results_dir / "audiomark_robustness.json", "w") as f:
             json.dump({"speech_over_music": rob, "other": rob_other}, f, indent=1)
         cols = ["point", "attack", "payload_bps_embedded", "payload_bps_delivered", "frame_loss_pct",
@@ -519,8 +503,8 @@ def main(results_dir: pathlib.Path) -> None:
         md = ["# Audio mark: robustness matrix\n",
               f"Speech over music, {len(som)} pieces x {SOM_MS // 1000} s, random payloads in every usable frame; "
               "HE-AAC is absent (this ffmpeg has no libfdk_aac). `python -m bench audiomark`.\n",
-              _md_table(rob, cols), "\n## Other material (default point)\n",
-              _md_table(rob_other, ["piece"] + cols)]
+              md_table(rob, cols) + "\n", "\n## Other material (default point)\n",
+              md_table(rob_other, ["piece"] + cols) + "\n"]
         (results_dir / "audiomark_robustness.md").write_text("\n".join(md))
         summary["robustness"] = rob
         summary["robustness_other"] = rob_other
@@ -547,7 +531,7 @@ def main(results_dir: pathlib.Path) -> None:
         qual = []
         for p in os.environ.get("CUECAST_BENCH_AUDIOMARK_QUALITY_POINTS", "default,margin12").split(","):
             qual += quality(material, p, POINTS[p], som + ["speech-silence", "music-ambient", "music-rock"])
-        _csv(results_dir / "audiomark_quality.csv", qual)
+        write_csv(results_dir / "audiomark_quality.csv", qual)
         qcols = ["point", "piece", "visqol_mark", "visqol_aac128", "mark_masked_model2_pct",
                  "mark_masked_short_model2_pct", "mark_p99_nmr_model2_db", "aac128_masked_model2_pct",
                  "aac128_masked_short_model2_pct", "aac96_masked_model2_pct",
@@ -556,7 +540,7 @@ def main(results_dir: pathlib.Path) -> None:
         (results_dir / "audiomark_quality.md").write_text(
             "# Audio mark: quality\n\nViSQOL audio mode on 10 s excerpts (5-15 s); NMR: share of band-frames "
             "(25 critical bands x frames where the host is not silent) with the mark below the masking threshold, "
-            "long (1024) and short (256) blocks; the same for AAC 128k's coding noise.\n\n" + _md_table(qual, qcols))
+            "long (1024) and short (256) blocks; the same for AAC 128k's coding noise.\n\n" + md_table(qual, qcols) + "\n")
         summary["quality"] = qual
         _dump(results_dir, summary)
 
@@ -567,9 +551,9 @@ def main(results_dir: pathlib.Path) -> None:
             "# Audio mark: lock time from an arbitrary start\n\nTime from the start of a 6 s excerpt at a random "
             "position (speech over music, default point) to the end of the first frame decoded (a beacon or a data "
             "frame: the receiver is locked), and to the end of the first frame that carries payload.\n\n"
-            + _md_table([{"signal": k, **v} for k, v in lock.items()],
-                        ["signal", "starts", "no_lock_in_6s", "median_s", "p95_s", "max_s", "within_2s_pct",
-                         "first_data_median_s", "first_data_max_s", "first_data_within_2s_pct"]))
+            + md_table([{"signal": k, **v} for k, v in lock.items()],
+                       ["signal", "starts", "no_lock_in_6s", "median_s", "p95_s", "max_s", "within_2s_pct",
+                        "first_data_median_s", "first_data_max_s", "first_data_within_2s_pct"]) + "\n")
 
     if "speed" in parts:
         sp = [{"point": p, **speed(material, POINTS[p], "som-pop")} for p in ("default", "margin12")]
@@ -578,12 +562,12 @@ def main(results_dir: pathlib.Path) -> None:
         (results_dir / "audiomark_speed.md").write_text(
             "# Audio mark: speed (one process, CPU time)\n\nEmbedding includes the capacity analysis "
             "(`capacity()` then `embed_frames()`, as the encoder runs them); margin12 is the model-2-capped mark "
-            "(the caps cost most of its time).\n\n" + _md_table(sp, list(sp[0])))
+            "(the caps cost most of its time).\n\n" + md_table(sp, list(sp[0])) + "\n")
 
     if "false" in parts:
         fp = false_packets(material, POINTS["default"], hours)
         summary["false_packets"] = fp
         (results_dir / "audiomark_false.md").write_text(
-            "# Audio mark: false packets\n\n" + _md_table([fp], list(fp)))
+            "# Audio mark: false packets\n\n" + md_table([fp], list(fp)) + "\n")
         _dump(results_dir, summary)
     print(f"audiomark bench done in {time.monotonic() - t0:.0f} s", flush=True)

@@ -22,7 +22,6 @@ mainjob_roundtrip.png, and mainjob_frame.png (a frame of a cued programme).
 
 from __future__ import annotations
 
-import csv
 import difflib
 import json
 import os
@@ -33,6 +32,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from bench.tables import md_table, write_csv
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
@@ -199,13 +200,6 @@ def speed(material, work: Path, minutes: int) -> dict:
     return res
 
 
-def _md(rows: list[dict], cols: list[str]) -> str:
-    out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for r in rows:
-        out.append("| " + " | ".join(str(r.get(c, "")) for c in cols) + " |")
-    return "\n".join(out) + "\n"
-
-
 def _plot(rows: list[dict], path: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
@@ -255,11 +249,8 @@ def main(results_dir: Path) -> None:
             "# Main job: round trip through AAC 128 kbit/s + H.264 2 Mbit/s\n\n"
             f"Samples at {size[0]}x{size[1]}. `audio,video`: both carriers, the whole file transcoded; "
             "`audio`: the audio carrier alone, audio transcoded, picture copied, cuer resynthesized from K.\n\n"
-            + _md(rows, cols) + "\nCommand: `.venv/bin/python -m bench mainjob`\n")
-        with open(results_dir / "mainjob_roundtrip.csv", "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
+            + md_table(rows, cols) + "\n\nCommand: `.venv/bin/python -m bench mainjob`\n")
+        write_csv(results_dir / "mainjob_roundtrip.csv", rows)
         _plot(rows, results_dir / "mainjob_roundtrip.png")
         cued = work / "journal.audio+video.cued.mp4"
         if cued.is_file():

@@ -8,7 +8,6 @@ figures into docs/ (docs/models.md shows them).
 
 from __future__ import annotations
 
-import csv
 import json
 import pathlib
 import shutil
@@ -16,6 +15,8 @@ import tempfile
 import time
 
 import numpy as np
+
+from bench.tables import write_csv
 
 DOCS = pathlib.Path(__file__).resolve().parent.parent / "docs"
 
@@ -167,10 +168,7 @@ def main(results_dir: pathlib.Path) -> None:
         res["onnx_max_diff_mm"] = onnx_export.max_difference_mm(M, pathlib.Path(td) / "m.onnx", M.fit(sample))
     res["seconds"] = time.monotonic() - t0
     (out / "models_eval.json").write_text(json.dumps(res, indent=1))
-    with open(out / "per_sentence.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(res["per_sentence"][0]))
-        w.writeheader()
-        w.writerows(res["per_sentence"])
+    write_csv(out / "per_sentence.csv", res["per_sentence"])
     cov = sentence_coverage()
     cov["transcriptions"] = transcription_check()
     (out / "coverage.json").write_text(json.dumps(cov, indent=1, ensure_ascii=False))

@@ -26,7 +26,6 @@ Writes mux.md, mux.csv, mux.json and mux.png under the results folder.
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 import resource
@@ -36,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bench.tables import write_csv
 from codec.media import run_ffmpeg
 from codec.probe import audio_blocks, probe
 from cuecast.material.programmes import encode_programme
@@ -135,10 +135,7 @@ def main(results_dir: Path) -> None:
               "fps_cpu": round(d * FPS / c, 1) if s.startswith("composite") else None}
              for s, k, d, w, c in rows]
     (results_dir / "mux.json").write_text(json.dumps({"minutes": minutes, "rows": table}, indent=1) + "\n")
-    with open(results_dir / "mux.csv", "w", newline="") as f:
-        wr = csv.DictWriter(f, fieldnames=list(table[0]))
-        wr.writeheader()
-        wr.writerows(table)
+    write_csv(results_dir / "mux.csv", table)
     md = [f"# Media plumbing speed ({minutes} min programme; composite on 60 s)", "",
           "| step | container | programme (s) | wall (s) | CPU (s) | × real time (wall) | × real time (CPU) "
           "| fps (wall) | fps (CPU) |",

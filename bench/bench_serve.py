@@ -16,7 +16,6 @@ histogram buckets (25 ms wide around the 300 ms delay); the maximum is exact.
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 import socket
@@ -25,6 +24,8 @@ import sys
 import time
 import urllib.request
 from pathlib import Path
+
+from bench.tables import write_csv
 
 
 def _port(kind=socket.SOCK_STREAM) -> int:
@@ -218,10 +219,7 @@ def main(results_dir: Path) -> None:
         raise RuntimeError("no sample taken")
     cols = [k for k in rows[-1] if not k.startswith("_")] + ["mean_latency_ms"]
     cols = list(dict.fromkeys(cols))
-    with open(results_dir / "serve_soak.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
-        w.writeheader()
-        w.writerows(rows)
+    write_csv(results_dir / "serve_soak.csv", rows, cols)
     last = rows[-1]
     # after the warm-up (models, renderer, first loops): the first sample past 120 s or 10 % of the run
     warm = next((r for r in rows if r["t_s"] >= max(120.0, 0.1 * last["t_s"])), rows[len(rows) // 2])

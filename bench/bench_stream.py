@@ -10,7 +10,6 @@ stream_k_rate.png, stream_loss.png, stream_live.png.
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 import pathlib
@@ -21,6 +20,7 @@ import tracemalloc
 
 import numpy as np
 
+from bench.tables import cell, md_table, write_csv
 from codec import chart
 from codec.stream import corpus, fuzz, klayer, packet, reassembly, scheduler
 from cuecast.material.programmes import srt_time
@@ -496,7 +496,7 @@ def live_section(results_dir: pathlib.Path, plt=None) -> tuple[list[str], dict]:
     res = {"modem_commit": modem, "programme_s": round(dur, 1), "syllables_per_s": round(corpus.syllables_per_second(sc), 2),
            "audio_capacity": a_info, "lock_model": {"eps_ms": LOCK_EPS_MS, "miss": LOCK_MISS},
            "lock_measured": lock_meas, "lock_quantiles": lock_q, "rows": rows, "seconds": round(time.monotonic() - t0, 1)}
-    _write_csv(results_dir / "stream_live.csv", rows)
+    write_csv(results_dir / "stream_live.csv", rows)
     (results_dir / "stream_live.json").write_text(json.dumps(res, indent=1), encoding="utf-8")
     md = live_markdown(res)
     (results_dir / "stream_live.md").write_text("\n".join(md) + "\n", encoding="utf-8")
@@ -534,17 +534,17 @@ def live_markdown(res: dict) -> list[str]:
           "it. It cues from the first K window it holds whole (at max(arrival, window time), before the "
           "window's end). 'Speech missed' counts speech only (a wait across a pause is not missed cueing); "
           "'wait' is wall clock. 'Stream' columns start at the lock (the stream's part alone).", ""]
-    md += _md_table(rows, ["carrier", "setting", "bit_s", "load_pct", "lock_mean_s", "lock_p95_s",
-                           "speech_missed_mean_s", "speech_missed_p95_s", "speech_missed_max_s",
-                           "stream_speech_missed_mean_s", "stream_speech_missed_p95_s",
-                           "stream_speech_missed_max_s", "wait_mean_s", "wait_p95_s", "stream_wait_mean_s"])
+    md.append(md_table(rows, ["carrier", "setting", "bit_s", "load_pct", "lock_mean_s", "lock_p95_s",
+                              "speech_missed_mean_s", "speech_missed_p95_s", "speech_missed_max_s",
+                              "stream_speech_missed_mean_s", "stream_speech_missed_p95_s",
+                              "stream_speech_missed_max_s", "wait_mean_s", "wait_p95_s", "stream_wait_mean_s"], fmt=_cell))
     lq = res.get("lock_quantiles") or []
     md += ["", "The same joins with the lock drawn from the modem's measured lock instead (quantile function "
            "through " + ", ".join(f"({u:g}, {v:.2f} s)" for u, v in lq) + "; the decoder starts from the usable "
            "frame ending nearest that moment, heard whole):", ""]
-    md += _md_table([r for r in rows if "mlock_lock_mean_s" in r],
-                    ["carrier", "setting", "mlock_lock_mean_s", "mlock_lock_p95_s", "mlock_lock_max_s",
-                     "mlock_speech_missed_mean_s", "mlock_speech_missed_p95_s", "mlock_speech_missed_max_s"])
+    md.append(md_table([r for r in rows if "mlock_lock_mean_s" in r],
+                       ["carrier", "setting", "mlock_lock_mean_s", "mlock_lock_p95_s", "mlock_lock_max_s",
+                        "mlock_speech_missed_mean_s", "mlock_speech_missed_p95_s", "mlock_speech_missed_max_s"], fmt=_cell))
     md += ["", "Loss on the same placements, live: 5 % of packets dropped at random, or every frame a 300 ms "
            "burst overlaps (one burst per 10 s on average; a packet is lost with any of its frames); "
            f"sums over {3 if QUICK else 5} seeds. 'restored' = K windows whose first copy was lost and that the "
@@ -558,27 +558,14 @@ def live_markdown(res: dict) -> list[str]:
                           "restored": r[f"{mode}_restored"], "restored_in_time": r[f"{mode}_restored_in_time"],
                           "in_time_pct": r[f"{mode}_in_time_pct"], "lost_pct": r[f"{mode}_lost_pct"],
                           "uncued_live_pct": r[f"{mode}_uncued_pct"]})
-    md += _md_table(lrows, ["carrier", "setting", "condition", "data_packets", "dropped", "restored",
-                            "restored_in_time", "in_time_pct", "lost_pct", "uncued_live_pct"])
+    md.append(md_table(lrows, ["carrier", "setting", "condition", "data_packets", "dropped", "restored",
+                               "restored_in_time", "in_time_pct", "lost_pct", "uncued_live_pct"], fmt=_cell))
     md += ["", "Plot: `stream_live.png`; every figure: `stream_live.csv`, `stream_live.json`.", ""]
     return md
 
 
-def _write_csv(path: pathlib.Path, rows: list[dict]) -> None:
-    if not rows:
-        return
-    with open(path, "w", newline="", encoding="utf-8") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-
-
-def _md_table(rows: list[dict], cols: list[str]) -> list[str]:
-    def fmt(v):
-        return f"{v:.1f}" if isinstance(v, float) else str(v)
-    out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    out += ["| " + " | ".join(fmt(r.get(c, "")) for c in cols) + " |" for r in rows]
-    return out
+def _cell(v) -> str:
+    return f"{v:.1f}" if isinstance(v, float) else cell(v)
 
 
 def main(results_dir: pathlib.Path) -> None:
@@ -620,12 +607,12 @@ def main(results_dir: pathlib.Path) -> None:
         log(f"K {name}: {r['k_bits_per_s']:.1f} bit/s at {r['syllables_per_s']:.2f} syl/s, "
             f"exact {r['exact_keys'] and r['exact_phonemes']}, max time error {r['max_time_error_ms']} ms")
     res["k_layer"] = krows
-    _write_csv(results_dir / "stream_k.csv", krows)
+    write_csv(results_dir / "stream_k.csv", krows)
     md += ["## K layer: bit rate and round trip", "",
            "Payload bits of the K packets over programme time (pauses and gaps included); "
            "round trip score -> packets -> score.", ""]
-    md += _md_table(krows, ["material", "seconds", "syllables_per_s", "k_bits_per_s", "bits_per_syllable",
-                            "exact_keys", "exact_phonemes", "max_time_error_ms", "encode_x_realtime"])
+    md.append(md_table(krows, ["material", "seconds", "syllables_per_s", "k_bits_per_s", "bits_per_syllable",
+                               "exact_keys", "exact_phonemes", "max_time_error_ms", "encode_x_realtime"], fmt=_cell))
     md.append("")
 
     # rate against syllable rate
@@ -685,19 +672,19 @@ def main(results_dir: pathlib.Path) -> None:
                     f"{row['residual_loss_pct']:.2f} %, repaired {row['repaired']} ({row['repaired_in_time']} in time)")
     res["on_air"] = air
     res["loss"] = lrows
-    _write_csv(results_dir / "stream_air.csv", air)
-    _write_csv(results_dir / "stream_loss.csv", lrows)
+    write_csv(results_dir / "stream_air.csv", air)
+    write_csv(results_dir / "stream_loss.csv", lrows)
     md += ["## On air (first 15 min of the generated subtitles)", "",
            "Packets: 7 bytes of header and CRC each; parity packets carry RS parity over each FEC group; "
            "the MAC (BLAKE2b, 8-byte tag) rides in the parity packets (in a MAC packet without FEC).", ""]
-    md += _md_table(air, ["fec", "k_packets_bit_s", "parity_bit_s", "total_bit_s", "mac_extra_bit_s",
-                          "late_packets_audio"])
+    md.append(md_table(air, ["fec", "k_packets_bit_s", "parity_bit_s", "total_bit_s", "mac_extra_bit_s",
+                             "late_packets_audio"], fmt=_cell))
     md += ["", "## Packet loss and bursts", "",
            "Data packets dropped (random, or every packet a 300 ms burst overlaps on the carrier), what the "
            "FEC restored (and how many before their window's time), and what was lost and reported. "
            f"Sums over {3 if QUICK else 5} seeds.", ""]
-    md += _md_table(lrows, ["fec", "carrier", "condition", "data_packets", "dropped_pct", "repaired",
-                            "repaired_in_time", "lost", "residual_loss_pct"])
+    md.append(md_table(lrows, ["fec", "carrier", "condition", "data_packets", "dropped_pct", "repaired",
+                               "repaired_in_time", "lost", "residual_loss_pct"], fmt=_cell))
     md.append("")
     fig, ax = plt.subplots(figsize=(7, 4))
     labels = [f"{r['fec']}\n{r['carrier'].split()[0]}, {r['condition'].split(',')[0]}" for r in lrows]
@@ -725,14 +712,14 @@ def main(results_dir: pathlib.Path) -> None:
                       "speech_missed_p95_ms": j.speech_missed_p95_ms,
                       "speech_missed_max_ms": j.speech_missed_max_ms, "joins": j.n})
     res["join"] = jrows
-    _write_csv(results_dir / "stream_join.csv", jrows)
+    write_csv(results_dir / "stream_join.csv", jrows)
     md += ["## Joining mid-stream", "",
            f"Default settings (window {klayer.DEFAULT_WINDOW_MS} ms, look-ahead 1000 ms, FEC 8+2) on a "
            "constant-rate carrier, no modem lock (the slotted carriers with the lock: next section). A decoder "
            "joins at a random moment of speech and cues from the first window it receives whole; "
            "'speech missed' is the speech time until then (pauses not counted).", ""]
-    md += _md_table(jrows, ["carrier_bit_s", "wait_mean_ms", "wait_p95_ms", "speech_missed_mean_ms",
-                            "speech_missed_p95_ms", "speech_missed_max_ms"])
+    md.append(md_table(jrows, ["carrier_bit_s", "wait_mean_ms", "wait_p95_ms", "speech_missed_mean_ms",
+                               "speech_missed_p95_ms", "speech_missed_max_ms"], fmt=_cell))
     md.append("")
 
     # --- the live decoder on slotted carriers (real audio capacity profile, modem lock)

@@ -19,7 +19,6 @@ Writes under results_dir: stream_p.md, stream_p.csv, stream_p.png.
 
 from __future__ import annotations
 
-import csv
 import os
 import pathlib
 import tempfile
@@ -28,6 +27,7 @@ import types
 
 import numpy as np
 
+from bench.tables import cell, md_table, write_csv
 from codec.stream import corpus, player
 from cuecast.material.programmes import srt_time
 
@@ -129,21 +129,10 @@ def point(models, rec, name, x, keysets, cfg, dist_frames) -> dict:
             "encode_x_realtime": secs / max(1e-9, t1 - t0), "decode_x_realtime": secs / max(1e-9, t2 - t1)}
 
 
-def _write_csv(path: pathlib.Path, rows: list[dict]) -> None:
-    with open(path, "w", newline="", encoding="utf-8") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-
-
-def _md_table(rows: list[dict], cols: list[str]) -> list[str]:
-    def fmt(v):
-        if isinstance(v, float):
-            return f"{v:.3g}" if abs(v) < 10 else f"{v:.0f}"
-        return str(v)
-    out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    out += ["| " + " | ".join(fmt(r.get(c, "")) for c in cols) + " |" for r in rows]
-    return out
+def _cell(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.3g}" if abs(v) < 10 else f"{v:.0f}"
+    return cell(v)
 
 
 def breaking_point(rows: list[dict], base: dict) -> str:
@@ -202,7 +191,7 @@ def main(results_dir: pathlib.Path) -> None:
             rows.append(r)
             log(f"{name} q {cfg.quality} lambda {cfg.rdo_lambda}: {r['p_bits_per_s']:.0f} bit/s, "
                 f"{r['mean_marker_error_mm']:.3f} mm, shapes {r['shape_acc']}, placements {r['placement_acc']}")
-    _write_csv(results_dir / "stream_p.csv", rows)
+    write_csv(results_dir / "stream_p.csv", rows)
 
     # --- plot
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
@@ -255,7 +244,7 @@ def main(results_dir: pathlib.Path) -> None:
           "rate-distortion search, context-coded coefficients).", ""]
     md += ["## Default operating point", ""]
     defaults = [r for r in rows if r["quality"] == player.DEFAULT_QUALITY and r["search_lambda"] == player.DEFAULT_LAMBDA]
-    md += _md_table(defaults, cols + ["encode_x_realtime", "decode_x_realtime"])
+    md.append(md_table(defaults, cols + ["encode_x_realtime", "decode_x_realtime"], fmt=_cell))
     ok = all(r["p_bits_per_s"] <= TARGET_BPS and r["mean_marker_error_mm"] <= TARGET_MM for r in defaults)
     md += ["", f"Target (at most {TARGET_BPS} bit/s at at most {TARGET_MM} mm on both tracks): "
            f"{'met' if ok else 'NOT met'} (quality {player.DEFAULT_QUALITY}, step "
@@ -268,7 +257,7 @@ def main(results_dir: pathlib.Path) -> None:
                   f"recognition ({BREAK_POINTS:.0f} points below) "
                   + breaking_point([r for r in rows if r["track"] == name and r["search_lambda"] > 0], b) + ".")
     md += ["", "## Every point", ""]
-    md += _md_table(list(bases.values()) + rows, cols)
+    md.append(md_table(list(bases.values()) + rows, cols, fmt=_cell))
     md += ["", "Every point: `stream_p.csv`; plot: `stream_p.png`.", ""]
     (results_dir / "stream_p.md").write_text("\n".join(md) + "\n", encoding="utf-8")
     log(f"wrote {results_dir / 'stream_p.md'}")

@@ -24,13 +24,14 @@ dictionary's dikey counts, the paper's Table III).
 
 from __future__ import annotations
 
-import csv
 import json
 import pathlib
 import shutil
 import time
 
 import numpy as np
+
+from bench.tables import write_csv
 
 DOCS = pathlib.Path(__file__).resolve().parent.parent / "docs"
 N_SENTENCES = 60
@@ -326,10 +327,7 @@ def main(results_dir: pathlib.Path) -> None:
             print(tname, name, json.dumps({k: v for k, v in res[f"{tname}_{name}"].items() if "confusion" not in k}),
                   flush=True)
     (out / "synth.json").write_text(json.dumps(res, indent=1, ensure_ascii=False))
-    with open(out / "per_sentence.csv", "w", newline="", encoding="utf-8") as f:
-        w = csv.DictWriter(f, fieldnames=list(all_rows[0]))
-        w.writeheader()
-        w.writerows(all_rows)
+    write_csv(out / "per_sentence.csv", all_rows)
     (out / "synth.md").write_text(markdown(res, texts, tempo), encoding="utf-8")
     cnt = dic.dikey_counts()
     t3 = ["# Dikeys in the dictionary (the paper's Table III)", "", "Shapes (row: previous, column: next)", "",

@@ -20,6 +20,7 @@ import time
 
 import numpy as np
 
+from bench.tables import md_table, write_csv
 from cuecast.material.timed import Programme, make_programme, onset_errors, score_programme
 
 
@@ -206,18 +207,7 @@ def _decode_cost(work: pathlib.Path, P: Programme) -> float | None:
     return round(cpu * (90 * 60) / (n / P.sample_rate), 1)
 
 
-def _md_table(rows: list[dict]) -> str:
-    if not rows:
-        return ""
-    keys = list(rows[0])
-    out = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
-    for r in rows:
-        out.append("| " + " | ".join("" if r[k] is None else str(r[k]) for k in keys) + " |")
-    return "\n".join(out) + "\n"
-
-
 def main(results_dir: pathlib.Path) -> None:
-    import csv
     import tempfile
     results_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="bench-timing-") as tmp:
@@ -231,14 +221,8 @@ def main(results_dir: pathlib.Path) -> None:
         print(f"  {sp}", flush=True)
     out = {"headline": headline, "conditions": rows, "vad": vrows, "speed": sp}
     (results_dir / "timing.json").write_text(json.dumps(out, indent=1, ensure_ascii=False), encoding="utf-8")
-    with open(results_dir / "timing.csv", "w", newline="", encoding="utf-8") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-    with open(results_dir / "vad.csv", "w", newline="", encoding="utf-8") as f:
-        w = csv.DictWriter(f, fieldnames=list(vrows[0]))
-        w.writeheader()
-        w.writerows(vrows)
+    write_csv(results_dir / "timing.csv", rows)
+    write_csv(results_dir / "vad.csv", vrows)
     a, d = headline["audio"], headline["duration"]
     md = ["# Timing: phoneme-onset error (`make bench`, bench/bench_timing.py)", "",
           f"Pooled: {headline['material']}.", "",
@@ -246,7 +230,7 @@ def main(results_dir: pathlib.Path) -> None:
           f"| audio alignment | {a['n']} | {a['median_ms']:.0f} | {a['p95_ms']:.0f} | {a['within_50ms']:.1%} |",
           f"| duration model alone | {d['n']} | {d['median_ms']:.0f} | {d['p95_ms']:.0f} | {d['within_50ms']:.1%} |",
           "", "Targets: median <= 30 ms, 95th percentile <= 80 ms with audio alignment.", "",
-          "## By condition", "", _md_table(rows),
+          "## By condition", "", md_table(rows) + "\n",
           "## Speed", "",
           f"A {sp['programme_min']}-minute programme ({sp['cues']} cues, {sp['phonemes']} phonemes), "
           f"audio decoded at 16 kHz: front end {sp['frontend_cpu_s']} s + timing {sp['timing_cpu_s']} s "
@@ -260,4 +244,4 @@ def main(results_dir: pathlib.Path) -> None:
     (results_dir / "vad.md").write_text("# Voice activity detectors (bench/bench_timing.py)\n\n"
                                         "Frame error against the phonemes' true extent (10 ms frames, after "
                                         "segmenting), and the alignment error with each detector.\n\n"
-                                        + _md_table(vrows), encoding="utf-8")
+                                        + md_table(vrows) + "\n", encoding="utf-8")

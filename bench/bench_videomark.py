@@ -25,7 +25,6 @@ of 20 s, 26 attacked files, and the hour of unmarked video (≈ 14 min).
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 import pathlib
@@ -34,6 +33,7 @@ import time
 
 import numpy as np
 
+from bench.tables import write_csv
 from codec.media import run_ffmpeg
 from codec.videomark import PAYLOAD_BYTES, VideoModem, embed_file, probe, scan_file, synth
 from codec.videomark.io import read_frames
@@ -151,10 +151,7 @@ def robustness(results: pathlib.Path, work: pathlib.Path) -> list[dict]:
         })
         print(f"  {name}: loss {rows[-1]['loss_pct']} % ({len(got)}/{exp}), wrong {wrong}, wrong key {wk}", flush=True)
     keys = list(rows[0])
-    with open(results / "videomark_robustness.csv", "w", newline="") as f:
-        wr = csv.DictWriter(f, keys)
-        wr.writeheader()
-        wr.writerows(rows)
+    write_csv(results / "videomark_robustness.csv", rows, keys)
     (results / "videomark_robustness.json").write_text(json.dumps(rows, indent=1))
     md = ["# Video carrier: packet loss after the broadcast chain", "",
           f"Generated hard content, {SECONDS} s per source (1080p25 and 720p25 from libx264 at 8 and 5 Mbit/s, "
