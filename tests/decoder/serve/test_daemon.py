@@ -3,7 +3,8 @@ the daemon's output and event stream read back; the input cut for 5 s and resume
 (a restarted sender: a new time base); garbage bytes; an unmarked programme; a reload to another key
 (the marked programme is then "no mark"); SIGTERM.
 
-One daemon for the whole module (a sequence of what a box lives through), about 80 s.
+One daemon for the whole module (a sequence of what a box lives through), about 80 s; then a second
+one on an HTTP input paced like a head-end, writing HLS (about 25 s).
 
 Real-time checks are timed from what the daemon received, not from when the test started a sender:
 every sender goes through a UDP relay that notes when its first datagram went on to the daemon. Other
@@ -407,3 +408,80 @@ def test_a_taken_port_or_a_bad_setting_is_one_line_on_stderr_exit_2(capsys):
     err = capsys.readouterr().err
     assert code == 2 and "loopback" in err and "Traceback" not in err
 
+
+
+class _PacedTS(threading.Thread):
+    """An IPTV head-end on loopback: GET /live.ts streams the programme at its own pace (its bytes over
+    its duration), as a live channel does, then ends the response."""
+
+    def __init__(self, path, seconds: float):
+        from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+        super().__init__(daemon=True)
+        data = path.read_bytes()
+        rate = len(data) / seconds
+
+        class Handler(BaseHTTPRequestHandler):
+            def do_GET(self):
+                if self.path != "/live.ts" or served.is_set():   # one showing: reconnections get nothing
+                    self.send_error(404)
+                    return
+                served.set()
+                self.send_response(200)
+                self.send_header("Content-Type", "video/mp2t")
+                self.end_headers()
+                t0 = time.monotonic()
+                for i in range(0, len(data), 1316 * 8):
+                    time.sleep(max(0.0, t0 + i / rate - time.monotonic()))
+                    try:
+                        self.wfile.write(data[i:i + 1316 * 8])
+                    except OSError:
+                        return
+
+            def log_message(self, *a):
+                pass
+        served = self.served = threading.Event()
+        self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.port = self.httpd.server_address[1]
+
+    def run(self):
+        self.httpd.serve_forever(poll_interval=0.2)
+
+
+def test_6_an_http_input_paced_like_a_head_end_and_an_hls_output(programme, tmp_path):
+    import av
+    src = _PacedTS(programme["ts"], 12.0)
+    src.start()
+    phttp = _free_port(socket.SOCK_STREAM)
+    hls, ev = tmp_path / "hls", tmp_path / "events.jsonl"
+    log = tmp_path / "serve.log"
+    with open(log, "wb") as err:
+        proc = subprocess.Popen([PY, "-m", "cuecast", "serve", "--input", f"http://127.0.0.1:{src.port}/live.ts",
+                                 "--output", f"hls:{hls}", "--http", f"127.0.0.1:{phttp}", "--events", str(ev)],
+                                stdout=subprocess.DEVNULL, stderr=err)
+    try:
+        assert _wait(lambda: src.served.is_set(), 120), "the daemon never asked for the stream"
+        assert _wait(lambda: _overlay_off(ev), 60), "the showing never ended in the event stream"
+        sent = programme["sent"]
+        got = _keys(_events(ev))
+        want = [(k.placement_target_ms, k.shape, k.placement, k.kind) for k in sent.keys]
+        assert [g[1:] for g in got] == [w[1:] for w in want]
+        assert max(abs(g[0] - w[0]) for g, w in zip(got, want)) <= 10
+        assert any(e["event"] == "overlay" and e["shown"] for e in _events(ev))
+        # the HLS folder: a rolling playlist of 2 s segments (6 listed, older ones deleted), playable
+        assert _wait(lambda: (hls / "index.m3u8").exists() and len(list(hls.glob("*.ts"))) >= 3, 20)
+        listed = [x for x in (hls / "index.m3u8").read_text().splitlines() if x.endswith(".ts")]
+        assert 3 <= len(listed) <= 6 and all((hls / x).exists() for x in listed[:-1])
+        with av.open(str(hls / listed[-2])) as c:
+            assert c.streams.video and c.streams.audio
+            frames = [f.to_ndarray(format="rgb24") for f in c.decode(video=0)]
+        assert 40 <= len(frames) <= 60 and frames[0].shape == (240, 320, 3)
+    finally:
+        p = proc
+        p.send_signal(signal.SIGTERM)
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+        src.httpd.shutdown()
+    assert p.returncode == 0, log.read_text()[-2000:]
+    assert "Traceback" not in log.read_text()
