@@ -78,6 +78,7 @@ class EncodeOptions:
     subtitle_stream: int = 0
     vad: str | None = None
     lexicon: object = None
+    subtitle_encoding: str | None = None  # the subtitle file's encoding when detection gets it wrong
     audio_settings: object = None       # encoder.mux.AudioSettings
     video_settings: object = None       # encoder.mux.VideoSettings (e.g. preset="veryfast")
     adapt: bool = True                  # longer K windows / less parity when the audio cannot carry K
@@ -349,7 +350,16 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
     info = probe(src, scan=True)
     a_info = info.audio_stream(options.audio_stream)
     use_video = "video" in options.carriers
-    v_info = info.video_stream(options.video_stream) if use_video else None
+    v_info = None
+    if use_video:
+        if not [s for s in info.video if "attached_pic" not in s.disposition]:
+            raise MediaError(f"{src}: has no video track for the video carrier; mark the sound alone "
+                             f"with --carriers audio")
+        v_info = info.video_stream(options.video_stream)
+        if (v_info.width or 0) % 2 or (v_info.height or 0) % 2:
+            raise MediaError(f"{src}: its picture is {v_info.width}x{v_info.height}; the video carrier needs an "
+                             f"even width and height — mark the sound alone with --carriers audio (the picture "
+                             f"is then copied untouched), or scale the picture to an even size first")
     if src.resolve() == out.resolve():
         raise MediaError(f"{out}: is the input itself; cuecast never modifies its input — write to another file")
     if not a_info.sample_rate or a_info.sample_rate < 32000:
@@ -372,15 +382,19 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
             if not subs_path.is_file():
                 raise InputError(f"{subs}: no such subtitle file; give an SRT or WebVTT file")
         from encoder import frontend
-        analysis = frontend.analyze_subtitles(str(subs_path), options.lexicon)
+        analysis = frontend.analyze_subtitles(str(subs_path), options.lexicon,
+                                              encoding=options.subtitle_encoding)
+        # what was repaired or skipped in the subtitles, named as the user knows them
+        warnings = [w.replace(str(subs_path), subs_name) for w in analysis.warnings]
         audio16, sr16 = timing.load_audio(str(src), options.audio_stream)
         n_cues = len(analysis.cues)
         score, trep = timing.score_analysis(analysis, audio16, sr16, options.timing, options.vad,
                                             progress=lambda k: say("timing cues", k, n_cues))
         del audio16
-    score = replace(score, duration_ms=max(score.duration_ms, dur_ms))
     if not score.keys:
         raise InputError(f"{subs_name}: no French words to cue in these subtitles")
+    warnings += timing.past_the_end(score, dur_ms, subs_name)
+    score = replace(score, duration_ms=max(score.duration_ms, dur_ms))
     times["score"] = time.monotonic() - t
 
     cfg = options.stream
@@ -510,10 +524,11 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
         "windows_undelivered_ms": [a for a, _ in bad_spans],
         "windows_late_ms": [a for a, _ in late_spans],
         "mux": rep.to_json(),
+        "warnings": warnings,
         "seconds": {k: round(v, 3) for k, v in times.items()},
         "x_realtime": round(total_s / times["total"], 2) if times["total"] > 0 else None,
     }
-    if bad_spans and not use_video:
+    if any(a < dur_ms for a, _ in bad_spans) and not use_video:
         report["advice"] = ("the audio carrier could not deliver every K window in time; "
                             "add the video carrier (--carriers audio,video), which carries K again")
     return report, score

@@ -36,6 +36,8 @@ from . import durations
 
 #: the shortest phoneme the stage writes (ms)
 MIN_PHONEME_MS = 1
+#: a cue may end this much after the programme without a warning (a last cue left on screen)
+PAST_END_SLACK_MS = 1000
 
 
 @dataclass
@@ -187,6 +189,35 @@ def _score(analysis, audio, sample_rate, timing, vad_backend, progress) -> tuple
         ends.append(prog.duration_ms)
     score.duration_ms = max(ends, default=0)
     return score, report
+
+
+def past_the_end(score: Score, duration_ms: int, name: str) -> list[str]:
+    """Warnings for the cues of speech the programme never reaches: starting at or after its end
+    (nothing of them is seen) or running past it (their last words are cut).
+
+    Raises InputError when not one cue of speech starts before the end: the subtitles are not this
+    programme's, or their times carry an offset (broadcast timecode from 10:00:00).
+    """
+    from codec.errors import InputError
+    from .subtitles import fmt_ms
+    speech = [c for c in score.cues if c.text.strip()]
+    after = [c for c in speech if c.start_ms >= duration_ms]
+    if speech and len(after) == len(speech):
+        raise InputError(f"{name}: every cue starts after the end of the programme ({fmt_ms(duration_ms)}); "
+                         f"the first at {fmt_ms(after[0].start_ms)}: these subtitles are another programme's, "
+                         f"or their times are offset (a timecode from 10:00:00?) — shift them to the "
+                         f"programme's time")
+    out = []
+    if after:
+        shown = ", ".join(str(c.index) for c in after[:8]) + (" ..." if len(after) > 8 else "")
+        out.append(f"{name}: {len(after)} cue(s) start after the end of the programme ({fmt_ms(duration_ms)}), "
+                   f"not cued: cue {shown} (from {fmt_ms(after[0].start_ms)}, \"{after[0].text[:40]}\"); "
+                   f"check that the subtitles are this programme's and their times match it")
+    cut = [c for c in speech if c.start_ms < duration_ms and c.end_ms - duration_ms > PAST_END_SLACK_MS]
+    for c in cut:
+        out.append(f"{name}: cue {c.index} ({fmt_ms(c.start_ms)} --> {fmt_ms(c.end_ms)}) runs past the end "
+                   f"of the programme ({fmt_ms(duration_ms)}); its last words may not be cued")
+    return out
 
 
 def _monotonic(times: list[PhonemeTime], floor: int) -> list[PhonemeTime]:

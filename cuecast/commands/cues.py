@@ -45,8 +45,10 @@ def _table(keys) -> list[str]:
 
 
 def _fmt(ms: int) -> str:
-    m, s = divmod(ms // 1000, 60)
-    return f"{m:02d}:{s:02d}.{ms % 1000:03d}"
+    """mm:ss.mmm, with the hours in front from an hour on (h:mm:ss.mmm)."""
+    h, rest = divmod(ms // 1000, 3600)
+    m, s = divmod(rest, 60)
+    return (f"{h}:" if h else "") + f"{m:02d}:{s:02d}.{ms % 1000:03d}"
 
 
 def run(args: argparse.Namespace) -> int:

@@ -49,6 +49,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("programme", metavar="PROGRAMME", help="the programme (MP4, MKV, MPEG-TS, MOV ...)")
     p.add_argument("--subs", metavar="FILE",
                    help="its subtitles (SRT or WebVTT); omit to use the programme's own subtitle track")
+    p.add_argument("--encoding", metavar="NAME",
+                   help="the subtitle file's encoding, when detection gets it wrong (e.g. cp1252)")
     p.add_argument("--subtitle-track", type=int, default=0, metavar="N",
                    help="without --subs: which subtitle track of the programme (default 0, the first)")
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="the marked programme to write")
@@ -93,6 +95,7 @@ def run(args: argparse.Namespace) -> int:
         carriers=carriers, timing=args.timing, key=rng.load_key(args.key),
         stream=StreamConfig(window_ms=args.window_ms, lookahead_ms=args.lookahead_ms, fec_m=args.fec_m),
         adapt=not args.fixed_stream, audio_stream=args.audio_track, subtitle_stream=args.subtitle_track, vad=args.vad,
+        subtitle_encoding=args.encoding,
         video_settings=VideoSettings(preset=args.video_preset) if args.video_preset else None)
     opts.check()
     bar = StageBar(not getattr(args, "quiet", False))
@@ -108,6 +111,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(report)
         return 0
+    for w in report["warnings"]:
+        print(f"warning: {w}", file=sys.stderr)
     a = report["layers"]["audio"]
     print(f"{out}: {report['cues']} cues, {report['speech_keys']} keys; audio carrier "
           f"{a['K']['bits_per_s']:.0f} of {a['capacity_bps']:.0f} bit/s (key layer)"

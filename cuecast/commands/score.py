@@ -17,6 +17,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                      help="the programme's audio (any file ffmpeg reads): align the cues to the speech")
     src.add_argument("--media", metavar="FILE",
                      help="the programme itself (MP4, MKV, TS...): its first audio track is used")
+    p.add_argument("--encoding", metavar="NAME",
+                   help="the subtitle file's encoding, when detection gets it wrong (e.g. cp1252)")
     p.add_argument("--timing", choices=("gibert2005", "attina"), default="gibert2005",
                    help="phasing of the hand against the speech: the paper's Table II (default) "
                         "or Attina's rules")
@@ -40,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     if not os.path.isdir(out_dir):
         raise InputError(f"{args.output}: the folder {out_dir} does not exist")
     quiet = getattr(args, "quiet", False)
-    analysis = frontend.analyze_subtitles(args.subs, args.lexicon)
+    analysis = frontend.analyze_subtitles(args.subs, args.lexicon, encoding=args.encoding)
     audio = sr = None
     if audio_path is not None:
         with Progress(None, f"reading audio of {os.path.basename(audio_path)}", enabled=None if not quiet else False):
@@ -53,6 +55,9 @@ def run(args: argparse.Namespace) -> int:
             bar.update(n - done[0])
             done[0] = n
         score, report = timing.score_analysis(analysis, audio, sr, args.timing, args.vad, tick)
+    warnings = list(analysis.warnings)
+    if audio is not None:
+        warnings += timing.past_the_end(score, len(audio) * 1000 // sr, args.subs)
     try:
         score.save(args.output)
     except OSError as e:
@@ -60,11 +65,11 @@ def run(args: argparse.Namespace) -> int:
     summary = {"output": args.output, "timing": score.timing, "duration_ms": score.duration_ms,
                "phonemes": len(score.phonemes), "keys": sum(k.kind != "rest" for k in score.keys),
                "rest_keys": sum(k.kind == "rest" for k in score.keys), **report.to_json(),
-               "warnings": analysis.warnings}
+               "warnings": warnings}
     if args.json:
         print_json(summary)
         return 0
-    for w in analysis.warnings:
+    for w in warnings:
         print(f"warning: {w}", file=sys.stderr)
     how = (f"{summary['aligned_to_audio']} of {summary['cues']} cues aligned to the audio"
            if audio is not None else f"{summary['cues']} cues timed by the duration model (no audio given)")

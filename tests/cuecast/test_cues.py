@@ -108,3 +108,12 @@ def test_the_bundled_sample_has_the_imperfections_it_is_for():
     assert kinds == {"music", "non-speech"}
     assert any(c.joins_next for c in an.cues)
     assert sum(1 for c in an.cues if c.keys) >= 15
+
+
+def test_the_table_shows_the_hours_of_a_cue_past_the_first_hour(tmp_path, capsys):
+    p = tmp_path / "long.srt"
+    p.write_text("1\n01:59:59,000 --> 02:00:02,500\nBonjour.\n\n2\n00:00:01,000 --> 00:00:02,000\nSalut.\n",
+                 encoding="utf-8")
+    status, out, _ = run(["cues", "--subs", str(p)], capsys)
+    assert status == 0
+    assert "#1  1:59:59.000 → 2:00:02.500" in out and "#2  00:01.000 → 00:02.000" in out

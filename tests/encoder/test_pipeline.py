@@ -200,3 +200,61 @@ def test_a_thin_audio_carrier_gets_longer_windows_and_every_key_on_air():
     assert all(arrived[w.t_ms] is not None for w in pipeline.klayer.split_score(sc, c.window_ms))
     wide = _slots(n)                                                 # a full carrier: the defaults stay
     assert pipeline.fit_k_to_audio(sc, cfg, wide)[0] == cfg
+
+
+def _noise_programme(path, seconds: int = 5, size: str = "160x90", video: bool = True):
+    args = ["-f", "lavfi", "-i", f"anoisesrc=color=pink:amplitude=0.2:duration={seconds}:sample_rate=48000"]
+    if video:
+        args = ["-f", "lavfi", "-i", f"testsrc=size={size}:rate=25:duration={seconds}", *args,
+                "-c:v", "libx264", "-preset", "ultrafast"]
+    _ffmpeg(*args, "-ac", "2", "-c:a", "aac", "-b:a", "128k", "-shortest", str(path))
+    return path
+
+
+def test_encode_reports_skipped_cues_and_cues_after_the_programme_ends(tmp_path):
+    src = _noise_programme(tmp_path / "prog.mp4")
+    subs = tmp_path / "s.srt"
+    subs.write_text(SRT + "2\n00:0x:02,000 --> 00:00:03,000\nCe texte a une heure illisible.\n\n"
+                    "3\n00:00:07,000 --> 00:00:09,000\nAu revoir et à demain.\n", encoding="utf-8")
+    report, _ = pipeline.encode(src, tmp_path / "out.mp4", subs, EncodeOptions(vad="energy"))
+    w = report["warnings"]
+    assert any("cue 2" in x and "illisible" in x for x in w), w          # the file's own defects are told
+    assert any("after the end of the programme" in x and "cue 3" in x and "demain" in x for x in w), w
+
+
+def test_encode_names_the_programme_s_own_subtitle_track_in_its_warnings(tmp_path):
+    src = _noise_programme(tmp_path / "prog.mkv")
+    srt = tmp_path / "in.srt"
+    srt.write_text(SRT + "2\n00:00:02,000 --> 00:00:02,000\nDe rien.\n", encoding="utf-8")
+    with_track = tmp_path / "with-track.mkv"
+    _ffmpeg("-i", str(src), "-i", str(srt), "-map", "0", "-map", "1", "-c", "copy", str(with_track))
+    report, _ = pipeline.encode(with_track, tmp_path / "out.mkv", None, EncodeOptions(vad="energy"))
+    assert report["warnings"] and all(str(with_track) in x and "track.srt" not in x for x in report["warnings"])
+
+
+def test_encode_refuses_subtitles_that_all_start_after_the_programme(tmp_path):
+    src = _noise_programme(tmp_path / "prog.mp4")
+    subs = tmp_path / "s.srt"
+    subs.write_text("1\n10:00:00,500 --> 10:00:03,500\nBonjour à tous, il fait beau.\n", encoding="utf-8")
+    with pytest.raises(InputError, match=r"every cue starts after the end.*10:00:00"):
+        pipeline.encode(src, tmp_path / "out.mp4", subs, EncodeOptions(vad="energy"))
+    assert set(tmp_path.iterdir()) == {src, subs}
+
+
+def test_encode_reads_the_subtitles_in_the_encoding_given(tmp_path):
+    src = _noise_programme(tmp_path / "prog.m4a", video=False)
+    subs = tmp_path / "s.srt"
+    subs.write_bytes("1\n00:00:00,500 --> 00:00:03,500\nÇa a été déjà.\n".encode("cp1252"))
+    _, score = pipeline.encode(src, tmp_path / "out.m4a", subs, EncodeOptions(vad="energy", subtitle_encoding="cp1252"))
+    assert score.cues[0].text == "Ça a été déjà."
+
+
+@pytest.mark.parametrize("size", ["161x90", None])
+def test_the_video_carrier_refuses_an_odd_picture_or_none_and_says_to_mark_the_sound_alone(tmp_path, size):
+    src = _noise_programme(tmp_path / ("prog.mkv" if size else "prog.m4a"), size=size or "", video=bool(size))
+    subs = tmp_path / "s.srt"
+    subs.write_text(SRT, encoding="utf-8")
+    with pytest.raises(MediaError, match="--carriers audio"):
+        pipeline.encode(src, tmp_path / ("out.mkv" if size else "out.m4a"), subs,
+                        EncodeOptions(carriers=("audio", "video"), vad="energy"))
+    assert set(tmp_path.iterdir()) == {src, subs}

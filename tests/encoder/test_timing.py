@@ -92,3 +92,19 @@ def _t(ms):
     m, ms = divmod(ms, 60000)
     s, ms = divmod(ms, 1000)
     return f"{h:02d}:{m:02d}:{s:02d},{ms:03d}"
+
+
+def test_past_the_end_names_the_cues_the_programme_never_reaches_and_refuses_when_none_is_in_it():
+    from codec.errors import InputError
+    from codec.score import CueInfo, Score
+    from encoder.timing import past_the_end
+    sc = Score(cues=[CueInfo(1, 500, 3000, "Bonjour."), CueInfo(2, 9000, 14000, "Il pleut."),
+                     CueInfo(3, 20000, 22000, "Au revoir."), CueInfo(4, 21000, 22000, "")])
+    w = past_the_end(sc, 11000, "s.srt")
+    assert len(w) == 2
+    assert "cue 3" in w[0] and "Au revoir" in w[0] and "00:00:11,000" in w[0] and "cue 4" not in w[0]
+    assert "cue 2" in w[1] and "runs past the end" in w[1]
+    assert past_the_end(sc, 30000, "s.srt") == []
+    assert past_the_end(Score(cues=[CueInfo(1, 500, 11500, "Bonjour.")]), 11000, "s.srt") == []  # within the slack
+    with pytest.raises(InputError, match="every cue starts after the end"):
+        past_the_end(sc, 400, "s.srt")

@@ -1,0 +1,44 @@
+"""`cuecast encode`: what the subtitles lost is told on stderr; the subtitle encoding can be given."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+
+from codec.media import ffmpeg_exe
+from cuecast.cli import main
+
+
+def _programme(path, seconds: int = 5):
+    subprocess.run([ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y", "-f", "lavfi", "-i",
+                    f"anoisesrc=color=pink:amplitude=0.2:duration={seconds}:sample_rate=48000", "-ac", "2",
+                    "-c:a", "aac", "-b:a", "128k", str(path)], check=True)
+    return path
+
+
+def test_encode_prints_every_subtitle_warning_and_the_cues_after_the_end(tmp_path, capsys):
+    src = _programme(tmp_path / "prog.m4a")
+    subs = tmp_path / "sous-titres.srt"
+    subs.write_bytes("1\n00:00:00,500 --> 00:00:03,000\nÇa a été déjà.\n\n"
+                     "2\n00:0x:03,000 --> 00:00:04,000\nUne heure illisible.\n\n"
+                     "3\n00:00:08,000 --> 00:00:09,000\nAu revoir.\n".encode("cp1252"))
+    assert main(["-q", "encode", str(src), "--subs", str(subs), "-o", str(tmp_path / "out.m4a"),
+                 "--vad", "energy"]) == 0
+    err = capsys.readouterr().err
+    assert "Windows-1252" in err                                   # how the file was read
+    assert "cue 2" in err and "illisible" in err                   # a cue skipped is never silent
+    assert "after the end of the programme" in err and "Au revoir" in err
+    assert "Traceback" not in err
+
+
+def test_encode_takes_the_subtitle_encoding_and_reports_warnings_in_its_json(tmp_path, capsys):
+    src = _programme(tmp_path / "prog.m4a")
+    subs = tmp_path / "s.srt"
+    subs.write_bytes("1\n00:00:00,500 --> 00:00:03,000\nLe cœur a été déjà là.\n".encode("cp1252"))
+    capsys.readouterr()
+    assert main(["-q", "encode", str(src), "--subs", str(subs), "-o", str(tmp_path / "out.m4a"), "--vad", "energy",
+                 "--encoding", "cp1252", "--score", str(tmp_path / "sent.json"), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["warnings"] == []                                # given, not guessed: nothing to warn about
+    sent = json.loads((tmp_path / "sent.json").read_text(encoding="utf-8"))
+    assert sent["cues"][0]["text"] == "Le cœur a été déjà là."
