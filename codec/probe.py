@@ -260,6 +260,9 @@ def _stream_info(s, type_index: int) -> StreamInfo:
     bit_rate = None
     try:
         codec = cc.name if cc is not None else None
+        if codec and kind != "data":
+            # the codec's own name, not its decoder's: "mp3" (not "mp3float"), "av1" (not "libdav1d")
+            codec = getattr(cc.codec, "canonical_name", None) or codec
     except Exception:
         codec = None
     if cc is not None:
@@ -563,7 +566,7 @@ def video_frames(path: str | os.PathLike, stream: int = 0, pix_fmt: str = "rgb24
 AUDIO_ENCODERS = {
     "aac": "aac", "mp2": "mp2", "mp3": "libmp3lame", "ac3": "ac3", "eac3": "eac3",
     "opus": "libopus", "vorbis": "libvorbis", "flac": "flac", "alac": "alac",
-    "pcm_s16le": "pcm_s16le", "pcm_s16be": "pcm_s16be", "pcm_s24le": "pcm_s24le",
+    "pcm_u8": "pcm_u8", "pcm_s16le": "pcm_s16le", "pcm_s16be": "pcm_s16be", "pcm_s24le": "pcm_s24le",
     "pcm_s32le": "pcm_s32le", "pcm_f32le": "pcm_f32le", "pcm_s24be": "pcm_s24be",
     "pcm_bluray": "pcm_bluray", "pcm_dvd": "pcm_dvd", "s302m": "s302m",
 }
@@ -685,11 +688,13 @@ def available_encoders() -> set[str]:
 def encoder_for(s: StreamInfo, wanted: str | None, table: dict[str, str], src: Path) -> str:
     enc = wanted or table.get(s.codec or "")
     if enc is None:
+        other = "-c:a aac" if s.kind == "audio" else "-c:v libx264"
         raise MediaError(f"{src}: its {s.kind} track {s.type_index} is {s.codec}, which cuecast does not know "
-                         f"how to re-encode; choose an encoder (e.g. --audio-codec aac / --video-codec libx264)")
+                         f"how to re-encode; convert that track first (e.g. ffmpeg -i IN -map 0 -c copy {other} OUT)")
     if enc not in available_encoders():
+        other = "-c:a aac" if s.kind == "audio" else "-c:v libx264"
         raise MediaError(f"{src}: the {s.kind} track {s.type_index} needs the encoder {enc}, which this ffmpeg "
-                         f"lacks; choose another codec")
+                         f"lacks; convert that track first (e.g. ffmpeg -i IN -map 0 -c copy {other} OUT)")
     return enc
 
 
@@ -760,13 +765,24 @@ def audio_args(s: StreamInfo, st: AudioSettings, o: int, src: Path) -> list[str]
     return args + list(st.options)
 
 
+def _takes_time_base(enc: str, tb: Fraction) -> bool:
+    """Whether encoder ``enc`` can run on the clock ``tb``: MPEG-1/2 only run on one of their frame
+    rates (1/90000 of MPEG-TS fails to open), MPEG-4 part 2 on a denominator of at most 65535; those
+    keep ffmpeg's own (1/fps: a start then lands on the nearest frame, within half a frame)."""
+    if enc in ("mpeg1video", "mpeg2video"):
+        return False
+    if enc == "mpeg4":
+        return tb.denominator <= 65535
+    return True
+
+
 def video_args(s: StreamInfo, st: VideoSettings, o: int, src: Path) -> list[str]:
     enc = encoder_for(s, st.codec, VIDEO_ENCODERS, src)
     args = [f"-c:{o}", enc]
     br = st.bit_rate or (None if any(enc.startswith(p) for p in NO_BITRATE) else s.bit_rate)
     if br:
         args += [f"-b:{o}", str(int(br)), f"-maxrate:{o}", str(int(br * 3 // 2)), f"-bufsize:{o}", str(int(br * 2))]
-    if s.time_base:
+    if s.time_base and _takes_time_base(enc, s.time_base):
         # the encoder's clock: the container's, not 1/fps, or a start like 1.41 s would round to 1.40
         args += [f"-enc_time_base:{o}", f"{s.time_base.numerator}/{s.time_base.denominator}"]
     pix = st.pix_fmt or s.pix_fmt

@@ -129,3 +129,12 @@ def test_video_frames_come_in_every_layout_with_the_flashes_in_place(programme):
     assert f.shape == (360, 320)
     f = next(video_frames(path, pix_fmt="rgba", size=(160, 120)))
     assert f.shape == (120, 160, 4)
+
+
+def test_a_stream_is_named_by_its_codec_not_by_the_decoder_ffmpeg_picks(tmp_path):
+    import subprocess
+    from codec.media import ffmpeg_exe
+    p = tmp_path / "song.mkv"
+    subprocess.run([ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y", "-f", "lavfi", "-i",
+                    "sine=frequency=440:duration=1:sample_rate=44100", "-c:a", "libmp3lame", str(p)], check=True)
+    assert probe(p).audio_stream(0).codec == "mp3"          # ffmpeg decodes it with "mp3float"

@@ -1,5 +1,6 @@
 """encoder.mux: marked streams re-encoded like the input, everything else copied untouched."""
 
+import subprocess
 from pathlib import Path
 
 import av
@@ -7,6 +8,7 @@ import numpy as np
 import pytest
 
 from codec.errors import MediaError
+from codec.media import ffmpeg_exe
 from codec.probe import probe, read_audio, video_frames
 from cuecast.material.programmes import sync_offsets, sync_programme
 from encoder.mux import AudioSettings, extract_subtitles, write_programme
@@ -202,7 +204,7 @@ def test_both_carriers_at_once_stream_through_without_deadlock(tmp_path):
 
 
 @pytest.mark.parametrize("ext, codec, bitrate", [("mov", "pcm_s16le", None), ("mkv", "ac3", "192k"),
-                                                 ("mkv", "eac3", "224k")])
+                                                 ("mkv", "eac3", "224k"), ("mkv", "libmp3lame", "128k")])
 def test_other_broadcast_codecs_are_written_back_as_they_came(tmp_path, ext, codec, bitrate):
     src = tmp_path / f"prog.{ext}"
     sync_programme(src, duration_ms=4000, audio_codec=codec, audio_bitrate=bitrate, subtitles_track=False)
@@ -214,3 +216,32 @@ def test_other_broadcast_codecs_are_written_back_as_they_came(tmp_path, ext, cod
         assert abs(o.bit_rate - i.bit_rate) <= 0.05 * i.bit_rate
     assert packets(out)[0] == packets(src)[0]
     assert np.max(np.abs(sync_offsets(out) - sync_offsets(src))) < 2.0
+
+
+@pytest.mark.parametrize("codec", ["mpeg2video", "mpeg4"])
+def test_an_mpeg2_or_mpeg4_picture_in_mpeg_ts_is_re_encoded_as_it_came_and_in_sync(tmp_path, codec):
+    # MPEG-TS runs on a 90 kHz clock that the MPEG-1/2 encoder refuses outright (and MPEG-4 part 2
+    # beyond 65535): DVB's own format must still be written back
+    h264 = tmp_path / "prog.ts"
+    sync_programme(h264, duration_ms=4000, subtitles_track=False, second_audio=False)
+    src = tmp_path / f"prog-{codec}.ts"
+    subprocess.run([ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y", "-copyts", "-i", str(h264),
+                    "-map", "0", "-c:v", codec, "-q:v", "3", "-c:a", "copy", "-muxdelay", "0", "-muxpreload", "0",
+                    str(src)], check=True)
+    out = tmp_path / "marked.ts"
+    report = write_programme(src, out, video=(f for f in video_frames(src, pix_fmt="yuv420p")), timeout=120)
+    assert report.video_frames == 100
+    assert probe(out).video_stream(0).codec == codec
+    assert packets(out)[1] == packets(src)[1]
+    # the encoder's clock is then the frame's: a start moves by half a frame (20 ms) at most
+    assert np.max(np.abs(sync_offsets(out) - sync_offsets(src))) <= 20.0
+
+
+def test_an_8_bit_wav_is_written_back_as_8_bit(tmp_path):
+    src = tmp_path / "prog.wav"
+    subprocess.run([ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y", "-f", "lavfi", "-i",
+                    "sine=frequency=440:duration=2:sample_rate=48000", "-c:a", "pcm_u8", str(src)], check=True)
+    out = tmp_path / "marked.wav"
+    write_programme(src, out, audio=read_audio(src).samples * 0.5)
+    i, o = probe(src).audio[0], probe(out).audio[0]
+    assert (o.codec, o.sample_rate, o.channels) == ("pcm_u8", 48000, 1) == (i.codec, i.sample_rate, i.channels)
