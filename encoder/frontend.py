@@ -61,6 +61,11 @@ class _Pending:
     flags: list[dict]
 
 
+def _foreign_words(text: str) -> list[str]:
+    """The words of a text written in another script (Arabic, Chinese...): espeak would spell them out."""
+    return [t for t in _TOKEN.findall(text) if any(c.isalpha() for c in t) and not _LATIN.search(t)]
+
+
 def _pause_of(punct: str) -> str:
     p = punct.strip()
     if not p or set(p) <= set("—–-"):
@@ -80,7 +85,7 @@ def _prepare(text: str) -> list[_Pending]:
         chunk = pieces[k].strip()
         punct = pieces[k + 1] if k + 1 < len(pieces) else ""
         tokens = [t.replace("’", "'").strip("'") for t in _TOKEN.findall(chunk)]
-        foreign = [t for t in tokens if any(c.isalpha() for c in t) and not _LATIN.search(t)]
+        foreign = _foreign_words(chunk)
         tokens = [t for t in tokens if _LATIN.search(t)]
         for t in foreign:  # another script: espeak would spell it out letter by letter
             nflags.append({"word": t, "reason": "foreign-script", "as": ""})
@@ -239,6 +244,10 @@ def analyze_subtitles(path: str, lexicon: "Lexicon | str | None" = None, *,
             if gap <= JOIN_MAX_GAP_MS and (nxt.starts_continued or first[:1].islower()):
                 joins = True
                 gs[-1].pause_after = ""
+        foreign = [t for turn in cl.turns for t in _foreign_words(turn)]
+        if foreign:
+            warnings.append(f"{path}: cue {cue.index} (line {cue.line}): words not in the Latin alphabet are "
+                            f"not cued: \"{' '.join(foreign)[:60]}\"; write them in French if they are said")
         if not cl.turns and not cl.nonspeech and cue.text.strip():
             warnings.append(f"{path}: cue {cue.index} (line {cue.line}): nothing to cue after clean-up "
                             f"(\"{cue.text.strip()[:40]}\")")

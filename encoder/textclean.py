@@ -28,6 +28,7 @@ _SONG = re.compile(r"[♪♫]+[^♪♫]*(?:[♪♫]+|$)")
 # a speaker label at the start of a turn: "JEAN :", "MARIE-CLAIRE:", "L'HOMME :"
 _LABEL = re.compile(r"^\s*([A-ZÀ-Ý][A-ZÀ-Ý0-9'’ .-]{1,30})\s?:\s*(?=\S|$)")
 _DASH = re.compile(r"^\s*[-–—‐](?!\d)\s*")
+_CONTROL = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f-\x9f]")
 ELLIPSIS = ("…", "...")
 #: a cue ends a sentence with one of these
 TERMINAL = tuple(".?!…;:")
@@ -90,6 +91,8 @@ def strip_markup(raw: str) -> tuple[str, list[str]]:
     t = _TAG.sub("", t)
     t = html.unescape(t)
     t = t.replace("\u200e", "").replace("\u200f", "").replace("\ufeff", "").replace("\u00ad", "")
+    # control bytes (a NUL, an escape) left inside a line by a damaged file are not text
+    t = _CONTROL.sub("", t)
     return t, speakers
 
 

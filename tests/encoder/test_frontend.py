@@ -217,3 +217,15 @@ def test_progress_is_reported_while_phonetizing(tmp_path):
     total = sum(len(c.groups) for c in an.cues)
     assert len(seen) >= 3 and seen[-1] == (total, total)
     assert [d for d, _ in seen] == sorted(d for d, _ in seen)
+
+
+def test_a_cue_in_another_script_is_never_dropped_without_a_warning(tmp_path):
+    p = tmp_path / "s.srt"
+    p.write_text("1\n00:00:01,000 --> 00:00:02,000\nمرحبا بكم\n\n"
+                 "2\n00:00:03,000 --> 00:00:04,000\n你好，世界 Bonjour.\n\n"
+                 "3\n00:00:05,000 --> 00:00:06,000\nSuper 😀 !\n", encoding="utf-8")
+    an = analyze_subtitles(str(p))
+    assert [len([k for k in c.keys if k.kind != "rest"]) > 0 for c in an.cues] == [False, True, True]
+    w = [x for x in an.warnings if "Latin alphabet" in x]
+    assert len(w) == 2 and "cue 1 (line 2)" in w[0] and "مرحبا بكم" in w[0]
+    assert "cue 2 (line 6)" in w[1] and "你好 世界" in w[1]              # an emoji is not a word: no warning

@@ -69,3 +69,7 @@ def test_a_shouted_line_is_speech_not_a_description():
     assert clean_cue_text("AU SECOURS !").turns == ["AU SECOURS !"]
     assert clean_cue_text("JE NE SAIS PAS").turns == ["JE NE SAIS PAS"]
     assert clean_cue_text("ARRÊTEZ CE BRUIT !").turns == ["ARRÊTEZ CE BRUIT !"]
+
+
+def test_if_control_bytes_of_a_damaged_file_are_not_left_inside_words():
+    assert clean_cue_text("Bon\x00jour à\x1b tous.").turns == ["Bonjour à tous."]
