@@ -25,6 +25,8 @@ overlapping cues           warning; the earlier cue ends where the next
                            starts (same start: the two are merged)
 cues out of order          warning; sorted by start time
 empty cue                  warning; skipped
+another format             SubtitleError naming it (ASS/SSA, MicroDVD, SCC,
+                           TTML, EBU STL) and how to convert it to SRT
 =========================  ===============================================
 """
 
@@ -250,6 +252,9 @@ def read_subtitles(path: str, *, encoding: str | None = None,
         raise InputError(f"{name}: cannot read the subtitle file ({e.strerror})") from None
     if not data.strip():
         raise SubtitleError(f"{name}: the file is empty: no cues to read")
+    if data[3:6] == b"STL" and data[6:8].isdigit():
+        raise SubtitleError(f"{name}: an EBU STL file (binary broadcast subtitles), not SRT or WebVTT, which "
+                            f"cuecast reads; export the subtitles as SRT from the subtitling software")
     text, _enc, warnings = decode_bytes(data, name, encoding)
     text = _fix_double_utf8(text, name, warnings)
     cues = parse_subtitles(text, name, warnings)
@@ -262,12 +267,36 @@ def parse_subtitles(text: str, name: str, warnings: list[str]) -> list[Cue]:
     lines = text.split("\n")
     vtt = lines[0].strip().startswith("WEBVTT")
     if not any("-->" in ln for ln in lines):
+        other = _other_format(text, name)
+        if other:
+            raise SubtitleError(f"{name}: {other}")
         bad = sum(1 for ch in text[:20000] if unicodedata.category(ch) in ("Cc", "Co", "Cn")
                   and ch not in "\n\t\f")
         what = "binary data" if bad else "no cue timing line (\"00:00:01,000 --> 00:00:02,000\")"
         raise SubtitleError(f"{name}: {what}: not an SRT or WebVTT file")
     raw = _split_cues(lines, name, vtt, warnings)
     return _check(raw, name, warnings)
+
+
+#: subtitle formats that are not read, by how their text begins or looks: (pattern, what it is,
+#: whether ffmpeg converts it)
+_OTHER_FORMATS = (
+    (re.compile(r"^\s*\[Script Info\]", re.I), "an ASS/SSA file", True),
+    (re.compile(r"^\s*\{\d+\}\{\d*\}", re.M), "a MicroDVD file (frame numbers)", False),
+    (re.compile(r"^\s*Scenarist_SCC", re.I), "a Scenarist SCC file (CEA-608 captions)", True),
+    (re.compile(r"<tt[\s>]|<\?xml[^>]*>\s*<tt", re.I), "a TTML/DFXP file", False),
+    (re.compile(r"^\s*<SAMI>", re.I), "a SAMI file", True),
+)
+
+
+def _other_format(text: str, name: str) -> str | None:
+    """What a subtitle file in a format cuecast does not read is, and how to convert it; else None."""
+    head = text[:4000].lstrip("\ufeff")
+    for pattern, what, ffmpeg_reads in _OTHER_FORMATS:
+        if pattern.search(head):
+            how = f"ffmpeg -i {name} out.srt" if ffmpeg_reads else "export it as SRT from the subtitling software"
+            return f"{what}, not SRT or WebVTT, which cuecast reads; convert it to SRT ({how})"
+    return None
 
 
 @dataclass

@@ -218,3 +218,25 @@ def test_if_a_utf8_file_with_windows_1252_lines_is_read_line_by_line(tmp_path):
     cues, warnings = read_subtitles(write(tmp_path, "mixed.srt", data))
     assert texts(cues) == ["Voilà l'été, déjà !", "Où est le garçon ? Ça coûte 5 €.", "Déjà collé."]
     assert any("mixed.srt: UTF-8 with 1 line(s) in another encoding (line 11)" in w for w in warnings)
+
+
+ASS = ("[Script Info]\nScriptType: v4.00+\n\n[Events]\nFormat: Layer, Start, End, Style, Name, MarginL, MarginR, "
+       "MarginV, Effect, Text\nDialogue: 0,0:00:01.00,0:00:03.00,Default,,0,0,0,,Bonjour à tous.\n")
+
+
+@pytest.mark.parametrize("name, data, what, how", [
+    ("film.ass", ASS.encode(), "ASS/SSA", "ffmpeg -i"),
+    ("film.ssa", b"\xef\xbb\xbf" + ASS.encode(), "ASS/SSA", "ffmpeg -i"),
+    ("film.sub", b"{25}{75}Bonjour.\n{100}{150}Au revoir.\n", "MicroDVD", "subtitling software"),
+    ("film.ttml", b'<?xml version="1.0"?>\n<tt xmlns="http://www.w3.org/ns/ttml"><body/></tt>\n', "TTML",
+     "subtitling software"),
+    ("film.scc", b"Scenarist_SCC V1.0\n\n00:00:01:00\t9420 9420\n", "SCC", "ffmpeg -i"),
+    ("film.stl", b"850STL25.01" + bytes(range(256)) * 4, "EBU STL", "subtitling software"),
+])
+def test_if_a_subtitle_format_not_read_is_named_with_how_to_convert_it(tmp_path, name, data, what, how):
+    p = tmp_path / name
+    p.write_bytes(data)
+    with pytest.raises(SubtitleError) as e:
+        read_subtitles(str(p))
+    msg = str(e.value)
+    assert name in msg and what in msg and "SRT" in msg and how in msg
