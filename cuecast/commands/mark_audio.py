@@ -53,6 +53,13 @@ def _embed_args(p: argparse.ArgumentParser) -> None:
 def _embed(args) -> int:
     from codec.audiomark import AudioModem
     import soundfile as sf
+    from pathlib import Path
+    from codec.probe import same_file
+    src, out = Path(args.input), Path(args.output)
+    if same_file(src, out) or src.resolve() == out.resolve():
+        raise InputError(f"{out}: is the input itself; the marked sound goes to another file")
+    if not out.resolve().parent.is_dir():
+        raise InputError(f"{out}: the folder {out.resolve().parent} does not exist")
     x, sr, subtype = _read(args.input)
     m = AudioModem(sr, _key(args))
     pb = m.params.payload_bytes
@@ -78,10 +85,15 @@ def _embed(args) -> int:
             m.embed(x, frames)              # raises: the audio has room for only ... frames
         placed = list(zip(starts, frames))
         y = m.embed_frames(x, placed if args.no_beacons else m.with_beacons(cap, placed))
+    from codec.probe import atomic_output
     try:
-        sf.write(args.output, y, sr, subtype=subtype if subtype in ("PCM_16", "PCM_24", "FLOAT") else "PCM_16")
+        with atomic_output(out) as part:      # OUT appears only when complete
+            sf.write(str(part), y, sr, subtype=subtype if subtype in ("PCM_16", "PCM_24", "FLOAT") else "PCM_16",
+                     format=(out.suffix.lstrip(".") or "wav").upper())
+    except (MediaError, InputError):
+        raise
     except Exception as e:
-        raise MediaError(f"{args.output}: cannot write ({e})") from None
+        raise MediaError(f"{args.output}: cannot write ({e}); name it .wav or .flac") from None
     res = {"input": args.input, "output": args.output, "sample_rate": sr, "bytes": len(data),
            "frames": [{"start_sample": s, "time_ms": s * 1000 // sr, "payload_hex": f.hex()}
                       for s, f in zip(starts, frames)],
