@@ -798,6 +798,23 @@ def video_args(s: StreamInfo, st: VideoSettings, o: int, src: Path) -> list[str]
     return args + list(st.options)
 
 
+#: muxer -> the text subtitle codecs it holds, and the encoder a copied text track is converted with
+#: when it holds another (an SRT track of an MKV cannot go into an MP4 as it is)
+TEXT_SUBTITLES_IN = {"mp4": ({"mov_text"}, "mov_text"), "mov": ({"mov_text"}, "mov_text"),
+                     "webm": ({"webvtt"}, "webvtt"),
+                     "matroska": ({"subrip", "srt", "ass", "ssa", "webvtt", "text"}, "srt")}
+
+
+def copy_args(s: StreamInfo, o: int, fmt: str) -> tuple[list[str], str]:
+    """ffmpeg's options for passing stream s through as output stream o of muxer fmt, and what is
+    done: copied packet for packet, or — a text subtitle the container cannot hold as it is —
+    converted to the container's own text format (the words and times are kept)."""
+    holds = TEXT_SUBTITLES_IN.get(fmt)
+    if s.kind == "subtitle" and s.text and holds and s.codec not in holds[0]:
+        return [f"-c:{o}", holds[1]], f"converted to {holds[1]} (a {fmt} file holds no {s.codec} subtitles)"
+    return [f"-c:{o}", "copy"], "copied"
+
+
 def disposition_flags(s: StreamInfo) -> str:
     keep = [d for d in s.disposition if d in ("default", "dub", "original", "comment", "lyrics", "karaoke",
                                               "forced", "hearing_impaired", "visual_impaired", "captions",
@@ -844,6 +861,24 @@ def wait_feeders(proc, feeders, progress, timeout, out):
         proc.wait(timeout=None if deadline is None else max(1.0, deadline - time.monotonic()))
     except subprocess.TimeoutExpired:
         raise MediaError(f"{out}: ffmpeg did not finish in {timeout:.0f} s") from None
+
+
+#: ffmpeg's lines that follow any failure and say nothing of its cause
+_FFMPEG_ECHOES = ("Task finished with error code", "Terminating thread with return code",
+                  "Nothing was written into output file", "Error sending frames to consumers",
+                  "Could not open encoder before EOF", "Error while filtering", "Conversion failed")
+
+
+def ffmpeg_failure(stderr: str, out: Path, returncode: int) -> str:
+    """ffmpeg's own words on why writing OUT failed (its first lines that name a cause, not the
+    echoes that follow every failure), and what to do when the container is the cause."""
+    lines = [ln.strip() for ln in stderr.strip().splitlines() if ln.strip()]
+    causes = [ln for ln in lines if not any(e in ln for e in _FFMPEG_ECHOES)]
+    said = " / ".join((causes or lines)[:3]) or f"exit status {returncode}"
+    if "not currently supported in container" in stderr or "muxer does not support" in stderr:
+        said += (f"; the {out.suffix or 'output'} container cannot hold every stream of the programme — "
+                 f"write to the input's own container (the same extension)")
+    return said
 
 
 def has_faststart(path: Path) -> bool:

@@ -39,8 +39,8 @@ import numpy as np
 from codec.errors import InputError, MediaError
 from codec.media import ffmpeg_exe
 from codec.probe import (Audio, Feeder, MediaInfo, VideoSettings, as_blocks, atomic_output, audio_blocks,
-                         disposition_flags, has_faststart, is_mp4_chapter_track, output_format, probe,
-                         read_audio, same_file, video_args, video_frames, wait_feeders)
+                         copy_args, disposition_flags, ffmpeg_failure, has_faststart, is_mp4_chapter_track,
+                         output_format, probe, read_audio, same_file, video_args, video_frames, wait_feeders)
 
 __all__ = ["Audio", "read_audio", "audio_blocks", "video_frames", "probe", "CORNERS", "Placement",
            "placement", "parse_size", "composite", "CompositeReport", "VideoSettings"]
@@ -173,8 +173,8 @@ def composite(src: str | os.PathLike, out: str | os.PathLike, frames: Iterable[n
                      f"-disposition:{o}", disposition_flags(s)]
             action = "re-encoded (cuer overlaid)"
         else:
-            maps += ["-map", f"0:{s.index}", f"-c:{o}", "copy", f"-map_metadata:s:{o}", f"0:s:{s.index}"]
-            action = "copied"
+            how, action = copy_args(s, o, fmt)
+            maps += ["-map", f"0:{s.index}", *how, f"-map_metadata:s:{o}", f"0:s:{s.index}"]
         report.streams.append({"output_index": o, "input_index": s.index, "kind": s.kind, "codec": s.codec,
                                "action": action})
         o += 1
@@ -198,9 +198,8 @@ def composite(src: str | os.PathLike, out: str | os.PathLike, frames: Iterable[n
                 raise feeder.error
             if proc.returncode != 0:
                 err.seek(0)
-                tail = err.read().decode("utf-8", "replace").strip().splitlines()[-3:]
                 raise MediaError(f"{out}: compositing the cuer failed: ffmpeg: "
-                                 f"{' / '.join(tail) or 'exit status %d' % proc.returncode}")
+                                 f"{ffmpeg_failure(err.read().decode('utf-8', 'replace'), out, proc.returncode)}")
             # a broken pipe here only means the overlay outlasted the programme: ffmpeg stopped reading
         except BaseException:
             if proc.poll() is None:

@@ -44,8 +44,8 @@ from codec.errors import MediaError
 from codec.media import ffmpeg_exe
 from codec.probe import (AUDIO_ENCODERS, FORMATS, PIX_FMTS, VIDEO_ENCODERS, Audio, AudioSettings, Feeder,
                          MediaInfo, StreamInfo, VideoSettings, as_blocks, atomic_output, audio_args,
-                         audio_blocks, disposition_flags, has_faststart, is_mp4_chapter_track,
-                         output_format, part_path, place_filter, probe, read_audio, same_file, video_args,
+                         audio_blocks, copy_args, disposition_flags, ffmpeg_failure, has_faststart,
+                         is_mp4_chapter_track, output_format, part_path, place_filter, probe, read_audio, same_file, video_args,
                          video_frames, wait_feeders)
 
 __all__ = ["Audio", "AudioSettings", "VideoSettings", "MuxReport", "write_programme", "read_audio",
@@ -154,8 +154,8 @@ def write_programme(src: str | os.PathLike, out: str | os.PathLike, *,
                     maps += [f"-r:{o}", f"{vst.frame_rate.numerator}/{vst.frame_rate.denominator}"]
                 action = "re-encoded (marked video)"
             else:
-                maps += ["-map", f"0:{s.index}", f"-c:{o}", "copy", f"-map_metadata:s:{o}", f"0:s:{s.index}"]
-                action = "copied"
+                how, action = copy_args(s, o, fmt)
+                maps += ["-map", f"0:{s.index}", *how, f"-map_metadata:s:{o}", f"0:s:{s.index}"]
             report.streams.append({"output_index": o, "input_index": s.index, "kind": s.kind,
                                    "codec": s.codec, "action": action})
             o += 1
@@ -196,9 +196,8 @@ def write_programme(src: str | os.PathLike, out: str | os.PathLike, *,
                     raise f.error
             if proc.returncode != 0:
                 err.seek(0)
-                tail = err.read().decode("utf-8", "replace").strip().splitlines()[-3:]
                 raise MediaError(f"{out}: writing the programme failed: ffmpeg: "
-                                 f"{' / '.join(tail) or 'exit status %d' % proc.returncode}")
+                                 f"{ffmpeg_failure(err.read().decode('utf-8', 'replace'), out, proc.returncode)}")
             for f in feeders:
                 if f.broken:
                     raise MediaError(f"{out}: ffmpeg stopped reading the marked streams early")

@@ -151,3 +151,28 @@ def test_the_video_carrier_band_is_hidden_when_asked(tmp_path):
     assert kept.frames == 50 and detect_file(tmp_path / "kept.mp4")
     with pytest.raises(InputError, match="blank"):
         composite(marked, tmp_path / "bad.mp4", overlay(place, 5), place, blank_top=240)
+
+
+def test_an_mkv_s_srt_track_goes_into_an_mp4_as_mp4_text_with_its_words(tmp_path):
+    from encoder.mux import extract_subtitles
+    src = tmp_path / "prog.mkv"
+    sync_programme(src, duration_ms=2000, second_audio=False, chapters=False)
+    assert probe(src).subtitle_stream(0).codec == "subrip"
+    place = placement(320, 240)
+    out = tmp_path / "cued.mp4"
+    report = composite(src, out, overlay(place, 10), place)
+    sub = [s for s in report.streams if s["kind"] == "subtitle"]
+    assert sub and sub[0]["action"].startswith("converted to mov_text")
+    assert probe(out).subtitle_stream(0).codec == "mov_text"
+    a = extract_subtitles(src, tmp_path / "a.srt").read_text(encoding="utf-8").strip()
+    b = extract_subtitles(out, tmp_path / "b.srt").read_text(encoding="utf-8").strip()
+    assert a == b and "-->" in a
+
+
+def test_a_container_that_cannot_hold_a_stream_is_named_in_the_error(tmp_path):
+    src = tmp_path / "prog.mp4"
+    sync_programme(src, duration_ms=1000, second_audio=False, subtitles_track=False, chapters=False)
+    place = placement(320, 240)
+    with pytest.raises(MediaError, match=r"wav muxer does not support.*\.wav container cannot hold"):
+        composite(src, tmp_path / "cued.wav", overlay(place, 5), place)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["prog.mp4"]

@@ -245,3 +245,24 @@ def test_an_8_bit_wav_is_written_back_as_8_bit(tmp_path):
     write_programme(src, out, audio=read_audio(src).samples * 0.5)
     i, o = probe(src).audio[0], probe(out).audio[0]
     assert (o.codec, o.sample_rate, o.channels) == ("pcm_u8", 48000, 1) == (i.codec, i.sample_rate, i.channels)
+
+
+def test_an_mkv_s_srt_track_is_converted_for_an_mp4_and_copied_into_an_mkv(tmp_path):
+    src = tmp_path / "prog.mkv"
+    sync_programme(src, duration_ms=2000, second_audio=False, chapters=False)
+    a = read_audio(src).samples
+    mp4 = write_programme(src, tmp_path / "marked.mp4", audio=a)
+    assert [s["action"] for s in mp4.streams if s["kind"] == "subtitle"] == [
+        "converted to mov_text (a mp4 file holds no subrip subtitles)"]
+    text = extract_subtitles(src, tmp_path / "a.srt").read_text(encoding="utf-8").strip()
+    assert extract_subtitles(tmp_path / "marked.mp4", tmp_path / "b.srt").read_text(encoding="utf-8").strip() == text
+    mkv = write_programme(src, tmp_path / "marked.mkv", audio=a)
+    assert [s["action"] for s in mkv.streams if s["kind"] == "subtitle"] == ["copied"]
+
+
+def test_a_programme_written_to_a_container_that_cannot_hold_its_picture_says_so(tmp_path):
+    src = tmp_path / "prog.mp4"
+    sync_programme(src, duration_ms=1000, second_audio=False, subtitles_track=False, chapters=False)
+    with pytest.raises(MediaError, match=r"wav muxer does not support any stream of type video.*same extension"):
+        write_programme(src, tmp_path / "marked.wav", audio=read_audio(src).samples)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["prog.mp4"]
