@@ -212,6 +212,9 @@ def decode(src: str | os.PathLike, out: str | os.PathLike | None, options: Decod
         out = Path(out)
         if src.resolve() == out.resolve():
             raise MediaError(f"{out}: is the input itself; write the cued programme to another file")
+        if not [s for s in info.video if "attached_pic" not in s.disposition]:
+            raise MediaError(f"{src}: has no picture to draw the cuer on; read its cue stream alone with "
+                             f"--score FILE or --json (no -o)")
         v = info.video_stream(options.video_stream)
     received = []
     if info.audio and "audio" in options.carriers:
@@ -226,8 +229,10 @@ def decode(src: str | os.PathLike, out: str | os.PathLike | None, options: Decod
         except WatermarkError as e:            # a picture the carrier cannot be in (too small): skip it
             log.info("video carrier skipped: %s", e)
             skipped["video"] = str(e)
+    if not received:
+        raise MediaError(f"{src}: has no {' or '.join(options.carriers)} track to read a cue stream from")
     if not any(r.packets for r in received):
-        what = " and ".join(r.carrier for r in received) or "no"
+        what = " and ".join(r.carrier for r in received)
         raise WatermarkError(f"{src}: no cuecast stream in its {what} track(s): the programme is not marked, or "
                              f"it was marked with another key (give it with --key FILE)")
     t = time.monotonic()

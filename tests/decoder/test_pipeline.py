@@ -163,3 +163,14 @@ def test_cuer_track_is_the_encoders_synthesis_cut_or_held_to_length_and_at_rest_
     assert np.ptp(x[:, :5], axis=0).max() > 1.0
     rest = cuer_track(Score(), 25, 10)
     assert rest.shape == (10, 29) and np.ptp(rest, axis=0).max() == 0
+
+
+def test_decode_of_sound_alone_says_how_to_read_its_stream_and_which_carrier_is_missing(tmp_path):
+    from codec.errors import MediaError
+    wav = tmp_path / "sound.wav"
+    _write_wav(wav, _noise(3))
+    with pytest.raises(MediaError, match=r"no picture to draw the cuer on.*--score"):
+        decode(wav, tmp_path / "out.mp4")
+    with pytest.raises(MediaError, match="has no video track to read"):
+        decode(wav, None, DecodeOptions(carriers=("video",), render=False))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sound.wav"]
