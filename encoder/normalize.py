@@ -201,6 +201,11 @@ _KEEP_GLUED = re.compile(r"\d+(?:ers|res|ères|er|re|ère|ere|e|ème|eme|è|nd|n
                          + r")")
 
 
+#: fractions said as words (the others are read as their two numbers)
+FRACTIONS = {(1, 2): "un demi", (1, 3): "un tiers", (2, 3): "deux tiers", (1, 4): "un quart",
+             (3, 4): "trois quarts"}
+
+
 def _int(s: str) -> int:
     return int(re.sub(_SP, "", s))
 
@@ -241,6 +246,8 @@ class Normalizer:
             (re.compile(r"(?<![\d,.])(" + _NUM + r")(?:[,.](\d+))?" + _SP + r"?(%|‰)"), self._percent, "expanded-number"),
             # numbers with units: 50 km/h, 3,5 kg, -5 °C, 200 m²
             (re.compile(r"(?<![\d,.\wà-ÿ])(-|\+)?(" + _NUM + r")(?:[,.](\d+))?" + _SP + r"?(" + unit + r")(?![\wà-ÿ²])"), self._unit, "expanded-number"),
+            # the fractions said as such: 1/2 -> un demi, 3/4 -> trois quarts (24/7, 3/1 are left as they are)
+            (re.compile(r"(?<![\d/,.])([1-3])/([2-4])(?![\d/])"), self._fraction, "expanded-number"),
             # ranges and scores: 10-12 -> dix à douze
             (re.compile(r"(?<![\d,.\wà-ÿ-])(\d+)" + _SP + r"?[-–]" + _SP + r"?(\d+)(?![\d,.])"), self._range, "expanded-number"),
             # decimals: 3,5 ; 0,05 ; 3.5 (a dot followed by exactly three digits is a thousands separator)
@@ -385,10 +392,16 @@ class Normalizer:
             de = "d'" if plur[0] in "aeiouéè" else "de "
             return f"{cardinal(n)} {big} {de}{plur}"
         s = f"{cardinal(n, feminine=sing.startswith('livre'))} {sing if n == 1 else plur}"
+        if n >= 10**6 and n % 10**6 == 0 and not cents:
+            # a round number of millions takes "de": dix millions d'euros, deux milliards de dollars
+            s = f"{cardinal(n)} {'d' + chr(39) if plur[0] in 'aeiouéè' else 'de '}{plur}"
         if cents and int(cents):
             c = int(cents.ljust(2, "0"))
             s += f" {cardinal(c)}"
         return s
+
+    def _fraction(self, m: re.Match) -> str:
+        return FRACTIONS.get((int(m.group(1)), int(m.group(2))), m.group(0))
 
     def _currency_before(self, m: re.Match) -> str:
         return self._money(m.group(2), m.group(3), m.group(4), m.group(1))

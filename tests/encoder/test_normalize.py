@@ -82,6 +82,14 @@ def test_feminine_and_ordinals():
     ("TF1 et M6", "TF un et M six"),
     ("le covid-19", "le covid dix-neuf"),
     ("3-1", "trois à un"),
+    # fractions said as such, and a round number of millions takes "de"
+    ("1/2 litre", "un demi litre"),
+    ("les 3/4 des gens", "les trois quarts des gens"),
+    ("les 2/3 du pays", "les deux tiers du pays"),
+    ("en 1/4 de finale", "en un quart de finale"),
+    ("10 000 000 €", "dix millions d'euros"),
+    ("2 000 000 000 $", "deux milliards de dollars"),
+    ("1 200 000 €", "un million deux cent mille euros"),
 ])
 def test_normalisation_writes_what_is_said(text, spoken):
     assert normalize(text)[0] == spoken
