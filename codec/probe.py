@@ -57,6 +57,9 @@ TEXT_SUBTITLE_CODECS = frozenset({"subrip", "srt", "ass", "ssa", "webvtt", "mov_
                                   "microdvd", "subviewer", "subviewer1", "sami", "realtext",
                                   "stl", "jacosub", "mpl2", "pjs", "vplayer", "ttml", "eia_608"})
 
+#: libavcodec's field orders (AVFieldOrder) in ffmpeg's words; 0 is unknown
+FIELD_ORDERS = {1: "progressive", 2: "tt", 3: "bb", 4: "tb", 5: "bt"}
+
 #: a stream whose packets end this much before the length its index declares
 #: is cut short (beyond the priming and rounding every encoder leaves)
 TRUNCATION_SLACK_MS = 1000
@@ -92,6 +95,8 @@ class StreamInfo:
     pix_fmt: str | None = None
     frame_rate: Fraction | None = None   # average frame rate (25, 30000/1001)
     frames: int | None = None
+    sar: Fraction | None = None          # sample (pixel) aspect ratio when not square (16/15, 64/45)
+    field_order: str | None = None       # "progressive", or interlaced: "tt" "bb" "tb" "bt" (ffmpeg's words)
     # subtitle
     text: bool | None = None         # a text subtitle (True) or pictures (False)
     # filled by a scan
@@ -106,6 +111,7 @@ class StreamInfo:
     def to_json(self) -> dict:
         d = {k: getattr(self, k) for k in self.__dataclass_fields__}
         d["frame_rate"] = None if self.frame_rate is None else f"{self.frame_rate.numerator}/{self.frame_rate.denominator}"
+        d["sar"] = None if self.sar is None else f"{self.sar.numerator}/{self.sar.denominator}"
         d["disposition"] = list(self.disposition)
         d["start_exact"] = None if self.start_exact is None else str(self.start_exact)
         d["time_base"] = None if self.time_base is None else str(self.time_base)
@@ -292,9 +298,12 @@ def _stream_info(s, type_index: int) -> StreamInfo:
                           layout=layout, sample_format=getattr(cc.format, "name", None) if cc.format else None)
     if kind == "video" and cc is not None:
         rate = s.average_rate or s.guessed_rate or s.base_rate
+        sar = getattr(cc, "sample_aspect_ratio", None)
+        sar = Fraction(sar) if sar and Fraction(sar) > 0 and Fraction(sar) != 1 else None
         return StreamInfo(**common, width=cc.width or None, height=cc.height or None,
                           pix_fmt=getattr(cc, "pix_fmt", None), frame_rate=Fraction(rate) if rate else None,
-                          frames=s.frames or None)
+                          frames=s.frames or None, sar=sar,
+                          field_order=FIELD_ORDERS.get(getattr(cc, "field_order", 0) or 0))
     if kind == "subtitle":
         return StreamInfo(**common, text=codec in TEXT_SUBTITLE_CODECS if codec else None)
     return StreamInfo(**common)
@@ -788,6 +797,13 @@ def video_args(s: StreamInfo, st: VideoSettings, o: int, src: Path) -> list[str]
     pix = st.pix_fmt or s.pix_fmt
     if pix:
         args += [f"-pix_fmt:{o}", pix]
+    if s.sar and s.width and s.height:
+        # the pixels' shape: a raw pipe has none, and 720x576 4:3 would come out 5:4
+        dar = s.sar * s.width / s.height
+        args += [f"-aspect:{o}", f"{dar.numerator}:{dar.denominator}"]
+    if field_filter(s) and enc in INTERLACED_ENCODERS:
+        # interlaced stays interlaced, in its field order (1080i25 and 576i of broadcast)
+        args += [f"-flags:{o}", "+ildct+ilme", f"-field_order:{o}", s.field_order]
     if enc in ("libx264", "libx265") and st.preset:
         args += [f"-preset:{o}", st.preset]
     if enc == "libx264" and s.codec == "h264" and s.profile and not st.codec:
@@ -813,6 +829,17 @@ def copy_args(s: StreamInfo, o: int, fmt: str) -> tuple[list[str], str]:
     if s.kind == "subtitle" and s.text and holds and s.codec not in holds[0]:
         return [f"-c:{o}", holds[1]], f"converted to {holds[1]} (a {fmt} file holds no {s.codec} subtitles)"
     return [f"-c:{o}", "copy"], "copied"
+
+
+#: encoders that code interlaced pictures as such
+INTERLACED_ENCODERS = ("libx264", "libx265", "mpeg2video")
+
+
+def field_filter(s: StreamInfo) -> str | None:
+    """The filter that marks piped frames with stream s's field order (a raw pipe says nothing of
+    it), or None for a progressive (or unknown) picture."""
+    return {"tt": "setfield=tff", "tb": "setfield=tff", "bb": "setfield=bff", "bt": "setfield=bff"}.get(
+        s.field_order or "")
 
 
 def disposition_flags(s: StreamInfo) -> str:

@@ -44,9 +44,9 @@ from codec.errors import MediaError
 from codec.media import ffmpeg_exe
 from codec.probe import (AUDIO_ENCODERS, FORMATS, PIX_FMTS, VIDEO_ENCODERS, Audio, AudioSettings, Feeder,
                          MediaInfo, StreamInfo, VideoSettings, as_blocks, atomic_output, audio_args,
-                         audio_blocks, copy_args, disposition_flags, ffmpeg_failure, has_faststart,
-                         is_mp4_chapter_track, output_format, part_path, place_filter, probe, read_audio, same_file, video_args,
-                         video_frames, wait_feeders)
+                         audio_blocks, copy_args, disposition_flags, ffmpeg_failure, field_filter,
+                         has_faststart, is_mp4_chapter_track, output_format, part_path, place_filter, probe,
+                         read_audio, same_file, video_args, video_frames, wait_feeders)
 
 __all__ = ["Audio", "AudioSettings", "VideoSettings", "MuxReport", "write_programme", "read_audio",
            "audio_blocks", "video_frames", "extract_subtitles", "part_path", "atomic_output",
@@ -64,6 +64,12 @@ class MuxReport:
 
     def to_json(self) -> dict:
         return dict(self.__dict__)
+
+
+def _video_filter(s: StreamInfo, o: int) -> list[str]:
+    """The piped picture placed at the original's start, and marked with its field order."""
+    chain = [f for f in (*place_filter(s, o, "setpts")[1:], field_filter(s)) if f]
+    return [f"-filter:{o}", ",".join(chain)] if chain else []
 
 
 def write_programme(src: str | os.PathLike, out: str | os.PathLike, *,
@@ -148,7 +154,7 @@ def write_programme(src: str | os.PathLike, out: str | os.PathLike, *,
                          f"-map_metadata:s:{o}", f"0:s:{s.index}", f"-disposition:{o}", disposition_flags(s)]
                 action = "re-encoded (marked audio)"
             elif v_src is not None and s.index == v_src.index:
-                maps += ["-map", f"{v_in}:v:0", *video_args(s, vst, o, src), *place_filter(s, o, "setpts"),
+                maps += ["-map", f"{v_in}:v:0", *video_args(s, vst, o, src), *_video_filter(s, o),
                          f"-map_metadata:s:{o}", f"0:s:{s.index}", f"-disposition:{o}", disposition_flags(s)]
                 if vst.frame_rate:
                     maps += [f"-r:{o}", f"{vst.frame_rate.numerator}/{vst.frame_rate.denominator}"]

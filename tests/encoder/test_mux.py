@@ -1,6 +1,7 @@
 """encoder.mux: marked streams re-encoded like the input, everything else copied untouched."""
 
 import subprocess
+from fractions import Fraction
 from pathlib import Path
 
 import av
@@ -266,3 +267,19 @@ def test_a_programme_written_to_a_container_that_cannot_hold_its_picture_says_so
     with pytest.raises(MediaError, match=r"wav muxer does not support any stream of type video.*same extension"):
         write_programme(src, tmp_path / "marked.wav", audio=read_audio(src).samples)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["prog.mp4"]
+
+
+@pytest.mark.parametrize("codec, ext", [("libx264", "mp4"), ("mpeg2video", "ts")])
+def test_an_interlaced_anamorphic_picture_keeps_its_field_order_and_its_shape(tmp_path, codec, ext):
+    src = tmp_path / f"sd.{ext}"
+    subprocess.run([ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y", "-f", "lavfi", "-i",
+                    "testsrc=size=720x576:rate=25:duration=1", "-f", "lavfi", "-i",
+                    "anoisesrc=duration=1:sample_rate=48000", "-vf", "setsar=64/45,setfield=tff",
+                    "-flags", "+ildct+ilme", "-field_order", "tt", "-c:v", codec, "-c:a", "aac" if ext == "mp4" else "mp2",
+                    str(src)], check=True)
+    i = probe(src).video_stream(0)
+    assert i.sar == Fraction(64, 45) and i.field_order in ("tt", "tb")
+    out = tmp_path / f"marked.{ext}"
+    write_programme(src, out, video=(f for f in video_frames(src, pix_fmt="yuv420p")), timeout=120)
+    o = probe(out).video_stream(0)
+    assert (o.codec, o.sar, o.field_order) == (i.codec, i.sar, i.field_order)     # 16:9 stays 16:9, 576i stays 576i
