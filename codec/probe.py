@@ -533,11 +533,14 @@ PIX_FMTS = {
 
 def video_frames(path: str | os.PathLike, stream: int = 0, pix_fmt: str = "rgb24", *,
                  size: tuple[int, int] | None = None, start_ms: int = 0, duration_ms: int | None = None,
-                 info: MediaInfo | None = None) -> Iterator[np.ndarray]:
+                 info: MediaInfo | None = None, constant_rate: bool = False) -> Iterator[np.ndarray]:
     """Decode video track ``stream`` frame by frame as uint8 arrays (see PIX_FMTS for shapes).
 
     ``size=(w, h)`` scales the pictures. Frames come at the stream's own timing (variable frame
-    rate stays variable: ffmpeg's ``-fps_mode passthrough``).
+    rate stays variable: ffmpeg's ``-fps_mode passthrough``), or with ``constant_rate`` one every
+    1/fps of the stream's average rate from its first frame (a gap in the picture filled with the
+    frame before it, extra frames dropped): what a raw pipe re-encoded at that rate needs to stay
+    in sync with the sound.
     """
     if pix_fmt not in PIX_FMTS:
         raise ValueError(f"pix_fmt must be one of {sorted(PIX_FMTS)}")
@@ -552,8 +555,13 @@ def video_frames(path: str | os.PathLike, stream: int = 0, pix_fmt: str = "rgb24
     args += ["-i", str(path), "-map", f"0:{v.index}", "-an", "-sn", "-dn", "-fps_mode", "passthrough"]
     if duration_ms is not None:
         args += ["-t", f"{duration_ms / 1000:.3f}"]
+    filters = []
+    if constant_rate and v.frame_rate:
+        filters.append(f"fps={v.frame_rate.numerator}/{v.frame_rate.denominator}")
     if size:
-        args += ["-vf", f"scale={w}:{h}"]
+        filters.append(f"scale={w}:{h}")
+    if filters:
+        args += ["-vf", ",".join(filters)]
     args += ["-f", "rawvideo", "-pix_fmt", pix_fmt]
     shape = PIX_FMTS[pix_fmt](h, w)
     nbytes = int(np.prod(shape))

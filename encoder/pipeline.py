@@ -44,6 +44,7 @@ import os
 import tempfile
 import time
 from dataclasses import dataclass, replace
+from fractions import Fraction
 from pathlib import Path
 from typing import Callable, Iterator, Sequence
 
@@ -360,6 +361,12 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
             raise MediaError(f"{src}: its picture is {v_info.width}x{v_info.height}; the video carrier needs an "
                              f"even width and height — mark the sound alone with --carriers audio (the picture "
                              f"is then copied untouched), or scale the picture to an even size first")
+        from codec.videomark import VideoModem
+        rate = v_info.frame_rate or Fraction(25)
+        try:                                     # a picture the carrier cannot be in: said before any work
+            VideoModem(v_info.width, v_info.height, rate.numerator, rate.denominator, options.key)
+        except WatermarkError as e:
+            raise MediaError(f"{src}: {e}; mark the sound alone with --carriers audio") from None
     if src.resolve() == out.resolve():
         raise MediaError(f"{out}: is the input itself; cuecast never modifies its input — write to another file")
     if not a_info.sample_rate or a_info.sample_rate < 32000:
@@ -469,7 +476,10 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
         h = v_info.height
 
         def frames():
-            for i, f in enumerate(mux.video_frames(src, options.video_stream, "yuv420p", info=info)):
+            # one frame every 1/fps: the marked picture goes back through a raw pipe at that rate, so a
+            # variable-rate picture (a gap, dropped frames) would otherwise run ahead of its sound
+            for i, f in enumerate(mux.video_frames(src, options.video_stream, "yuv420p", info=info,
+                                                   constant_rate=True)):
                 k = i // repeat
                 payload = v_payloads[k] if k < len(v_payloads) else b""
                 g = f.copy()

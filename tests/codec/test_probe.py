@@ -138,3 +138,16 @@ def test_a_stream_is_named_by_its_codec_not_by_the_decoder_ffmpeg_picks(tmp_path
     subprocess.run([ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y", "-f", "lavfi", "-i",
                     "sine=frequency=440:duration=1:sample_rate=44100", "-c:a", "libmp3lame", str(p)], check=True)
     assert probe(p).audio_stream(0).codec == "mp3"          # ffmpeg decodes it with "mp3float"
+
+
+def test_video_frames_at_a_constant_rate_fill_a_gap_in_a_variable_rate_picture(tmp_path):
+    import subprocess
+    from codec.media import ffmpeg_exe
+    p = tmp_path / "vfr.mkv"
+    subprocess.run([ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y", "-f", "lavfi", "-i",
+                    "testsrc=size=64x48:rate=25:duration=4", "-vf", r"select='not(between(n\,25\,49))'",
+                    "-fps_mode", "vfr", "-c:v", "libx264", "-preset", "ultrafast", str(p)], check=True)
+    assert len(list(video_frames(p, pix_fmt="gray"))) == 75             # a second of picture missing
+    frames = list(video_frames(p, pix_fmt="gray", constant_rate=True))
+    assert len(frames) == 100                                            # one frame every 40 ms again
+    assert np.array_equal(frames[30], frames[24])                        # the gap holds the frame before it

@@ -249,7 +249,7 @@ def test_encode_reads_the_subtitles_in_the_encoding_given(tmp_path):
     assert score.cues[0].text == "Ça a été déjà."
 
 
-@pytest.mark.parametrize("size", ["161x90", None])
+@pytest.mark.parametrize("size", ["161x90", "160x96", None])
 def test_the_video_carrier_refuses_an_odd_picture_or_none_and_says_to_mark_the_sound_alone(tmp_path, size):
     src = _noise_programme(tmp_path / ("prog.mkv" if size else "prog.m4a"), size=size or "", video=bool(size))
     subs = tmp_path / "s.srt"
@@ -258,3 +258,25 @@ def test_the_video_carrier_refuses_an_odd_picture_or_none_and_says_to_mark_the_s
         pipeline.encode(src, tmp_path / ("out.mkv" if size else "out.m4a"), subs,
                         EncodeOptions(carriers=("audio", "video"), vad="energy"))
     assert set(tmp_path.iterdir()) == {src, subs}
+
+
+def test_a_picture_with_a_gap_is_marked_at_a_constant_rate_and_stays_in_sync(tmp_path):
+    import av
+    full = _noise_programme(tmp_path / "full.mkv", seconds=5, size="320x180")
+    src = tmp_path / "vfr.mkv"          # a second of picture missing from 1 s (frames dropped upstream)
+    _ffmpeg("-i", str(full), "-vf", r"select='not(between(n\,25\,49))'", "-fps_mode", "vfr", "-c:v", "libx264",
+            "-preset", "ultrafast", "-c:a", "copy", str(src))
+    subs = tmp_path / "s.srt"
+    subs.write_text(SRT, encoding="utf-8")
+    out = tmp_path / "out.mkv"
+    from encoder.mux import VideoSettings
+    pipeline.encode(src, out, subs, EncodeOptions(carriers=("audio", "video"), vad="energy",
+                                                  video_settings=VideoSettings(preset="ultrafast")))
+
+    def times(p):
+        with av.open(str(p)) as c:
+            s = c.streams.video[0]
+            return sorted(int(pk.pts * s.time_base * 1000) for pk in c.demux(s) if pk.pts is not None)
+    a, b = times(src), times(out)
+    assert b[-1] == a[-1] and len(b) == 125                # the last frame where it was: picture and sound in sync
+    assert max(y - x for x, y in zip(b, b[1:])) == 40      # and no frame of the picture sent ahead of its time
