@@ -330,6 +330,20 @@ def p_rate_for(fps_num: int, fps_den: int) -> int:
     return min((r for r in P_RATES if r <= 60), key=lambda r: (abs(r - f), r))
 
 
+#: language tags of French (ISO 639-2/B and /T, 639-1)
+FRENCH = ("fra", "fre", "fr")
+
+
+def _not_french(src: Path, tracks, n: int, kind: str, option: str) -> list[str]:
+    """A warning when the track used is tagged in another language and another track is French."""
+    lang = tracks[n].language if 0 <= n < len(tracks) else None
+    french = [k for k, s in enumerate(tracks) if (s.language or "").lower() in FRENCH]
+    if lang and lang.lower() not in FRENCH and lang.lower() != "und" and french:
+        return [f"{src}: {kind} track {n} is tagged {lang!r}, and {kind} track {french[0]} is French: "
+                f"give {option} {french[0]} if that is the one to cue"]
+    return []
+
+
 def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLike | None = None,
            options: EncodeOptions = EncodeOptions(),
            progress: Callable[[str, float, float | None], None] | None = None) -> tuple[dict, Score]:
@@ -393,6 +407,9 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
                                               encoding=options.subtitle_encoding)
         # what was repaired or skipped in the subtitles, named as the user knows them
         warnings = [w.replace(str(subs_path), subs_name) for w in analysis.warnings]
+        warnings += _not_french(src, info.audio, options.audio_stream, "audio", "--audio-track")
+        if subs is None:
+            warnings += _not_french(src, info.subtitles, options.subtitle_stream, "subtitle", "--subtitle-track")
         audio16, sr16 = timing.load_audio(str(src), options.audio_stream)
         n_cues = len(analysis.cues)
         score, trep = timing.score_analysis(analysis, audio16, sr16, options.timing, options.vad,

@@ -280,3 +280,21 @@ def test_a_picture_with_a_gap_is_marked_at_a_constant_rate_and_stays_in_sync(tmp
     a, b = times(src), times(out)
     assert b[-1] == a[-1] and len(b) == 125                # the last frame where it was: picture and sound in sync
     assert max(y - x for x, y in zip(b, b[1:])) == 40      # and no frame of the picture sent ahead of its time
+
+
+def test_encode_warns_when_the_tracks_used_are_english_and_french_ones_are_there(tmp_path):
+    base = _noise_programme(tmp_path / "base.mkv")
+    srt = tmp_path / "s.srt"
+    srt.write_text(SRT, encoding="utf-8")
+    src = tmp_path / "two.mkv"
+    _ffmpeg("-i", str(base), "-i", str(srt), "-i", str(srt), "-map", "0:v", "-map", "0:a", "-map", "0:a",
+            "-map", "1", "-map", "2", "-c", "copy", "-c:s", "srt", "-metadata:s:a:0", "language=eng",
+            "-metadata:s:a:1", "language=fra", "-metadata:s:s:0", "language=eng", "-metadata:s:s:1",
+            "language=fre", str(src))
+    report, _ = pipeline.encode(src, tmp_path / "out.mkv", None, EncodeOptions(vad="energy"))
+    w = report["warnings"]
+    assert any("audio track 0 is tagged 'eng'" in x and "--audio-track 1" in x for x in w), w
+    assert any("subtitle track 0 is tagged 'eng'" in x and "--subtitle-track 1" in x for x in w), w
+    report, _ = pipeline.encode(src, tmp_path / "out2.mkv", None,
+                                EncodeOptions(vad="energy", audio_stream=1, subtitle_stream=1))
+    assert not any("tagged" in x for x in report["warnings"])
