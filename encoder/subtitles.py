@@ -318,8 +318,8 @@ def _split_cues(lines: list[str], name: str, vtt: bool, warnings: list[str]) -> 
     i = 0
     if vtt:
         i = 1
-        while i < n and lines[i].strip():
-            i += 1  # the header's other lines
+        while i < n and lines[i].strip() and not _is_timing(lines[i].strip()):
+            i += 1  # the header's other lines (a first cue glued to the header is still a cue)
     pending: list[tuple[int, str]] = []  # lines of text with no timing line above them
 
     def orphan_flush():

@@ -240,3 +240,11 @@ def test_if_a_subtitle_format_not_read_is_named_with_how_to_convert_it(tmp_path,
         read_subtitles(str(p))
     msg = str(e.value)
     assert name in msg and what in msg and "SRT" in msg and how in msg
+
+
+def test_if_a_webvtt_cue_glued_to_the_header_is_kept(tmp_path):
+    p = tmp_path / "glued.vtt"
+    p.write_text("WEBVTT\nKind: captions\n00:00:01.000 --> 00:00:02.000\nCollé à l'en-tête.\n\n"
+                 "00:00:03.000 --> 00:00:04.000\nSuite.\n", encoding="utf-8")
+    cues, _ = read_subtitles(str(p))
+    assert [(c.start_ms, c.text) for c in cues] == [(1000, "Collé à l'en-tête."), (3000, "Suite.")]
