@@ -263,7 +263,8 @@ def read_subtitles(path: str, *, encoding: str | None = None,
 
 def parse_subtitles(text: str, name: str, warnings: list[str]) -> list[Cue]:
     """Parse SRT or WebVTT text (detected by the WEBVTT header) into checked cues."""
-    text = text.replace("\r\n", "\n").replace("\r", "\n").lstrip("\ufeff")
+    # CR CR LF: a file whose line ends went through a CRLF conversion twice
+    text = text.replace("\r\r\n", "\n").replace("\r\n", "\n").replace("\r", "\n").lstrip("\ufeff")
     lines = text.split("\n")
     vtt = lines[0].strip().startswith("WEBVTT")
     if not any("-->" in ln for ln in lines):

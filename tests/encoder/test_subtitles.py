@@ -248,3 +248,11 @@ def test_if_a_webvtt_cue_glued_to_the_header_is_kept(tmp_path):
                  "00:00:03.000 --> 00:00:04.000\nSuite.\n", encoding="utf-8")
     cues, _ = read_subtitles(str(p))
     assert [(c.start_ms, c.text) for c in cues] == [(1000, "Collé à l'en-tête."), (3000, "Suite.")]
+
+
+def test_if_line_ends_converted_twice_cr_cr_lf_read_as_one_line_end(tmp_path):
+    p = tmp_path / "twice.srt"
+    p.write_bytes(b"1\r\r\n00:00:01,000 --> 00:00:02,000\r\r\nBonjour.\r\r\n\r\r\n"
+                  b"2\r\r\n00:00:03,000 --> 00:00:04,000\r\r\nSalut.\r\r\n")
+    cues, warnings = read_subtitles(str(p))
+    assert [(c.index, c.text) for c in cues] == [(1, "Bonjour."), (2, "Salut.")] and not warnings
