@@ -115,6 +115,12 @@ def _unpack(a) -> int:
         raise InputError(f"{a.stream}: cannot read the stream ({e.strerror})") from None
     r = reassembly.Reassembler(rng.load_key(a.key) if a.key else None, a.require_mac)
     r.push_stream(data)
+    got = r.report.to_json()
+    if not got["good"] and not got["repaired"]:
+        from codec.errors import StreamError
+        raise StreamError(f"{a.stream}: not one cuecast packet in its {len(data)} bytes "
+                          f"({got['damaged']} damaged run(s)): not a stream from `cuecast stream pack`, or "
+                          f"damaged throughout — a marked programme is read with `cuecast decode`")
     score = r.score()
     if a.output:
         score.save(a.output)

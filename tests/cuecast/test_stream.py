@@ -64,3 +64,11 @@ def test_the_p_layer_travels_with_the_k_layer(score_file, tmp_path):
     import numpy as np
     z = np.load(out)
     assert z["params"].shape[1] == 29 and int(z["fps"]) == 120 and not np.isnan(z["params"]).any()
+
+
+def test_unpacking_a_file_without_one_packet_is_an_error_not_an_empty_score(tmp_path):
+    junk = tmp_path / "junk.cs"
+    junk.write_bytes(bytes(range(256)) * 3)
+    r = _run("stream", "unpack", str(junk), "--json")
+    assert r.returncode == 2 and "junk.cs" in r.stderr and "not one cuecast packet" in r.stderr
+    assert "Traceback" not in r.stderr and not r.stdout
