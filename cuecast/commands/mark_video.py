@@ -43,6 +43,7 @@ def _run_embed(a: argparse.Namespace) -> int:
         raise InputError(f"{a.payload}: cannot read the payload file ({e.strerror}); give a readable file") from None
     if a.repeat is not None and not 1 <= a.repeat <= 8:
         raise InputError(f"--repeat {a.repeat}: give 1 to 8 frames per packet")
+    _check_paths(a.input, a.output)
     info = probe(a.input)
     enc = None
     if a.crf is not None or a.bitrate:
@@ -65,6 +66,25 @@ def _run_embed(a: argparse.Namespace) -> int:
               f"{rep.bitrate_bps / 1000:.1f} kbit/s capacity ({rep.repeat} frame(s) per packet), "
               f"{rate:.2f}x real time")
     return 0
+
+
+#: output extensions of containers without a picture
+AUDIO_ONLY = (".wav", ".mp3", ".aac", ".ac3", ".mp2", ".flac", ".ogg", ".m4a", ".mka", ".opus")
+
+
+def _check_paths(src: str, out: str) -> None:
+    """What would fail in ffmpeg, said before any work: a cut or odd-sized input, a bad OUT."""
+    from pathlib import Path
+    from codec import probe as media
+    o = Path(out)
+    if not o.resolve().parent.is_dir():
+        raise InputError(f"{out}: the folder {o.resolve().parent} does not exist")
+    if o.suffix.lower() in AUDIO_ONLY:
+        raise InputError(f"{out}: a {o.suffix} file holds no picture; name the marked programme .mp4, .mkv, .ts or .mov")
+    v = media.probe(src, scan=True).video_stream(0)          # a truncated file is refused here, by name
+    if (v.width or 0) % 2 or (v.height or 0) % 2:
+        raise InputError(f"{src}: its picture is {v.width}x{v.height}; the video carrier needs an even width "
+                         f"and height — scale it to an even size first")
 
 
 def _add_detect(p: argparse.ArgumentParser) -> None:

@@ -37,3 +37,27 @@ def test_both_commands_have_help(capsys):
             main(["mark", cmd, "--help"])
         assert e.value.code == 0
         assert "--json" in capsys.readouterr().out
+
+
+def test_embed_video_says_before_any_work_what_ffmpeg_would_fail_on(tmp_path, capsys):
+    pay = tmp_path / "p.bin"
+    pay.write_bytes(bytes(range(64)))
+    odd = tmp_path / "odd.mkv"
+    import subprocess
+    from codec.media import ffmpeg_exe
+    subprocess.run([ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y", "-f", "lavfi", "-i",
+                    "testsrc=size=321x181:rate=25:duration=0.4", "-c:v", "libx264", "-preset", "ultrafast",
+                    "-pix_fmt", "yuv444p", str(odd)], check=True)
+    good = tmp_path / "in.mp4"
+    write_video(good, 320, 180, 25, 1, 1.0, encoder_args=("-c:v", "libx264", "-preset", "ultrafast"))
+    cut = tmp_path / "cut.mp4"
+    cut.write_bytes(good.read_bytes()[: good.stat().st_size * 2 // 3])
+    cases = [(odd, tmp_path / "o.mkv", "even width and height"), (good, tmp_path / "o.wav", "holds no picture"),
+             (good, tmp_path / "no" / "o.mp4", "does not exist"), (cut, tmp_path / "o.mp4", "cut.mp4")]
+    for src, out, words in cases:
+        capsys.readouterr()
+        assert main(["-q", "mark", "embed-video", str(src), str(out), "--payload", str(pay),
+                     "--preset", "ultrafast"]) == 2
+        err = capsys.readouterr().err
+        assert words in err and "Traceback" not in err and "ffmpeg failed" not in err, err
+        assert not out.exists()
