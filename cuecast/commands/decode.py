@@ -69,8 +69,10 @@ def run(args: argparse.Namespace) -> int:
         print_json(report)
         return 0
     k = report["K"]
-    print(f"{args.output or args.programme}: layers {'+'.join(report['layers_seen'])}, cuer from the "
-          f"{report['cuer_from']}; {report['speech_keys']} keys; key layer: {k['good']} packets good, "
+    src = report["cuer_from"]                    # "P layer" or "resynthesized from the K layer"
+    print(f"{args.output or args.programme}: layers {'+'.join(report['layers_seen'])}, cuer "
+          f"{'from the ' + src if src == 'P layer' else src}; {report['speech_keys']} keys; "
+          f"key layer: {k['good']} packets good, "
           f"{k['repaired']} repaired, {k['lost']} lost"
           + (f"; {len(report['gaps_ms'])} stretch(es) of 2 s or more with no cues" if report["gaps_ms"] else "")
           + f"; {report['seconds']['total']:.1f} s")
