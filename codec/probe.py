@@ -642,6 +642,9 @@ class atomic_output:
         self.part = part_path(self.out)
 
     def __enter__(self) -> Path:
+        if self.out.is_dir():
+            raise MediaError(f"{self.out}: is a folder; give the file to write in it (e.g. "
+                             f"{self.out / 'programme.mp4'})")
         if not self.out.parent.is_dir():
             raise MediaError(f"{self.out}: its folder {self.out.parent} does not exist; create it first")
         if not os.access(self.out.parent, os.W_OK):
@@ -652,7 +655,11 @@ class atomic_output:
         if exc_type is None:
             if not self.part.exists():
                 raise MediaError(f"{self.out}: ffmpeg wrote nothing")
-            os.replace(self.part, self.out)
+            try:
+                os.replace(self.part, self.out)
+            except OSError as e:                 # OUT became a folder meanwhile, or another disk
+                self.part.unlink(missing_ok=True)
+                raise MediaError(f"{self.out}: cannot be written ({e.strerror})") from None
         else:
             try:
                 self.part.unlink()

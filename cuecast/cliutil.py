@@ -10,6 +10,20 @@ from typing import Any, Iterable, Iterator, TypeVar
 T = TypeVar("T")
 
 
+def check_output(path, what: str = "output") -> None:
+    """Refuse, before any work, an output path that is a folder or whose folder does not exist."""
+    if path is None:
+        return
+    import os
+    full = os.path.abspath(os.fspath(path))
+    if os.path.isdir(full):
+        from codec.errors import InputError
+        raise InputError(f"{path}: is a folder; give the {what} file to write in it")
+    if not os.path.isdir(os.path.dirname(full)):
+        from codec.errors import InputError
+        raise InputError(f"{path}: the folder {os.path.dirname(full)} does not exist")
+
+
 def add_json(parser) -> None:
     parser.add_argument("--json", action="store_true", help="print the result as JSON for scripts")
 

@@ -15,10 +15,9 @@ markers per frame.
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from cuecast.cli import Command
-from cuecast.cliutil import add_json, print_json
+from cuecast.cliutil import add_json, check_output, print_json
 from cuecast.commands.encode import StageBar
 
 
@@ -55,9 +54,8 @@ def run(args: argparse.Namespace) -> int:
     carriers = tuple(c.strip() for c in args.carriers.split(",") if c.strip())
     if not carriers or any(c not in ("audio", "video") for c in carriers):
         raise InputError(f"--carriers {args.carriers}: audio, video or audio,video")
-    for path in (args.output, args.score, args.c3d):
-        if path and not Path(path).resolve().parent.is_dir():
-            raise InputError(f"{path}: the folder {Path(path).resolve().parent} does not exist")
+    for path, what in ((args.output, "cued programme"), (args.score, "score"), (args.c3d, "C3D")):
+        check_output(path, what)
     opts = DecodeOptions(key=rng.load_key(args.key), corner=args.corner, size=args.size, carriers=carriers,
                          backend=args.backend, keep_band=args.keep_band)
     bar = StageBar(not getattr(args, "quiet", False))

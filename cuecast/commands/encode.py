@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 from cuecast.cli import Command
-from cuecast.cliutil import Progress, add_json, print_json
+from cuecast.cliutil import Progress, add_json, check_output, print_json
 
 
 class StageBar:
@@ -89,8 +89,8 @@ def run(args: argparse.Namespace) -> int:
     if not 0 <= args.fec_m <= 8 or args.lookahead_ms < 0 or not 100 <= args.window_ms <= 10000:
         raise InputError("--fec-m must be 0..8, --lookahead-ms at least 0, --window-ms 100..10000")
     out = Path(args.output)
-    if not out.parent.is_dir():
-        raise InputError(f"{out}: the folder {out.parent} does not exist")
+    check_output(out, "marked programme")
+    check_output(args.score, "score")
     opts = EncodeOptions(
         carriers=carriers, timing=args.timing, key=rng.load_key(args.key),
         stream=StreamConfig(window_ms=args.window_ms, lookahead_ms=args.lookahead_ms, fec_m=args.fec_m),

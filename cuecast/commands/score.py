@@ -7,7 +7,7 @@ import os
 import sys
 
 from cuecast.cli import Command
-from cuecast.cliutil import Progress, add_json, print_json
+from cuecast.cliutil import Progress, add_json, check_output, print_json
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -38,9 +38,7 @@ def run(args: argparse.Namespace) -> int:
     for path, what in ((args.subs, "subtitle file"), (audio_path, "audio or media file")):
         if path is not None and not os.path.isfile(path):
             raise InputError(f"{path}: no such {what}")
-    out_dir = os.path.dirname(os.path.abspath(args.output))
-    if not os.path.isdir(out_dir):
-        raise InputError(f"{args.output}: the folder {out_dir} does not exist")
+    check_output(args.output, "score")
     quiet = getattr(args, "quiet", False)
     analysis = frontend.analyze_subtitles(args.subs, args.lexicon, encoding=args.encoding)
     audio = sr = None

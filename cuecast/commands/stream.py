@@ -10,7 +10,7 @@ from codec import rng
 from codec.errors import InputError
 from codec.score import Score
 from cuecast.cli import Command
-from cuecast.cliutil import Progress, add_json, print_json
+from cuecast.cliutil import Progress, add_json, check_output, print_json
 
 
 def _stream_args(p: argparse.ArgumentParser) -> None:
@@ -64,6 +64,7 @@ def _pack_args(p):
 def _pack(a) -> int:
     from codec.stream import packet, scheduler
     from codec.stream import player
+    check_output(a.output, "stream")
     score = Score.load(a.score)
     cfg = _config(a)
     track, pcfg = None, None
@@ -82,6 +83,7 @@ def _pack(a) -> int:
         tmp.write_bytes(data)
         tmp.replace(out)
     except OSError as e:
+        tmp.unlink(missing_ok=True)
         raise InputError(f"{out}: cannot write the stream ({e.strerror})") from None
     dur = max(1, score.duration_ms) / 1000
     res = {"output": str(out), "packets": len(outs), "bytes": len(data),
@@ -109,6 +111,8 @@ def _unpack_args(p):
 
 def _unpack(a) -> int:
     from codec.stream import reassembly
+    check_output(a.output, "score")
+    check_output(a.track_out, "track")
     try:
         data = pathlib.Path(a.stream).read_bytes()
     except OSError as e:

@@ -151,3 +151,12 @@ def test_video_frames_at_a_constant_rate_fill_a_gap_in_a_variable_rate_picture(t
     frames = list(video_frames(p, pix_fmt="gray", constant_rate=True))
     assert len(frames) == 100                                            # one frame every 40 ms again
     assert np.array_equal(frames[30], frames[24])                        # the gap holds the frame before it
+
+
+def test_atomic_output_onto_a_folder_is_refused_and_leaves_nothing(tmp_path):
+    from codec.probe import atomic_output
+    (tmp_path / "out.mp4").mkdir()
+    with pytest.raises(MediaError, match="is a folder"):
+        with atomic_output(tmp_path / "out.mp4") as part:
+            part.write_bytes(b"x")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.mp4"]

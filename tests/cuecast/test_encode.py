@@ -42,3 +42,15 @@ def test_encode_takes_the_subtitle_encoding_and_reports_warnings_in_its_json(tmp
     assert report["warnings"] == []                                # given, not guessed: nothing to warn about
     sent = json.loads((tmp_path / "sent.json").read_text(encoding="utf-8"))
     assert sent["cues"][0]["text"] == "Le cœur a été déjà là."
+
+
+def test_an_output_that_is_a_folder_is_refused_before_any_work(tmp_path, capsys):
+    src = _programme(tmp_path / "prog.m4a", seconds=2)
+    subs = tmp_path / "s.srt"
+    subs.write_text("1\n00:00:00,500 --> 00:00:01,500\nBonjour.\n", encoding="utf-8")
+    (tmp_path / "dir").mkdir()
+    for extra in (["-o", str(tmp_path / "dir")], ["-o", str(tmp_path / "o.m4a"), "--score", str(tmp_path / "dir")]):
+        assert main(["-q", "encode", str(src), "--subs", str(subs), *extra]) == 2
+        err = capsys.readouterr().err
+        assert "is a folder" in err and "internal error" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dir", "prog.m4a", "s.srt"]

@@ -72,3 +72,14 @@ def test_unpacking_a_file_without_one_packet_is_an_error_not_an_empty_score(tmp_
     r = _run("stream", "unpack", str(junk), "--json")
     assert r.returncode == 2 and "junk.cs" in r.stderr and "not one cuecast packet" in r.stderr
     assert "Traceback" not in r.stderr and not r.stdout
+
+
+def test_writing_a_stream_or_a_score_onto_a_folder_is_one_line_and_leaves_no_part_file(score_file, tmp_path):
+    (tmp_path / "d").mkdir()
+    r = _run("stream", "pack", str(score_file), "-o", str(tmp_path / "d"))
+    assert r.returncode == 2 and "is a folder" in r.stderr
+    cs = tmp_path / "s.cs"
+    assert _run("stream", "pack", str(score_file), "-o", str(cs)).returncode == 0
+    r = _run("stream", "unpack", str(cs), "-o", str(tmp_path / "d"))
+    assert r.returncode == 2 and "is a folder" in r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d", "s.cs"]
