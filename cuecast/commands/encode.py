@@ -42,6 +42,11 @@ class StageBar:
             self.bar = None
 
 
+#: the presets of x264 and x265, fastest first
+X264_PRESETS = ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow", "slower", "veryslow",
+                "placebo")
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from codec.stream.scheduler import StreamConfig
     from encoder.pipeline import WINDOW_MS
@@ -86,6 +91,8 @@ def run(args: argparse.Namespace) -> int:
     from encoder.pipeline import EncodeOptions, encode
 
     carriers = tuple(c.strip() for c in args.carriers.split(",") if c.strip())
+    if args.video_preset is not None and args.video_preset not in X264_PRESETS:
+        raise InputError(f"--video-preset {args.video_preset}: give one of {', '.join(X264_PRESETS)}")
     if not 0 <= args.fec_m <= 8 or args.lookahead_ms < 0 or not 100 <= args.window_ms <= 10000:
         raise InputError("--fec-m must be 0..8, --lookahead-ms at least 0, --window-ms 100..10000")
     out = Path(args.output)

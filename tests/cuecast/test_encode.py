@@ -54,3 +54,10 @@ def test_an_output_that_is_a_folder_is_refused_before_any_work(tmp_path, capsys)
         err = capsys.readouterr().err
         assert "is a folder" in err and "internal error" not in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["dir", "prog.m4a", "s.srt"]
+
+
+def test_an_unknown_video_preset_is_refused_before_any_work(tmp_path, capsys):
+    assert main(["-q", "encode", str(tmp_path / "any.mp4"), "--subs", str(tmp_path / "s.srt"), "-o",
+                 str(tmp_path / "o.mp4"), "--carriers", "audio,video", "--video-preset", "bogus"]) == 2
+    err = capsys.readouterr().err
+    assert "--video-preset bogus" in err and "veryfast" in err
