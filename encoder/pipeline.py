@@ -386,7 +386,10 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
     if not a_info.sample_rate or a_info.sample_rate < 32000:
         raise MediaError(f"{src}: audio track {options.audio_stream} runs at {a_info.sample_rate} Hz; the audio "
                          f"carrier needs at least 32 kHz — resample the programme to 44.1 or 48 kHz")
-    dur_ms = max(info.duration_ms or 0, a_info.duration_ms or 0, a_info.end_ms or 0)
+    # programme time runs from the audio's first sample: a transport stream's clock may start anywhere
+    # (an hour in, off air), so the scan's end is taken from the track's own start
+    a_len = a_info.end_ms - (a_info.start_ms or 0) if a_info.end_ms is not None else 0
+    dur_ms = max(info.duration_ms or 0, a_info.duration_ms or 0, a_len)
     times["probe"] = time.monotonic() - t0
 
     # subtitles and score

@@ -298,3 +298,14 @@ def test_encode_warns_when_the_tracks_used_are_english_and_french_ones_are_there
     report, _ = pipeline.encode(src, tmp_path / "out2.mkv", None,
                                 EncodeOptions(vad="energy", audio_stream=1, subtitle_stream=1))
     assert not any("tagged" in x for x in report["warnings"])
+
+
+def test_a_transport_stream_whose_clock_starts_an_hour_in_is_as_long_as_its_sound(tmp_path):
+    base = _noise_programme(tmp_path / "base.ts", seconds=4)
+    src = tmp_path / "off-air.ts"
+    _ffmpeg("-i", str(base), "-c", "copy", "-output_ts_offset", "3600", str(src))
+    subs = tmp_path / "s.srt"
+    subs.write_text(SRT, encoding="utf-8")
+    report, score = pipeline.encode(src, tmp_path / "out.ts", subs, EncodeOptions(vad="energy"))
+    assert 3900 <= report["duration_ms"] <= 4200 and score.duration_ms <= 4200     # not one hour and 4 s
+    assert report["layers"]["audio"]["capacity_bps"] > 100
