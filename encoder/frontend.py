@@ -187,6 +187,18 @@ class SubtitleAnalysis:
     def flags(self) -> list[dict]:
         return [dict(f, cue=c.index) for c in self.cues for g in c.groups for f in g.flags]
 
+    def shifted(self, ms: int) -> "SubtitleAnalysis":
+        """The same cues ``ms`` earlier (never before 0): subtitle times, which count from the start
+        of the programme's file, put on the clock of an audio track that starts ``ms`` after it."""
+        if not ms:
+            return self
+        def t(x: int) -> int:
+            return max(0, x - ms)
+        cues = [replace(c, start_ms=t(c.start_ms), end_ms=t(c.end_ms),
+                        events=[replace(e, start_ms=t(e.start_ms), end_ms=t(e.end_ms)) for e in c.events])
+                for c in self.cues]
+        return SubtitleAnalysis(self.path, cues, self.warnings)
+
     def to_score(self) -> Score:
         """A score without gesture times yet (the timing stage fills them): keys, events, cues."""
         s = Score()

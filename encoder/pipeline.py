@@ -413,6 +413,9 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
         warnings += _not_french(src, info.audio, options.audio_stream, "audio", "--audio-track")
         if subs is None:
             warnings += _not_french(src, info.subtitles, options.subtitle_stream, "subtitle", "--subtitle-track")
+        # the subtitles' clock (the file's start) onto the programme's (the audio's first sample)
+        sub_offset = timing.subtitle_offset_ms(info, options.audio_stream)
+        analysis = analysis.shifted(sub_offset)
         audio16, sr16 = timing.load_audio(str(src), options.audio_stream)
         n_cues = len(analysis.cues)
         score, trep = timing.score_analysis(analysis, audio16, sr16, options.timing, options.vad,
@@ -543,7 +546,7 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
     report = {
         "input": str(src), "output": str(out), "subtitles": subs_name, "duration_ms": dur_ms,
         "carriers": list(options.carriers), "timing": options.timing,
-        "cues": len(score.cues), "cues_aligned_on_audio": trep.n_audio,
+        "cues": len(score.cues), "cues_aligned_on_audio": trep.n_audio, "subtitle_offset_ms": sub_offset,
         "phonemes": len(score.phonemes), "keys": len(score.keys),
         "speech_keys": sum(k.kind != "rest" for k in score.keys),
         "k_windows": len(spans), "k_window_ms": cfg_k.window_ms, "k_fec": [cfg_k.fec_k, cfg_k.fec_m],

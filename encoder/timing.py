@@ -63,6 +63,19 @@ class TimingReport:
                 "fallbacks": [{"cue": c.index, "note": c.note} for c in self.cues if c.alignment != "audio"]}
 
 
+def subtitle_offset_ms(info, stream: int = 0) -> int:
+    """How long after the start of the programme's file its audio track ``stream`` starts (ms).
+
+    Subtitle times count from the file's start, as a player shows them; programme time counts from
+    the audio's first sample. Nearly always 0 or a few ms; seconds when the sound starts late.
+    """
+    a = info.audio_stream(stream)
+    starts = [s.start_ms for s in info.streams if s.kind in ("audio", "video") and s.start_ms is not None]
+    if a.start_ms is None or not starts:
+        return 0
+    return a.start_ms - min(starts)
+
+
 def load_audio(path: str, stream: int = 0):
     """The programme's audio track at the aligner's rate, mono (via ffmpeg)."""
     from codec import probe

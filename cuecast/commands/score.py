@@ -44,6 +44,9 @@ def run(args: argparse.Namespace) -> int:
     audio = sr = None
     if audio_path is not None:
         with Progress(None, f"reading audio of {os.path.basename(audio_path)}", enabled=None if not quiet else False):
+            from codec.probe import probe
+            # the subtitles count from the file's start, the score from the audio's first sample
+            analysis = analysis.shifted(timing.subtitle_offset_ms(probe(audio_path)))
             audio, sr = timing.load_audio(audio_path)
     label = "aligning cues" if audio is not None else "timing cues"
     with Progress(len(analysis.cues), label, enabled=None if not quiet else False) as bar:

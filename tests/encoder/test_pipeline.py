@@ -309,3 +309,15 @@ def test_a_transport_stream_whose_clock_starts_an_hour_in_is_as_long_as_its_soun
     report, score = pipeline.encode(src, tmp_path / "out.ts", subs, EncodeOptions(vad="energy"))
     assert 3900 <= report["duration_ms"] <= 4200 and score.duration_ms <= 4200     # not one hour and 4 s
     assert report["layers"]["audio"]["capacity_bps"] > 100
+
+
+def test_subtitle_times_count_from_the_file_s_start_when_the_sound_starts_late(tmp_path):
+    base = _noise_programme(tmp_path / "base.mp4", seconds=6)
+    src = tmp_path / "late-sound.mp4"             # two seconds of picture before the sound starts
+    _ffmpeg("-i", str(base), "-itsoffset", "2", "-i", str(base), "-map", "0:v", "-map", "1:a", "-c", "copy", str(src))
+    subs = tmp_path / "s.srt"
+    subs.write_text("1\n00:00:03,000 --> 00:00:05,000\nBonjour à tous, il fait beau.\n", encoding="utf-8")
+    report, score = pipeline.encode(src, tmp_path / "out.mp4", subs, EncodeOptions(vad="energy"))
+    assert 1950 <= report["subtitle_offset_ms"] <= 2050
+    # on the programme's clock (the sound's first sample) the cue is 2 s earlier than in the file
+    assert score.cues[0].start_ms == 3000 - report["subtitle_offset_ms"]

@@ -108,3 +108,26 @@ def test_past_the_end_names_the_cues_the_programme_never_reaches_and_refuses_whe
     assert past_the_end(Score(cues=[CueInfo(1, 500, 11500, "Bonjour.")]), 11000, "s.srt") == []  # within the slack
     with pytest.raises(InputError, match="every cue starts after the end"):
         past_the_end(sc, 400, "s.srt")
+
+
+def test_subtitle_offset_is_how_late_the_sound_starts_in_the_file():
+    from codec.probe import MediaInfo, StreamInfo
+    from encoder.timing import subtitle_offset_ms
+
+    def info(v, a):
+        return MediaInfo("p.mp4", "mp4", "mp4", 1, 10000, 0, None,
+                         (StreamInfo(0, "video", 0, "h264", start_ms=v), StreamInfo(1, "audio", 0, "aac", start_ms=a)))
+    assert subtitle_offset_ms(info(0, 1979)) == 1979
+    assert subtitle_offset_ms(info(1400, 1379)) == 0          # a transport stream: the sound first
+    assert subtitle_offset_ms(info(None, None)) == 0
+
+
+def test_shifted_cues_keep_their_text_and_never_go_before_zero(tmp_path):
+    p = tmp_path / "s.srt"
+    p.write_text("1\n00:00:01,000 --> 00:00:02,500\n[Musique]\n\n2\n00:00:03,000 --> 00:00:04,000\nBonjour.\n",
+                 encoding="utf-8")
+    an = frontend.analyze_subtitles(str(p))
+    sh = an.shifted(1500)
+    assert [(c.start_ms, c.end_ms, c.text) for c in sh.cues] == [(0, 1000, ""), (1500, 2500, "Bonjour.")]
+    assert (sh.cues[0].events[0].start_ms, sh.cues[0].events[0].end_ms) == (0, 1000)
+    assert an.cues[1].start_ms == 3000 and an.shifted(0) is an
