@@ -32,6 +32,7 @@ to do about it.
 
 from __future__ import annotations
 
+import logging
 import os
 import secrets
 import subprocess
@@ -45,6 +46,8 @@ from typing import Callable, Iterator
 import numpy as np
 
 from .errors import MediaError
+
+log = logging.getLogger(__name__)
 from .media import ffmpeg_exe
 
 #: stream kinds, in PyAV's (and ffmpeg's) words; ffmpeg's stream specifiers
@@ -425,6 +428,10 @@ class Audio:
         return len(self.samples) * 1000 // self.sample_rate
 
 
+#: the tracks whose decoding errors were already logged (a track is often read more than once)
+_WARNED: set[str] = set()
+
+
 class _Reader:
     """An ffmpeg process decoding to a raw pipe; its stderr kept for the error message."""
 
@@ -459,6 +466,12 @@ class _Reader:
         if rc != 0:
             tail = self._err.decode("utf-8", "replace").strip().splitlines()[-3:]
             raise MediaError(f"{self.what}: ffmpeg failed: {' / '.join(tail) or 'exit status %d' % rc}")
+        if self._err.strip() and self.what not in _WARNED:
+            # damaged packets that ffmpeg concealed and went past: said (once per track), not silent
+            _WARNED.add(self.what)
+            lines = self._err.decode("utf-8", "replace").strip().splitlines()
+            log.warning("%s: ffmpeg met %d error(s) and went on (damaged packets, concealed): %s",
+                        self.what, len(lines), " / ".join(lines[:2]))
 
     def kill(self) -> None:
         if self.proc.poll() is None:
@@ -920,6 +933,9 @@ def ffmpeg_failure(stderr: str, out: Path, returncode: int) -> str:
     if "not currently supported in container" in stderr or "muxer does not support" in stderr:
         said += (f"; the {out.suffix or 'output'} container cannot hold every stream of the programme — "
                  f"write to the input's own container (the same extension)")
+    elif "Error applying bitstream filters" in stderr:
+        said += (f"; some packets of the programme are damaged and cannot be copied into a {out.suffix or 'new'} "
+                 f"file as they are — write to the input's own container (the same extension)")
     return said
 
 

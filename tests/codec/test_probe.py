@@ -160,3 +160,39 @@ def test_atomic_output_onto_a_folder_is_refused_and_leaves_nothing(tmp_path):
         with atomic_output(tmp_path / "out.mp4") as part:
             part.write_bytes(b"x")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.mp4"]
+
+
+def test_damaged_packets_ffmpeg_goes_past_are_logged_once_not_silent(tmp_path, caplog):
+    import random
+    import subprocess
+    from codec.media import ffmpeg_exe
+    p = tmp_path / "prog.ts"
+    subprocess.run([ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y", "-f", "lavfi", "-i",
+                    "sine=frequency=440:duration=4:sample_rate=48000", "-c:a", "aac", str(p)], check=True)
+    b = bytearray(p.read_bytes())
+    r = random.Random(3)
+    for _ in range(20):                                 # transport packets hit by bit errors
+        i = r.randrange(len(b) // 4, 3 * len(b) // 4)
+        b[i:i + 188] = bytes(r.randrange(256) for _ in range(188))
+    p.write_bytes(bytes(b))
+    with caplog.at_level("WARNING", logger="codec.probe"):
+        n = sum(len(x) for x in audio_blocks(p))
+        n2 = sum(len(x) for x in audio_blocks(p))
+    assert n > 3 * 48000 and n2 == n                     # the sound is still read whole
+    hits = [rec for rec in caplog.records if "damaged packets" in rec.getMessage()]
+    assert len(hits) == 1 and "prog.ts" in hits[0].getMessage()
+
+
+def test_ffmpeg_failures_are_quoted_by_their_cause_with_what_to_do():
+    from pathlib import Path
+    from codec.probe import ffmpeg_failure
+    err = ("[aac_adtstoasc @ 0x1] Error parsing ADTS frame header!\n"
+           "[mp4 @ 0x2] Error applying bitstream filters to an output packet for stream #1: Invalid data\n"
+           "[aost#0:1/copy @ 0x3] Task finished with error code: -1094995529 (Invalid data)\n"
+           "[out#0/mp4 @ 0x4] Nothing was written into output file, because at least one of its streams received "
+           "no packets.\n")
+    said = ffmpeg_failure(err, Path("cued.mp4"), 1)
+    assert said.startswith("[aac_adtstoasc @ 0x1] Error parsing ADTS frame header!")
+    assert "Task finished" not in said and "Nothing was written" not in said
+    assert "damaged" in said and "input's own container" in said
+    assert ffmpeg_failure("", Path("x.mp4"), 7) == "exit status 7"
