@@ -28,6 +28,7 @@ _SONG = re.compile(r"[♪♫]+[^♪♫]*(?:[♪♫]+|$)")
 # a speaker label at the start of a turn: "JEAN :", "MARIE-CLAIRE:", "L'HOMME :"
 _LABEL = re.compile(r"^\s*([A-ZÀ-Ý][A-ZÀ-Ý0-9'’ .-]{1,30})\s?:\s*(?=\S|$)")
 _DASH = re.compile(r"^\s*[-–—‐](?!\d)\s*")
+_BREAK = re.compile(r"<br\s*/?>|</?p(?:\s[^>]*)?>", re.I)
 _CONTROL = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f-\x9f]")
 ELLIPSIS = ("…", "...")
 #: a cue ends a sentence with one of these
@@ -88,6 +89,7 @@ def strip_markup(raw: str) -> tuple[str, list[str]]:
     t = t.replace("\\N", "\n").replace("\\n", "\n").replace("\\h", " ")
     t = _RUBY_TEXT.sub("", t)
     t = _VOICE.sub("\n-", t) if len(speakers) > 1 else _VOICE.sub("", t)
+    t = _BREAK.sub("\n", t)              # <br>: a line break, not glue between two words
     t = _TAG.sub("", t)
     t = html.unescape(t)
     t = t.replace("\u200e", "").replace("\u200f", "").replace("\ufeff", "").replace("\u00ad", "")

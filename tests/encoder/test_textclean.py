@@ -73,3 +73,9 @@ def test_a_shouted_line_is_speech_not_a_description():
 
 def test_if_control_bytes_of_a_damaged_file_are_not_left_inside_words():
     assert clean_cue_text("Bon\x00jour à\x1b tous.").turns == ["Bonjour à tous."]
+
+
+def test_if_an_html_line_break_separates_words_rather_than_glueing_them():
+    assert clean_cue_text("Bonjour<br>tout le monde").turns == ["Bonjour tout le monde"]
+    assert clean_cue_text("Bonjour<BR/>tout<p>le monde</p>").turns == ["Bonjour tout le monde"]
+    assert clean_cue_text("- Oui ?<br />- Non.").turns == ["Oui ?", "Non."]
