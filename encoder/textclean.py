@@ -128,7 +128,9 @@ def clean_cue_text(raw: str) -> CleanCue:
         # a line left with only punctuation after its description was removed
         if not re.search(r"[\wÀ-ÿ]", ln):
             continue
-        if turns and not new_turn:
+        if turns and not new_turn and re.search(r"[^\W\d_]-$", turns[-1]) and ln[:1].islower():
+            turns[-1] = f"{turns[-1]}{ln}"       # a word cut at the line's end: "extra-" / "ordinaire"
+        elif turns and not new_turn:
             turns[-1] = f"{turns[-1]} {ln}"
         else:
             turns.append(ln)

@@ -79,3 +79,9 @@ def test_if_an_html_line_break_separates_words_rather_than_glueing_them():
     assert clean_cue_text("Bonjour<br>tout le monde").turns == ["Bonjour tout le monde"]
     assert clean_cue_text("Bonjour<BR/>tout<p>le monde</p>").turns == ["Bonjour tout le monde"]
     assert clean_cue_text("- Oui ?<br />- Non.").turns == ["Oui ?", "Non."]
+
+
+def test_if_a_word_cut_with_a_hyphen_at_the_line_s_end_is_one_word_again():
+    assert clean_cue_text("C'est extra-\nordinaire !").turns == ["C'est extra-ordinaire !"]
+    assert clean_cue_text("Un porte-\nmonnaie.").turns == ["Un porte-monnaie."]
+    assert clean_cue_text("Il part -\nDemain.").turns == ["Il part - Demain."]          # not a cut word
