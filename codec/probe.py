@@ -38,7 +38,7 @@ import secrets
 import subprocess
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from fractions import Fraction
 from pathlib import Path
 from typing import Callable, Iterator
@@ -141,6 +141,8 @@ class MediaInfo:
     chapters: tuple[Chapter, ...] = ()
     metadata: dict[str, str] = field(default_factory=dict)
     scanned: bool = False
+    #: with ``probe(..., truncated_ok=True)``: why the file is cut short (the error it would raise), else None
+    truncated: str | None = None
 
     def of_kind(self, kind: str) -> list[StreamInfo]:
         return [s for s in self.streams if s.kind == kind]
@@ -194,7 +196,7 @@ class MediaInfo:
         return {
             "path": self.path, "format": self.format, "format_long": self.format_long,
             "size_bytes": self.size_bytes, "duration_ms": self.duration_ms, "start_ms": self.start_ms,
-            "bit_rate": self.bit_rate, "scanned": self.scanned,
+            "bit_rate": self.bit_rate, "scanned": self.scanned, "truncated": self.truncated,
             "streams": [s.to_json() for s in self.streams],
             "chapters": [{"start_ms": c.start_ms, "end_ms": c.end_ms, "title": c.title} for c in self.chapters],
             "metadata": dict(self.metadata),
@@ -312,8 +314,12 @@ def _stream_info(s, type_index: int) -> StreamInfo:
     return StreamInfo(**common)
 
 
-def probe(path: str | os.PathLike, scan: bool = False) -> MediaInfo:
-    """Describe a media file. ``scan=True`` also reads every packet (see the module's doc)."""
+def probe(path: str | os.PathLike, scan: bool = False, truncated_ok: bool = False) -> MediaInfo:
+    """Describe a media file. ``scan=True`` also reads every packet (see the module's doc).
+
+    A file cut short is a MediaError, or with ``truncated_ok`` (a reader that can use what is
+    there) described with ``truncated`` saying so and the stream ends where the data stops.
+    """
     import av
     p = Path(path)
     c = _open(p)
@@ -343,7 +349,12 @@ def probe(path: str | os.PathLike, scan: bool = False) -> MediaInfo:
             raise MediaError(f"{p}: holds no audio or video streams ffmpeg recognizes; "
                              f"give the programme in MP4, MKV, MPEG-TS or MOV")
         if scan:
-            info = _scan(c, info)
+            try:
+                info = _scan(c, info)
+            except _Truncated as t:
+                if not truncated_ok:
+                    raise MediaError(str(t)) from None
+                info = replace(t.info, truncated=str(t))
         return info
     finally:
         c.close()
@@ -393,14 +404,22 @@ def _scan(c, info: MediaInfo) -> MediaInfo:
             continue
         got = (s.end_ms or s.start_ms) - s.start_ms
         if got < declared - max(TRUNCATION_SLACK_MS, declared // 50):
-            raise MediaError(f"{info.path}: is truncated: its {s.kind} track {s.type_index} declares "
+            raise _Truncated(f"{info.path}: is truncated: its {s.kind} track {s.type_index} declares "
                              f"{_clock(declared)} but its data stops at {_clock(got)}; fetch or copy the "
-                             f"file again, complete")
+                             f"file again, complete", info)
     if error is not None:
         at = max((s.end_ms or 0) for s in info.streams)
-        raise MediaError(f"{info.path}: is damaged or truncated: reading stopped at {_clock(at)} "
-                         f"({error.strerror}); fetch or copy the file again, complete")
+        raise _Truncated(f"{info.path}: is damaged or truncated: reading stopped at {_clock(at)} "
+                         f"({error.strerror}); fetch or copy the file again, complete", info)
     return info
+
+
+class _Truncated(Exception):
+    """A scan that found the file cut short (with what it found)."""
+
+    def __init__(self, message: str, info: MediaInfo):
+        super().__init__(message)
+        self.info = info
 
 
 def _clock(ms: int) -> str:

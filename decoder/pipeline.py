@@ -206,8 +206,15 @@ def decode(src: str | os.PathLike, out: str | os.PathLike | None, options: Decod
     say = progress or (lambda *a: None)
     t0 = time.monotonic()
     times: dict[str, float] = {}
-    info = probe(src, scan=True)
+    # a recording cut short is decoded as far as it goes (said in the report), not refused
+    info = probe(src, scan=True, truncated_ok=True)
     dur_ms = info.duration_ms or 0
+    warnings = []
+    if info.truncated:
+        ends = [(s.end_ms or 0) - (s.start_ms or 0) for s in info.streams if s.kind in ("audio", "video")]
+        dur_ms = min(dur_ms, max(ends, default=dur_ms)) if dur_ms else max(ends, default=0)
+        warnings.append(f"{info.truncated.split('; fetch')[0]}; decoded up to there")
+        log.warning("%s", warnings[-1])
     if out is not None:
         out = Path(out)
         if src.resolve() == out.resolve():
@@ -270,7 +277,7 @@ def decode(src: str | os.PathLike, out: str | os.PathLike | None, options: Decod
         "input": str(src), "output": str(out) if out is not None else None, "duration_ms": dur_ms,
         "carriers": {**{r.carrier: r.to_json() for r in received},
                      **{c: {"skipped": why} for c, why in skipped.items()}},
-        "layers_seen": seen, "cuer_from": source,
+        "layers_seen": seen, "cuer_from": source, "warnings": warnings,
         "K": _layer_report(rk, packet.T_K), "P": _layer_report(rp, packet.T_P) if "P" in seen else None,
         "phonemes": len(score.phonemes), "keys": len(score.keys),
         "speech_keys": sum(k.kind != "rest" for k in score.keys),

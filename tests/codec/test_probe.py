@@ -196,3 +196,15 @@ def test_ffmpeg_failures_are_quoted_by_their_cause_with_what_to_do():
     assert "Task finished" not in said and "Nothing was written" not in said
     assert "damaged" in said and "input's own container" in said
     assert ffmpeg_failure("", Path("x.mp4"), 7) == "exit status 7"
+
+
+def test_a_truncated_file_can_be_described_as_far_as_it_goes_for_a_reader_that_asks(programme, tmp_path):
+    path, _ = programme
+    cut = tmp_path / "cut.mp4"
+    data = path.read_bytes()
+    cut.write_bytes(data[: len(data) // 2])
+    info = probe(cut, scan=True, truncated_ok=True)
+    assert info.truncated and "cut.mp4" in info.truncated and "truncated" in info.truncated
+    v = info.video_stream(0)
+    assert 0 < v.end_ms - v.start_ms < 3500 and info.duration_ms == 4000     # the data stops before the index says
+    assert probe(path, scan=True, truncated_ok=True).truncated is None

@@ -174,3 +174,25 @@ def test_decode_of_sound_alone_says_how_to_read_its_stream_and_which_carrier_is_
     with pytest.raises(MediaError, match="has no video track to read"):
         decode(wav, None, DecodeOptions(carriers=("video",), render=False))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["sound.wav"]
+
+
+def test_a_recording_cut_short_is_decoded_as_far_as_it_goes_and_says_so(stream, tmp_path):
+    sc, outs = stream
+    data = scheduler.to_bytes(outs)
+    dur = max(12.0, sc.duration_ms / 1000 + 2)
+    x = _noise(dur)
+    m = AudioModem(48000)
+    prof = m.capacity(x)
+    slots = [s for s, u in zip(prof.slot_starts, prof.usable) if u]
+    y = m.embed_frames(x, list(zip(slots, [data[i:i + 28] for i in range(0, len(data), 28)])))
+    _write_wav(tmp_path / "a.wav", y)
+    whole = tmp_path / "whole.mp4"                      # index first: what a recorder cut short leaves
+    _ffmpeg("-f", "lavfi", "-i", f"testsrc=size=192x108:rate=25:duration={dur}", "-i", str(tmp_path / "a.wav"),
+            "-c:v", "libx264", "-preset", "ultrafast", "-c:a", "aac", "-b:a", "128k", "-shortest",
+            "-movflags", "+faststart", str(whole))
+    cut = tmp_path / "cut.mp4"
+    cut.write_bytes(whole.read_bytes()[: whole.stat().st_size * 3 // 4])
+    rep, got = decode(cut, tmp_path / "cued.mp4", DecodeOptions(carriers=("audio",)))
+    assert rep["warnings"] and "truncated" in rep["warnings"][0] and "decoded up to there" in rep["warnings"][0]
+    assert rep["duration_ms"] < dur * 1000 - 1500
+    assert got.keys and (tmp_path / "cued.mp4").exists()
