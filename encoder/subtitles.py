@@ -49,6 +49,9 @@ MAX_REPAIRED_MS = 6000
 #: encodings charset-normalizer may choose between for a non-UTF file
 WESTERN = ["cp1252", "latin_1", "iso8859_15", "mac_roman", "cp850"]
 FRENCH_LETTERS = set("éèêëàâäùûüîïôöçœæÉÈÊËÀÂÙÛÎÏÔÇŒÆ«»’€")
+#: what a right decoding of French shows: its letters and its typography (the apostrophe ’, the
+#: ellipsis …, dashes); not æ, which a wrong code page makes of Windows-1252's ’ ("CÆest")
+FRENCH_SIGNS = (FRENCH_LETTERS - set("æÆ")) | set("…–—")
 
 
 @dataclass(frozen=True)
@@ -178,10 +181,10 @@ def _mixed_utf8(data: bytes, name: str, warnings: list[str]) -> str | None:
 
 def _french_score(text: str) -> float:
     """How much a decoding looks like French: accented letters up, odd symbols and controls down."""
-    good = sum(1 for ch in text if ch in FRENCH_LETTERS)
+    good = sum(1 for ch in text if ch in FRENCH_SIGNS)
     bad = 0
     for ch in text:
-        if ord(ch) < 128 or ch in FRENCH_LETTERS:
+        if ord(ch) < 128 or ch in FRENCH_SIGNS:
             continue
         cat = unicodedata.category(ch)
         bad += 3 if cat == "Cc" else 1 if not cat.startswith("L") else 0

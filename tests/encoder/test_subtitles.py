@@ -256,3 +256,11 @@ def test_if_line_ends_converted_twice_cr_cr_lf_read_as_one_line_end(tmp_path):
                   b"2\r\r\n00:00:03,000 --> 00:00:04,000\r\r\nSalut.\r\r\n")
     cues, warnings = read_subtitles(str(p))
     assert [(c.index, c.text) for c in cues] == [(1, "Bonjour."), (2, "Salut.")] and not warnings
+
+
+def test_if_windows_1252_with_only_curly_apostrophes_and_ellipses_is_not_read_as_dos_850(tmp_path):
+    p = tmp_path / "apostrophes.srt"
+    p.write_bytes("1\n00:00:01,000 --> 00:00:02,000\nC’est vrai… et l’autre ?\n".encode("cp1252"))
+    cues, warnings = read_subtitles(str(p))
+    assert cues[0].text == "C’est vrai… et l’autre ?"               # not "CÆest vraià et lÆautre ?"
+    assert "Windows-1252" in warnings[0]
