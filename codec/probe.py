@@ -63,6 +63,32 @@ TEXT_SUBTITLE_CODECS = frozenset({"subrip", "srt", "ass", "ssa", "webvtt", "mov_
 #: libavcodec's field orders (AVFieldOrder) in ffmpeg's words; 0 is unknown
 FIELD_ORDERS = {1: "progressive", 2: "tt", 3: "bb", 4: "tb", 5: "bt"}
 
+#: libavutil's colour enums (pixfmt.h) in words both ffmpeg's options and its setparams filter take
+#: (but RGB: "rgb" for the option, "gbr" for the filter); "unspecified" (2) is left out
+COLOR_NAMES = {
+    "color_range": {1: "tv", 2: "pc"},
+    "color_primaries": {1: "bt709", 4: "bt470m", 5: "bt470bg", 6: "smpte170m", 7: "smpte240m", 8: "film",
+                        9: "bt2020", 10: "smpte428", 11: "smpte431", 12: "smpte432", 22: "ebu3213"},
+    "color_trc": {1: "bt709", 4: "bt470m", 5: "bt470bg", 6: "smpte170m", 7: "smpte240m", 8: "linear",
+                  11: "iec61966-2-4", 13: "iec61966-2-1", 14: "bt2020-10", 15: "bt2020-12", 16: "smpte2084",
+                  18: "arib-std-b67"},
+    "colorspace": {0: "rgb", 1: "bt709", 4: "fcc", 5: "bt470bg", 6: "smpte170m", 7: "smpte240m", 8: "ycgco",
+                   9: "bt2020nc", 10: "bt2020c", 14: "ictcp"},
+}
+
+
+def _color_tags(cc) -> tuple[tuple[str, str], ...]:
+    out = []
+    for option, names in COLOR_NAMES.items():
+        try:
+            name = names.get(int(getattr(cc, option, 0) or 0))
+        except (TypeError, ValueError):
+            name = None
+        if name:
+            out.append((option, name))
+    return tuple(out)
+
+
 #: a stream whose packets end this much before the length its index declares
 #: is cut short (beyond the priming and rounding every encoder leaves)
 TRUNCATION_SLACK_MS = 1000
@@ -100,6 +126,7 @@ class StreamInfo:
     frames: int | None = None
     sar: Fraction | None = None          # sample (pixel) aspect ratio when not square (16/15, 64/45)
     field_order: str | None = None       # "progressive", or interlaced: "tt" "bb" "tb" "bt" (ffmpeg's words)
+    color: tuple[tuple[str, str], ...] = ()  # the colour tags set, as ffmpeg options: (("colorspace", "bt709"), ...)
     # subtitle
     text: bool | None = None         # a text subtitle (True) or pictures (False)
     # filled by a scan
@@ -115,6 +142,7 @@ class StreamInfo:
         d = {k: getattr(self, k) for k in self.__dataclass_fields__}
         d["frame_rate"] = None if self.frame_rate is None else f"{self.frame_rate.numerator}/{self.frame_rate.denominator}"
         d["sar"] = None if self.sar is None else f"{self.sar.numerator}/{self.sar.denominator}"
+        d["color"] = dict(self.color)
         d["disposition"] = list(self.disposition)
         d["start_exact"] = None if self.start_exact is None else str(self.start_exact)
         d["time_base"] = None if self.time_base is None else str(self.time_base)
@@ -308,7 +336,7 @@ def _stream_info(s, type_index: int) -> StreamInfo:
         return StreamInfo(**common, width=cc.width or None, height=cc.height or None,
                           pix_fmt=getattr(cc, "pix_fmt", None), frame_rate=Fraction(rate) if rate else None,
                           frames=s.frames or None, sar=sar,
-                          field_order=FIELD_ORDERS.get(getattr(cc, "field_order", 0) or 0))
+                          field_order=FIELD_ORDERS.get(getattr(cc, "field_order", 0) or 0), color=_color_tags(cc))
     if kind == "subtitle":
         return StreamInfo(**common, text=codec in TEXT_SUBTITLE_CODECS if codec else None)
     return StreamInfo(**common)
@@ -848,7 +876,10 @@ def video_args(s: StreamInfo, st: VideoSettings, o: int, src: Path) -> list[str]
         # the pixels' shape: a raw pipe has none, and 720x576 4:3 would come out 5:4
         dar = s.sar * s.width / s.height
         args += [f"-aspect:{o}", f"{dar.numerator}:{dar.denominator}"]
-    if field_filter(s) and enc in INTERLACED_ENCODERS:
+    for option, name in s.color:
+        # the colour tags (BT.709, BT.2020, PQ, the range): a raw pipe has none, and a player would guess
+        args += [f"-{option}:{o}", name]
+    if interlaced(s) and enc in INTERLACED_ENCODERS:
         # interlaced stays interlaced, in its field order (1080i25 and 576i of broadcast)
         args += [f"-flags:{o}", "+ildct+ilme", f"-field_order:{o}", s.field_order]
     if enc in ("libx264", "libx265") and st.preset:
@@ -882,11 +913,19 @@ def copy_args(s: StreamInfo, o: int, fmt: str) -> tuple[list[str], str]:
 INTERLACED_ENCODERS = ("libx264", "libx265", "mpeg2video")
 
 
-def field_filter(s: StreamInfo) -> str | None:
-    """The filter that marks piped frames with stream s's field order (a raw pipe says nothing of
-    it), or None for a progressive (or unknown) picture."""
-    return {"tt": "setfield=tff", "tb": "setfield=tff", "bb": "setfield=bff", "bt": "setfield=bff"}.get(
-        s.field_order or "")
+def interlaced(s: StreamInfo) -> bool:
+    return s.field_order in ("tt", "tb", "bb", "bt")
+
+
+def frame_params(s: StreamInfo) -> str | None:
+    """The filter that gives piped frames stream s's field order and colour tags (a raw pipe says
+    nothing of them, and the encoder takes them from the frames), or None when there are none."""
+    sets = []
+    if interlaced(s):
+        sets.append(f"field_mode={'tff' if s.field_order in ('tt', 'tb') else 'bff'}")
+    sets += [f"{'range' if option == 'color_range' else option}={'gbr' if name == 'rgb' else name}"
+             for option, name in s.color]
+    return "setparams=" + ":".join(sets) if sets else None
 
 
 def disposition_flags(s: StreamInfo) -> str:

@@ -44,7 +44,7 @@ from codec.errors import MediaError
 from codec.media import ffmpeg_exe
 from codec.probe import (AUDIO_ENCODERS, FORMATS, PIX_FMTS, VIDEO_ENCODERS, Audio, AudioSettings, Feeder,
                          MediaInfo, StreamInfo, VideoSettings, as_blocks, atomic_output, audio_args,
-                         audio_blocks, copy_args, disposition_flags, ffmpeg_failure, field_filter,
+                         audio_blocks, copy_args, disposition_flags, ffmpeg_failure, frame_params,
                          has_faststart, is_mp4_chapter_track, output_format, part_path, place_filter, probe,
                          read_audio, same_file, video_args, video_frames, wait_feeders)
 
@@ -67,8 +67,8 @@ class MuxReport:
 
 
 def _video_filter(s: StreamInfo, o: int) -> list[str]:
-    """The piped picture placed at the original's start, and marked with its field order."""
-    chain = [f for f in (*place_filter(s, o, "setpts")[1:], field_filter(s)) if f]
+    """The piped picture placed at the original's start, with its field order and colour tags."""
+    chain = [f for f in (*place_filter(s, o, "setpts")[1:], frame_params(s)) if f]
     return [f"-filter:{o}", ",".join(chain)] if chain else []
 
 

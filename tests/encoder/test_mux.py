@@ -270,16 +270,19 @@ def test_a_programme_written_to_a_container_that_cannot_hold_its_picture_says_so
 
 
 @pytest.mark.parametrize("codec, ext", [("libx264", "mp4"), ("mpeg2video", "ts")])
-def test_an_interlaced_anamorphic_picture_keeps_its_field_order_and_its_shape(tmp_path, codec, ext):
+def test_an_interlaced_anamorphic_picture_keeps_its_field_order_its_shape_and_its_colour_tags(tmp_path, codec, ext):
     src = tmp_path / f"sd.{ext}"
     subprocess.run([ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y", "-f", "lavfi", "-i",
                     "testsrc=size=720x576:rate=25:duration=1", "-f", "lavfi", "-i",
-                    "anoisesrc=duration=1:sample_rate=48000", "-vf", "setsar=64/45,setfield=tff",
+                    "anoisesrc=duration=1:sample_rate=48000", "-vf",
+                    "setsar=64/45,setfield=tff,setparams=color_primaries=bt470bg:color_trc=bt470bg:colorspace=bt470bg",
                     "-flags", "+ildct+ilme", "-field_order", "tt", "-c:v", codec, "-c:a", "aac" if ext == "mp4" else "mp2",
                     str(src)], check=True)
     i = probe(src).video_stream(0)
     assert i.sar == Fraction(64, 45) and i.field_order in ("tt", "tb")
+    assert dict(i.color)["colorspace"] == "bt470bg" and dict(i.color)["color_primaries"] == "bt470bg"
     out = tmp_path / f"marked.{ext}"
     write_programme(src, out, video=(f for f in video_frames(src, pix_fmt="yuv420p")), timeout=120)
     o = probe(out).video_stream(0)
     assert (o.codec, o.sar, o.field_order) == (i.codec, i.sar, i.field_order)     # 16:9 stays 16:9, 576i stays 576i
+    assert o.color == i.color                                                     # and its colours are its own
