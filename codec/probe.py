@@ -425,8 +425,8 @@ def _scan(c, info: MediaInfo) -> MediaInfo:
     # a file cut short: the demuxer stopped on an error, or the packets stop well before the
     # length the index declares (an MP4 with its index first and its data cut)
     for s in info.streams:
-        if s.kind not in ("audio", "video"):
-            continue
+        if s.kind not in ("audio", "video") or "attached_pic" in s.disposition:
+            continue                    # a cover picture is one frame, whatever length its track declares
         declared = s.duration_ms if s.duration_ms else None
         if declared is None or s.start_ms is None:
             continue

@@ -208,3 +208,14 @@ def test_a_truncated_file_can_be_described_as_far_as_it_goes_for_a_reader_that_a
     v = info.video_stream(0)
     assert 0 < v.end_ms - v.start_ms < 3500 and info.duration_ms == 4000     # the data stops before the index says
     assert probe(path, scan=True, truncated_ok=True).truncated is None
+
+
+def test_a_cover_picture_is_not_taken_for_a_picture_cut_short(tmp_path):
+    import subprocess
+    from codec.media import ffmpeg_exe
+    run = lambda *a: subprocess.run([ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y", *a], check=True)
+    run("-f", "lavfi", "-i", "testsrc=size=64x64:duration=0.04", "-frames:v", "1", str(tmp_path / "c.png"))
+    run("-f", "lavfi", "-i", "sine=duration=4:sample_rate=48000", "-i", str(tmp_path / "c.png"), "-map", "0",
+        "-map", "1", "-c:a", "aac", "-c:v", "copy", "-disposition:v", "attached_pic", str(tmp_path / "song.m4a"))
+    info = probe(tmp_path / "song.m4a", scan=True)                # was: "is truncated: its video track..."
+    assert "attached_pic" in info.video[0].disposition and info.audio_stream(0).codec == "aac"
