@@ -210,6 +210,8 @@ def _fix_double_utf8(text: str, name: str, warnings: list[str]) -> str:
 
 _ARROW = re.compile(r"-+>|—>|–>")
 _VTT_TIME = re.compile(r"^\s*(?:(\d+):)?(\d{1,2}):(\d{1,2})[.,](\d{1,3})\s*$")
+#: hh:mm:ss:ff — a broadcast timecode's frames where SRT has milliseconds
+_FRAMES_TIME = re.compile(r"\b\d{1,2}:\d{2}:\d{2}:\d{2}\b")
 _SRT_TIME = re.compile(r"^\s*(\d+)\s*:\s*(\d{1,2})\s*:\s*(\d{1,2})\s*[,.:]\s*(\d{1,3})\s*$")
 
 
@@ -279,6 +281,12 @@ def parse_subtitles(text: str, name: str, warnings: list[str]) -> list[Cue]:
         what = "binary data" if bad else "no cue timing line (\"00:00:01,000 --> 00:00:02,000\")"
         raise SubtitleError(f"{name}: {what}: not an SRT or WebVTT file")
     raw = _split_cues(lines, name, vtt, warnings)
+    frames = next((n for n, ln in enumerate(lines, 1) if "-->" in ln and _FRAMES_TIME.search(ln)), None)
+    if frames is not None:
+        shown = _FRAMES_TIME.search(lines[frames - 1]).group(0)
+        warnings.append(f"{name}: line {frames}: a time ends in :NN (\"{shown}\"), "
+                        f"read as milliseconds; if those are frames (a timecode), convert the file to SRT times "
+                        f"(00:00:01,480) with the subtitling software")
     return _check(raw, name, warnings)
 
 

@@ -264,3 +264,12 @@ def test_if_windows_1252_with_only_curly_apostrophes_and_ellipses_is_not_read_as
     cues, warnings = read_subtitles(str(p))
     assert cues[0].text == "C’est vrai… et l’autre ?"               # not "CÆest vraià et lÆautre ?"
     assert "Windows-1252" in warnings[0]
+
+
+def test_if_times_that_look_like_a_timecode_s_frames_are_read_as_ms_with_a_warning(tmp_path):
+    p = tmp_path / "timecode.srt"
+    p.write_text("1\n00:00:01:12 --> 00:00:03:00\nBonjour.\n\n2\n00:00:04:000 --> 00:00:05:000\nSalut.\n",
+                 encoding="utf-8")
+    cues, warnings = read_subtitles(str(p))
+    assert [c.start_ms for c in cues] == [1012, 4000]
+    assert len(warnings) == 1 and "line 2" in warnings[0] and "00:00:01:12" in warnings[0] and "frames" in warnings[0]
