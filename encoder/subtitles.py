@@ -208,7 +208,7 @@ def _fix_double_utf8(text: str, name: str, warnings: list[str]) -> str:
 # --------------------------------------------------------------------------
 # text -> cues
 
-_ARROW = re.compile(r"-+>|—>|–>")
+_ARROW = re.compile(r"-+ ?>|[—–] ?>")     # -->, ->, -- >, —>, — > (a word processor's dashes)
 _VTT_TIME = re.compile(r"^\s*(?:(\d+):)?(\d{1,2}):(\d{1,2})[.,](\d{1,3})\s*$")
 #: hh:mm:ss:ff — a broadcast timecode's frames where SRT has milliseconds
 _FRAMES_TIME = re.compile(r"\b\d{1,2}:\d{2}:\d{2}:\d{2}\b")
@@ -272,7 +272,7 @@ def parse_subtitles(text: str, name: str, warnings: list[str]) -> list[Cue]:
     text = text.replace("\r\r\n", "\n").replace("\r\n", "\n").replace("\r", "\n").lstrip("\ufeff")
     lines = text.split("\n")
     vtt = lines[0].strip().startswith("WEBVTT")
-    if not any("-->" in ln for ln in lines):
+    if not any(_is_timing(ln.strip()) for ln in lines):
         other = _other_format(text, name)
         if other:
             raise SubtitleError(f"{name}: {other}")

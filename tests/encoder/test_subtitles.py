@@ -273,3 +273,11 @@ def test_if_times_that_look_like_a_timecode_s_frames_are_read_as_ms_with_a_warni
     cues, warnings = read_subtitles(str(p))
     assert [c.start_ms for c in cues] == [1012, 4000]
     assert len(warnings) == 1 and "line 2" in warnings[0] and "00:00:01:12" in warnings[0] and "frames" in warnings[0]
+
+
+def test_if_arrows_a_word_processor_made_are_read(tmp_path):
+    p = tmp_path / "arrows.srt"
+    p.write_text("1\n00:00:01,000 — > 00:00:02,000\nBonjour.\n\n2\n00:00:03,000 -- > 00:00:04,000\nSalut.\n\n"
+                 "3\n00:00:05,000 –> 00:00:06,000\nAu revoir.\n", encoding="utf-8")
+    cues, warnings = read_subtitles(str(p))
+    assert [(c.start_ms, c.end_ms) for c in cues] == [(1000, 2000), (3000, 4000), (5000, 6000)] and not warnings
