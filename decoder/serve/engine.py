@@ -646,9 +646,10 @@ class Engine:
         while not self.stop.wait(0.25):
             if time.monotonic() >= next_trim:       # what a stall's pictures left in the arenas, back
                 next_trim = time.monotonic() + TRIM_EVERY_MS / 1000
-                held = memory.held_free_bytes()
+                held, used = memory.held_free_bytes(), memory.in_use_bytes()
                 if held is not None:
                     self.m.heap_free.set(held)
+                    self.m.heap_used.set(used)
                 memory.trim()
             e = self.epoch
             q = self.reader.q if self.reader else None

@@ -4,6 +4,8 @@
                       thread that meets contention, and seldom gives one back)
     trim()            give the free pages held in every arena back to the system (``malloc_trim(0)``)
     held_free_bytes() bytes freed by the program that the allocator still holds (``mallinfo2``)
+    in_use_bytes()    bytes the program has allocated and not freed (``mallinfo2``): a leak in C code
+                      (a library's) shows here, where resident memory also moves with fragmentation
 
 Why trim: glibc serves a request of at least the mmap threshold (128 KiB) with a mapping of its own,
 given back when freed, but each such free raises the threshold to that size (up to 32 MiB). After the
@@ -62,11 +64,22 @@ class _Mallinfo2(ctypes.Structure):
                                                 "fsmblks", "uordblks", "fordblks", "keepcost")]
 
 
-def held_free_bytes() -> int | None:
-    """Free bytes inside the arenas, all arenas (``mallinfo2().fordblks``, glibc >= 2.33); None if unknown."""
+def _mallinfo2() -> "_Mallinfo2 | None":
     libc = _glibc()
     f = getattr(libc, "mallinfo2", None) if libc is not None else None
     if f is None:
         return None
     f.restype = _Mallinfo2
-    return int(f().fordblks)
+    return f()
+
+
+def held_free_bytes() -> int | None:
+    """Free bytes inside the arenas, all arenas (``mallinfo2().fordblks``, glibc >= 2.33); None if unknown."""
+    m = _mallinfo2()
+    return None if m is None else int(m.fordblks)
+
+
+def in_use_bytes() -> int | None:
+    """Bytes allocated and not freed, all arenas (``mallinfo2().uordblks``); None if unknown."""
+    m = _mallinfo2()
+    return None if m is None else int(m.uordblks)

@@ -152,7 +152,9 @@ class OverlayWriter:
     def __init__(self, kind: str, where, size: int, fps: int = 25):
         import av
         self.sink = UdpSink(where[0], where[1], 60000) if kind == "udp" else open(where, "wb", buffering=0)
-        self.c = av.open(self.sink, "w", format="nut")
+        # no seek index: the NUT muxer would keep an entry per syncpoint (one per frame here) for the
+        # index it writes at the end, ~140 bytes a frame for the daemon's life (+12 MB/h at 25 fps)
+        self.c = av.open(self.sink, "w", format="nut", options={"write_index": "0"})
         self.s = self.c.add_stream("rawvideo", rate=fps)
         self.s.width = self.s.height = size
         self.s.pix_fmt = "rgba"

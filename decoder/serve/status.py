@@ -59,6 +59,8 @@ class Metrics:
         self.rss = Gauge("cuecast_resident_bytes", "resident memory of the daemon", registry=r)
         self.heap_free = Gauge("cuecast_malloc_held_free_bytes", "bytes freed that the C allocator still "
                                "held, measured before its last trim (glibc only)", registry=r)
+        self.heap_used = Gauge("cuecast_malloc_in_use_bytes", "bytes the C allocator has handed out and not "
+                               "got back, measured before its last trim (glibc only)", registry=r)
         self.up = Gauge("cuecast_uptime_seconds", "seconds since start", registry=r)
         self.t0 = time.monotonic()
 
