@@ -175,6 +175,7 @@ def main(results_dir: Path) -> None:
             n_out = m.get("cuecast_frames_out_total", 0)
             row = {"t_s": round(time.monotonic() - t0, 1),
                    "rss_mb": round(m.get("cuecast_resident_bytes", 0) / 2 ** 20, 1),
+                   "malloc_in_use_mb": round(m.get("cuecast_malloc_in_use_bytes", 0) / 2 ** 20, 1) or None,
                    "latency_ms": round(m.get("cuecast_latency_seconds", 0) * 1000),
                    "frames_out": int(n_out), "frames_late_dropped": int(m.get("cuecast_frames_late_total", 0)),
                    "overlay_rendered": int(m.get("cuecast_overlay_frames_rendered_total", 0)),
@@ -226,8 +227,11 @@ def main(results_dir: Path) -> None:
     total = last["frames_out"] + last["frames_late_dropped"]
     import numpy as np
     after = [r for r in rows if r["t_s"] >= warm["t_s"]]
-    slope = (float(np.polyfit([r["t_s"] for r in after], [r["rss_mb"] for r in after], 1)[0]) * 3600
-             if len(after) >= 3 else None)
+
+    def slope_of(key):                        # MB/h after the warm-up, least squares
+        pts = [(r["t_s"], r[key]) for r in after if r.get(key)]
+        return float(np.polyfit(*zip(*pts), 1)[0]) * 3600 if len(pts) >= 3 else None
+    slope, used_slope = slope_of("rss_mb"), slope_of("malloc_in_use_mb")
     top = last["latency_max_ms"] / 1000
     q = {p: _quantile(last["_lat_buckets"], p, top) for p in (0.5, 0.95, 0.99)}
     clock = dict(last["_clock"])
@@ -242,6 +246,9 @@ def main(results_dir: Path) -> None:
         "rss_growth_mb_per_hour_after_warmup": round((last["rss_mb"] - warm["rss_mb"]) * 3600 /
                                                      max(1.0, last["t_s"] - warm["t_s"]), 1),
         "rss_slope_mb_per_hour_after_warmup": round(slope, 2) if slope is not None else None,
+        "malloc_in_use_mb_after_warmup": warm.get("malloc_in_use_mb"),
+        "malloc_in_use_mb_last": last.get("malloc_in_use_mb"),
+        "malloc_in_use_slope_mb_per_hour_after_warmup": round(used_slope, 2) if used_slope is not None else None,
         "warmup_s": warm["t_s"],
         "daemon_threads_first": rows[0].get("threads"), "daemon_threads_last": last.get("threads"),
         "daemon_threads_max": max((r.get("threads") or 0) for r in rows),
@@ -276,8 +283,11 @@ def main(results_dir: Path) -> None:
     import matplotlib.pyplot as plt
     t = [r["t_s"] / 60 for r in rows]
     fig, ax = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
-    ax[0].plot(t, [r["rss_mb"] for r in rows])
-    ax[0].set_ylabel("resident MB")
+    ax[0].plot(t, [r["rss_mb"] for r in rows], label="resident")
+    if any(r.get("malloc_in_use_mb") for r in rows):
+        ax[0].plot(t, [r.get("malloc_in_use_mb") for r in rows], label="C allocator in use (every 30 s)")
+    ax[0].set_ylabel("MB")
+    ax[0].legend(fontsize=8)
     ax[1].plot(t, [r.get("mean_latency_ms") for r in rows], label="mean over the sample")
     ax[1].plot(t, [r["latency_ms"] for r in rows], ".", ms=3, label="last frame")
     ax[1].axhline(1000, color="r", lw=0.8)
