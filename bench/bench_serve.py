@@ -2,6 +2,7 @@
 default 3600), memory, latency, frames drawn/dropped and key windows sampled from /metrics over time.
 
     python -m bench serve          # CUECAST_BENCH_SERVE_SECONDS=300 for a short run
+    python -m bench.bench_serve compare   # the kept hours and the last run, resident memory on one plot
 
 The daemon reads the programme as a file input with --loop (ffmpeg -re -stream_loop -1, remuxed to MPEG-TS):
 every loop is a new time base for the daemon (a sender restart). Output: MPEG-TS over UDP to a loopback
@@ -16,6 +17,7 @@ histogram buckets (25 ms wide around the 300 ms delay); the maximum is exact.
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import socket
@@ -310,4 +312,48 @@ def main(results_dir: Path) -> None:
     fig.tight_layout()
     fig.savefig(results_dir / "serve_soak.png", dpi=100)
     plt.close(fig)
+    compare(results_dir)
     print(json.dumps(summary))
+
+
+#: the soaks kept (``serve_soak_1h_<commit>.csv``): what each commit changed for memory
+KEPT = {"7bb75dc": "a thread per epoch, no arena cap, no trim",
+        "f0821ed": "one audio thread, 2 arenas, trim every 30 s; the overlay muxer's index",
+        "current": "the overlay muxer without its index (serve_soak.csv)"}
+
+
+def compare(results_dir: Path) -> Path | None:
+    """Resident memory of every kept hour and of the current run, on one plot (serve_soak_compare.png).
+
+        python -m bench.bench_serve compare
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    runs = sorted(results_dir.glob("serve_soak_1h_*.csv")) + [results_dir / "serve_soak.csv"]
+    runs = [p for p in runs if p.is_file()]
+    if not runs:
+        return None
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for p in runs:
+        with open(p, newline="") as f:
+            rows = [r for r in csv.DictReader(f) if r.get("rss_mb")]
+        tag = p.stem.removeprefix("serve_soak_1h_") if p.stem != "serve_soak" else "current"
+        ax.plot([float(r["t_s"]) / 60 for r in rows], [float(r["rss_mb"]) for r in rows], lw=1,
+                label=f"{tag}: {KEPT.get(tag, '')}")
+    ax.set_xlabel("minutes")
+    ax.set_ylabel("resident MiB")
+    ax.legend(fontsize=7)
+    ax.set_title("cuecast serve soak: resident memory, commit by commit")
+    fig.tight_layout()
+    out = results_dir / "serve_soak_compare.png"
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out
+
+
+if __name__ == "__main__":
+    if sys.argv[1:] == ["compare"]:
+        print(compare(Path(__file__).resolve().parent / "results"))
+    else:
+        print(__doc__)
