@@ -74,6 +74,7 @@ class Receiver(threading.Thread):
     def __init__(self, port: int):
         super().__init__(daemon=True)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
         self.sock.bind(("127.0.0.1", port))
         self.sock.settimeout(0.2)
         self.data = bytearray()
@@ -95,6 +96,8 @@ class Relay(threading.Thread):
     def __init__(self, to_port: int):
         super().__init__(daemon=True)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        # as large as the daemon's own: a test process starved of CPU must not drop what the sender sent
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.settimeout(0.2)
         self.port = self.sock.getsockname()[1]
