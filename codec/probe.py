@@ -46,9 +46,9 @@ from typing import Callable, Iterator
 import numpy as np
 
 from .errors import MediaError
+from .media import ffmpeg_exe
 
 log = logging.getLogger(__name__)
-from .media import ffmpeg_exe
 
 #: stream kinds, in PyAV's (and ffmpeg's) words; ffmpeg's stream specifiers
 #: use the first letter (``0:a:1`` is the second audio stream)
@@ -348,7 +348,6 @@ def probe(path: str | os.PathLike, scan: bool = False, truncated_ok: bool = Fals
     A file cut short is a MediaError, or with ``truncated_ok`` (a reader that can use what is
     there) described with ``truncated`` saying so and the stream ends where the data stops.
     """
-    import av
     p = Path(path)
     c = _open(p)
     try:
