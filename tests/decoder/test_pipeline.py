@@ -8,7 +8,6 @@ import wave
 import numpy as np
 import pytest
 
-from codec import phasing
 from codec.audiomark import AudioModem
 from codec.errors import WatermarkError
 from codec.media import ffmpeg_exe
@@ -102,8 +101,9 @@ def _write_wav(path, x, sr=48000):
         w.writeframes((np.clip(x, -1, 1) * 32767).astype("<i2").tobytes())
 
 
-def test_decode_reads_a_stream_marked_by_the_codec_alone_and_draws_the_cuer(stream, tmp_path):
-    """Marked here with codec.audiomark directly (not the encoder), through AAC: the keys come back."""
+def _marked_wav(stream, wav):
+    """The stream's packets in the audio carrier's usable slots of a noise bed (codec.audiomark alone,
+    not the encoder); (the WAV, its seconds)."""
     sc, outs = stream
     data = scheduler.to_bytes(outs)
     dur = max(12.0, sc.duration_ms / 1000 + 2)
@@ -113,9 +113,14 @@ def test_decode_reads_a_stream_marked_by_the_codec_alone_and_draws_the_cuer(stre
     slots = [s for s, u in zip(prof.slot_starts, prof.usable) if u]
     chunks = [data[i:i + 28] for i in range(0, len(data), 28)]
     assert len(chunks) <= len(slots)
-    y = m.embed_frames(x, list(zip(slots, chunks)))
-    wav = tmp_path / "a.wav"
-    _write_wav(wav, y)
+    _write_wav(wav, m.embed_frames(x, list(zip(slots, chunks))))
+    return wav, dur
+
+
+def test_decode_reads_a_stream_marked_by_the_codec_alone_and_draws_the_cuer(stream, tmp_path):
+    """Marked here with codec.audiomark directly (not the encoder), through AAC: the keys come back."""
+    sc, _ = stream
+    wav, dur = _marked_wav(stream, tmp_path / "a.wav")
     src = tmp_path / "marked.mp4"
     _ffmpeg("-f", "lavfi", "-i", f"testsrc=size=192x108:rate=25:duration={dur}", "-i", str(wav),
             "-c:v", "libx264", "-preset", "ultrafast", "-c:a", "aac", "-b:a", "128k", "-shortest", str(src))
@@ -177,17 +182,9 @@ def test_decode_of_sound_alone_says_how_to_read_its_stream_and_which_carrier_is_
 
 
 def test_a_recording_cut_short_is_decoded_as_far_as_it_goes_and_says_so(stream, tmp_path):
-    sc, outs = stream
-    data = scheduler.to_bytes(outs)
-    dur = max(12.0, sc.duration_ms / 1000 + 2)
-    x = _noise(dur)
-    m = AudioModem(48000)
-    prof = m.capacity(x)
-    slots = [s for s, u in zip(prof.slot_starts, prof.usable) if u]
-    y = m.embed_frames(x, list(zip(slots, [data[i:i + 28] for i in range(0, len(data), 28)])))
-    _write_wav(tmp_path / "a.wav", y)
+    wav, dur = _marked_wav(stream, tmp_path / "a.wav")
     whole = tmp_path / "whole.mp4"                      # index first: what a recorder cut short leaves
-    _ffmpeg("-f", "lavfi", "-i", f"testsrc=size=192x108:rate=25:duration={dur}", "-i", str(tmp_path / "a.wav"),
+    _ffmpeg("-f", "lavfi", "-i", f"testsrc=size=192x108:rate=25:duration={dur}", "-i", str(wav),
             "-c:v", "libx264", "-preset", "ultrafast", "-c:a", "aac", "-b:a", "128k", "-shortest",
             "-movflags", "+faststart", str(whole))
     cut = tmp_path / "cut.mp4"
