@@ -153,7 +153,6 @@ def fig5(res, path) -> None:
 
 def main(results_dir: pathlib.Path) -> None:
     from codec.cuer import corpus, models, onnx_export
-    from codec import rng
     out = pathlib.Path(results_dir) / "models"
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()

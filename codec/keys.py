@@ -18,7 +18,7 @@ A key's word is the word of its vowel (liaison: *les amis* -> [z a] belongs to
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from typing import Iterable, Sequence
 
 from . import chart

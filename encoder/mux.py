@@ -42,11 +42,11 @@ import numpy as np
 
 from codec.errors import MediaError
 from codec.media import ffmpeg_exe
-from codec.probe import (AUDIO_ENCODERS, FORMATS, PIX_FMTS, VIDEO_ENCODERS, Audio, AudioSettings, Feeder,
-                         MediaInfo, StreamInfo, VideoSettings, as_blocks, atomic_output, audio_args,
-                         audio_blocks, copy_args, disposition_flags, ffmpeg_failure, frame_params,
-                         has_faststart, is_mp4_chapter_track, output_format, part_path, place_filter, probe,
-                         read_audio, same_file, video_args, video_frames, wait_feeders)
+from codec.probe import (AUDIO_ENCODERS, PIX_FMTS, VIDEO_ENCODERS, Audio, AudioSettings, Feeder, MediaInfo,
+                         StreamInfo, VideoSettings, as_blocks, atomic_output, audio_args, audio_blocks,
+                         copy_args, disposition_flags, ffmpeg_failure, frame_params, has_faststart,
+                         is_mp4_chapter_track, output_format, part_path, place_filter, probe, read_audio,
+                         same_file, video_args, video_frames, wait_feeders)
 
 __all__ = ["Audio", "AudioSettings", "VideoSettings", "MuxReport", "write_programme", "read_audio",
            "audio_blocks", "video_frames", "extract_subtitles", "part_path", "atomic_output",

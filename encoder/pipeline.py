@@ -54,8 +54,8 @@ from codec import rng
 from codec.errors import InputError, MediaError, WatermarkError
 from codec.score import Score
 from codec.stream import klayer, packet
-from codec.stream.scheduler import (Out, SlotPlaced, StreamConfig, k_packets, merge_by_deadline, p_packets,
-                                    place_slots, protect)
+from codec.stream.scheduler import (SlotPlaced, StreamConfig, k_packets, merge_by_deadline, p_packets, place_slots,
+                                    protect)
 
 CARRIERS = ("audio", "video")
 #: frame rates the P layer can carry (``docs/stream.md``, P payload)

@@ -29,7 +29,7 @@ Rules (``docs/stream.md``, Scheduling):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Sequence
 
 from . import klayer, packet

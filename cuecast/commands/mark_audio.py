@@ -7,7 +7,7 @@ import os
 
 import numpy as np
 
-from codec.errors import InputError, MediaError, WatermarkError
+from codec.errors import InputError, MediaError
 from codec.rng import load_key
 
 from ..cli import Command

@@ -63,7 +63,6 @@ def _pack_args(p):
 
 def _pack(a) -> int:
     from codec.stream import packet, scheduler
-    from codec.stream import player
     check_output(a.output, "stream")
     score = Score.load(a.score)
     cfg = _config(a)
@@ -191,7 +190,6 @@ def _stats_args(p):
 
 
 def _stats(a) -> int:
-    import numpy as np
     from codec.stream import corpus, klayer, player
     score = Score.load(a.score)
     wins = klayer.split_score(score)

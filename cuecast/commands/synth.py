@@ -60,7 +60,6 @@ def plot_chronograph(path, panels, title: str = "", span_ms=None) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
     fig, ax = plt.subplots(5, 1, figsize=(10, 9), sharex=True, gridspec_kw={"height_ratios": [1, 1, 1.3, 1.3, 1]})
     for pnl in panels:
         tr = pnl["tracks"]

@@ -2,7 +2,6 @@
 
 import subprocess
 from fractions import Fraction
-from pathlib import Path
 
 import av
 import numpy as np

@@ -1,4 +1,3 @@
-import numpy as np
 
 from codec.synth import evaluate
 

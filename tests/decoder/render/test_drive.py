@@ -1,7 +1,7 @@
 import numpy as np
 
 from codec import chart
-from codec.cuer import faceskel, handskel, shapes
+from codec.cuer import faceskel, handskel
 from codec.score import KeyGesture, PhonemeTime, Score
 from decoder.render import drive
 

@@ -1,5 +1,4 @@
 import numpy as np
-import pytest
 
 from codec.cuer import faceskel
 from decoder.render import drive, face

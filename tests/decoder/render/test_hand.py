@@ -1,6 +1,6 @@
 import numpy as np
 
-from codec.cuer import handskel, shapes
+from codec.cuer import handskel
 from decoder.render import drive, hand
 from decoder.render.face import to_render
 

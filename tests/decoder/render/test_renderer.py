@@ -74,7 +74,6 @@ def test_composite_puts_the_picture_on_a_plain_colour():
 
 
 def test_a_blink_closes_the_eyes(renderer):
-    from decoder.render.face import EYES, to_render
     open_ = renderer.render(None, None).astype(int)
     shut = renderer.render(None, None, blink=1.0).astype(int)
     diff = np.abs(open_ - shut).sum(-1) > 40

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from codec import phasing
 from codec.score import Score
 from codec.stream import packet, scheduler
 from codec.stream.scheduler import StreamConfig
