@@ -132,7 +132,9 @@ class Engine:
         age = time.monotonic() - q.last_data if q and q.last_data else None
         return {
             "healthy": self.state not in ("no input", "starting"),
-            "ready": self.renderer_name is not None and self._synth is not None,
+            # models loaded, the renderer warm and the input open (a UDP datagram sent before the
+            # socket is bound is lost: the programme's first key frame with it)
+            "ready": self.renderer_name is not None and self._synth is not None and self.reader is not None,
             "state": self.state, "since_s": round(time.monotonic() - self.state_since, 1),
             "overlay": "shown" if self.overlay_on else "hidden",
             "input": {"url": self.cfg.input, "bytes": q.bytes_in if q else 0,

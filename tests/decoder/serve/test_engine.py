@@ -156,3 +156,35 @@ def test_a_starved_output_drops_late_pictures_rather_than_falling_behind_and_cou
     assert all(written)
     assert get("cuecast_overlay_frames_rendered_total") == 1
     assert get("cuecast_overlay_frames_dropped_total") == wrote - 1
+
+
+def test_ready_only_once_the_input_listens_a_datagram_sent_then_is_received(monkeypatch):
+    import socket
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    eng = Engine(C.ServeConfig(input=f"udp://127.0.0.1:{port}", output="none", http=""))
+
+    def load():                                    # no models: what matters is the order of start-up
+        eng._synth = object()
+    monkeypatch.setattr(eng, "_load", load)
+    monkeypatch.setattr(eng, "_draw_loop", lambda: setattr(eng, "renderer_name", "test"))
+    monkeypatch.setattr(eng, "_session", lambda: eng.stop.wait(0.05))
+    opened = eng._open_reader
+
+    def slow_open():                               # a loaded machine: the input opens late
+        time.sleep(0.5)
+        opened()
+    monkeypatch.setattr(eng, "_open_reader", slow_open)
+    t = threading.Thread(target=eng.run, daemon=True)
+    t.start()
+    try:
+        assert _wait(lambda: eng.health()["ready"], 5.0)
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        tx.sendto(b"\x47" * 188, ("127.0.0.1", port))
+        tx.close()
+        assert _wait(lambda: eng.reader.q.bytes_in == 188, 2.0)
+    finally:
+        eng.stop.set()
+        t.join(3.0)
