@@ -319,7 +319,7 @@ def main(results_dir: Path) -> None:
 #: the soaks kept (``serve_soak_1h_<commit>.csv``): what each commit changed for memory
 KEPT = {"7bb75dc": "a thread per epoch, no arena cap, no trim",
         "f0821ed": "one audio thread, 2 arenas, trim every 30 s; the overlay muxer's index",
-        "current": "the overlay muxer without its index (serve_soak.csv)"}
+        "current": "the last run (serve_soak.csv; 2d0c584: the overlay muxer without its index)"}
 
 
 def compare(results_dir: Path) -> Path | None:
