@@ -239,7 +239,7 @@ def main(results_dir: Path) -> None:
     clock = dict(last["_clock"])
     n_clock = clock.get(float("inf"), 0)
     summary = {
-        "seconds": last["t_s"], "samples": len(rows), "keys_per_loop": n_keys,
+        "commit": _commit(), "seconds": last["t_s"], "samples": len(rows), "keys_per_loop": n_keys,
         "load1_mean": round(float(np.mean([r["load1"] for r in rows])), 2),
         "load1_max": round(max(r["load1"] for r in rows), 2),
         "daemon_cpu_share_of_one_core": round(last["cpu_s"] / max(1.0, last["t_s"]), 3),
@@ -319,7 +319,14 @@ def main(results_dir: Path) -> None:
 #: the soaks kept (``serve_soak_1h_<commit>.csv``): what each commit changed for memory
 KEPT = {"7bb75dc": "a thread per epoch, no arena cap, no trim",
         "f0821ed": "one audio thread, 2 arenas, trim every 30 s; the overlay muxer's index",
-        "current": "the last run (serve_soak.csv; 2d0c584: the overlay muxer without its index)"}
+        "2d0c584": "the overlay muxer without its index"}
+
+
+def _commit() -> str | None:
+    """The checkout's commit (short), for the results to say what they measured."""
+    r = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=Path(__file__).resolve().parent,
+                       capture_output=True, text=True)
+    return r.stdout.strip() or None
 
 
 def compare(results_dir: Path) -> Path | None:
@@ -338,9 +345,14 @@ def compare(results_dir: Path) -> Path | None:
     for p in runs:
         with open(p, newline="") as f:
             rows = [r for r in csv.DictReader(f) if r.get("rss_mb")]
-        tag = p.stem.removeprefix("serve_soak_1h_") if p.stem != "serve_soak" else "current"
-        ax.plot([float(r["t_s"]) / 60 for r in rows], [float(r["rss_mb"]) for r in rows], lw=1,
-                label=f"{tag}: {KEPT.get(tag, '')}")
+        if p.stem == "serve_soak":               # the last run: its commit from its summary, when it says
+            j = p.with_suffix(".json")
+            commit = json.loads(j.read_text()).get("commit") if j.is_file() else None
+            label = f"last run{f' ({commit})' if commit else ''}: {KEPT.get(commit, 'serve_soak.csv')}"
+        else:
+            commit = p.stem.removeprefix("serve_soak_1h_")
+            label = f"{commit}: {KEPT.get(commit, '')}"
+        ax.plot([float(r["t_s"]) / 60 for r in rows], [float(r["rss_mb"]) for r in rows], lw=1, label=label)
     ax.set_xlabel("minutes")
     ax.set_ylabel("resident MiB")
     ax.legend(fontsize=7)
