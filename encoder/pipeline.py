@@ -244,6 +244,13 @@ def _cues_of(score: Score, spans: list[tuple[int, int]]) -> list[int]:
     return out
 
 
+def _cue_details(score: Score, indices: Sequence[int]) -> list[dict]:
+    """The cues of ``indices`` as the user knows them: number, times (ms), text."""
+    want = set(indices)
+    return [{"index": c.index, "start_ms": c.start_ms, "end_ms": c.end_ms, "text": c.text}
+            for c in score.cues if c.index in want]
+
+
 def _k_windows(score: Score, cfg: StreamConfig) -> list[tuple[int, int | None, int, int]]:
     """Per K window: (time, when its first gesture starts or None without keys, span of its keys)."""
     out = []
@@ -553,6 +560,7 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
         "p_fps": p_fps if use_video else None,
         "layers": carriers,
         "cues_undelivered": _cues_of(score, bad_spans),
+        "cues_undelivered_detail": _cue_details(score, _cues_of(score, bad_spans)),
         "cues_late": _cues_of(score, late_spans),
         "windows_undelivered_ms": [a for a, _ in bad_spans],
         "windows_late_ms": [a for a, _ in late_spans],

@@ -1,7 +1,7 @@
 """`cuecast encode`: mark a programme with the Cued Speech of its subtitles.
 
     cuecast encode PROGRAMME --subs FILE -o OUT [--carriers audio,video] [--timing gibert2005|attina]
-                   [--key FILE] [--json]
+                   [--key FILE] [--allow-undelivered] [--json]
 
 The broadcaster's side: subtitles -> phonemes and keys -> timing aligned on
 the programme's own sound -> (with the video carrier) the synthesized cuer's
@@ -10,6 +10,13 @@ parameters -> the cue stream -> hidden in the audio (key layer) and, with
 the key layer again). Only the marked streams are re-encoded, with the
 input's settings; everything else is copied. The input is never modified and
 OUT appears only when it is complete.
+
+Exit status: 0 when every cue is on air before it starts; 4 (UNDELIVERED)
+when the carriers could not deliver the key layer of some cues before their
+first gesture (OUT is written, but those cues would go to air uncued: the
+cues and their times are named on stderr and in --json's
+``cues_undelivered`` / ``cues_undelivered_detail``), unless
+--allow-undelivered is given; 2 for an error (nothing written).
 """
 
 from __future__ import annotations
@@ -20,6 +27,9 @@ from pathlib import Path
 
 from cuecast.cli import Command
 from cuecast.cliutil import Progress, add_json, check_output, print_json
+
+#: exit status of `cuecast encode` when some cues could not be delivered before they start (OUT is written)
+UNDELIVERED = 4
 
 
 class StageBar:
@@ -78,6 +88,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lookahead-ms", type=int, default=d.lookahead_ms,
                    help=f"data for time t is on air by t minus this (default {d.lookahead_ms})")
     p.add_argument("--fec-m", type=int, default=d.fec_m, help=f"parity packets per 8 (default {d.fec_m})")
+    p.add_argument("--allow-undelivered", action="store_true",
+                   help=f"exit 0 even when some cues cannot be delivered before they start (default: exit "
+                        f"{UNDELIVERED}, naming them: the programme would go to air partly uncued)")
     p.add_argument("--vad", choices=("silero", "energy", "webrtc"), default=None,
                    help="voice activity detector for the alignment (default: silero)")
     add_json(p)
@@ -115,9 +128,13 @@ def run(args: argparse.Namespace) -> int:
             score.save(args.score)
         except OSError as e:
             raise InputError(f"{args.score}: cannot write the score ({e.strerror})") from None
+    bad = report["cues_undelivered_detail"]
+    status = UNDELIVERED if bad and not args.allow_undelivered else 0
     if args.json:
         print_json(report)
-        return 0
+        if status:
+            print(_undelivered_message(out, bad, report), file=sys.stderr)
+        return status
     for w in report["warnings"]:
         print(f"warning: {w}", file=sys.stderr)
     a = report["layers"]["audio"]
@@ -126,11 +143,25 @@ def run(args: argparse.Namespace) -> int:
           + (f"; video carrier {report['layers']['video']['P']['bits_per_s']:.0f} bit/s (parameters) "
              f"+ {report['layers']['video']['K']['bits_per_s']:.0f} (keys)" if "video" in report["layers"] else "")
           + f"; {report['seconds']['total']:.1f} s ({report['x_realtime']}x real time)")
-    if report["cues_undelivered"]:
-        print(f"warning: cues {', '.join(map(str, report['cues_undelivered']))} could not be delivered before "
-              f"they start" + (f" ({report['advice']})" if "advice" in report else ""), file=sys.stderr)
-    return 0
+    if bad:
+        print(_undelivered_message(out, bad, report, allowed=args.allow_undelivered), file=sys.stderr)
+    return status
 
+
+def _undelivered_message(out, bad: list[dict], report: dict, allowed: bool = False) -> str:
+    """Every undelivered cue, by number and time, and what to do."""
+    from cuecast.material.programmes import srt_time
+    lines = [f"{'warning' if allowed else 'error'}: {len(bad)} of {report['cues']} cues cannot be delivered "
+             f"before they start; {out} would go to air with them uncued:"]
+    for c in bad:
+        text = c["text"].replace("\n", " / ")
+        lines.append(f"  cue {c['index']}  {srt_time(c['start_ms'])} --> {srt_time(c['end_ms'])}  "
+                     f"{text[:60]}")
+    if "advice" in report:
+        lines.append(f"  ({report['advice']})")
+    if not allowed:
+        lines.append(f"  {out} is written; exit status {UNDELIVERED}. Give --allow-undelivered to accept it.")
+    return "\n".join(lines)
 
 COMMANDS = [Command(name="encode", help="mark a programme with the Cued Speech of its subtitles",
                     description=__doc__, add_arguments=add_arguments, run=run, side="encoder")]

@@ -22,8 +22,9 @@ def test_encode_prints_every_subtitle_warning_and_the_cues_after_the_end(tmp_pat
     subs.write_bytes("1\n00:00:00,500 --> 00:00:03,000\nÇa a été déjà.\n\n"
                      "2\n00:0x:03,000 --> 00:00:04,000\nUne heure illisible.\n\n"
                      "3\n00:00:08,000 --> 00:00:09,000\nAu revoir.\n".encode("cp1252"))
+    # cue 1 starts 0.5 s in, before the carrier's first slot ends: allowed to go out uncued here
     assert main(["-q", "encode", str(src), "--subs", str(subs), "-o", str(tmp_path / "out.m4a"),
-                 "--vad", "energy"]) == 0
+                 "--vad", "energy", "--allow-undelivered"]) == 0
     err = capsys.readouterr().err
     assert "Windows-1252" in err                                   # how the file was read
     assert "cue 2" in err and "illisible" in err                   # a cue skipped is never silent
@@ -34,7 +35,7 @@ def test_encode_prints_every_subtitle_warning_and_the_cues_after_the_end(tmp_pat
 def test_encode_takes_the_subtitle_encoding_and_reports_warnings_in_its_json(tmp_path, capsys):
     src = _programme(tmp_path / "prog.m4a")
     subs = tmp_path / "s.srt"
-    subs.write_bytes("1\n00:00:00,500 --> 00:00:03,000\nLe cœur a été déjà là.\n".encode("cp1252"))
+    subs.write_bytes("1\n00:00:02,000 --> 00:00:04,500\nLe cœur a été déjà là.\n".encode("cp1252"))
     capsys.readouterr()
     assert main(["-q", "encode", str(src), "--subs", str(subs), "-o", str(tmp_path / "out.m4a"), "--vad", "energy",
                  "--encoding", "cp1252", "--score", str(tmp_path / "sent.json"), "--json"]) == 0
@@ -61,3 +62,46 @@ def test_an_unknown_video_preset_is_refused_before_any_work(tmp_path, capsys):
                  str(tmp_path / "o.mp4"), "--carriers", "audio,video", "--video-preset", "bogus"]) == 2
     err = capsys.readouterr().err
     assert "--video-preset bogus" in err and "veryfast" in err
+
+
+def _quiet_programme(path, seconds: int = 6):
+    """Digital silence: the audio carrier has no room for any cue."""
+    subprocess.run([ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y", "-f", "lavfi", "-i",
+                    f"anullsrc=r=48000:cl=stereo:d={seconds}", "-c:a", "pcm_s16le", str(path)], check=True)
+    return path
+
+
+def _undelivered_case(tmp_path):
+    src = _quiet_programme(tmp_path / "quiet.wav")
+    subs = tmp_path / "s.srt"
+    subs.write_text("1\n00:00:03,000 --> 00:00:04,500\nBonjour à tous.\n\n"
+                    "2\n00:00:04,600 --> 00:00:05,800\nÀ demain.\n", encoding="utf-8")
+    return src, subs
+
+
+def test_encode_exits_4_naming_every_undelivered_cue_and_its_time(tmp_path, capsys):
+    from cuecast.commands.encode import UNDELIVERED
+    src, subs = _undelivered_case(tmp_path)
+    out = tmp_path / "out.wav"
+    assert main(["-q", "encode", str(src), "--subs", str(subs), "-o", str(out), "--vad", "energy"]) == UNDELIVERED == 4
+    err = capsys.readouterr().err
+    assert "cue 1  00:00:03,000 --> 00:00:04,500  Bonjour à tous." in err
+    assert "cue 2  00:00:04,600 --> 00:00:05,800" in err
+    assert "--allow-undelivered" in err and "Traceback" not in err
+    assert out.exists()                                             # written, but said loudly
+
+
+def test_encode_json_keeps_cues_undelivered_and_allow_undelivered_exits_0(tmp_path, capsys):
+    src, subs = _undelivered_case(tmp_path)
+    capsys.readouterr()
+    assert main(["-q", "encode", str(src), "--subs", str(subs), "-o", str(tmp_path / "o.wav"), "--vad", "energy",
+                 "--json"]) == 4
+    cap = capsys.readouterr()
+    report = json.loads(cap.out)
+    assert report["cues_undelivered"] == [1, 2]
+    assert [(c["index"], c["start_ms"], c["end_ms"]) for c in report["cues_undelivered_detail"]] == \
+        [(1, 3000, 4500), (2, 4600, 5800)]
+    assert "cue 1" in cap.err
+    assert main(["-q", "encode", str(src), "--subs", str(subs), "-o", str(tmp_path / "o2.wav"), "--vad", "energy",
+                 "--allow-undelivered"]) == 0
+    assert "warning: 2 of 2 cues cannot be delivered" in capsys.readouterr().err
