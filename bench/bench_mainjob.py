@@ -60,7 +60,8 @@ def _cli(args: list[str], cpu: int | None = None) -> tuple[dict, float, float]:
     r = subprocess.run([PY, "-m", "cuecast.cli", "-q", *args, "--json"], capture_output=True, text=True,
                        preexec_fn=pre, env=env, cwd=str(ROOT))
     wall, cpu_s = time.monotonic() - t0, _cpu_children() - c0
-    if r.returncode != 0:
+    # encode exits 4 when some cues are undelivered (its report counts them, and so does this bench)
+    if r.returncode not in ((0, 4) if args[0] == "encode" else (0,)):
         raise RuntimeError(f"cuecast {' '.join(args)}: {r.stderr.strip()[-800:]}")
     return json.loads(r.stdout), wall, cpu_s
 
