@@ -34,7 +34,7 @@ import os
 import subprocess
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable
 
@@ -42,9 +42,10 @@ import numpy as np
 
 from codec.errors import MediaError
 from codec.media import ffmpeg_exe
-from codec.probe import (AUDIO_ENCODERS, PIX_FMTS, VIDEO_ENCODERS, Audio, AudioSettings, Feeder, MediaInfo,
+from codec.probe import (AUDIO_ENCODERS, NO_BITRATE, PIX_FMTS, VIDEO_ENCODERS, Audio, AudioSettings, Feeder,
+                         MediaInfo,
                          StreamInfo, VideoSettings, as_blocks, atomic_output, audio_args, audio_blocks,
-                         copy_args, disposition_flags, ffmpeg_failure, frame_params, has_faststart,
+                         copy_args, disposition_flags, encoder_for, ffmpeg_failure, frame_params, has_faststart,
                          is_mp4_chapter_track, output_format, part_path, place_filter, probe, read_audio,
                          same_file, video_args, video_frames, wait_feeders)
 
@@ -60,6 +61,8 @@ class MuxReport:
     streams: list[dict] = field(default_factory=list)   # per output stream: source, action, codec
     audio_samples: int = 0
     video_frames: int = 0
+    video_bit_rate: int | None = None              # the marked picture's target bit rate, bit/s
+    video_bit_rate_raised_from: int | None = None  # the input's (or the caller's), when below the floor
     seconds: float = 0.0
 
     def to_json(self) -> dict:
@@ -72,10 +75,25 @@ def _video_filter(s: StreamInfo, o: int) -> list[str]:
     return [f"-filter:{o}", ",".join(chain)] if chain else []
 
 
+def video_floor(s: StreamInfo, vst: VideoSettings, min_bit_rate: int | None, src: Path
+                ) -> tuple[VideoSettings, int | None, int | None]:
+    """(settings, target bit rate, the rate it was raised from): the marked picture's bit rate held to
+    ``min_bit_rate`` (the carrier's floor), whatever the input's own or the caller's rate. Lossless
+    encoders take no rate; an input with no rate known gets the floor (mpeg2video would otherwise run
+    at ffmpeg's default 200 kbit/s)."""
+    enc = encoder_for(s, vst.codec, VIDEO_ENCODERS, src)
+    br = vst.bit_rate or s.bit_rate
+    if any(enc.startswith(p) for p in NO_BITRATE) or not min_bit_rate:
+        return vst, br, None
+    if br and br >= min_bit_rate:
+        return vst, br, None
+    return replace(vst, bit_rate=int(min_bit_rate)), int(min_bit_rate), br
+
+
 def write_programme(src: str | os.PathLike, out: str | os.PathLike, *,
                     audio=None, audio_stream: int = 0, audio_settings: AudioSettings | None = None,
                     video=None, video_stream: int = 0, video_pix_fmt: str = "yuv420p",
-                    video_settings: VideoSettings | None = None,
+                    video_settings: VideoSettings | None = None, video_min_bit_rate: int | None = None,
                     info: MediaInfo | None = None,
                     progress: Callable[[str, int], None] | None = None,
                     timeout: float | None = None) -> MuxReport:
@@ -85,6 +103,8 @@ def write_programme(src: str | os.PathLike, out: str | os.PathLike, *,
     track's own sample rate and channel count. ``video``: an iterable of uint8 frames in
     ``video_pix_fmt`` (see ``codec.probe.PIX_FMTS``) at the track's size and frame rate.
     ``progress(kind, n)`` is called with "audio" samples or "video" frames as they go.
+    ``video_min_bit_rate``: the marked picture is never encoded below it (a carrier's floor,
+    ``codec.videomark.params.min_bit_rate``), whatever the input's rate.
     """
     t0 = time.monotonic()
     src, out = Path(src), Path(out)
@@ -129,6 +149,7 @@ def write_programme(src: str | os.PathLike, out: str | os.PathLike, *,
             if f.shape != shape or f.dtype != np.uint8:
                 raise ValueError(f"marked frames must be uint8 {shape}, got {f.dtype} {f.shape}")
 
+        vst, v_rate, v_raised = video_floor(v_src, vst, video_min_bit_rate, src)
         rate = v_src.frame_rate
         if not rate:
             raise MediaError(f"{src}: its video track has no frame rate ffmpeg can tell; cannot re-encode it")
@@ -145,6 +166,8 @@ def write_programme(src: str | os.PathLike, out: str | os.PathLike, *,
     try:
         maps: list[str] = []
         report = MuxReport(output=str(out), format=fmt)
+        if v_src is not None:
+            report.video_bit_rate, report.video_bit_rate_raised_from = v_rate, v_raised
         o = 0
         for s in info.streams:
             if is_mp4_chapter_track(info, s):

@@ -523,10 +523,14 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
         if kind == "audio":
             say("writing", n / sr, total_s)
 
+    floor = None
+    if use_video:
+        from codec.videomark.params import min_bit_rate
+        floor = min_bit_rate(v_info.width, v_info.height, v_info.frame_rate.numerator, v_info.frame_rate.denominator)
     rep = mux.write_programme(src, out, audio=a_blocks, audio_stream=options.audio_stream,
                               audio_settings=options.audio_settings, video=video,
                               video_stream=options.video_stream, video_settings=options.video_settings,
-                              info=info, progress=mux_progress)
+                              video_min_bit_rate=floor, info=info, progress=mux_progress)
     times["mark_and_write"] = time.monotonic() - t
     times["total"] = time.monotonic() - t0
 

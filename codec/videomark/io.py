@@ -229,13 +229,15 @@ class EmbedReport:
 
 
 def encoder_args_for(info: VideoInfo, preset: str = "medium") -> list[str]:
-    """ffmpeg output options that re-encode like the input (codec, bit rate, GOP, profile, colour)."""
+    """ffmpeg output options that re-encode like the input (codec, bit rate, GOP, profile, colour);
+    the bit rate is held to :func:`params.min_bit_rate` at least."""
     enc = ENCODERS.get(info.codec, "libx264")
     args = ["-c:v:0", enc]
     if enc in ("libx264", "libx265"):
         args += ["-preset", preset]
     if info.bit_rate:
-        br = int(info.bit_rate)
+        # never below the carrier's floor: a flat input's few kbit/s would starve the mark
+        br = max(int(info.bit_rate), P.min_bit_rate(info.width, info.height, info.fps_num, info.fps_den))
         args += ["-b:v:0", str(br), "-maxrate:v:0", str(br * 3 // 2), "-bufsize:v:0", str(br * 2)]
     else:
         args += ["-crf", "18"] if enc in ("libx264", "libx265") else ["-q:v", "2"]

@@ -77,6 +77,13 @@ STREAM_CRC_SALT = "video-crc-salt"
 #: nothing); the payload rate is then that of 25 or 30 fps
 REPEAT_ABOVE_FPS = 30
 
+#: the encode of a marked picture never runs below this many bits per pixel and frame, whatever the
+#: input's own bit rate (2.07 Mbit/s at 1080p25, 0.92 at 720p25): a flat slate comes in at a few
+#: kbit/s, and an encode that mirrored it starved the carrier (0 of 250 frames read). The carrier is
+#: specified to survive a 2 Mbit/s 1080p encode after marking, so the marking encode is held to that
+#: much at least; it is a target, not a fill: x264 spends on a slate only what the mark needs
+MIN_BITS_PER_PIXEL = 0.04
+
 assert CODEWORD_BYTES * 8 == N_ROWS * DATA_SYMBOLS_PER_ROW
 assert PAYLOAD_BYTES == 32
 
@@ -90,3 +97,8 @@ def embed_lines(height: int) -> int:
     """Lines the embedder replaces at this picture height: the band, aligned down to EMBED_ALIGN_LINES."""
     n = band_lines(height)
     return min(height, -(-n // EMBED_ALIGN_LINES) * EMBED_ALIGN_LINES)
+
+
+def min_bit_rate(width: int, height: int, fps_num: int, fps_den: int = 1) -> int:
+    """The lowest bit rate (bit/s) a marked picture of this size and rate is encoded at."""
+    return int(MIN_BITS_PER_PIXEL * width * height * fps_num / fps_den)

@@ -125,3 +125,19 @@ def test_a_transport_stream_keeps_its_audio_video_offset(marked, tmp_path):
     assert probe(ts).start_ms > 0
     assert abs(offset(out) - offset(ts)) < 0.002
     assert len(detect_file(out, key=KEY)) == 50
+
+
+@pytest.mark.parametrize("colour", ["0x101050", "black"])
+def test_a_flat_slate_at_a_few_kbit_s_keeps_every_packet(tmp_path, colour):
+    # a slate's own encode runs at a few kbit/s; mirrored, it starved the band (0 frames read)
+    import subprocess
+    from codec.media import ffmpeg_exe
+    from codec.videomark.params import min_bit_rate
+    src, out = tmp_path / "slate.mp4", tmp_path / "marked.mp4"
+    subprocess.run([ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y", "-f", "lavfi", "-i",
+                    f"color=c={colour}:s=640x360:r=25:d=2", "-c:v", "libx264", "-preset", "ultrafast",
+                    "-pix_fmt", "yuv420p", str(src)], check=True)
+    assert probe(src).bit_rate < 20_000
+    rep = embed_file(src, out, bytes(range(256)) * 4, key=KEY, preset="ultrafast")
+    assert int(rep.encoder_args[rep.encoder_args.index("-b:v:0") + 1]) == min_bit_rate(640, 360, 25)
+    assert len(detect_file(out, key=KEY)) == rep.frames == 50

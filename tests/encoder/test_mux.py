@@ -285,3 +285,29 @@ def test_an_interlaced_anamorphic_picture_keeps_its_field_order_its_shape_and_it
     o = probe(out).video_stream(0)
     assert (o.codec, o.sar, o.field_order) == (i.codec, i.sar, i.field_order)     # 16:9 stays 16:9, 576i stays 576i
     assert o.color == i.color                                                     # and its colours are its own
+
+
+@pytest.mark.parametrize("colour", ["0x101050", "gray"])
+def test_a_flat_slate_s_marked_picture_is_not_starved_by_the_input_s_own_bit_rate(tmp_path, colour):
+    # a flat slate comes in at a few kbit/s; an encode mirroring that rate lost the whole band
+    from codec.videomark import VideoModem
+    from codec.videomark.params import min_bit_rate
+    src = tmp_path / "slate.mp4"
+    subprocess.run([ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y", "-f", "lavfi", "-i",
+                    f"color=c={colour}:s=640x360:r=25:d=2", "-f", "lavfi", "-i",
+                    "sine=frequency=440:sample_rate=48000:duration=2", "-c:v", "libx264", "-preset", "ultrafast",
+                    "-pix_fmt", "yuv420p", "-c:a", "aac", "-shortest", str(src)], check=True)
+    assert probe(src).video[0].bit_rate < 20_000
+    m = VideoModem(640, 360, 25, 1, b"k")
+
+    def frames():
+        for i, f in enumerate(video_frames(src, pix_fmt="yuv420p")):
+            g = f.copy()
+            g[:360] = m.embed_frame(f[:360], bytes([i]) * 32, counter=i)
+            yield g
+    out = tmp_path / "marked.mp4"
+    floor = min_bit_rate(640, 360, 25)
+    rep = write_programme(src, out, video=frames(), video_min_bit_rate=floor)
+    assert rep.video_bit_rate == floor and rep.video_bit_rate_raised_from < 20_000
+    got = [m.detect_frame(f[:360]) for f in video_frames(out, pix_fmt="yuv420p")]
+    assert [p.counter if p else None for p in got] == list(range(50))

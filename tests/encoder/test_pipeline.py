@@ -8,6 +8,7 @@ import subprocess
 import numpy as np
 import pytest
 
+from codec import rng
 from codec.audiomark import AudioModem
 from codec.errors import InputError, MediaError
 from codec.media import ffmpeg_exe
@@ -321,3 +322,23 @@ def test_subtitle_times_count_from_the_file_s_start_when_the_sound_starts_late(t
     assert 1950 <= report["subtitle_offset_ms"] <= 2050
     # on the programme's clock (the sound's first sample) the cue is 2 s earlier than in the file
     assert score.cues[0].start_ms == 3000 - report["subtitle_offset_ms"]
+
+
+def test_a_flat_slate_keeps_its_video_carrier_whatever_its_own_bit_rate(tmp_path):
+    # a dark-blue slate comes in at a few kbit/s: the marked picture mirrored that and lost every frame
+    from codec.videomark import scan_file
+    from codec.videomark.params import min_bit_rate
+    src = tmp_path / "slate.mp4"
+    _ffmpeg("-f", "lavfi", "-i", "color=c=0x101050:s=640x360:r=25:d=4", "-f", "lavfi", "-i",
+            "anoisesrc=color=pink:amplitude=0.2:duration=4:sample_rate=48000", "-c:v", "libx264", "-preset",
+            "ultrafast", "-pix_fmt", "yuv420p", "-ac", "2", "-c:a", "aac", "-b:a", "128k", "-shortest", str(src))
+    subs = tmp_path / "s.srt"
+    subs.write_text(SRT, encoding="utf-8")
+    out = tmp_path / "out.mp4"
+    from encoder.mux import VideoSettings
+    report, _ = pipeline.encode(src, out, subs, EncodeOptions(carriers=("audio", "video"), vad="energy",
+                                                              video_settings=VideoSettings(preset="ultrafast")))
+    assert report["mux"]["video_bit_rate"] == min_bit_rate(640, 360, 25)
+    assert report["mux"]["video_bit_rate_raised_from"] < 20_000
+    found = [p for _i, p in scan_file(out, rng.DEFAULT_KEY) if p is not None]
+    assert len(found) == 100
