@@ -1,1 +1,1 @@
-"""Generated test material (no recorded audio is available): music, beds, speech mixes, noise."""
+"""Test material: generated music, beds, speech mixes and noise; recorded speech and music from Debian (recorded.py)."""
