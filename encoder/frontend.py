@@ -216,15 +216,25 @@ class SubtitleAnalysis:
 BATCH_GROUPS = 2000
 
 
+def _same_speaker(a, b, ca, cb) -> bool:
+    """Whether cue a's last turn and cue b's first are said by the same speaker, as far as the file tells
+    (a colour, an agent, an ASS name, a WebVTT voice or a label); unknown counts as the same."""
+    sa = a.speakers[-1] if a.speakers else (ca.speakers[-1] if ca.speakers else None)
+    sb = b.speakers[0] if b.speakers else (cb.speakers[0] if cb.speakers else None)
+    return sa is None or sb is None or sa == sb
+
+
 def analyze_subtitles(path: str, lexicon: "Lexicon | str | None" = None, *,
                       encoding: str | None = None, max_bytes: int = MAX_BYTES,
-                      progress: "Callable[[int, int], None] | None" = None) -> SubtitleAnalysis:
+                      progress: "Callable[[int, int], None] | None" = None,
+                      fps: float | None = None) -> SubtitleAnalysis:
     """Read, clean, normalise and phonetize a subtitle file; keys for every cue.
 
-    ``progress(done, total)`` is called as breath groups are phonetized.
+    ``progress(done, total)`` is called as breath groups are phonetized; ``fps`` is the programme's
+    frame rate, for a subtitle format that counts frames (MicroDVD).
     """
     ph = _phonetizer(lexicon)
-    cues, warnings = read_subtitles(path, encoding=encoding, max_bytes=max_bytes)
+    cues, warnings = read_subtitles(path, encoding=encoding, max_bytes=max_bytes, fps=fps)
     cleans = [clean_cue_text(c.text) for c in cues]
     pending: list[list[_Pending]] = []
     for cue, cl in zip(cues, cleans):
@@ -253,15 +263,16 @@ def analyze_subtitles(path: str, lexicon: "Lexicon | str | None" = None, *,
             nxt = cleans[k + 1]
             gap = cues[k + 1].start_ms - cue.end_ms
             first = nxt.turns[0] if nxt.turns else ""
-            if gap <= JOIN_MAX_GAP_MS and (nxt.starts_continued or first[:1].islower()):
+            if gap <= JOIN_MAX_GAP_MS and (nxt.starts_continued or first[:1].islower()) \
+                    and _same_speaker(cue, cues[k + 1], cl, nxt):   # a new speaker is a new breath group
                 joins = True
                 gs[-1].pause_after = ""
         foreign = [t for turn in cl.turns for t in _foreign_words(turn)]
         if foreign:
-            warnings.append(f"{path}: cue {cue.index} (line {cue.line}): words not in the Latin alphabet are "
+            warnings.append(f"{path}: {cue.where}: words not in the Latin alphabet are "
                             f"not cued: \"{' '.join(foreign)[:60]}\"; write them in French if they are said")
         if not cl.turns and not cl.nonspeech and cue.text.strip():
-            warnings.append(f"{path}: cue {cue.index} (line {cue.line}): nothing to cue after clean-up "
+            warnings.append(f"{path}: {cue.where}: nothing to cue after clean-up "
                             f"(\"{cue.text.strip()[:40]}\")")
         out.append(CueText(cue.index, cue.start_ms, cue.end_ms, cl.text, gs, events, [], joins,
                            cue.text, cue.line))

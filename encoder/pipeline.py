@@ -413,8 +413,10 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
             if not subs_path.is_file():
                 raise InputError(f"{subs}: no such subtitle file; give an SRT or WebVTT file")
         from encoder import frontend
+        pics = [v for v in info.video if "attached_pic" not in v.disposition]
+        fps = float(pics[0].frame_rate) if pics and pics[0].frame_rate else None   # MicroDVD counts frames
         analysis = frontend.analyze_subtitles(str(subs_path), options.lexicon,
-                                              encoding=options.subtitle_encoding)
+                                              encoding=options.subtitle_encoding, fps=fps)
         # what was repaired or skipped in the subtitles, named as the user knows them
         warnings = [w.replace(str(subs_path), subs_name) for w in analysis.warnings]
         warnings += _not_french(src, info.audio, options.audio_stream, "audio", "--audio-track")

@@ -1,6 +1,8 @@
-"""Subtitle files in: SubRip (through pysrt) and WebVTT, whatever their encoding.
+"""Subtitle files in: SubRip and WebVTT here, whatever their encoding; the broadcast formats through
+``encoder.subformats`` (EBU STL, TTML: EBU-TT / EBU-TT-D / IMSC, SCC, ASS/SSA, MicroDVD).
 
-input: a path to an .srt or .vtt file as broadcasters really deliver them;
+input: a path to a subtitle file as broadcasters really deliver them (the
+       format is found from its bytes, not its name);
 output: ``(cues, warnings)``: the cues sorted by time, with integer
         millisecond times, their raw text (markup kept; ``textclean`` removes
         it) and the line of the file they start on; one warning per defect
@@ -25,8 +27,10 @@ overlapping cues           warning; the earlier cue ends where the next
                            starts (same start: the two are merged)
 cues out of order          warning; sorted by start time
 empty cue                  warning; skipped
-another format             SubtitleError naming it (ASS/SSA, MicroDVD, SCC,
-                           TTML, EBU STL) and how to convert it to SRT
+SRT/WebVTT ms in 1-2 digits read as whole milliseconds ("07,5" is 7.005 s),
+                           as players and ffmpeg read them; a warning names
+                           the line
+another format             SubtitleError naming it (SAMI) and how to convert it
 =========================  ===============================================
 """
 
@@ -36,7 +40,7 @@ import codecs
 import os
 import re
 import unicodedata
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from codec.errors import InputError, SubtitleError
 
@@ -56,12 +60,22 @@ FRENCH_SIGNS = (FRENCH_LETTERS - set("æÆ")) | set("…–—")
 
 @dataclass(frozen=True)
 class Cue:
-    """One subtitle: index as numbered in the file, times in ms, raw text, first line."""
+    """One subtitle: index as numbered in the file, times in ms, raw text, first line.
+
+    ``speakers``: who speaks each turn where the file tells it (a colour, an agent, a name), else ();
+    ``where_in_file``: where the cue is when a line says too little (an STL block, an SCC timecode).
+    """
     index: int
     start_ms: int
     end_ms: int
     text: str
     line: int
+    speakers: tuple[str, ...] = ()
+    where_in_file: str = ""
+
+    @property
+    def where(self) -> str:
+        return f"cue {self.index} ({self.where_in_file or f'line {self.line}'})"
 
     @property
     def duration_ms(self) -> int:
@@ -215,30 +229,36 @@ _FRAMES_TIME = re.compile(r"\b\d{1,2}:\d{2}:\d{2}:\d{2}\b")
 _SRT_TIME = re.compile(r"^\s*(\d+)\s*:\s*(\d{1,2})\s*:\s*(\d{1,2})\s*[,.:]\s*(\d{1,3})\s*$")
 
 
+#: a time whose milliseconds have one or two digits ("00:00:07,5")
+_SHORT_MS = re.compile(r"(?<![\d:])((?:\d+:)?\d{1,2}:\d{1,2}[,.](\d{1,2}))(?!\d)")
+
+
 def _parse_time(s: str, vtt: bool) -> int | None:
-    """A cue time in ms, or None. SRT goes through pysrt; hours are optional in WebVTT."""
+    """A cue time in ms, or None; hours are optional in WebVTT.
+
+    Milliseconds are a number, as SubRip players and ffmpeg read them: "07,5" is 7.005 s (not
+    7.5 s); ``_split_cues`` warns of such times.
+    """
     s = s.strip().split(" ")[0] if vtt else s.strip()
     if vtt:
         m = _VTT_TIME.match(s)
         if not m:
             return None
         h, mi, se, ms = (int(g) if g else 0 for g in m.groups())
-        return ((h * 60 + mi) * 60 + se) * 1000 + int(m.group(4).ljust(3, "0"))
-    m = _SRT_TIME.match(s)  # strict shape first: pysrt alone accepts "xx:00:07,000"
+        return ((h * 60 + mi) * 60 + se) * 1000 + ms
+    m = _SRT_TIME.match(s)  # a strict shape: "xx:00:07,000" is no time
     if not m:
         return None
-    import pysrt
-    try:
-        t = pysrt.SubRipTime.from_string(s.replace(" ", "").replace(".", ","))
-    except (pysrt.InvalidTimeString, ValueError):
-        h, mi, se, ms = m.groups()
-        return ((int(h) * 60 + int(mi)) * 60 + int(se)) * 1000 + int(ms.ljust(3, "0"))
-    return int(t.ordinal)
+    h, mi, se, ms = (int(g) for g in m.groups())
+    return ((h * 60 + mi) * 60 + se) * 1000 + ms
 
 
-def read_subtitles(path: str, *, encoding: str | None = None,
-                   max_bytes: int = MAX_BYTES) -> tuple[list[Cue], list[str]]:
-    """Read an SRT or WebVTT file; return (cues sorted by time, warnings)."""
+def read_subtitles(path: str, *, encoding: str | None = None, max_bytes: int = MAX_BYTES,
+                   fps: float | None = None) -> tuple[list[Cue], list[str]]:
+    """Read a subtitle file of any format read here; return (cues sorted by time, warnings).
+
+    ``fps``: the programme's frame rate, for a format that counts frames and may not say at which
+    rate (MicroDVD)."""
     name = os.fspath(path)
     try:
         size = os.path.getsize(name)
@@ -257,9 +277,13 @@ def read_subtitles(path: str, *, encoding: str | None = None,
         raise InputError(f"{name}: cannot read the subtitle file ({e.strerror})") from None
     if not data.strip():
         raise SubtitleError(f"{name}: the file is empty: no cues to read")
-    if data[3:6] == b"STL" and data[6:8].isdigit():
-        raise SubtitleError(f"{name}: an EBU STL file (binary broadcast subtitles), not SRT or WebVTT, which "
-                            f"cuecast reads; export the subtitles as SRT from the subtitling software")
+    from . import subformats
+    fmt = subformats.sniff(data)
+    if fmt is not None:
+        warnings: list[str] = []
+        paras = subformats.read(fmt, data, name, warnings, fps)
+        raw = [_Raw(k + 1, p.start_ms, p.end_ms, p.text, p.line, p.where, p.speakers) for k, p in enumerate(paras)]
+        return _check(raw, name, warnings), warnings
     text, _enc, warnings = decode_bytes(data, name, encoding)
     text = _fix_double_utf8(text, name, warnings)
     cues = parse_subtitles(text, name, warnings)
@@ -293,10 +317,6 @@ def parse_subtitles(text: str, name: str, warnings: list[str]) -> list[Cue]:
 #: subtitle formats that are not read, by how their text begins or looks: (pattern, what it is,
 #: whether ffmpeg converts it)
 _OTHER_FORMATS = (
-    (re.compile(r"^\s*\[Script Info\]", re.I), "an ASS/SSA file", True),
-    (re.compile(r"^\s*\{\d+\}\{\d*\}", re.M), "a MicroDVD file (frame numbers)", False),
-    (re.compile(r"^\s*Scenarist_SCC", re.I), "a Scenarist SCC file (CEA-608 captions)", True),
-    (re.compile(r"<tt[\s>]|<\?xml[^>]*>\s*<tt", re.I), "a TTML/DFXP file", False),
     (re.compile(r"^\s*<SAMI>", re.I), "a SAMI file", True),
 )
 
@@ -307,7 +327,8 @@ def _other_format(text: str, name: str) -> str | None:
     for pattern, what, ffmpeg_reads in _OTHER_FORMATS:
         if pattern.search(head):
             how = f"ffmpeg -i {name} out.srt" if ffmpeg_reads else "export it as SRT from the subtitling software"
-            return f"{what}, not SRT or WebVTT, which cuecast reads; convert it to SRT ({how})"
+            return (f"{what}, not a format cuecast reads (SRT, WebVTT, EBU STL, TTML, SCC, ASS/SSA, MicroDVD); "
+                    f"convert it to SRT ({how})")
     return None
 
 
@@ -318,6 +339,12 @@ class _Raw:
     end: int | None
     text: str
     line: int  # 1-based line of the timing line
+    where_in_file: str = ""
+    speakers: tuple[str, ...] = ()
+
+    @property
+    def where(self) -> str:
+        return f"cue {self.index} ({self.where_in_file or f'line {self.line}'})"
 
 
 def _is_timing(line: str) -> bool:
@@ -370,6 +397,12 @@ def _split_cues(lines: list[str], name: str, vtt: bool, warnings: list[str]) -> 
                 start = _parse_time(left, True)
             if end is None and not vtt and right.strip():
                 end = _parse_time(right.strip().split()[0], True)
+            short = _SHORT_MS.search(ln)
+            if short and (start is not None or end is not None):
+                ms = short.group(2)
+                warnings.append(f"{name}: line {i + 1}: \"{short.group(1)}\" has {len(ms)} digit(s) of milliseconds; "
+                                f"read as {int(ms):03d} ms, as players and ffmpeg read it — if "
+                                f"{ms.ljust(3, '0')} ms was meant, write {short.group(1)[:-len(ms)]}{ms.ljust(3, '0')}")
             body: list[str] = []
             j = i + 1
             while j < n and lines[j].strip():
@@ -403,7 +436,7 @@ def _estimate_ms(text: str) -> int:
 def _check(raw: list[_Raw], name: str, warnings: list[str]) -> list[Cue]:
     kept: list[_Raw] = []
     for r in raw:
-        where = f"{name}: cue {r.index} (line {r.line})"
+        where = f"{name}: {r.where}"
         if r.start is None:
             if r.text.strip():
                 warnings.append(f"{where}: the timing line cannot be read, not cued: \"{_short(r.text)}\"; "
@@ -423,7 +456,7 @@ def _check(raw: list[_Raw], name: str, warnings: list[str]) -> list[Cue]:
         kept.sort(key=lambda r: (r.start, r.line))
     out: list[Cue] = []
     for k, r in enumerate(kept):
-        where = f"{name}: cue {r.index} (line {r.line})"
+        where = f"{name}: {r.where}"
         nxt = kept[k + 1].start if k + 1 < len(kept) else None
         end = r.end
         if end is None or end <= r.start:
@@ -441,11 +474,11 @@ def _check(raw: list[_Raw], name: str, warnings: list[str]) -> list[Cue]:
             if prev.start_ms >= r.start:
                 warnings.append(f"{where}: starts with cue {prev.index} ({fmt_ms(r.start)}); "
                                 f"the two are merged into one cue")
-                out[-1] = Cue(prev.index, prev.start_ms, max(prev.end_ms, end),
-                              f"{prev.text}\n{r.text}", prev.line)
+                out[-1] = replace(prev, end_ms=max(prev.end_ms, end), text=f"{prev.text}\n{r.text}",
+                                  speakers=prev.speakers + r.speakers)
                 continue
-            warnings.append(f"{name}: cue {prev.index} (line {prev.line}) overlaps cue {r.index} by "
+            warnings.append(f"{name}: {prev.where} overlaps cue {r.index} by "
                             f"{prev.end_ms - r.start} ms; it now ends at {fmt_ms(r.start)}")
-            out[-1] = Cue(prev.index, prev.start_ms, r.start, prev.text, prev.line)
-        out.append(Cue(r.index, r.start, end, r.text, r.line))
+            out[-1] = replace(prev, end_ms=r.start)
+        out.append(Cue(r.index, r.start, end, r.text, r.line, r.speakers, r.where_in_file))
     return out

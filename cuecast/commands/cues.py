@@ -13,7 +13,7 @@ KEY_FIELDS = ("shape", "placement", "phonemes", "word", "kind", "position", "gro
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("text", nargs="?", metavar="TEXT", help="French text to cue (or use --subs)")
-    p.add_argument("--subs", metavar="FILE", help="a subtitle file (.srt or .vtt) instead of TEXT")
+    p.add_argument("--subs", metavar="FILE", help="a subtitle file instead of TEXT (SRT, WebVTT, EBU STL, TTML, SCC, ASS/SSA, MicroDVD)")
     p.add_argument("--lexicon", metavar="FILE",
                    help="a TSV of word<TAB>phonemes that overrides espeak-ng and the starter lexicon")
     p.add_argument("--encoding", metavar="NAME",

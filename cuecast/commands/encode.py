@@ -63,7 +63,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     d = StreamConfig()
     p.add_argument("programme", metavar="PROGRAMME", help="the programme (MP4, MKV, MPEG-TS, MOV ...)")
     p.add_argument("--subs", metavar="FILE",
-                   help="its subtitles (SRT or WebVTT); omit to use the programme's own subtitle track")
+                   help="its subtitles: SRT, WebVTT, EBU STL, TTML (EBU-TT, EBU-TT-D, IMSC), SCC, ASS/SSA or "
+                        "MicroDVD, found from the file's bytes; omit to use the programme's own subtitle track")
     p.add_argument("--encoding", metavar="NAME",
                    help="the subtitle file's encoding, when detection gets it wrong (e.g. cp1252)")
     p.add_argument("--subtitle-track", type=int, default=0, metavar="N",

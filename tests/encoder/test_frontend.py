@@ -229,3 +229,13 @@ def test_a_cue_in_another_script_is_never_dropped_without_a_warning(tmp_path):
     w = [x for x in an.warnings if "Latin alphabet" in x]
     assert len(w) == 2 and "cue 1 (line 2)" in w[0] and "مرحبا بكم" in w[0]
     assert "cue 2 (line 6)" in w[1] and "你好 世界" in w[1]              # an emoji is not a word: no warning
+
+
+def test_if_a_speaker_change_between_two_cues_is_a_breath_group_boundary(tmp_path):
+    from cuecast.material.subfiles import SubCue, write
+    for second, joined in (("yellow", True), ("cyan", False)):
+        cues = [SubCue(1000, 2500, (("yellow", "Je pense que…"),)),
+                SubCue(2600, 4000, ((second, "…nous avons gagné."),))]
+        f = write("ttml", cues, tmp_path / f"run-on-{second}.ttml")
+        an = analyze_subtitles(f.path)
+        assert an.cues[0].joins_next is joined, second

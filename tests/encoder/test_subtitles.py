@@ -196,7 +196,7 @@ def test_if_webvtt_is_read_with_optional_hours_and_blocks_skipped(tmp_path):
     assert warnings == []
 
 
-def test_if_pysrt_time_forms_are_accepted(tmp_path):
+def test_if_loose_srt_time_forms_are_accepted(tmp_path):
     srt = "1\n0:0:1,5 --> 00:00:02.000\nCourt.\n"
     cues, _ = read_subtitles(write(tmp_path, "loose.srt", srt))
     assert cues[0].start_ms == 1005 and cues[0].end_ms == 2000
@@ -220,26 +220,40 @@ def test_if_a_utf8_file_with_windows_1252_lines_is_read_line_by_line(tmp_path):
     assert any("mixed.srt: UTF-8 with 1 line(s) in another encoding (line 11)" in w for w in warnings)
 
 
-ASS = ("[Script Info]\nScriptType: v4.00+\n\n[Events]\nFormat: Layer, Start, End, Style, Name, MarginL, MarginR, "
-       "MarginV, Effect, Text\nDialogue: 0,0:00:01.00,0:00:03.00,Default,,0,0,0,,Bonjour à tous.\n")
+def test_if_a_subtitle_format_not_read_is_named_with_how_to_convert_it(tmp_path):
+    p = tmp_path / "film.smi"
+    p.write_bytes(b"<SAMI>\n<BODY><SYNC Start=1000><P>Bonjour.\n</BODY></SAMI>\n")
+    with pytest.raises(SubtitleError) as e:
+        read_subtitles(str(p))
+    msg = str(e.value)
+    assert "film.smi" in msg and "SAMI" in msg and "SRT" in msg and "ffmpeg -i" in msg
 
 
-@pytest.mark.parametrize("name, data, what, how", [
-    ("film.ass", ASS.encode(), "ASS/SSA", "ffmpeg -i"),
-    ("film.ssa", b"\xef\xbb\xbf" + ASS.encode(), "ASS/SSA", "ffmpeg -i"),
-    ("film.sub", b"{25}{75}Bonjour.\n{100}{150}Au revoir.\n", "MicroDVD", "subtitling software"),
-    ("film.ttml", b'<?xml version="1.0"?>\n<tt xmlns="http://www.w3.org/ns/ttml"><body/></tt>\n', "TTML",
-     "subtitling software"),
-    ("film.scc", b"Scenarist_SCC V1.0\n\n00:00:01:00\t9420 9420\n", "SCC", "ffmpeg -i"),
-    ("film.stl", b"850STL25.01" + bytes(range(256)) * 4, "EBU STL", "subtitling software"),
+@pytest.mark.parametrize("name, data, what", [
+    ("film.ttml", b'<?xml version="1.0"?>\n<tt xmlns="http://www.w3.org/ns/ttml"><body/></tt>\n', "no <p>"),
+    ("film.scc", b"Scenarist_SCC V1.0\n\n00:00:01:00\t9420 9420\n", "no usable cue"),
+    ("film.stl", b"850STL25.01" + bytes(range(256)) * 4, "EBU STL"),
 ])
-def test_if_a_subtitle_format_not_read_is_named_with_how_to_convert_it(tmp_path, name, data, what, how):
+def test_if_a_broadcast_file_without_subtitles_is_refused_naming_it(tmp_path, name, data, what):
     p = tmp_path / name
     p.write_bytes(data)
     with pytest.raises(SubtitleError) as e:
         read_subtitles(str(p))
-    msg = str(e.value)
-    assert name in msg and what in msg and "SRT" in msg and how in msg
+    assert name in str(e.value) and what in str(e.value)
+
+
+def test_if_srt_milliseconds_of_one_or_two_digits_are_read_as_ffmpeg_reads_them_with_a_warning(tmp_path):
+    srt = "1\n00:00:07,5 --> 00:00:08,25\nBonjour.\n\n2\n00:00:09,050 --> 00:00:10,000\nSalut.\n"
+    cues, warnings = read_subtitles(write(tmp_path, "short.srt", srt))
+    assert [(c.start_ms, c.end_ms) for c in cues] == [(7005, 8025), (9050, 10000)]   # ffmpeg: 7.005 --> 8.025
+    assert len(warnings) == 1 and "short.srt: line 2" in warnings[0] and "00:00:07,500" in warnings[0]
+
+
+def test_if_webvtt_milliseconds_of_one_digit_are_read_like_srt(tmp_path):
+    vtt = "WEBVTT\n\n00:07.5 --> 00:08.250\nBonjour.\n"
+    cues, warnings = read_subtitles(write(tmp_path, "short.vtt", vtt))
+    assert [(c.start_ms, c.end_ms) for c in cues] == [(7005, 8250)]
+    assert len(warnings) == 1 and "short.vtt: line 3" in warnings[0]
 
 
 def test_if_a_webvtt_cue_glued_to_the_header_is_kept(tmp_path):
