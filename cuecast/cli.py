@@ -18,6 +18,8 @@ from typing import Callable, Iterable, Sequence
 
 from codec.errors import CuecastError
 
+from .cliutil import set_quiet
+
 log = logging.getLogger("cuecast")
 
 
@@ -74,6 +76,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "cuecast", side: str | N
     parser = build_parser(cmds, prog)
     args = parser.parse_args(argv)
     setup_logging(args.verbose, args.quiet)
+    set_quiet(args.quiet)
     try:
         return int(args._run(args) or 0)
     except CuecastError as e:

@@ -9,6 +9,23 @@ from typing import Any, Iterable, Iterator, TypeVar
 
 T = TypeVar("T")
 
+#: set once by ``cuecast.cli.main`` from -q: no progress bar anywhere
+_quiet = False
+
+
+def set_quiet(quiet: bool) -> None:
+    global _quiet
+    _quiet = bool(quiet)
+
+
+def is_quiet() -> bool:
+    return _quiet
+
+
+def on_terminal() -> bool:
+    """Is stderr a terminal a person watches (where progress bars go)?"""
+    return sys.stderr.isatty()
+
 
 def check_output(path, what: str = "output") -> None:
     """Refuse, before any work, an output path that is a folder or whose folder does not exist."""
@@ -42,7 +59,7 @@ def _default(o):
 
 
 class Progress:
-    """A progress bar on stderr, shown only on a terminal (or when forced).
+    """A progress bar on stderr, shown only on a terminal and without -q (or when forced).
 
     with Progress(total, "encoding") as p: ... p.update(n)
     """
@@ -50,7 +67,7 @@ class Progress:
     def __init__(self, total: float | None, label: str, unit: str = "", enabled: bool | None = None):
         self.total, self.label, self.unit = total, label, unit
         self.done = 0.0
-        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self.enabled = (on_terminal() and not _quiet) if enabled is None else enabled
         self._t0 = time.monotonic()
         self._last = 0.0
 
@@ -89,3 +106,22 @@ def track(items: Iterable[T], total: int | None, label: str) -> Iterator[T]:
         for it in items:
             yield it
             p.update(1)
+
+
+class StageBar:
+    """One progress bar per stage of a long job: ``say(stage, done, total)``."""
+
+    def __init__(self):
+        self.stage, self.bar = None, None
+
+    def __call__(self, stage: str, done: float, total: float | None) -> None:
+        if stage != self.stage:
+            self.close()
+            self.stage = stage
+            self.bar = Progress(total, f"{stage:<14}").__enter__()
+        self.bar.update(done - self.bar.done)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.__exit__(None, None, None)
+            self.bar = None

@@ -61,7 +61,6 @@ def run(args: argparse.Namespace) -> int:
     import logging
     from distributed import Client
     logging.getLogger("distributed").setLevel(logging.INFO if getattr(args, "verbose", 0) else logging.WARNING)
-    quiet = getattr(args, "quiet", False)
     cluster = None
     try:
         if args.scheduler:
@@ -73,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
         else:
             cluster = local_cluster(args.workers or os.cpu_count() or 1)
             client = Client(cluster)
-        with client, Progress(len(entries), "batch", enabled=None if not quiet else False) as bar:
+        with client, Progress(len(entries), "batch") as bar:
             def progress(done, total, r):
                 bar.update(1)
                 if r["status"] == "failed" and not args.json:

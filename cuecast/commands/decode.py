@@ -17,8 +17,7 @@ from __future__ import annotations
 import argparse
 
 from cuecast.cli import Command
-from cuecast.cliutil import add_json, check_output, print_json
-from cuecast.commands.encode import StageBar
+from cuecast.cliutil import StageBar, add_json, check_output, print_json
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -58,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
         check_output(path, what)
     opts = DecodeOptions(key=rng.load_key(args.key), corner=args.corner, size=args.size, carriers=carriers,
                          backend=args.backend, keep_band=args.keep_band)
-    bar = StageBar(not getattr(args, "quiet", False))
+    bar = StageBar()
     try:
         report, score = decode(args.programme, args.output, opts, args.score, args.c3d, progress=bar)
     finally:

@@ -26,30 +26,10 @@ import sys
 from pathlib import Path
 
 from cuecast.cli import Command
-from cuecast.cliutil import Progress, add_json, check_output, print_json
+from cuecast.cliutil import StageBar, add_json, check_output, print_json
 
 #: exit status of `cuecast encode` when some cues could not be delivered before they start (OUT is written)
 UNDELIVERED = 4
-
-
-class StageBar:
-    """One progress bar per stage: ``say(stage, done, total)``."""
-
-    def __init__(self, enabled: bool):
-        self.enabled, self.stage, self.bar = enabled, None, None
-
-    def __call__(self, stage: str, done: float, total: float | None) -> None:
-        if stage != self.stage:
-            self.close()
-            self.stage = stage
-            self.bar = Progress(total, f"{stage:<14}", enabled=None if self.enabled else False).__enter__()
-        if self.bar is not None:
-            self.bar.update(done - self.bar.done)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.__exit__(None, None, None)
-            self.bar = None
 
 
 #: the presets of x264 and x265, fastest first
@@ -119,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
         subtitle_encoding=args.encoding,
         video_settings=VideoSettings(preset=args.video_preset) if args.video_preset else None)
     opts.check()
-    bar = StageBar(not getattr(args, "quiet", False))
+    bar = StageBar()
     try:
         report, score = encode(args.programme, out, args.subs, opts, progress=bar)
     finally:

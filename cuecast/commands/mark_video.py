@@ -54,7 +54,7 @@ def _run_embed(a: argparse.Namespace) -> int:
         if info.gop:
             enc += ["-g", str(info.gop)]
         enc += ["-pix_fmt", "yuv420p", "-color_range", "tv"]
-    with Progress(info.n_frames, f"marking {os.path.basename(a.input)}", enabled=None if not a.quiet else False) as pr:
+    with Progress(info.n_frames, f"marking {os.path.basename(a.input)}") as pr:
         rep = embed_file(a.input, a.output, data, key=key, loop=not a.once, repeat=a.repeat,
                          encoder_args=enc, preset=a.preset, progress=pr.update)
     if a.json:
@@ -99,7 +99,7 @@ def _run_detect(a: argparse.Namespace) -> int:
     key = rng.load_key(a.key)
     info = probe(a.input)
     packets, stats = [], {}
-    with Progress(info.n_frames, f"reading {os.path.basename(a.input)}", enabled=None if not a.quiet else False) as pr:
+    with Progress(info.n_frames, f"reading {os.path.basename(a.input)}") as pr:
         for _i, p in scan_file(a.input, key, info, stats):
             if p is not None:
                 packets.append(p)

@@ -96,10 +96,8 @@ def run(args: argparse.Namespace) -> int:
         r = make_renderer(args.size, aa=args.aa, backend=args.backend)
         n = max(1, drv.duration_ms * args.fps // 1000)
         t0 = time.monotonic()
-        quiet = getattr(args, "quiet", False)
         with open_writer(args.output, args.size, args.fps) as w, \
-                Progress(n, f"rendering {os.path.basename(args.output.rstrip('/')) or args.output}",
-                         enabled=None if not quiet else False) as bar:
+                Progress(n, f"rendering {os.path.basename(args.output.rstrip('/')) or args.output}") as bar:
             for i in range(n):
                 t_ms = (i * 1000 + args.fps // 2) // args.fps
                 face, hand = drv.frame(t_ms)

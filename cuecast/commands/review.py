@@ -20,7 +20,7 @@ import sys
 import time
 
 from cuecast.cli import Command
-from cuecast.cliutil import add_json, print_json
+from cuecast.cliutil import add_json, is_quiet, print_json
 
 #: the key pictures' size (pixels a side) and the preview's
 KEY_SIZE = (120, 120)
@@ -109,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"{args.lexicon}: its folder does not exist")
     if not 0 <= args.port <= 65535:
         raise InputError(f"--port {args.port}: give 0 to 65535")
-    quiet = getattr(args, "quiet", False) or args.json
+    quiet = is_quiet() or args.json
 
     def say(what: str) -> None:
         if not quiet:

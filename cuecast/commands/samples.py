@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     folder = Path(args.output) / "generated"
     total = sum(frames_in(n) for n in names)
     done = []
-    with Progress(total, "samples", enabled=None if not args.quiet else False) as bar:
+    with Progress(total, "samples") as bar:
         for n in names:
             done.append(build(n, folder, size=args.size, progress=bar.update))
     if args.json:

@@ -39,17 +39,16 @@ def run(args: argparse.Namespace) -> int:
         if path is not None and not os.path.isfile(path):
             raise InputError(f"{path}: no such {what}")
     check_output(args.output, "score")
-    quiet = getattr(args, "quiet", False)
     analysis = frontend.analyze_subtitles(args.subs, args.lexicon, encoding=args.encoding)
     audio = sr = None
     if audio_path is not None:
-        with Progress(None, f"reading audio of {os.path.basename(audio_path)}", enabled=None if not quiet else False):
+        with Progress(None, f"reading audio of {os.path.basename(audio_path)}"):
             from codec.probe import probe
             # the subtitles count from the file's start, the score from the audio's first sample
             analysis = analysis.shifted(timing.subtitle_offset_ms(probe(audio_path)))
             audio, sr = timing.load_audio(audio_path)
     label = "aligning cues" if audio is not None else "timing cues"
-    with Progress(len(analysis.cues), label, enabled=None if not quiet else False) as bar:
+    with Progress(len(analysis.cues), label) as bar:
         done = [0]
 
         def tick(n: int) -> None:

@@ -105,8 +105,7 @@ def _build(args) -> int:
     out = pathlib.Path(args.out) if args.out else D.default_path()
     if not out.parent.is_dir():
         raise InputError(f"{out}: the folder {out.parent} does not exist")
-    quiet = getattr(args, "quiet", False)
-    with Progress(n, "fitting corpus 3", enabled=None if not quiet else False) as pr:
+    with Progress(n, "fitting corpus 3") as pr:
         d = D.build_reference(key, range(n), progress=pr.update, out=out)
     counts = d.dikey_counts()
     res = {"dictionary": str(out), "sentences": n, "takes": len(d.takes), "dikeys": len(d.dikeys),
@@ -149,9 +148,8 @@ def run(args: argparse.Namespace) -> int:
     models = cmodels.load()
     dic = D.load(args.dictionary)
     syn = Synthesizer(models, dic, limit=not args.no_limit)
-    quiet = getattr(args, "quiet", False)
     need_eval = args.json or args.png
-    with Progress(None, "synthesizing", enabled=None if not quiet else False):
+    with Progress(None, "synthesizing"):
         tracks = syn.synthesize(score, args.fps, smooth=not args.raw)
         ev = syn.synthesize(score, 120, smooth=not args.raw) if need_eval and args.fps != 120 else tracks
     res = {"frames": tracks.n_frames, "fps": tracks.fps, "duration_ms": int(tracks.times_ms[-1]),
@@ -165,7 +163,7 @@ def run(args: argparse.Namespace) -> int:
         res["output"] = args.output
     if need_eval:
         from codec.synth import evaluate
-        with Progress(None, "training the recognizer on corpus 3 targets", enabled=None if not quiet else False):
+        with Progress(None, "training the recognizer on corpus 3 targets"):
             rec = evaluate.recognizer()
         res.update(evaluate.report(ev, models, rec, dic.meta))
         if syn.last_limit is not None and not args.raw:
