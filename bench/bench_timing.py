@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from bench.tables import md_table, write_csv
-from cuecast.material.timed import Programme, make_programme, onset_errors, score_programme
+from cuecast.material.timed import Programme, cue_errors, make_programme, onset_errors, score_programme
 
 
 def _stats(e: np.ndarray) -> dict:
@@ -207,6 +207,75 @@ def _decode_cost(work: pathlib.Path, P: Programme) -> float | None:
     return round(cpu * (90 * 60) / (n / P.sample_rate), 1)
 
 
+#: per voice source: (condition, bed, snr, vary, seed offset)
+SOURCE_CONDITIONS = [("music 12 dB", "music", 12.0, False, 0), ("noise 10 dB", "noise", 10.0, False, 1),
+                     ("room+music 10 dB", "music", 10.0, True, 2)]
+#: a cue this far off (median onset error of its phonemes) must be flagged
+CUE_OFF_MS = 250
+
+
+def source_row(name: str, kind: str, held_out: bool, errs: list[np.ndarray], cues: list) -> dict:
+    """One row of the per-source table: phoneme onsets pooled, cues counted."""
+    e = np.concatenate(errs) if errs else np.zeros(0, np.int64)
+    n = len(cues)
+    off = [c for c in cues if c.median_ms is not None and c.median_ms > CUE_OFF_MS]
+    multi = [c for c in cues if c.utterances > 1]
+    e2 = np.concatenate([c.errors for c in multi]) if multi else np.zeros(0, np.int64)
+    return {"source": name, "kind": kind, "held_out": held_out, "phonemes": int(len(e)),
+            "median_ms": round(float(np.median(e)), 1) if len(e) else None,
+            "p95_ms": round(float(np.percentile(e, 95)), 1) if len(e) else None,
+            "within_30ms": round(float(np.mean(e <= 30)), 3) if len(e) else None,
+            "within_80ms": round(float(np.mean(e <= 80)), 3) if len(e) else None,
+            "cues": n, "aligned_on_audio": round(sum(c.aligned_on_audio for c in cues) / max(1, n), 3),
+            "two_sentence_cues": len(multi), "two_speaker_cues": sum(c.speakers > 1 for c in cues),
+            "two_sentence_median_ms": round(float(np.median(e2)), 1) if len(e2) else None,
+            "cues_off_250ms": len(off), "off_unflagged": sum(c.aligned_on_audio for c in off)}
+
+
+def by_source(work: pathlib.Path, names: list[str] | None = None, seconds: int = PROGRAMME_S) -> list[dict]:
+    """The aligner on each voice source (``cuecast.material.voices``), under a bed, noise, a room."""
+    from cuecast.material import human, voices
+    srcs = dict(voices.sources())
+    srcs.update(human.sources())
+    rows = []
+    for si, (name, src) in enumerate(srcs.items()):
+        if names and name not in names:
+            continue
+        errs, cues, sub = [], [], []
+        try:
+            for cond, bed, snr, vary, k in SOURCE_CONDITIONS:
+                P = make_programme(9000 + 10 * si + k, seconds, bed=bed, snr_db=snr, vary=vary, source=src)
+                sa, _ = score_programme(P, work, f"src{si}{k}")
+                ce = cue_errors(P, sa)
+                e = [c.errors for c in ce]
+                errs += e
+                cues += ce
+                sub.append(source_row(f"{name} / {cond}", src.kind, src.held_out, e, ce))
+        except (voices.KokoroMissing, human.RecordingsMissing) as ex:
+            print(f"  {name}: skipped ({ex})", flush=True)
+            continue
+        row = source_row(name, src.kind, src.held_out, errs, cues)
+        rows.append(row)
+        rows.extend(sub)
+        print(f"  {name:<14} median {row['median_ms']} p95 {row['p95_ms']} ms, "
+              f"{row['aligned_on_audio']:.0%} on audio, {row['off_unflagged']} cue(s) >250 ms unflagged", flush=True)
+    return rows
+
+
+def write_sources(results_dir: pathlib.Path, rows: list[dict]) -> None:
+    write_csv(results_dir / "timing_sources.csv", rows)
+    (results_dir / "timing_sources.json").write_text(json.dumps(rows, indent=1, ensure_ascii=False),
+                                                     encoding="utf-8")
+    md = ["# Timing per voice source (`python -m bench timing`, bench/bench_timing.py)", "",
+          "Each source: three 60 s programmes (music bed at 12 dB, pink noise at 10 dB, tempo warps + tilt "
+          "+ a synthetic room + music at 10 dB), subtitles shifted by up to +-400 ms, 30 % of consecutive "
+          "utterances merged into one cue (two sentences, often two speakers). A cue is off when the median "
+          f"onset error of its phonemes exceeds {CUE_OFF_MS} ms; unflagged: off yet timed on the audio.", "",
+          "Targets on every source but the aligner's own: median <= 30 ms, p95 <= 80 ms, >= 95 % of cues "
+          "aligned on audio, no cue off unflagged.", "", md_table(rows), ""]
+    (results_dir / "timing_sources.md").write_text("\n".join(md), encoding="utf-8")
+
+
 def main(results_dir: pathlib.Path) -> None:
     import tempfile
     results_dir.mkdir(parents=True, exist_ok=True)
@@ -214,12 +283,15 @@ def main(results_dir: pathlib.Path) -> None:
         work = pathlib.Path(tmp)
         print("accuracy (phoneme onsets against the test voice's espeak-ng events)", flush=True)
         rows, headline = accuracy(results_dir, work)
+        print("voice sources", flush=True)
+        srows = by_source(work)
+        write_sources(results_dir, srows)
         print("voice activity detectors", flush=True)
         vrows = vad_compare(work)
         print("speed: a 90-minute programme", flush=True)
         sp = speed(work)
         print(f"  {sp}", flush=True)
-    out = {"headline": headline, "conditions": rows, "vad": vrows, "speed": sp}
+    out = {"headline": headline, "conditions": rows, "sources": srows, "vad": vrows, "speed": sp}
     (results_dir / "timing.json").write_text(json.dumps(out, indent=1, ensure_ascii=False), encoding="utf-8")
     write_csv(results_dir / "timing.csv", rows)
     write_csv(results_dir / "vad.csv", vrows)
@@ -245,3 +317,22 @@ def main(results_dir: pathlib.Path) -> None:
                                         "Frame error against the phonemes' true extent (10 ms frames, after "
                                         "segmenting), and the alignment error with each detector.\n\n"
                                         + md_table(vrows) + "\n", encoding="utf-8")
+
+
+if __name__ == "__main__":
+    import argparse
+    import tempfile
+    ap = argparse.ArgumentParser(prog="python -m bench.bench_timing",
+                                 description="the timing bench, or one part of it")
+    ap.add_argument("part", choices=("all", "sources"), nargs="?", default="all")
+    ap.add_argument("--source", action="append", help="only this voice source (repeatable)")
+    ap.add_argument("--seconds", type=int, default=PROGRAMME_S, help="length of each programme")
+    a = ap.parse_args()
+    out_dir = pathlib.Path(__file__).resolve().parent / "results"
+    out_dir.mkdir(exist_ok=True)
+    if a.part == "all":
+        main(out_dir)
+    else:
+        with tempfile.TemporaryDirectory(prefix="bench-timing-") as tmp:
+            write_sources(out_dir, by_source(pathlib.Path(tmp), a.source, a.seconds))
+        print((out_dir / "timing_sources.md").read_text(encoding="utf-8"))

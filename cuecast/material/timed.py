@@ -206,7 +206,8 @@ def room(x: np.ndarray, rng: np.random.Generator, sr: int) -> np.ndarray:
 
 def make_programme(seed: int, duration_s: float = 30, bed: str = "music", snr_db: float | None = None,
                    shift_ms: int = 400, merge_prob: float = 0.3, condense_prob: float = 0.0,
-                   sentences: list[str] | None = None, sr: int = SR, vary: bool = False) -> Programme:
+                   sentences: list[str] | None = None, sr: int = SR, vary: bool = False,
+                   source=None) -> Programme:
     """A programme with ground truth (see the module doc).
 
     ``vary``: break what the test voices share with the aligner's espeak-ng
@@ -214,6 +215,9 @@ def make_programme(seed: int, duration_s: float = 30, bed: str = "music", snr_db
     pieces at 0.8-1.25x, the truth warped with it), its spectrum tilted, and
     the speech track goes through a synthetic room (reverberation time
     0.3-0.7 s).
+
+    ``source``: a ``cuecast.material.voices.Source`` (another voice source: other espeak-ng
+    variants, a neural TTS, recorded speech) instead of the default espeak-ng ``TEST_VOICES``.
     """
     from encoder import speech
     SR = sr  # noqa: N806 -- the whole programme at this rate
@@ -224,17 +228,24 @@ def make_programme(seed: int, duration_s: float = 30, bed: str = "music", snr_db
     utts: list[Utterance] = []
     pos = int(rng.uniform(0.5, 1.5) * SR)
     while True:
-        text = sents[int(rng.integers(len(sents)))]
-        voice = TEST_VOICES[int(rng.integers(len(TEST_VOICES)))]
-        rate = int(rng.integers(*RATES))
-        pitch = int(rng.integers(*PITCHES))
-        sp = speech.synthesize(text, voice=voice, rate=rate, pitch=pitch, sample_rate=SR)
-        ph = sp.spoken()
+        if source is None:
+            text = sents[int(rng.integers(len(sents)))]
+            voice = TEST_VOICES[int(rng.integers(len(TEST_VOICES)))]
+            rate = int(rng.integers(*RATES))
+            pitch = int(rng.integers(*PITCHES))
+            sp = speech.synthesize(text, voice=voice, rate=rate, pitch=pitch, sample_rate=SR)
+            samples, ph = sp.samples, sp.spoken()
+        else:
+            text, samples, ph, voice = _from_source(source, sentences, rng, SR)
+            rate = 0
         if not ph:
             continue
-        a0 = ph[0][1]
-        b0 = ph[-1][2]
-        x = sp.samples[a0:b0]
+        timed = [p for p in ph if p[1] >= 0]
+        a0, b0 = timed[0][1], timed[-1][2]
+        if source is not None:  # keep the breath before and the decay after (they are the voice's)
+            a0 = max(0, a0 - SR // 20) if ph[0][1] >= 0 else 0
+            b0 = min(len(samples), b0 + SR // 8) if ph[-1][1] >= 0 else len(samples)
+        x = samples[a0:b0]
         fwd = None
         if vary:
             x, fwd = tempo_warp(x, rng)
@@ -244,9 +255,11 @@ def make_programme(seed: int, duration_s: float = 30, bed: str = "music", snr_db
         gain = 10 ** (rng.uniform(-4, 2) / 20)  # speakers' levels vary
         speech_track[pos:pos + len(x)] += gain * x
         if fwd is not None:
-            ph = [(s, int(fwd(a - a0)) + a0, int(fwd(b - a0)) + a0) for s, a, b in ph]
-        phon = [(s, (pos + a - a0) * 1000 // SR, (pos + b - a0) * 1000 // SR) for s, a, b in ph]
-        utts.append(Utterance(text, voice, rate, phon[0][1], phon[-1][2], phon))
+            ph = [(s, int(fwd(a - a0)) + a0, int(fwd(b - a0)) + a0) if a >= 0 else (s, a, b) for s, a, b in ph]
+        phon = [(s, (pos + a - a0) * 1000 // SR, (pos + b - a0) * 1000 // SR) if a >= 0 else (s, -1, -1)
+                for s, a, b in ph]
+        timed = [p for p in phon if p[1] >= 0]
+        utts.append(Utterance(text, voice, rate, timed[0][1], timed[-1][2], phon))
         pos += len(x) + int(rng.uniform(0.3, 2.5) * SR)
     if vary:
         speech_track = room(speech_track, rng, SR)
@@ -267,6 +280,18 @@ def make_programme(seed: int, duration_s: float = 30, bed: str = "music", snr_db
     cues = make_cues(utts, rng, shift_ms, merge_prob, condense_prob, n_total * 1000 // SR)
     return Programme(mix, SR, utts, cues, bed, snr_db,
                      {"seed": seed, "shift_ms": shift_ms, "merge_prob": merge_prob, "condense_prob": condense_prob})
+
+
+def _from_source(source, sentences, rng: np.random.Generator, sr: int):
+    """One utterance of ``source`` at ``sr``: (text, samples, phonemes in samples, voice)."""
+    from encoder import speech
+    texts = sentences or (source.sentences() if hasattr(source, "sentences") else SENTENCES)
+    text = texts[int(rng.integers(len(texts)))]
+    sp = source.speak(text, rng)
+    x = speech.resample(sp.samples, sp.sample_rate, sr)
+    r = sr / sp.sample_rate
+    ph = [(s, int(round(a * r)), int(round(b * r))) if a >= 0 else (s, -1, -1) for s, a, b in sp.phonemes]
+    return sp.text or text, x, ph, sp.voice
 
 
 def make_cues(utts: list[Utterance], rng: np.random.Generator, shift_ms: int, merge_prob: float,
@@ -295,14 +320,56 @@ def make_cues(utts: list[Utterance], rng: np.random.Generator, shift_ms: int, me
 
 # --- measurement -------------------------------------------------------------
 
-def onset_errors(truth: list[tuple[str, int, int]], got: list[tuple[str, int, int]]) -> np.ndarray:
-    """|onset error| (ms) of the phonemes of ``got`` matched to ``truth`` by symbol sequence."""
+def matched(truth: list[tuple[str, int, int]], got: list[tuple[str, int, int]]) -> tuple[np.ndarray, np.ndarray]:
+    """Indices (into truth, into got) of the phonemes matched by symbol sequence whose truth is timed."""
     sm = difflib.SequenceMatcher(None, [t[0] for t in truth], [g[0] for g in got], autojunk=False)
-    err = []
+    ti, gi = [], []
     for blk in sm.get_matching_blocks():
         for k in range(blk.size):
-            err.append(abs(got[blk.b + k][1] - truth[blk.a + k][1]))
-    return np.asarray(err, dtype=np.int64)
+            if truth[blk.a + k][1] >= 0:  # -1: said, not timed (recorded speech labelled in part)
+                ti.append(blk.a + k)
+                gi.append(blk.b + k)
+    return np.asarray(ti, np.int64), np.asarray(gi, np.int64)
+
+
+def onset_errors(truth: list[tuple[str, int, int]], got: list[tuple[str, int, int]]) -> np.ndarray:
+    """|onset error| (ms) of the phonemes of ``got`` matched to ``truth`` by symbol sequence."""
+    ti, gi = matched(truth, got)
+    return np.asarray([abs(got[g][1] - truth[t][1]) for t, g in zip(ti, gi)], dtype=np.int64)
+
+
+@dataclass
+class CueError:
+    """How far one cue's phonemes are from the truth, and how it was timed."""
+    index: int
+    utterances: int     # sentences in the cue
+    speakers: int       # distinct voices in the cue
+    aligned_on_audio: bool
+    confidence: float | None
+    phonemes: int       # timed truth phonemes matched
+    median_ms: float | None
+    errors: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0, np.int64))
+
+
+def cue_errors(P: Programme, score) -> list[CueError]:
+    """Per cue of ``P``: its phonemes' onset errors in ``score`` and how the score timed it."""
+    truth = P.truth()
+    got = [(p.symbol, p.start_ms, p.end_ms) for p in score.phonemes]
+    ti, gi = matched(truth, got)
+    owner = np.concatenate([[k] * len(u.phonemes) for k, u in enumerate(P.utterances)]).astype(np.int64) \
+        if P.utterances else np.zeros(0, np.int64)
+    cue_of_utt = {u: c for c, cue in enumerate(P.cues) for u in cue.utterances}
+    err = np.asarray([abs(got[g][1] - truth[t][1]) for t, g in zip(ti, gi)], np.int64)
+    cue_idx = np.asarray([cue_of_utt[int(owner[t])] for t in ti], np.int64)
+    out = []
+    for c, cue in enumerate(P.cues):
+        e = err[cue_idx == c]
+        info = score.cues[c] if c < len(score.cues) else None
+        conf = getattr(info, "confidence", None) if info is not None else None
+        out.append(CueError(cue.index, len(cue.utterances), len({P.utterances[u].voice for u in cue.utterances}),
+                            info is not None and info.alignment == "audio", conf, int(len(e)),
+                            float(np.median(e)) if len(e) else None, e))
+    return out
 
 
 def score_programme(P: Programme, srt_dir: pathlib.Path, name: str, audio: bool = True,
