@@ -338,8 +338,32 @@ def _stream_info(s, type_index: int) -> StreamInfo:
                           frames=s.frames or None, sar=sar,
                           field_order=FIELD_ORDERS.get(getattr(cc, "field_order", 0) or 0), color=_color_tags(cc))
     if kind == "subtitle":
-        return StreamInfo(**common, text=codec in TEXT_SUBTITLE_CODECS if codec else None)
+        return StreamInfo(**common, text=(codec in TEXT_SUBTITLE_CODECS or codec in DECODED_TEXT_CODECS)
+                          if codec else None)
     return StreamInfo(**common)
+
+
+#: subtitle codecs that are pictures (OCR would be needed to read their words)
+BITMAP_SUBTITLE_CODECS = frozenset({"dvb_subtitle", "hdmv_pgs_subtitle", "dvd_subtitle", "xsub"})
+#: subtitle codecs ffmpeg decodes to text that are not text in the stream: teletext pages, CEA-608 pairs
+DECODED_TEXT_CODECS = frozenset({"dvb_teletext", "eia_608"})
+
+
+def _codecs_from_ffmpeg(path: Path, streams: list[StreamInfo]) -> list[StreamInfo]:
+    """Codec names PyAV does not give (a DVB teletext stream has no codec context there), from
+    ffmpeg's own description of the file ("Stream #0:2[0x101](fra): Subtitle: dvb_teletext")."""
+    import re
+    r = subprocess.run([ffmpeg_exe(), "-hide_banner", "-nostdin", "-i", str(path)], capture_output=True,
+                       text=True, errors="replace")
+    names = {int(m.group(1)): m.group(2) for m in
+             re.finditer(r"Stream #0:(\d+)[^:]*: \w+: ([\w-]+)", r.stderr)}
+    out = []
+    for st in streams:
+        if st.codec is None and st.kind == "subtitle" and st.index in names and names[st.index] != "none":
+            codec = names[st.index]
+            st = replace(st, codec=codec, text=codec in TEXT_SUBTITLE_CODECS or codec in DECODED_TEXT_CODECS)
+        out.append(st)
+    return out
 
 
 def probe(path: str | os.PathLike, scan: bool = False, truncated_ok: bool = False) -> MediaInfo:
@@ -365,6 +389,8 @@ def probe(path: str | os.PathLike, scan: bool = False, truncated_ok: bool = Fals
                                         (ch.get("metadata") or {}).get("title")))
         except Exception:
             chapters = []
+        if any(st.codec is None and st.kind == "subtitle" for st in streams):
+            streams = _codecs_from_ffmpeg(p, streams)
         info = MediaInfo(
             path=str(p), format=c.format.name, format_long=c.format.long_name or c.format.name,
             size_bytes=p.stat().st_size,

@@ -42,7 +42,7 @@ import numpy as np
 
 from codec.errors import MediaError
 from codec.media import ffmpeg_exe
-from codec.probe import (AUDIO_ENCODERS, NO_BITRATE, PIX_FMTS, VIDEO_ENCODERS, Audio, AudioSettings, Feeder,
+from codec.probe import (AUDIO_ENCODERS, BITMAP_SUBTITLE_CODECS, NO_BITRATE, PIX_FMTS, VIDEO_ENCODERS, Audio, AudioSettings, Feeder,
                          MediaInfo,
                          StreamInfo, VideoSettings, as_blocks, atomic_output, audio_args, audio_blocks,
                          copy_args, disposition_flags, encoder_for, ffmpeg_failure, frame_params, has_faststart,
@@ -249,20 +249,99 @@ def write_programme(src: str | os.PathLike, out: str | os.PathLike, *,
 
 # --- subtitles inside a programme --------------------------------------------------------------
 
-def extract_subtitles(src: str | os.PathLike, out_srt: str | os.PathLike, stream: int = 0,
-                      info: MediaInfo | None = None) -> Path:
-    """Write subtitle track ``stream`` (0 = the first) of SRC as an SRT file; returns its path."""
-    src, out_srt = Path(src), Path(out_srt)
+#: the page DVB teletext subtitles are on unless the broadcaster says otherwise (888 in most of Europe)
+TELETEXT_PAGE = 888
+
+
+def _run_graph(graph, what: str) -> None:
+    """Run an ffmpeg graph built with ffmpeg-python; a failure is a MediaError with ffmpeg's words."""
+    cmd = graph.global_args("-hide_banner", "-nostdin", "-loglevel", "error", "-y").compile(cmd=ffmpeg_exe())
+    r = subprocess.run(cmd, capture_output=True)
+    if r.returncode != 0:
+        tail = r.stderr.decode("utf-8", "replace").strip().splitlines()[-3:]
+        raise MediaError(f"{what}: {' / '.join(tail) or f'ffmpeg exit status {r.returncode}'}")
+
+
+def extract_subtitles(src: str | os.PathLike, out: str | os.PathLike, stream: int = 0,
+                      info: MediaInfo | None = None, teletext_page: int = TELETEXT_PAGE) -> Path:
+    """Write subtitle track ``stream`` (0 = the first) of SRC as a file the subtitle reader reads: SRT
+    for a text track, ASS (with the colours that tell the speakers) for DVB teletext (page
+    ``teletext_page``) and CEA-608 tracks. Returns the path written (its suffix says which)."""
+    import ffmpeg
+    src, out = Path(src), Path(out)
     info = info or probe(src)
     s = info.subtitle_stream(stream)
-    if s.text is False:
-        raise MediaError(f"{src}: subtitle track {stream} is {s.codec}, pictures rather than text; cuecast "
-                         f"needs the words — give the subtitles as an SRT or WebVTT file")
-    with atomic_output(out_srt) as part:
-        cmd = [ffmpeg_exe(), "-hide_banner", "-nostdin", "-loglevel", "error", "-y", "-i", str(src),
-               "-map", f"0:{s.index}", "-c:s", "srt", "-f", "srt", str(part)]
-        r = subprocess.run(cmd, capture_output=True)
-        if r.returncode != 0:
-            tail = r.stderr.decode("utf-8", "replace").strip().splitlines()[-3:]
-            raise MediaError(f"{src}: could not extract subtitle track {stream}: {' / '.join(tail)}")
-    return out_srt
+    if s.text is False or s.codec in BITMAP_SUBTITLE_CODECS:
+        raise MediaError(f"{src}: subtitle track {stream} is {s.codec}, pictures rather than text (DVB or Blu-ray "
+                         f"bitmap subtitles); cuecast needs the words and does no OCR — give the subtitles as a "
+                         f"file (--subs: STL, TTML, SRT...; the subtitling house has them), or OCR the track to "
+                         f"SRT first (e.g. Subtitle Edit)")
+    if s.codec == "dvb_teletext":
+        out = out.with_suffix(".ass")
+        inp = ffmpeg.input(str(src), fix_sub_duration=None, txt_format="ass", txt_page=str(teletext_page))
+        with atomic_output(out) as part:
+            _run_graph(ffmpeg.output(inp[f"s:{stream}"], str(part), f="ass").global_args("-copyts"),
+                       f"{src}: teletext page {teletext_page} of subtitle track {stream}")
+            _to_file_clock(part, info)
+        if "Dialogue:" not in out.read_text(encoding="utf-8", errors="replace"):
+            out.unlink()
+            raise MediaError(f"{src}: teletext subtitle track {stream} has nothing on page {teletext_page}; give the "
+                             f"page the subtitles are on with --teletext-page (888 is usual, 777 or 889 in some "
+                             f"countries)")
+        return out
+    else:
+        fmt = "ass" if s.codec == "eia_608" else "srt"
+        codec_args = {"c:s": fmt}
+        inp = ffmpeg.input(str(src))
+        what = f"{src}: could not extract subtitle track {stream}"
+    out = out.with_suffix("." + fmt)
+    with atomic_output(out) as part:
+        _run_graph(ffmpeg.output(inp[f"s:{stream}"], str(part), f=fmt, **codec_args), what)
+    return out
+
+
+def _to_file_clock(path: Path, info: MediaInfo) -> None:
+    """Subtitle times written on the container's clock (``-copyts``: a teletext page keeps its PTS)
+    put on the file's: 0 where its first audio or video starts, as a player counts them."""
+    import pysubs2
+    starts = [s.start_ms for s in info.streams if s.kind in ("audio", "video") and s.start_ms is not None]
+    if not starts or not min(starts):
+        return
+    subs = pysubs2.load(str(path), encoding="utf-8", format_="ass")
+    subs.shift(ms=-min(starts))
+    subs.events = [e for e in subs.events if e.end > 0]
+    subs.save(str(path), encoding="utf-8", format_="ass")
+
+
+def _movie_arg(path: Path) -> str:
+    """A file name for lavfi's movie source: its special characters escaped for the filter graph."""
+    p = str(path)
+    for ch in "\\:',;[]=":
+        p = p.replace(ch, "\\" + ch)
+    return p
+
+
+def extract_captions(src: str | os.PathLike, out: str | os.PathLike, info: MediaInfo | None = None) -> Path | None:
+    """CEA-608 closed captions carried in the picture (ATSC A/53 user data) as an ASS file, or None when
+    the picture carries none. (ffmpeg's movie source with its closed-caption output, ``[out0+subcc]``.)"""
+    import ffmpeg
+    src, out = Path(src), Path(out).with_suffix(".ass")
+    info = info or probe(src)
+    pics = [v for v in info.video if "attached_pic" not in v.disposition]
+    if not pics:
+        return None
+    inp = ffmpeg.input(f"movie={_movie_arg(src.resolve())}:si={pics[0].type_index}[out0+subcc]", f="lavfi")
+    with atomic_output(out) as part:
+        _run_graph(ffmpeg.output(inp["s"], str(part), f="ass", **{"c:s": "ass"}),
+                   f"{src}: reading the closed captions of its picture")
+        v0 = pics[0].start_ms or 0                   # the movie source starts the picture at 0
+        starts = [x.start_ms for x in info.streams if x.kind in ("audio", "video") and x.start_ms is not None]
+        if starts and v0 - min(starts):
+            import pysubs2
+            subs = pysubs2.load(str(part), encoding="utf-8", format_="ass")
+            subs.shift(ms=v0 - min(starts))
+            subs.save(str(part), encoding="utf-8", format_="ass")
+    if "Dialogue:" not in out.read_text(encoding="utf-8", errors="replace"):
+        out.unlink()
+        return None
+    return out

@@ -77,6 +77,7 @@ class EncodeOptions:
     audio_stream: int = 0
     video_stream: int = 0
     subtitle_stream: int = 0
+    teletext_page: int = 888            # the DVB teletext page of the subtitles, for a teletext track
     vad: str | None = None
     lexicon: object = None
     subtitle_encoding: str | None = None  # the subtitle file's encoding when detection gets it wrong
@@ -402,11 +403,16 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
     # subtitles and score
     t = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="cuecast-encode-") as td:
-        if subs is None:
-            if not info.subtitles:
-                raise InputError(f"{src}: has no subtitle track; give the subtitles with --subs FILE")
-            subs_path = mux.extract_subtitles(src, Path(td) / "track.srt", options.subtitle_stream, info)
+        if subs is None and info.subtitles:
+            subs_path = mux.extract_subtitles(src, Path(td) / "track.srt", options.subtitle_stream, info,
+                                              options.teletext_page)
             subs_name = f"{src} (subtitle track {options.subtitle_stream})"
+        elif subs is None:                       # CEA-608 captions in the picture, as US programmes carry them
+            subs_path = mux.extract_captions(src, Path(td) / "captions.ass", info)
+            if subs_path is None:
+                raise InputError(f"{src}: has no subtitle track and no closed captions in its picture; give the "
+                                 f"subtitles with --subs FILE")
+            subs_name = f"{src} (CEA-608 captions in the picture)"
         else:
             subs_path = Path(subs)
             subs_name = str(subs)

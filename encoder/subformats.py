@@ -535,6 +535,7 @@ def _bgr(h: str) -> str:
 
 def _ass_segments(text: str, colour: str) -> list[tuple[str, str, bool]]:
     out = []
+    text = text.replace("\\h", " ")                   # a hard space (ffmpeg's teletext decoder writes them)
     for row in re.split(r"\\N|\\n", text):
         first = True
         pos = 0

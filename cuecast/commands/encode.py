@@ -49,6 +49,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="the subtitle file's encoding, when detection gets it wrong (e.g. cp1252)")
     p.add_argument("--subtitle-track", type=int, default=0, metavar="N",
                    help="without --subs: which subtitle track of the programme (default 0, the first)")
+    p.add_argument("--teletext-page", type=int, default=888, metavar="PAGE",
+                   help="without --subs, for a DVB teletext track: the page the subtitles are on (default 888)")
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="the marked programme to write")
     p.add_argument("--carriers", default="audio", metavar="LIST",
                    help="audio (the key layer in the sound; the picture is copied) or audio,video "
@@ -87,6 +89,8 @@ def run(args: argparse.Namespace) -> int:
     carriers = tuple(c.strip() for c in args.carriers.split(",") if c.strip())
     if args.video_preset is not None and args.video_preset not in X264_PRESETS:
         raise InputError(f"--video-preset {args.video_preset}: give one of {', '.join(X264_PRESETS)}")
+    if not 100 <= args.teletext_page <= 899:
+        raise InputError(f"--teletext-page {args.teletext_page}: a teletext page is 100..899 (888 for subtitles)")
     if not 0 <= args.fec_m <= 8 or args.lookahead_ms < 0 or not 100 <= args.window_ms <= 10000:
         raise InputError("--fec-m must be 0..8, --lookahead-ms at least 0, --window-ms 100..10000")
     out = Path(args.output)
@@ -96,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
         carriers=carriers, timing=args.timing, key=rng.load_key(args.key),
         stream=StreamConfig(window_ms=args.window_ms, lookahead_ms=args.lookahead_ms, fec_m=args.fec_m),
         adapt=not args.fixed_stream, audio_stream=args.audio_track, subtitle_stream=args.subtitle_track, vad=args.vad,
+        teletext_page=args.teletext_page,
         subtitle_encoding=args.encoding,
         video_settings=VideoSettings(preset=args.video_preset) if args.video_preset else None)
     opts.check()

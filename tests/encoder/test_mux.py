@@ -311,3 +311,60 @@ def test_a_flat_slate_s_marked_picture_is_not_starved_by_the_input_s_own_bit_rat
     assert rep.video_bit_rate == floor and rep.video_bit_rate_raised_from < 20_000
     got = [m.detect_frame(f[:360]) for f in video_frames(out, pix_fmt="yuv420p")]
     assert [p.counter if p else None for p in got] == list(range(50))
+
+
+# --- subtitles carried as broadcasts carry them ----------------------------------------------------
+
+def _broadcast_cues():
+    from cuecast.material.subfiles import SubCue
+    return [SubCue(1000, 2500, (("white", "Bonjour à tous."),)),
+            SubCue(3000, 4500, (("yellow", "Où êtes-vous ?"), ("cyan", "Je suis là."))),
+            SubCue(5000, 6500, (("cyan", "Il fera très beau."),))]
+
+
+@pytest.fixture(scope="module")
+def teletext_programme(tmp_path_factory):
+    from cuecast.material.broadcast import teletext_ts, with_stream
+    d = tmp_path_factory.mktemp("teletext")
+    src = d / "prog.ts"
+    sync_programme(src, duration_ms=7000)
+    start = min(s.start_ms for s in probe(src).streams)
+    teletext_ts(_broadcast_cues(), d / "ttx.ts", start_ms=start, end_ms=7000)
+    return with_stream(src, d / "ttx.ts", d / "prog-teletext.ts")
+
+
+def test_a_dvb_teletext_track_is_read_from_its_page_with_its_speaker_colours(teletext_programme, tmp_path):
+    from encoder.subtitles import read_subtitles
+    info = probe(teletext_programme)
+    assert info.subtitles[0].codec == "dvb_teletext" and info.subtitles[0].text
+    cues, warnings = read_subtitles(str(extract_subtitles(teletext_programme, tmp_path / "t.srt", 0, info, 888)))
+    assert [(c.start_ms, c.end_ms) for c in cues] == [(1000, 2500), (3000, 4500), (5000, 6500)] and not warnings
+    assert cues[1].text == "- Où êtes-vous ?\n- Je suis là." and cues[1].speakers == ("colour:yellow", "colour:cyan")
+
+
+def test_a_teletext_page_that_holds_nothing_is_named_with_the_option_to_give(teletext_programme, tmp_path):
+    with pytest.raises(MediaError, match=r"nothing on page 777.*--teletext-page"):
+        extract_subtitles(teletext_programme, tmp_path / "t.srt", 0, teletext_page=777)
+    assert not list(tmp_path.iterdir())
+
+
+def test_cea608_captions_in_the_picture_are_read(tmp_path):
+    from cuecast.material.broadcast import with_cea608
+    from encoder.mux import extract_captions
+    from encoder.subtitles import read_subtitles
+    src = tmp_path / "prog.mp4"
+    sync_programme(src, duration_ms=7000)
+    cc = with_cea608(src, _broadcast_cues(), tmp_path / "cc.mp4")
+    cues, _ = read_subtitles(str(extract_captions(cc, tmp_path / "cc.ass")))
+    assert [c.text for c in cues] == ["Bonjour à tous.", "- Où êtes-vous ?\n- Je suis là.", "Il fera très beau."]
+    # a caption shows from its End Of Caption (a frame's precision); ffmpeg's cc_dec ends it at the next one
+    assert all(abs(c.start_ms - t.start_ms) <= 40 for c, t in zip(cues, _broadcast_cues()))
+    assert extract_captions(src, tmp_path / "none.ass") is None
+
+
+def test_bitmap_subtitles_are_named_and_refused_with_advice(tmp_path):
+    from cuecast.material.broadcast import dvb_bitmap_ts
+    out = dvb_bitmap_ts(tmp_path / "dvbsub.ts")
+    assert probe(out).subtitles[0].codec == "dvb_subtitle"
+    with pytest.raises(MediaError, match=r"dvb_subtitle, pictures rather than text.*no OCR.*--subs"):
+        extract_subtitles(out, tmp_path / "x.srt")
