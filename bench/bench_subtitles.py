@@ -12,7 +12,15 @@ Encodings: one-line files of accented French in five Western single-byte encodin
 being told the encoding (a file that only Latin-1 and Windows-1252 could have written reads right
 under either).
 
-Writes subtitles.md, subtitles.csv (one row per fuzz trial), subtitles.json.
+Formats: a 40-cue programme (two speakers in colours, one or two rows a cue) written in every format
+a broadcaster delivers (cuecast/material/subfiles.py: EBU STL, EBU-TT-D/IMSC, EBU-TT, SCC, SRT,
+WebVTT, ASS, MicroDVD; and inside a transport stream as DVB teletext page 888, inside the picture as
+CEA-608), clean and with each of the format's defects, read by cuecast and by the format's reference
+parser: ttconv's own reader, ttconv's round trip (read, written as IMSC, read back by cuecast), and
+ffmpeg's decoder (its demuxer and cc_dec / libzvbi, written out as SRT). Cues and words read; words
+lost silently (in neither cuecast's cues nor its warnings).
+
+Writes subtitles.md, subtitles.csv (one row per fuzz trial), subtitles_formats.csv, subtitles.json.
 """
 
 from __future__ import annotations
@@ -137,6 +145,177 @@ def encodings(work: pathlib.Path) -> list[dict]:
     return rows
 
 
+# --- every format, against its reference parser ------------------------------------------------
+
+SPEAKERS = ("yellow", "cyan")
+
+
+def programme_cues(n: int = 40, seed: int = 1):
+    """n cues of two speakers: one or two rows, a reply in the other speaker's colour now and then."""
+    from cuecast.material.subfiles import SubCue
+    rng = random.Random(seed)
+    # (no €: STL, teletext and CEA-608 have no euro sign; broadcasters write "euros")
+    pool = LINES + [s.rstrip(".") + " ce matin." for s in LINES] + [s for s in SENTENCES if "€" not in s]
+    out, t, who = [], 1000, 0
+    short = [x for x in pool if len(x) <= 32]           # a CEA-608 row holds 32 characters, teletext's 34
+    for k in range(n):
+        rows = [(SPEAKERS[who], rng.choice(short))]
+        if rng.random() < 0.35:
+            who = 1 - who
+            rows.append((SPEAKERS[who], rng.choice(short)))
+        elif rng.random() < 0.2:
+            rows.append((SPEAKERS[who], rng.choice(short)))
+        if rng.random() < 0.3:
+            who = 1 - who
+        d = rng.randint(1800, 3600)
+        out.append(SubCue(t, t + d, tuple(rows)))
+        t += d + rng.randint(200, 900)
+    return out
+
+
+def _words(text: str) -> list[str]:
+    from encoder.textclean import clean_cue_text
+    # œ folded: SCC and teletext have no œ and carry "oe" (the format's limit, not a reader's loss)
+    return re.findall(r"[^\W\d_]+", clean_cue_text(text).text.lower().replace("œ", "oe"))
+
+
+def _srt_blocks(text: str) -> list[str]:
+    """The texts of an SRT file ffmpeg wrote (its own decoder's reading)."""
+    out = []
+    for block in re.split(r"\n\s*\n", text.replace("\r", "")):
+        lines = block.strip().split("\n")
+        if len(lines) >= 2 and "-->" in lines[1]:
+            out.append("\n".join(lines[2:]))
+    return out
+
+
+def read_ffmpeg(path: str, fmt: str) -> list[str] | None:
+    """ffmpeg's own reading of a file (its demuxer and decoder), as cue texts; None if it has no reader."""
+    import subprocess
+    from codec.media import ffmpeg_exe
+    pre = {"microdvd": ["-sub_charenc", "CP1252"], "teletext": ["-fix_sub_duration", "-txt_format", "text",
+                                                                  "-txt_page", "888"]}.get(fmt, [])
+    if fmt in ("stl", "ttml", "ebu-tt"):
+        return None                               # ffmpeg has no EBU STL or TTML demuxer
+    src = ["-f", "lavfi", "-i", f"movie={path}[out0+subcc]"] if fmt == "cea608" else [*pre, "-i", path]
+    r = subprocess.run([ffmpeg_exe(), "-hide_banner", "-nostdin", "-loglevel", "error", *src, "-map", "0:s",
+                        "-f", "srt", "-"], capture_output=True, text=True, errors="replace")
+    return _srt_blocks(r.stdout) if r.returncode == 0 or r.stdout else []
+
+
+def read_ttconv(path: str, fmt: str):
+    """ttconv's own reader: (cue texts, the model) or None where ttconv has no reader."""
+    import io
+    import logging
+    import xml.etree.ElementTree as et
+    logging.getLogger("ttconv").setLevel(logging.CRITICAL)
+    try:
+        if fmt == "stl":
+            from ttconv.stl import reader
+            from ttconv.stl.config import STLReaderConfiguration
+            doc = reader.to_model(open(path, "rb"), STLReaderConfiguration(program_start_tc="TCP"))
+        elif fmt in ("ttml", "ebu-tt"):
+            from ttconv.imsc import reader
+            doc = reader.to_model(et.parse(path))
+        elif fmt == "scc":
+            from ttconv.scc import reader
+            doc = reader.to_model(open(path, encoding="latin-1").read())
+        elif fmt == "srt":
+            from ttconv.srt import reader
+            doc = reader.to_model(io.StringIO(open(path, encoding="utf-8", errors="replace").read()))
+        elif fmt == "vtt":
+            from ttconv.vtt import reader
+            doc = reader.to_model(io.StringIO(open(path, encoding="utf-8", errors="replace").read()))
+        else:
+            return None
+    except Exception:
+        return [], None
+    if doc is None:
+        return [], None
+    from encoder.subformats import _model_paras
+    return [p.text for p in _model_paras(doc, None)], doc
+
+
+def round_trip(doc, work: pathlib.Path) -> list[str]:
+    """ttconv's model written as IMSC by ttconv, read back by cuecast."""
+    import xml.etree.ElementTree as et
+    from ttconv.imsc import writer
+    p = work / "roundtrip.ttml"
+    try:
+        writer.from_model(doc).write(p, encoding="utf-8", xml_declaration=True)
+        cues, _ = read_subtitles(p)
+    except Exception:
+        return []
+    return [c.text for c in cues]
+
+
+def _programme_file(fmt: str, cues, work: pathlib.Path, defects: tuple[str, ...]):
+    """(path to read, what the file is) for the in-programme carriages; None otherwise."""
+    from cuecast.material import broadcast
+    from cuecast.material.programmes import sync_programme
+    from codec.probe import probe
+    end = cues[-1].end_ms + 1000
+    src = work / ("prog.ts" if fmt == "teletext" else "prog.mp4")
+    if not src.exists():
+        sync_programme(src, duration_ms=end, size=(320, 180), second_audio=False, subtitles_track=False,
+                       chapters=False)
+    if fmt == "teletext":
+        start = min(s.start_ms for s in probe(src).streams)
+        broadcast.teletext_ts(cues, work / "ttx.ts", start_ms=start, end_ms=end)
+        return broadcast.with_stream(src, work / "ttx.ts", work / "prog-teletext.ts")
+    return broadcast.with_cea608(src, cues, work / "prog-cc.mp4")
+
+
+def _cuecast_programme(path: str, fmt: str, work: pathlib.Path):
+    from encoder import mux
+    if fmt == "teletext":
+        f = mux.extract_subtitles(path, work / "t.srt", 0, teletext_page=888)
+    else:
+        f = mux.extract_captions(path, work / "cc.ass")
+    return read_subtitles(f)
+
+
+def _row(fmt, defect, truth, cuecast, warnings, error, ttconv, trip, ffm):
+    said = " ".join(" ".join(_words(t)) for t in cuecast) + " " + " ".join(warnings + [error]).lower()
+    truth_words = [w for c in truth for w in _words(c.text)]
+    got = [w for t in cuecast for w in _words(t)]
+    lost = [] if error else [w for w in set(truth_words) if w not in said]    # a refusal is not silent
+    n = lambda texts: None if texts is None else len(texts)
+    nw = lambda texts: None if texts is None else sum(len(_words(t)) for t in texts)
+    return {"format": fmt, "file": defect or "clean", "cues": len(truth), "words": len(truth_words),
+            "cuecast_cues": len(cuecast), "cuecast_words": len(got), "warnings": len(warnings),
+            "refused": bool(error), "words_lost_silently": len(lost),
+            "ttconv_cues": n(ttconv), "ttconv_words": nw(ttconv),
+            "round_trip_cues": n(trip), "round_trip_words": nw(trip),
+            "ffmpeg_cues": n(ffm), "ffmpeg_words": nw(ffm)}
+
+
+def formats(work: pathlib.Path) -> list[dict]:
+    from cuecast.material.subfiles import DEFECTS, EXTENSIONS, write
+    cues = programme_cues()
+    rows = []
+    for fmt in list(EXTENSIONS) + ["teletext", "cea608"]:
+        for defect in (None, *DEFECTS.get(fmt, ())):
+            d = (defect,) if defect else ()
+            error, warnings, texts = "", [], []
+            if fmt in EXTENSIONS:
+                path = write(fmt, cues, work / f"f{EXTENSIONS[fmt]}", d).path
+            else:
+                path = _programme_file(fmt, cues, work, d)
+            try:
+                got, warnings = (_cuecast_programme(path, fmt, work) if fmt not in EXTENSIONS
+                                 else read_subtitles(path))
+                texts = [c.text for c in got]
+            except CuecastError as e:
+                error = str(e)
+            tt = read_ttconv(path, fmt)
+            ttconv_texts, doc = (tt if tt is not None else (None, None))
+            trip = round_trip(doc, work) if doc is not None else None
+            rows.append(_row(fmt, defect, cues, texts, [str(w) for w in warnings], error, ttconv_texts, trip,
+                             read_ffmpeg(path, fmt)))
+    return rows
+
+
 def main(results_dir: pathlib.Path) -> None:
     results_dir = pathlib.Path(results_dir)
     results_dir.mkdir(parents=True, exist_ok=True)
@@ -144,6 +323,7 @@ def main(results_dir: pathlib.Path) -> None:
     with tempfile.TemporaryDirectory() as td:
         rows = fuzz(trials, 0, pathlib.Path(td))
         enc = encodings(pathlib.Path(td))
+        fmts = formats(pathlib.Path(td))
     lost = [r for r in rows if r["lines_lost_silently"]]
     by_enc = []
     for e in ENCODINGS:
@@ -154,8 +334,11 @@ def main(results_dir: pathlib.Path) -> None:
                "trials_refused": sum(r["refused"] for r in rows),
                "trials_with_warnings": sum(r["warnings"] > 0 for r in rows),
                "encoding_files": len(enc), "encoding_read_right": sum(r["right"] for r in enc),
-               "by_encoding": by_enc, "wrong": [r for r in enc if not r["right"]]}
+               "by_encoding": by_enc, "wrong": [r for r in enc if not r["right"]],
+               "format_files": len(fmts), "format_files_losing_words_silently":
+                   sum(r["words_lost_silently"] > 0 for r in fmts), "formats": fmts}
     write_csv(results_dir / "subtitles.csv", rows)
+    write_csv(results_dir / "subtitles_formats.csv", fmts)
     (results_dir / "subtitles.json").write_text(json.dumps(summary, indent=1, ensure_ascii=False), encoding="utf-8")
     md = ["# Subtitle files: damage and encodings", "", "`python -m bench subtitles` (bench/bench_subtitles.py).", "",
           f"**Fuzz:** {trials} damaged six-cue SRT files; **{len(lost)}** lost text silently (a line's words in "
@@ -165,6 +348,14 @@ def main(results_dir: pathlib.Path) -> None:
           "encoding not given:", "", md_table(by_enc), ""]
     if summary["wrong"]:
         md += ["Read wrong:", "", md_table(summary["wrong"]), ""]
+    md += [f"**Formats:** a {fmts[0]['cues']}-cue, {fmts[0]['words']}-word programme in every format, clean and "
+           f"with each defect; {summary['format_files_losing_words_silently']} of {len(fmts)} files lost words "
+           "silently. cuecast against ttconv's reader, ttconv's round trip (read, written as IMSC, read back by "
+           "cuecast) and ffmpeg's decoder (empty: that parser has no reader for the format):", ""]
+    for fmt in dict.fromkeys(r["format"] for r in fmts):
+        md += [f"### {fmt}", "", md_table([{k: v for k, v in r.items() if k != "format"} for r in fmts
+                                           if r["format"] == fmt]), ""]
     (results_dir / "subtitles.md").write_text("\n".join(md), encoding="utf-8")
     print(f"subtitles: {len(lost)} of {trials} damaged files lost text silently; encodings "
-          f"{summary['encoding_read_right']}/{len(enc)} read right", flush=True)
+          f"{summary['encoding_read_right']}/{len(enc)} read right; formats: "
+          f"{summary['format_files_losing_words_silently']} of {len(fmts)} files lost words silently", flush=True)

@@ -84,7 +84,9 @@ def _ttconv_log(name: str, warnings: list[str]):
     """ttconv's and pysubs2's log lines of warning level and above, as warnings naming the file."""
     class H(logging.Handler):
         def emit(self, rec):
-            warnings.append(f"{name}: {rec.getMessage()} (ttconv)")
+            msg = rec.getMessage()
+            if "overflows from the safe area" not in msg:      # layout only: the text is all there
+                warnings.append(f"{name}: {msg} (ttconv)")
     h = H(logging.WARNING)
     loggers = [logging.getLogger("ttconv"), logging.getLogger("pysubs2")]
     old = [(lg.propagate, lg.level) for lg in loggers]
