@@ -34,7 +34,16 @@ class ModelError(CuecastError):
 
 
 class StreamError(CuecastError):
-    """A cuecast stream packet that cannot be parsed or fails its checks."""
+    """A cuecast stream packet that cannot be parsed or fails its checks.
+
+    ``field`` names what was refused, as ``docs/stream.md`` names it ("P first frame",
+    "K time", "MAC", ...): the decoder counts its rejections by it. None: the packet's bytes
+    (length, CRC, an arithmetic-coded payload that does not decode).
+    """
+
+    def __init__(self, message: str = "", field: str | None = None):
+        super().__init__(message)
+        self.field = field
 
 
 class WatermarkError(CuecastError):

@@ -43,7 +43,7 @@ from codec import rng
 from codec.errors import MediaError, WatermarkError
 from codec.score import Score
 from codec.stream import packet
-from codec.stream.reassembly import Reassembler, p_track_from
+from codec.stream.reassembly import Reassembler
 
 log = logging.getLogger(__name__)
 
@@ -66,6 +66,7 @@ class DecodeOptions:
     video_settings: object = None          # decoder.mux video settings (default x264 veryfast)
     render: bool = True                    # False: extract and reassemble only (no OUT)
     keep_band: bool = False                # True: leave the video carrier's band (dashes) in the picture
+    require_mac: bool = False              # keep only packet groups whose MAC verifies with ``key``
 
 
 @dataclass
@@ -162,9 +163,11 @@ def read_video_carrier(src, info, opts: DecodeOptions, progress=None) -> Receive
     return r
 
 
-def reassemble(received: list[Received], key: bytes | None = None) -> dict[int, Reassembler]:
-    """Packets of every carrier, by arrival, into one Reassembler per layer."""
-    layers = {packet.T_K: Reassembler(key), packet.T_P: Reassembler(key)}
+def reassemble(received: list[Received], key: bytes | None = None, require_mac: bool = False,
+               end_ms: int | None = None) -> dict[int, Reassembler]:
+    """Packets of every carrier, by arrival, into one Reassembler per layer (``end_ms``: the
+    programme's end, which no decoded window passes)."""
+    layers = {L: Reassembler(key, require_mac, end_ms=end_ms) for L in (packet.T_K, packet.T_P)}
     allp = sorted((t, i, p) for r in received for i, (t, p) in enumerate(r.packets))
     for t, _, p in allp:
         layer = packet.layer_of(p)
@@ -190,11 +193,15 @@ def gaps(score: Score, end_ms: int, min_ms: int = GAP_MS) -> list[list[int]]:
 def _layer_report(r: Reassembler, layer: int) -> dict:
     wins = r.windows(layer)
     if layer == packet.T_K:
-        r.k_windows()                      # fills lost, undecodable, repaired_late
+        r.k_windows()                      # fills lost, undecodable, out_of_bounds, repaired_late
     rep = r.report
+    refused = r.mac_rejected(layer)
     return {"windows": len(wins), "good": rep.good, "repaired": rep.repaired,
-            "repaired_late": rep.repaired_late, "lost": sum(p is None for _, p in wins),
-            "damaged": rep.damaged, "duplicates": rep.duplicates, "undecodable": rep.undecodable}
+            "repaired_late": rep.repaired_late, "lost": sum(p is None and s not in refused for s, p in wins),
+            "damaged": rep.damaged, "duplicates": rep.duplicates, "undecodable": rep.undecodable,
+            "out_of_bounds": rep.out_of_bounds, "mac_rejected": len(refused),
+            "mac_groups": {"ok": rep.mac_ok, "failed": rep.mac_failed, "unverified": rep.mac_unverified},
+            "rejections": dict(sorted(rep.rejections.items()))}
 
 
 def decode(src: str | os.PathLike, out: str | os.PathLike | None, options: DecodeOptions = DecodeOptions(),
@@ -243,12 +250,15 @@ def decode(src: str | os.PathLike, out: str | os.PathLike | None, options: Decod
         raise WatermarkError(f"{src}: no cuecast stream in its {what} track(s): the programme is not marked, or "
                              f"it was marked with another key (give it with --key FILE)")
     t = time.monotonic()
-    layers = reassemble(received, options.key)
+    layers = reassemble(received, options.key, options.require_mac, dur_ms or None)
     rk, rp = layers[packet.T_K], layers[packet.T_P]
     score = rk.score()
     if not score.keys and not rk.windows(packet.T_K):
         raise WatermarkError(f"{src}: the stream found carries no key layer; it cannot be cued")
     score.duration_ms = max(score.duration_ms, dur_ms)
+    if dur_ms:                              # no window passes the programme's end (by more than the margin)
+        from codec.stream.reassembly import END_MARGIN_MS
+        score.duration_ms = min(score.duration_ms, dur_ms + END_MARGIN_MS)
     seen = [name for name, r, L in (("K", rk, packet.T_K), ("P", rp, packet.T_P)) if r.windows(L)]
     times["reassemble"] = time.monotonic() - t
 
@@ -256,12 +266,10 @@ def decode(src: str | os.PathLike, out: str | os.PathLike | None, options: Decod
     t = time.monotonic()
     from codec.cuer import models as cmodels
     models = cmodels.load()
-    p_wins = [p for _, p in rp.windows(packet.T_P) if p is not None]
+    ptrack = rp.p_track(end_ms=dur_ms or None) if rp.held(packet.T_P) else None
     source = "P layer"
-    if p_wins:
-        from codec.stream import player
-        fps = player.decode_window(p_wins[0].payload)[0].fps
-        params = p_track_from(rp)
+    if ptrack is not None and ptrack.windows:
+        fps, params = ptrack.fps, ptrack.params
         # frames of lost windows before the first: from the K layer's synthesis
         if np.isnan(params).any():
             syn = cuer_track(score, fps, len(params), models=models)

@@ -56,6 +56,10 @@ MAX_PHONEMES = 255
 MAX_KEYS = 255
 MAX_EVENTS = 16
 MAX_KEY_PHONEMES = 8
+#: every time a K window decodes to lies within this many ticks of the window's time T (half the
+#: header's wrap, 327.67 s: further than that a time could not be placed on the programme's clock);
+#: a window outside is refused (``docs/stream.md``, Decoder bounds)
+MAX_SPAN_TICKS = (1 << 15) - 1
 TIMING_CODES = TIMINGS            #: index = code (2 values of uniform(4); 2, 3 reserved)
 N_TIMING_CODES = 4
 FIELDS = ("shape_onset_ms", "shape_target_ms", "shape_offset_ms",
@@ -345,6 +349,7 @@ class _Dec:
 def encode(win: KWindow, tabs: Tables | None = None, counter: Callable | None = None) -> bytes:
     """KWindow -> payload bytes (the cheaper of the two residual modes)."""
     tabs = tabs or tables()
+    check_span(win)
     best = None
     for diff in (0, 1):
         c = _Enc(tabs)
@@ -366,7 +371,38 @@ def decode(payload: bytes, t_ms: int, timing: str = "gibert2005", tabs: Tables |
         _code(c, win, None)
     except (ValueError, IndexError, KeyError) as e:
         raise StreamError(f"K packet at {t_ms} ms: undecodable payload ({e})") from None
+    check_span(win)
     return win
+
+
+def window_times(win: KWindow):
+    """(what, ms) of every time a window carries: phonemes, the next-key hint, events, gestures."""
+    for p in win.phonemes:
+        yield "phoneme", p.start_ms
+        yield "phoneme", p.end_ms
+    if win.next_key is not None:
+        yield "next-key hint", win.next_key[1]
+        yield "next-key hint", win.next_key[1] + win.next_key[2]
+    for e in win.events:
+        yield "event", e.start_ms
+        yield "event", e.end_ms
+    for k in win.keys:
+        for f in FIELDS:
+            yield "key gesture", getattr(k, f)
+
+
+def check_span(win: KWindow) -> None:
+    """StreamError (field "K span") when a time of the window is more than MAX_SPAN_TICKS from its
+    time, or a key's first phoneme is not one of the window's."""
+    lim = MAX_SPAN_TICKS * TICK_MS
+    for what, t in window_times(win):
+        if abs(t - win.t_ms) > lim:
+            raise StreamError(f"K packet at {win.t_ms} ms: a {what} time {t} ms is {abs(t - win.t_ms) / 1000:.1f} s "
+                              f"from the window's time (at most {lim / 1000:.2f} s)", field="K span")
+    for k in win.keys:
+        if k.first_phoneme >= len(win.phonemes):
+            raise StreamError(f"K packet at {win.t_ms} ms: a key's first phoneme {k.first_phoneme} is past the "
+                              f"window's {len(win.phonemes)} phonemes", field="K key first phoneme")
 
 
 def _code(c, win: KWindow, diff: int | None) -> None:
@@ -627,7 +663,7 @@ def split_score(score, window_ms: int = DEFAULT_WINDOW_MS) -> list[KWindow]:
     from its phonemes alone), prefers to end at a breath-group boundary once
     it is half full, keeps a rest key with the key before it, and holds the
     events that start in it; long stretches without speech get event-only or
-    empty windows (at least every ``KEEPALIVE_MS``).
+    empty windows (at least every ``KEEPALIVE_MS``, up to the score's ``duration_ms``).
     """
     from ..score import Score  # noqa: F401  (type only)
     phs = score.phonemes
@@ -719,12 +755,20 @@ def split_score(score, window_ms: int = DEFAULT_WINDOW_MS) -> list[KWindow]:
             extra.append(ex)
         ex.events.append(ev)
     allw = sorted(wins + extra, key=lambda x: x.t_ms)
+    lim = MAX_SPAN_TICKS * TICK_MS
+    for x in allw:                    # an event longer than the span a window can carry: cut at its end
+        x.events = [e if e.end_ms - x.t_ms <= lim else Event(e.kind, e.start_ms, x.t_ms + lim, e.text)
+                    for e in x.events]
     # keepalives in long silences
     out: list[KWindow] = []
     for x in allw:
         while out and x.t_ms - out[-1].t_ms > KEEPALIVE_MS:
             out.append(KWindow(out[-1].t_ms + KEEPALIVE_MS, score.timing))
         out.append(x)
+    # and through the programme's end: a decoder takes the programme to end within KEEPALIVE_MS of
+    # the last K window (a P layer running on after the last speech stays on its clock)
+    while out and score.duration_ms - out[-1].t_ms > KEEPALIVE_MS:
+        out.append(KWindow(out[-1].t_ms + KEEPALIVE_MS, score.timing))
     return out
 
 

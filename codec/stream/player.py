@@ -514,23 +514,36 @@ def unwrap_frame(f0_field: int, approx_frame: int) -> int:
 
 def decode_track(windows: Sequence[tuple[int, bytes | None]], n_frames: int | None = None) -> np.ndarray:
     """[(approximate first frame, payload or None)] -> track; frames of lost windows hold the
-    last frame decoded (NaN before the first)."""
+    last frame decoded (NaN before the first). StreamError (field "P first frame") for a window
+    placed before frame 0; the stream's decoder, with every bound, is ``Reassembler.p_track``."""
     parts = []
     for a, pl in windows:
         if pl is None:
             continue
         _, f0, y = decode_window(pl)
-        parts.append((unwrap_frame(f0, a), y))
+        first = unwrap_frame(f0, a)
+        if first < 0:
+            raise StreamError(f"P window at frame {first}: before the programme's first frame",
+                              field="P first frame")
+        parts.append((first, y))
     end = max(a + len(y) for a, y in parts) if parts else 0
-    n = n_frames or end
-    out = np.full((n, N_PARAMS), np.nan)
+    return place_windows(parts, n_frames or end)
+
+
+def place_windows(parts: Sequence[tuple[int, np.ndarray]], n: int) -> np.ndarray:
+    """Windows [(first frame >= 0, frames (k, 29))] -> (n, 29) track: each window's frames at its
+    place (cut at n), frames no window covers holding the last one before (NaN before the first)."""
+    out = np.full((max(0, n), N_PARAMS), np.nan)
     for a, y in parts:
         if 0 <= a < n:
             out[a:a + len(y)] = y[:n - a]
     # hold through lost windows
-    for i in range(1, n):
-        if np.isnan(out[i, 0]) and not np.isnan(out[i - 1, 0]):
-            out[i] = out[i - 1]
+    held = np.isnan(out[:, 0])
+    if held.any() and not held.all():
+        idx = np.where(~held, np.arange(len(out)), 0)
+        np.maximum.accumulate(idx, out=idx)
+        first = int(np.argmax(~held))
+        out[first:] = out[idx[first:]]
     return out
 
 

@@ -31,6 +31,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--score", metavar="score.json", help="also write the decoded gestural score")
     p.add_argument("--c3d", metavar="cuer.c3d", help="also write the cuer's markers (C3D, one frame per sample)")
     p.add_argument("--key", metavar="FILE", help="the broadcaster's key file (default: the public test key)")
+    p.add_argument("--require-mac", action="store_true",
+                   help="keep only the packet groups whose MAC verifies with --key (a programme marked with "
+                        "a MAC: `cuecast stream pack --key`); the others are refused, and counted apart from losses")
     p.add_argument("--carriers", default="audio,video", metavar="LIST",
                    help="carriers to read (default audio,video: whatever is there)")
     p.add_argument("--backend", choices=("auto", "gl", "cpu"), default=None,
@@ -56,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     for path, what in ((args.output, "cued programme"), (args.score, "score"), (args.c3d, "C3D")):
         check_output(path, what)
     opts = DecodeOptions(key=rng.load_key(args.key), corner=args.corner, size=args.size, carriers=carriers,
-                         backend=args.backend, keep_band=args.keep_band)
+                         backend=args.backend, keep_band=args.keep_band, require_mac=args.require_mac)
     bar = StageBar()
     try:
         report, score = decode(args.programme, args.output, opts, args.score, args.c3d, progress=bar)
@@ -71,6 +74,10 @@ def run(args: argparse.Namespace) -> int:
           f"{'from the ' + src if src == 'P layer' else src}; {report['speech_keys']} keys; "
           f"key layer: {k['good']} packets good, "
           f"{k['repaired']} repaired, {k['lost']} lost"
+          + (f", {k['mac_rejected']} refused for want of a valid MAC" if k["mac_rejected"] else "")
+          + (f", {k['out_of_bounds'] + k['undecodable']} refused by the decoder's bounds "
+             f"({', '.join(f'{n} {v}' for n, v in k['rejections'].items() if n != 'MAC')})"
+             if k["out_of_bounds"] + k["undecodable"] else "")
           + (f"; {len(report['gaps_ms'])} stretch(es) of 2 s or more with no cues" if report["gaps_ms"] else "")
           + f"; {report['seconds']['total']:.1f} s")
     return 0

@@ -129,27 +129,41 @@ def _unpack(a) -> int:
         score.save(a.output)
     if a.track_out:
         import numpy as np
-        from codec.stream import player
-        ps = [p for _, p in r.windows(packet_mod().T_P) if p is not None]
-        if not ps:
-            raise InputError(f"{a.stream}: no P layer in this stream (pack it with --with-p or --track)")
-        fps = player.decode_window(ps[0].payload)[0].fps
-        np.savez(a.track_out, params=reassembly.p_track_from(r), fps=fps)
+        tr = r.p_track()
+        if not tr.windows:
+            raise InputError(f"{a.stream}: {_no_p_layer(r)}")
+        np.savez(a.track_out, params=tr.params, fps=tr.fps)
     rep = r.report.to_json()
     if a.json:
         print_json({"report": rep, "score": score.to_json()})
     else:
         print(f"{a.stream}: {rep['good']} packets good, {rep['repaired']} repaired, {rep['lost']} lost, "
               f"{rep['damaged']} damaged; {len(score.phonemes)} phonemes, {len(score.keys)} keys"
-              + (f"; MAC: {rep['mac_ok']} groups ok, {rep['mac_failed']} failed" if a.key else ""))
+              + (f"; MAC: {rep['mac_ok']} groups ok, {rep['mac_failed']} failed, {rep['mac_unverified']} "
+                 f"unverifiable" if a.key else "")
+              + (f"; {rep['mac_rejected']} packets refused for want of a valid MAC (not lost: there, and "
+                 f"not the broadcaster's)" if rep["mac_rejected"] else "")
+              + (f"; refused: " + ", ".join(f"{k} {v}" for k, v in rep["rejections"].items() if k != "MAC")
+                 if any(k != "MAC" for k in rep["rejections"]) else ""))
         if not a.output:
             print("(give -o score.json to keep the score, or --json to print it)")
     return 0
 
 
-def packet_mod():
+def _no_p_layer(r) -> str:
+    """Why --track-out has nothing to write: no P packet, or every one refused (and by what)."""
     from codec.stream import packet
-    return packet
+    held = r.held(packet.T_P)
+    if not held:
+        return "no P layer in this stream (pack it with --with-p or --track)"
+    mac = len(r.mac_rejected(packet.T_P))
+    why = {k: v for k, v in r.report.rejections.items() if k.startswith("P ")}
+    if mac:
+        why["MAC"] = mac
+    shown = ", ".join(f"{k}: {v}" for k, v in why.items())
+    advice = (" — with --require-mac, give the broadcaster's key (--key): their MAC does not verify with this one"
+              if mac else "")
+    return f"the P layer's {held} packet(s) were all refused ({shown}){advice}; no track written"
 
 
 def _load_track(path):

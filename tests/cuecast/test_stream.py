@@ -83,3 +83,21 @@ def test_writing_a_stream_or_a_score_onto_a_folder_is_one_line_and_leaves_no_par
     r = _run("stream", "unpack", str(cs), "-o", str(tmp_path / "d"))
     assert r.returncode == 2 and "is a folder" in r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d", "s.cs"]
+
+
+def test_a_hostile_p_packet_is_refused_by_name_not_an_internal_error(score_file, tmp_path):
+    # the negp.cs: a K stream and one valid P packet at time 0 whose first-frame field is 200
+    import numpy as np
+    from codec.score import Score
+    from codec.stream import packet, player, scheduler
+    cfg = player.PConfig(fps=120, window_frames=8, model_version=0)
+    neg = packet.Packet(packet.T_P, 0, 0, player.encode_indices(np.zeros((8, 29), np.int64), cfg, 200))
+    cs = tmp_path / "negp.cs"
+    cs.write_bytes(scheduler.to_bytes(scheduler.build(Score.load(str(score_file)))) + neg.to_bytes())
+    r = _run("stream", "unpack", str(cs), "--track-out", str(tmp_path / "t.npz"))
+    assert r.returncode == 2, r.stderr
+    assert "P first frame" in r.stderr and "negp.cs" in r.stderr and "internal" not in r.stderr
+    assert not (tmp_path / "t.npz").exists()
+    r = _run("stream", "unpack", str(cs), "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["report"]["rejections"] == {}     # no P track asked: nothing decoded

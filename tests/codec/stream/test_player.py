@@ -218,3 +218,11 @@ def test_a_format_1_payload_is_refused_with_advice():
     e.uniform(5, 8)
     with pytest.raises(StreamError, match="format 1"):
         player.decode_window(e.finish())
+
+
+def test_a_window_placed_before_frame_0_is_a_stream_error_naming_the_field():
+    cfg = player.PConfig(fps=120, window_frames=8, model_version=0)
+    pl = player.encode_indices(np.zeros((8, player.N_PARAMS), np.int64), cfg, 200)
+    with pytest.raises(StreamError) as e:
+        player.decode_track([(0, pl)])
+    assert e.value.field == "P first frame"

@@ -62,7 +62,7 @@ def test_only_the_broadcasters_stream_is_accepted(french_score):
     key = b"0123456789abcdef-broadcaster"
     outs = scheduler.build(french_score, scheduler.StreamConfig(mac_key=key), 4000)
     r, sc = _push(outs, lambda o: True, key, True)
-    assert r.report.mac_ok > 0 and r.report.mac_failed == 0 and r.report.rejected == 0
+    assert r.report.mac_ok > 0 and r.report.mac_failed == 0 and r.report.mac_rejected == 0
     assert len(sc.keys) == len(french_score.keys)
     r2, sc2 = _push(outs, lambda o: True, b"someone else's key", True)
     assert r2.report.mac_ok == 0 and len(sc2.keys) == 0
@@ -116,3 +116,112 @@ def test_prune_below_the_threshold_forgets_nothing(french_score):
     r, _ = _push(outs[:10], lambda o: True)
     assert r.prune(4, above=100) == 0
     assert len(r.windows()) == sum(o.pkt.ptype == packet.T_K for o in outs[:10])
+
+
+# --- hostile packets: every field checked, every rejection named, memory bounded ---------------
+
+def _p_payload(first_frame: int, n: int = 8, fps: int = 120) -> bytes:
+    """A valid P payload of n still frames (generic model) whose first-frame field is ``first_frame``."""
+    import numpy as np
+    from codec.stream import player
+    cfg = player.PConfig(fps=fps, window_frames=n, model_version=0)
+    return player.encode_indices(np.zeros((n, player.N_PARAMS), np.int64), cfg, first_frame)
+
+
+def _k_stream(score, **kw):
+    return scheduler.to_bytes(scheduler.build(score, scheduler.StreamConfig(**kw), 4000))
+
+
+def test_a_p_window_placed_before_the_programme_is_a_named_rejection(french_score):
+    # the issue's negp.cs: a K stream plus one valid P packet at time 0 whose first-frame field is 200
+    neg = packet.Packet(packet.T_P, 0, 0, _p_payload(200)).to_bytes()
+    r = reassembly.Reassembler()
+    r.push_stream(_k_stream(french_score) + neg)
+    tr = r.p_track()
+    assert tr.windows == [] and len(tr.params) == 0
+    assert r.report.rejections == {"P first frame": 1} and r.report.out_of_bounds == 1
+    assert len(r.score().keys) == len(french_score.keys)
+
+
+def test_p_packets_far_apart_cannot_make_a_track_longer_than_the_programme(french_score):
+    import tracemalloc
+    # the issue's 60 P packets, each 327 s after the one before (the wrap's half): a 547 MB track
+    forged = b"".join(packet.Packet(packet.T_P, i, t, _p_payload(t * 120 // 100 % 256)).to_bytes()
+                      for i, t in ((i, i * 32767 % 65536) for i in range(60)))
+    r = reassembly.Reassembler()
+    r.push_stream(_k_stream(french_score) + forged)
+    tracemalloc.start()
+    tr = r.p_track()
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    end_ms = r.programme_end_ms()
+    assert end_ms <= french_score.duration_ms + reassembly.KEEPALIVE_MS
+    assert len(tr.params) <= (end_ms + reassembly.END_MARGIN_MS) * 120 // 1000
+    assert peak < 20e6
+    assert r.report.p_windows == 1 and r.report.rejections["P time"] + \
+        r.report.rejections.get("P first frame", 0) == 59
+
+
+def test_a_track_is_never_longer_than_a_known_programme_end(french_score):
+    forged = b"".join(packet.Packet(packet.T_P, i, i * 900, _p_payload(i * 1080 % 256, 255)).to_bytes()
+                      for i in range(6))
+    r = reassembly.Reassembler(end_ms=20_000)
+    r.push_stream(forged)
+    tr = r.p_track()
+    assert len(tr.params) <= (20_000 + reassembly.END_MARGIN_MS) * 120 // 1000
+    assert r.report.rejections.get("P time", 0) >= 1
+
+
+def test_a_forged_k_window_far_ahead_is_refused_and_the_windows_after_it_kept(french_score):
+    outs = scheduler.build(french_score, scheduler.StreamConfig(fec_m=0), 4000)
+    ks = [o for o in outs if o.pkt.ptype == packet.T_K]
+    mid = ks[len(ks) // 2].pkt
+    # a valid K packet (an empty window) in the middle of the sequence, 300 s after its neighbours
+    forged = packet.Packet(packet.T_K, (mid.seq + 1) % 256, (mid.time + 30000) % 65536,
+                           klayer.encode(klayer.KWindow((mid.time + 30000) * 10)))
+    data = b"".join(o.data for o in outs if o.pkt is not ks[len(ks) // 2 + 1].pkt)
+    r = reassembly.Reassembler()
+    r.push_stream(data.replace(mid.to_bytes(), mid.to_bytes() + forged.to_bytes()))
+    sc = r.score()
+    assert r.report.rejections == {"K time": 1} and r.report.lost == 0
+    assert len(sc.keys) <= len(french_score.keys) and sc.duration_ms <= french_score.duration_ms + 1000
+    assert len(sc.keys) > 0.8 * len(french_score.keys)
+
+
+def test_a_k_window_whose_times_run_past_half_the_wrap_is_refused():
+    import pytest
+    from codec.errors import StreamError
+    from codec.score import PhonemeTime
+    w = klayer.KWindow(10_000, phonemes=[PhonemeTime("a", 10_000, 10_000 + 400_000, 0)])
+    c = klayer._Enc(klayer.tables())          # the encoder's checks bypassed: a hostile payload
+    klayer._code(c, w, 0)
+    payload = c.e.finish()
+    with pytest.raises(StreamError) as e:
+        klayer.decode(payload, 10_000)
+    assert e.value.field == "K span"
+    with pytest.raises(StreamError):
+        klayer.encode(w)                      # the encoder never sends it
+    r = reassembly.Reassembler()
+    r.push(packet.Packet(packet.T_K, 0, 1000, payload).to_bytes())
+    assert r.k_windows() == [None] and r.report.rejections == {"K span": 1} and r.report.lost == 0
+
+
+def test_a_forged_parity_group_costs_a_bounded_number_of_restorations(french_score, monkeypatch):
+    import os as _os
+    outs = scheduler.build(french_score, scheduler.StreamConfig(fec_m=0), 4000)
+    data = [o.data for o in outs if o.pkt.ptype == packet.T_K][:40]
+    calls = []
+    real = packet.restore
+    monkeypatch.setattr(packet, "restore", lambda *a: calls.append(1) or real(*a))
+    r = reassembly.Reassembler()
+    # 32 groups of 32 + 8 claimed over the first packets, each with 8 parity rows of noise
+    for first in range(32):
+        for j in range(8):
+            pl = bytes([(0 << 6) | (j << 3) | 7, 32]) + _os.urandom(200)
+            r.push(packet.Packet(packet.T_PARITY, first, 0, pl).to_bytes())
+    for d in data[1:]:
+        r.push(d)
+    # groups overlapping one already held are refused: each packet completes at most one group
+    assert r.report.rejections == {"parity group": 31 * 8}
+    assert len(calls) <= len(data)
+    assert r.report.repaired == 0 and r.report.good == len(data) - 1
