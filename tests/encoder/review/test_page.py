@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import pytest
 
-from encoder.review import shoot
+from bench import review_shot as shoot
 
 from .conftest import FLAGGED
 

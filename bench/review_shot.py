@@ -1,6 +1,6 @@
 """Headless Chromium on the review page: the driver the browser test uses, and the documentation screenshot.
 
-    python -m encoder.review.shoot PROGRAMME --subs FILE -o docs/review.png [--width 1280 --height 900]
+    python -m bench.review_shot PROGRAMME --subs FILE -o docs/review.png [--width 1280 --height 900]
 
 input:  Debian's ``chromium`` and ``chromium-driver`` (``make browser``
         installs them) and Selenium (the ``dev`` extras);
@@ -95,7 +95,7 @@ def images_loaded(driver) -> bool:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m encoder.review.shoot", description=__doc__,
+    ap = argparse.ArgumentParser(prog="python -m bench.review_shot", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("programme")
     ap.add_argument("--subs", required=True)
@@ -110,7 +110,7 @@ def main(argv=None) -> int:
         print(f"shoot: {why}", file=sys.stderr)
         return 2
     from cuecast.commands.review import renderer_callables
-    from . import Programme, ReviewServer, ReviewSession
+    from encoder.review import Programme, ReviewServer, ReviewSession
     tmp = tempfile.mkdtemp(prefix="cuecast-shoot-")
     lexicon = args.lexicon or os.path.join(tmp, "lexicon.tsv")
     audio = Programme.decode(args.programme)

@@ -1,0 +1,126 @@
+"""The import graph between cuecast's packages, and the rules it must keep.
+
+`python -m bench.imports [--json]` prints, for each pair of packages, how many
+modules of the first import the second (at the top or inside a function: a lazy
+import is an edge too), then each import that breaks a rule; exit status 1 if any.
+
+The rules (docs/models.md and the README say why):
+- ``encoder`` and ``decoder`` never import each other;
+- ``codec`` (what goes on air, both sides) imports nothing of cuecast above it;
+- a package's ``__main__.py`` may start the CLI (``python -m encoder`` is
+  ``cuecast`` with the encoder's commands);
+- ``lab`` (the simulated reference cuer, corpora, training, analysis, fuzzers,
+  plots, test material) is imported only by ``bench``, ``tests`` and the CLI's
+  laboratory commands (``LAB_COMMANDS``); products never import it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import json
+import sys
+from collections import Counter
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("codec", "media", "encoder", "decoder", "cuecast", "lab", "bench", "tests")
+#: what each package may import of the others (besides itself)
+ALLOWED = {
+    "codec": set(),
+    "media": {"codec"},
+    "encoder": {"codec", "media"},
+    "decoder": {"codec", "media"},
+    "lab": {"codec", "media", "encoder", "decoder"},
+    "cuecast": {"codec", "media", "encoder", "decoder"},
+    "bench": set(PACKAGES) - {"tests"},
+    "tests": set(PACKAGES),
+}
+#: the CLI's laboratory commands: they drive the lab and may import it
+LAB_COMMANDS = ("cuecast/commands/models.py", "cuecast/commands/analyze.py", "cuecast/commands/samples.py")
+
+
+@dataclass(frozen=True)
+class Edge:
+    module: str             # path of the importing file, from the repository's root
+    line: int
+    imported: str           # the dotted name imported
+    source: str             # its package
+    target: str             # the imported package
+
+
+def _package_of(path: Path) -> str | None:
+    top = path.relative_to(ROOT).parts[0]
+    return top if top in PACKAGES else None
+
+
+def _absolute(node: ast.ImportFrom, path: Path) -> str:
+    if not node.level:
+        return node.module or ""
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    base = parts[:len(parts) - node.level]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
+def edges(root: Path = ROOT) -> list[Edge]:
+    """Every import from one of cuecast's packages into another."""
+    out = []
+    for path in sorted(root.glob("*/**/*.py")):
+        if ".venv" in path.parts or "build" in path.parts:
+            continue
+        source = _package_of(path)
+        if source is None:
+            continue
+        tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                names = [_absolute(node, path)]
+            else:
+                continue
+            for name in names:
+                target = name.split(".")[0]
+                if target in PACKAGES and target != source:
+                    out.append(Edge(path.relative_to(root).as_posix(), node.lineno, name, source, target))
+    return out
+
+
+def violations(found: list[Edge]) -> list[Edge]:
+    bad = []
+    for e in found:
+        if e.target in ALLOWED[e.source]:
+            continue
+        if e.target == "lab" and e.module in LAB_COMMANDS:
+            continue
+        if e.target == "cuecast" and e.module.endswith("/__main__.py") and e.imported == "cuecast.cli":
+            continue
+        bad.append(e)
+    return bad
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bench.imports", description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true", help="the edges and the violations as JSON")
+    args = ap.parse_args(argv)
+    found = edges()
+    bad = violations(found)
+    if args.json:
+        json.dump({"edges": [asdict(e) for e in found], "violations": [asdict(e) for e in bad]},
+                  sys.stdout, indent=1)
+        print()
+        return 1 if bad else 0
+    counts = Counter((e.source, e.target) for e in found)
+    modules = {pair: len({e.module for e in found if (e.source, e.target) == pair}) for pair in counts}
+    print("importing -> imported: modules (imports)")
+    for (s, t), n in sorted(counts.items()):
+        print(f"  {s:8s} -> {t:8s} {modules[s, t]:4d} ({n})")
+    for e in bad:
+        print(f"{e.module}:{e.line}: {e.source} imports {e.imported} ({e.target}): not allowed")
+    print(f"{len(bad)} violation(s)")
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
