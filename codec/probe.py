@@ -118,6 +118,7 @@ class StreamInfo:
     channels: int | None = None
     layout: str | None = None        # "stereo", "5.1", "mono"
     sample_format: str | None = None
+    channel_names: tuple[str, ...] = ()  # ffmpeg's names in order: ("FL", "FR", "FC", "LFE", "BL", "BR")
     # video
     width: int | None = None
     height: int | None = None
@@ -322,13 +323,15 @@ def _stream_info(s, type_index: int) -> StreamInfo:
                   language=md.get("language") or getattr(s, "language", None) or None,
                   title=md.get("title"), disposition=disp, metadata=md)
     if kind == "audio" and cc is not None:
-        layout = None
+        layout, names = None, ()
         try:
             layout = cc.layout.name
+            names = tuple(ch.name for ch in cc.layout.channels)
         except Exception:
             pass
         return StreamInfo(**common, sample_rate=cc.sample_rate or None, channels=cc.channels or None,
-                          layout=layout, sample_format=getattr(cc.format, "name", None) if cc.format else None)
+                          layout=layout, sample_format=getattr(cc.format, "name", None) if cc.format else None,
+                          channel_names=names)
     if kind == "video" and cc is not None:
         rate = s.average_rate or s.guessed_rate or s.base_rate
         sar = getattr(cc, "sample_aspect_ratio", None)
@@ -480,6 +483,103 @@ def _clock(ms: int) -> str:
     h, s = divmod(s, 3600)
     mi, s = divmod(s, 60)
     return f"{h:d}:{mi:02d}:{s:02d}.{m:03d}"
+
+
+# --- the channels that carry speech ------------------------------------------------------------
+
+#: the mix the audio carrier of a multichannel track lives in: the mean of the stereo downmix a
+#: viewer's box makes (ITU-R BS.775 / ffmpeg's default matrix: Lo = L + 0.707 C + 0.707 Ls, Ro alike;
+#: LFE left out), so that a decoder reading the 5.1 file and one reading its downmix see the same
+#: host and the same mark. Both sides use it: the decoder mixes the channels with it, the encoder
+#: designs the mark against it.
+DOWNMIX = {"FL": 0.5, "FR": 0.5, "FC": 0.7071, "BL": 0.3536, "BR": 0.3536, "SL": 0.3536, "SR": 0.3536,
+           "BC": 0.5, "FLC": 0.5, "FRC": 0.5}
+#: the channels the mark is added to: those that carry speech, the centre and the front pair (not the
+#: surrounds: effects and music, where the mark would be heard), scaled so that the mix holds it whole
+MARKED = ("FC", "FL", "FR")
+
+
+@dataclass(frozen=True)
+class CarrierMix:
+    """How a track of more than two channels carries the mark: ``weights`` make the mix (sum 1),
+    ``gains`` say how much of the mark each channel gets (0 outside MARKED)."""
+    weights: np.ndarray
+    gains: np.ndarray
+
+
+def carrier_mix(s: StreamInfo) -> CarrierMix | None:
+    """The carrier's mix of a track of more than two channels, or None for mono and stereo (their own
+    mean is the mix, as it always was)."""
+    n = s.channels or 0
+    if n <= 2:
+        return None
+    names = s.channel_names if len(s.channel_names) == n else ()
+    w = np.array([DOWNMIX.get(c, 0.0) for c in names], np.float64) if names else np.zeros(n)
+    marked = np.array([c in MARKED for c in names]) if names else np.zeros(n, bool)
+    if not (w * marked).any():           # unknown order: the first two channels, the front pair in every layout
+        w, marked = np.zeros(n), np.zeros(n, bool)
+        w[:2], marked[:2] = 0.5, True
+    w = w / w.sum()
+    gains = np.where(marked, 1.0 / w[marked].sum(), 0.0)
+    return CarrierMix(w, gains)
+
+
+# --- which audio track carries the cues ------------------------------------------------------
+
+#: ISO 639-1, 639-2/T and 639-2/B codes of the languages a European broadcaster tags its tracks with
+LANGUAGE_CODES = (("fr", "fra", "fre"), ("en", "eng"), ("de", "deu", "ger"), ("es", "spa"), ("it", "ita"),
+                  ("nl", "nld", "dut"), ("pt", "por"), ("ca", "cat"), ("eu", "eus", "baq"), ("br", "bre"),
+                  ("oc", "oci"), ("co", "cos"), ("ar", "ara"), ("qaa",), ("mul",), ("und",))
+#: titles of the centre channel's own track in a master with one mono track per channel
+CENTRE_TITLES = ("c", "fc", "centre", "center", "front center", "front centre", "centre channel", "center channel")
+#: the usual order of a master's mono tracks when they carry no label (EBU R 123, SMPTE 320M): L R C LFE Ls Rs
+UNLABELLED_CENTRE = 2
+
+
+def same_language(a: str | None, b: str | None) -> bool:
+    """Whether two language tags name the same language ("fr", "fra", "fre", "fr-CA")."""
+    if not a or not b:
+        return False
+    a, b = a.lower().split("-")[0].split("_")[0], b.lower().split("-")[0].split("_")[0]
+    return a == b or any(a in codes and b in codes for codes in LANGUAGE_CODES)
+
+
+def _centre_track(audio: list[StreamInfo]) -> tuple[int, str] | None:
+    """In a master with one mono track per channel: the centre's track, and how it was known."""
+    monos = [k for k, s in enumerate(audio) if s.channels == 1]
+    if len(monos) < 3:
+        return None
+    titled = [k for k in monos if (audio[k].title or "").strip().lower() in CENTRE_TITLES]
+    if len(titled) == 1:
+        return titled[0], f"titled {audio[titled[0]].title!r}: the centre of a master with one mono track per channel"
+    labels = [audio[k].channel_names for k in monos]
+    fc = [k for k, lab in zip(monos, labels) if lab == ("FC",)]
+    if len(fc) == 1 and len(set(labels)) == len(labels):
+        return fc[0], "labelled FC: the centre of a master with one mono track per channel"
+    if len(monos) >= 6 and len(monos) == len(audio):
+        k = monos[UNLABELLED_CENTRE]
+        return k, (f"the third of {len(monos)} unlabelled mono tracks: the centre in the usual order "
+                   f"(L R C LFE Ls Rs, EBU R 123); give --audio-track if the master is laid out otherwise")
+    return None
+
+
+def cued_audio_track(info: MediaInfo, language: str | None = None) -> tuple[int, str]:
+    """The audio track the cues are timed on and carried in (counted among audio tracks), and why:
+    the track in the subtitles' language (else French: the cues are French), the centre's own track
+    of a master with one mono track per channel, else the first."""
+    audio = info.audio
+    if len(audio) <= 1:
+        return 0, "the only audio track"
+    lang = language or "fr"
+    said = f"the subtitles' language ({language})" if language else "French, the language cued"
+    matches = [k for k, s in enumerate(audio) if same_language(s.language, lang)]
+    centre = _centre_track([audio[k] for k in matches] if len(matches) >= 3 else audio)
+    if centre is not None:
+        k = matches[centre[0]] if len(matches) >= 3 else centre[0]
+        return k, centre[1]
+    if matches:
+        return matches[0], f"tagged {audio[matches[0]].language!r}, {said}"
+    return 0, f"no track is tagged in {said}: the first"
 
 
 # --- decoding through an ffmpeg pipe ---------------------------------------------------------

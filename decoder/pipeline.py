@@ -58,7 +58,7 @@ class DecodeOptions:
     key: bytes = rng.DEFAULT_KEY
     corner: str = "bottom-right"
     size: str = "30%"
-    audio_stream: int = 0
+    audio_stream: int | None = None        # None: the track the encoder marks (codec.probe.cued_audio_track)
     video_stream: int = 0
     carriers: tuple[str, ...] = ("audio", "video")
     backend: str | None = None
@@ -114,12 +114,15 @@ def read_audio_carrier(src, info, opts: DecodeOptions, progress=None) -> Receive
     r = Received("audio")
     seen = [0]
 
+    from codec.probe import carrier_mix
+    mix = carrier_mix(a)                     # 5.1, 7.1: the carrier is in the mix a stereo downmix makes
+
     def blocks():
         for b in audio_blocks(src, 1 << 16, opts.audio_stream, info=info):
             seen[0] += len(b)
             if progress:
                 progress("audio", seen[0] / a.sample_rate)
-            yield b
+            yield b if mix is None else (b @ mix.weights).astype(np.float32)[:, None]
 
     chunks = []
     fl = modem.params.frame_samples * a.sample_rate // modem.params.sample_rate
@@ -215,6 +218,10 @@ def decode(src: str | os.PathLike, out: str | os.PathLike | None, options: Decod
     times: dict[str, float] = {}
     # a recording cut short is decoded as far as it goes (said in the report), not refused
     info = probe(src, scan=True, truncated_ok=True)
+    if options.audio_stream is None:
+        from dataclasses import replace as _replace
+        from codec.probe import cued_audio_track
+        options = _replace(options, audio_stream=cued_audio_track(info)[0] if info.audio else 0)
     dur_ms = info.duration_ms or 0
     warnings = []
     if info.truncated:

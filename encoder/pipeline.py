@@ -74,7 +74,7 @@ class EncodeOptions:
     timing: str = "gibert2005"
     key: bytes = rng.DEFAULT_KEY
     stream: StreamConfig = StreamConfig(window_ms=WINDOW_MS)
-    audio_stream: int = 0
+    audio_stream: int | None = None     # None: chosen (codec.probe.cued_audio_track)
     video_stream: int = 0
     subtitle_stream: int = 0
     teletext_page: int = 888            # the DVB teletext page of the subtitles, for a teletext track
@@ -148,6 +148,12 @@ def _slot_native(modem) -> int | None:
     return L if L % modem._down == 0 else None
 
 
+def carrier_blocks(blocks: Iterator[np.ndarray], mix) -> Iterator[np.ndarray]:
+    """The blocks as the one-channel mix the carrier lives in (``codec.probe.carrier_mix``; None: as they are)."""
+    for b in blocks:
+        yield b if mix is None else (b @ mix.weights).astype(np.float32)[:, None]
+
+
 def audio_capacity(blocks: Iterator[np.ndarray], channels: int, modem,
                    progress: Callable[[int], None] | None = None) -> tuple[list[int], list[bool], int]:
     """(slot start samples, usable, total samples) of a whole track, analysed chunk by chunk."""
@@ -183,10 +189,14 @@ def audio_capacity(blocks: Iterator[np.ndarray], channels: int, modem,
     return starts, usable, end
 
 
-def marked_audio(blocks: Iterator[np.ndarray], channels: int, modem, frames: dict[int, bytes]
-                 ) -> Iterator[np.ndarray]:
+def marked_audio(blocks: Iterator[np.ndarray], channels: int, modem, frames: dict[int, bytes],
+                 mix=None) -> Iterator[np.ndarray]:
     """The track with ``frames`` ({slot start sample: payload}; an empty payload is a beacon)
     embedded, as float32 blocks.
+
+    ``mix`` (``codec.probe.carrier_mix`` of a track of more than two channels): the mark is made in
+    that mix and added to the channels that carry speech (centre and front pair) at the gains that
+    put it whole into the mix; the others are untouched.
 
     Marks are additive and local: each chunk of slots is embedded with a slot of
     context on either side and the marks overlap-added, which gives the
@@ -194,10 +204,18 @@ def marked_audio(blocks: Iterator[np.ndarray], channels: int, modem, frames: dic
     """
     L = _slot_native(modem)
     src = _Samples(blocks, channels)
+    gains = None if mix is None else mix.gains.astype(np.float32)
+    mixed = (lambda x: x) if mix is None else (lambda x: (x @ mix.weights)[:, None])
     if L is None:
         x = src.get(0, 1 << 62)
         fr = sorted(frames.items())
-        yield modem.embed_frames(x, fr).astype(np.float32) if fr else x
+        if not fr:
+            yield x
+        elif mix is None:
+            yield modem.embed_frames(x, fr).astype(np.float32)
+        else:
+            m = mixed(x)
+            yield np.clip(x + (modem.embed_frames(m, fr) - m) * gains, -1.0, 1.0).astype(np.float32)
         return
     acc = np.zeros((0,), np.float32)           # marks for samples [emitted, emitted + len(acc))
     emitted = 0
@@ -212,20 +230,22 @@ def marked_audio(blocks: Iterator[np.ndarray], channels: int, modem, frames: dic
         if len(acc) < seg_end - emitted:
             acc = np.concatenate([acc, np.zeros(seg_end - emitted - len(acc), np.float32)])
         if mine:
+            m = mixed(seg)
             try:
-                y = modem.embed_frames(seg, sorted(mine))
+                y = modem.embed_frames(m, sorted(mine))
             except WatermarkError:                   # a slot the local analysis finds too quiet: skip it
-                prof = modem.capacity(seg)
+                prof = modem.capacity(m)
                 ok = {s for s, u in zip(prof.slot_starts, prof.usable) if u}
-                y = modem.embed_frames(seg, sorted(f for f in mine if f[0] in ok))
-            d = y - seg                          # the same mark is on every channel
+                y = modem.embed_frames(m, sorted(f for f in mine if f[0] in ok))
+            d = y - m                            # the same mark is on every channel (of the mix)
             acc[a - emitted:seg_end - emitted] += d.mean(axis=1, dtype=np.float32) if d.ndim == 2 else d
         end = src.known_end
         last = end is not None and b >= end
         upto = seg_end if last else max(emitted, hi - MARGIN_SLOTS * L)
         if upto > emitted:
             x = src.get(emitted, upto)
-            out = np.clip(x + acc[:upto - emitted, None], -1.0, 1.0, dtype=np.float32)
+            mark = acc[:upto - emitted, None] if gains is None else acc[:upto - emitted, None] * gains[None, :]
+            out = np.clip(x + mark, -1.0, 1.0, dtype=np.float32)
             yield out
             acc = acc[upto - emitted:]
             emitted = upto
@@ -352,6 +372,21 @@ def _not_french(src: Path, tracks, n: int, kind: str, option: str) -> list[str]:
     return []
 
 
+def _subtitle_language(src: Path, subs, info, options: EncodeOptions) -> str | None:
+    """The language the subtitles say they are in: the track's tag, or the file's own (TTML, STL...)."""
+    if subs is None:
+        tracks = info.subtitles
+        n = options.subtitle_stream
+        return tracks[n].language if 0 <= n < len(tracks) and tracks[n].language not in (None, "und") else None
+    try:
+        with open(subs, "rb") as f:
+            data = f.read(1 << 16)
+    except OSError:
+        return None
+    from encoder.subformats import language
+    return language(data)
+
+
 def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLike | None = None,
            options: EncodeOptions = EncodeOptions(),
            progress: Callable[[str, float, float | None], None] | None = None) -> tuple[dict, Score]:
@@ -360,6 +395,7 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
     ``progress(stage, done, total)`` is called as the stages advance (seconds of programme).
     """
     from codec.audiomark import AudioModem
+    from codec.probe import cued_audio_track
     from encoder import mux, timing
     from encoder.mux import probe
 
@@ -371,6 +407,10 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
 
     # probe
     info = probe(src, scan=True)
+    audio_choice = "given (--audio-track)"
+    if options.audio_stream is None:
+        n, audio_choice = cued_audio_track(info, _subtitle_language(src, subs, info, options))
+        options = replace(options, audio_stream=n)
     a_info = info.audio_stream(options.audio_stream)
     use_video = "video" in options.carriers
     v_info = None
@@ -465,8 +505,11 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
         done[0] += n
         say("capacity", done[0] / a_info.sample_rate, dur_ms / 1000)
 
+    from codec.probe import carrier_mix
+    cmix = carrier_mix(a_info)                     # 5.1, 7.1: the mark in the downmix, on centre and front pair
     starts, usable, n_samples = audio_capacity(
-        mux.audio_blocks(src, 1 << 18, options.audio_stream, info=info), ch, modem, cap_progress)
+        carrier_blocks(mux.audio_blocks(src, 1 << 18, options.audio_stream, info=info), cmix),
+        1 if cmix is not None else ch, modem, cap_progress)
     sr = a_info.sample_rate
     fl = int(round(modem.params.frame_samples * sr / modem.params.sample_rate))
     a_slots_idx = [i for i, u in enumerate(usable) if u]
@@ -508,7 +551,7 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
     # write
     t = time.monotonic()
     a_blocks = marked_audio(mux.audio_blocks(src, 1 << 18, options.audio_stream, info=info), ch, modem,
-                            audio_frames)
+                            audio_frames, cmix)
     video = None
     if use_video:
         h = v_info.height
@@ -564,6 +607,10 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
                              "K": layer_stats(v_placed, packet.T_K), "P": layer_stats(v_placed, packet.T_P)}
     report = {
         "input": str(src), "output": str(out), "subtitles": subs_name, "duration_ms": dur_ms,
+        "audio_track": {"index": options.audio_stream, "language": a_info.language, "layout": a_info.layout,
+                        "chosen": audio_choice,
+                        "marked_channels": [c for c, g in zip(a_info.channel_names, cmix.gains) if g > 0]
+                        if cmix is not None else list(a_info.channel_names)},
         "carriers": list(options.carriers), "timing": options.timing,
         "cues": len(score.cues), "cues_aligned_on_audio": trep.n_audio, "subtitle_offset_ms": sub_offset,
         "phonemes": len(score.phonemes), "keys": len(score.keys),

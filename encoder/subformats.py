@@ -73,6 +73,21 @@ def sniff(data: bytes) -> str | None:
     return None
 
 
+def language(data: bytes) -> str | None:
+    """The language a subtitle file says it is in (TTML xml:lang, the STL GSI's LC, a WebVTT or ASS
+    "Language:" header), or None."""
+    fmt = sniff(data)
+    if fmt == "stl":
+        from ttconv.stl.datafile import _LC_BCP47_MAP
+        return _LC_BCP47_MAP.get(data[14:16]) or None
+    head = data[:8000].decode("utf-8", "replace")
+    if fmt == "ttml":
+        m = re.search(r"<(?:\w+:)?tt\b[^>]*\bxml:lang=\"([^\"]+)\"", head)
+        return m.group(1) if m else None
+    m = re.search(r"^\s*Language:\s*([A-Za-z-]{2,8})\s*$", head[:2000], re.M)
+    return m.group(1) if m and fmt in (None, "ass") else None
+
+
 def read(fmt: str, data: bytes, name: str, warnings: list[str], fps: float | None = None) -> list[Para]:
     with _ttconv_log(name, warnings):
         paras = READERS[fmt](data, name, warnings, fps)

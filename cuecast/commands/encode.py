@@ -59,7 +59,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="phasing of hand and sound: Table II of Gibert et al. 2005 (default) or Attina")
     p.add_argument("--score", metavar="score.json", help="also write the gestural score that was sent (JSON)")
     p.add_argument("--key", metavar="FILE", help="the broadcaster's key file (default: the public test key)")
-    p.add_argument("--audio-track", type=int, default=0, metavar="N", help="audio track to mark (default 0)")
+    p.add_argument("--audio-track", type=int, default=None, metavar="N",
+                   help="audio track to time on and mark (default: the one tagged in the subtitles' language, "
+                        "else French; the centre's track of a master with one mono track per channel; else 0)")
     p.add_argument("--video-preset", default=None, metavar="PRESET",
                    help="x264/x265 preset for the marked picture (default: the encoder's medium; "
                         "veryfast is 3-4x quicker)")

@@ -219,3 +219,46 @@ def test_a_cover_picture_is_not_taken_for_a_picture_cut_short(tmp_path):
         "-map", "1", "-c:a", "aac", "-c:v", "copy", "-disposition:v", "attached_pic", str(tmp_path / "song.m4a"))
     info = probe(tmp_path / "song.m4a", scan=True)                # was: "is truncated: its video track..."
     assert "attached_pic" in info.video[0].disposition and info.audio_stream(0).codec == "aac"
+
+
+# --- the track the cues are carried in --------------------------------------------------------------
+
+def _multi_mono(path, ext, labels, titles):
+    """A master with one mono PCM track per channel (labelled as MOV keeps it, titled as MKV keeps it)."""
+    import subprocess
+    import numpy as np
+    from codec.media import ffmpeg_exe
+    raw = path.parent / "z.f32"
+    np.zeros(48000, "<f4").tofile(raw)
+    cmd = [ffmpeg_exe(), "-v", "error", "-y", "-f", "lavfi", "-i", "testsrc2=size=320x180:rate=25:duration=1"]
+    maps = []
+    for k, (lab, title) in enumerate(zip(labels, titles)):
+        cmd += ["-f", "f32le", "-ar", "48000", "-ch_layout", lab, "-i", str(raw)]
+        maps += ["-map", f"{k + 1}:a"] + ([f"-metadata:s:a:{k}", f"title={title}"] if title else [])
+    video = ["-c:v", "mpeg2video"] if ext == "mxf" else ["-c:v", "libx264"]
+    subprocess.run(cmd + ["-map", "0:v", *maps, *video, "-c:a", "pcm_s24le", str(path)], check=True)
+    return path
+
+
+@pytest.mark.parametrize("ext, titles, centre, how", [
+    ("mov", [None] * 6, 2, "labelled FC"),                         # MOV keeps each track's channel label
+    ("mkv", ["L", "R", "Centre", "LFE", "Ls", "Rs"], 2, "titled 'Centre'"),
+    ("mxf", [None] * 6, 2, "unlabelled"),                          # MXF as ffmpeg reads it: the usual order
+])
+def test_the_centre_track_of_a_master_with_one_mono_track_per_channel_is_chosen(tmp_path, ext, titles, centre, how):
+    from codec.probe import cued_audio_track
+    p = _multi_mono(tmp_path / f"master.{ext}", ext, ["FL", "FR", "FC", "LFE", "BL", "BR"], titles)
+    k, why = cued_audio_track(probe(p))
+    assert k == centre and how in why
+
+
+def test_the_audio_track_in_the_subtitles_language_is_chosen(tmp_path):
+    from codec.probe import cued_audio_track, same_language
+    from cuecast.material.programmes import sync_programme
+    p = tmp_path / "two.mkv"
+    sync_programme(p, duration_ms=3000)                                   # track 0 French, track 1 English
+    langs = [s.language for s in probe(p).audio]
+    assert cued_audio_track(probe(p))[0] == langs.index("fra")
+    assert cued_audio_track(probe(p), "en-GB")[0] == langs.index("eng")
+    assert "the subtitles' language (en-GB)" in cued_audio_track(probe(p), "en-GB")[1]
+    assert same_language("fre", "fr-CA") and not same_language("fr", "en")

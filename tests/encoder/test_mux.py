@@ -368,3 +368,25 @@ def test_bitmap_subtitles_are_named_and_refused_with_advice(tmp_path):
     assert probe(out).subtitles[0].codec == "dvb_subtitle"
     with pytest.raises(MediaError, match=r"dvb_subtitle, pictures rather than text.*no OCR.*--subs"):
         extract_subtitles(out, tmp_path / "x.srt")
+
+
+@pytest.mark.parametrize("ext, layout, codec, video", [
+    ("ts", "5.1(side)", ["-c:a", "eac3", "-b:a", "384k"], ["-c:v", "libx264"]),      # a DVB programme's E-AC-3
+    ("mov", "5.1", ["-c:a", "pcm_s24le"], ["-c:v", "libx264"]),                       # a PCM master in MOV
+    ("mxf", "stereo", ["-c:a", "pcm_s24le"], ["-c:v", "mpeg2video", "-b:v", "4M"]),   # and in MXF
+    ("mkv", "7.1", ["-c:a", "aac", "-b:a", "512k"], ["-c:v", "libx264"]),
+])
+def test_a_multichannel_or_pcm_master_is_written_back_as_it_came(tmp_path, ext, layout, codec, video):
+    src = tmp_path / f"master.{ext}"
+    n = {"stereo": 2, "5.1": 6, "5.1(side)": 6, "7.1": 8}[layout]
+    expr = "|".join(f"0.2*sin({300 + 50 * k}*2*PI*t)" for k in range(n))
+    subprocess.run([ffmpeg_exe(), "-v", "error", "-y", "-f", "lavfi", "-i",
+                    "testsrc2=size=320x180:rate=25:duration=3", "-f", "lavfi", "-i",
+                    f"aevalsrc={expr}:c={layout}:s=48000:d=3", *video, *codec, str(src)], check=True)
+    i = probe(src, scan=True).audio[0]
+    assert i.channels == n and len(i.channel_names) == n
+    out = tmp_path / f"marked.{ext}"
+    write_programme(src, out, audio=read_audio(src).samples * 0.5)
+    o = probe(out, scan=True).audio[0]
+    assert (o.codec, o.sample_rate, o.channels, o.layout) == (i.codec, i.sample_rate, i.channels, i.layout)
+    assert packets(out)[0] == packets(src)[0]

@@ -126,6 +126,36 @@ def test_free_slots_carry_beacons_a_receiver_locks_on(monkeypatch):
     assert beacons >= free_usable and not beacons & set(data)     # and a beacon in every free slot
 
 
+def test_a_5_1_track_is_marked_in_its_downmix_on_the_centre_and_front_pair_only(monkeypatch):
+    from dataclasses import replace
+    from codec.probe import StreamInfo, carrier_mix
+    from encoder.pipeline import carrier_blocks
+    monkeypatch.setattr(pipeline, "CHUNK_SLOTS", 5)
+    st = _programme_audio(14, 48000)
+    g = np.random.default_rng(8)
+    x = np.zeros((len(st), 6), np.float32)          # FL FR FC LFE BL BR: speech-like in C, bed elsewhere
+    x[:, 2] = st[:, 0]
+    x[:, [0, 1, 4, 5]] = 0.3 * st[:, [1, 1, 1, 1]] * g.uniform(0.5, 1, 4)
+    x[:, 3] = 0.1 * st[:, 1]
+    s = StreamInfo(1, "audio", 0, "aac", channels=6, layout="5.1",
+                   channel_names=("FL", "FR", "FC", "LFE", "BL", "BR"))
+    mix = carrier_mix(s)
+    assert mix.gains[[3, 4, 5]].tolist() == [0, 0, 0] and (mix.gains[:3] > 0).all()
+    m = AudioModem(48000)
+    starts, usable, _ = audio_capacity(carrier_blocks(_blocks(x), mix), 1, m)
+    frames = {s: g.integers(0, 256, 20).astype(np.uint8).tobytes() for s, u in zip(starts, usable) if u}
+    y = np.concatenate(list(marked_audio(_blocks(x), 6, m, frames, mix)))
+    assert np.array_equal(y[:, 3:], x[:, 3:])                   # LFE and surrounds untouched
+    as_read = y @ mix.weights                                   # a decoder reading the 5.1 file
+    assert {f.start_sample: f.payload for f in m.detect(as_read)} == frames
+    # the stereo downmix a box makes (Lo = L + .707 C + .707 Ls), read as a stereo track is: its mean
+    lo = y[:, 0] + 0.7071 * y[:, 2] + 0.7071 * y[:, 4]
+    ro = y[:, 1] + 0.7071 * y[:, 2] + 0.7071 * y[:, 5]
+    stereo = np.stack([lo, ro], 1) / (1 + 2 * 0.7071)
+    assert {f.start_sample: f.payload for f in m.detect(stereo)} == frames
+    assert carrier_mix(replace(s, channels=2, layout="stereo", channel_names=("FL", "FR"))) is None
+
+
 def _ffmpeg(*args):
     subprocess.run([ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y", *args], check=True)
 
