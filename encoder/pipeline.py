@@ -58,6 +58,16 @@ from codec.stream.scheduler import (SlotPlaced, StreamConfig, k_packets, merge_b
                                     protect)
 
 CARRIERS = ("audio", "video")
+def parse_carriers(text: str) -> tuple[str, ...]:
+    """``--carriers`` text -> carriers, the audio carrier always among them (it carries K):
+    ``band`` and ``audio,band`` give ("audio", "video")."""
+    from codec.videomark.params import CARRIER_NAMES
+    names = [c.strip() for c in text.split(",") if c.strip()]
+    bad = [c for c in names if c not in CARRIER_NAMES]
+    if bad or not names:
+        raise InputError(f"--carriers {text}: give audio, band (the top-line band, with the audio) or audio,band")
+    got = {CARRIER_NAMES[c] for c in names} | {"audio"}
+    return tuple(c for c in CARRIERS if c in got)
 #: frame rates the P layer can carry (``docs/stream.md``, P payload)
 P_RATES = (25, 30, 50, 60, 100, 120, 24, 48)
 #: audio slots analysed per chunk, and slots of context on each side (the analysis is local)

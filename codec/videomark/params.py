@@ -67,6 +67,10 @@ MIN_CONTRAST = 40.0
 #: the threshold
 MAX_RUNIN_ERRORS = 2
 
+#: what users call the carriers on the command line (encoder and decoder alike): ``band`` is this
+#: carrier, the band of dashes in the top lines (for contribution links, where it may be seen)
+CARRIER_NAMES = {"audio": "audio", "video": "video", "band": "video"}
+
 #: named random streams (codec.rng) of the carrier
 STREAM_RUNIN = "video-runin"
 STREAM_WHITENING = "video-whitening"

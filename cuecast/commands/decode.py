@@ -53,9 +53,10 @@ def run(args: argparse.Namespace) -> int:
     if not (args.output or args.score or args.c3d or args.json):
         raise InputError("give -o OUT.mp4 (the cued programme), or --score/--c3d/--json to only decode")
     parse_size(args.size)                       # a bad --size fails before any work
-    carriers = tuple(c.strip() for c in args.carriers.split(",") if c.strip())
+    from codec.videomark.params import CARRIER_NAMES
+    carriers = tuple(dict.fromkeys(CARRIER_NAMES.get(c.strip(), c.strip()) for c in args.carriers.split(",") if c.strip()))
     if not carriers or any(c not in ("audio", "video") for c in carriers):
-        raise InputError(f"--carriers {args.carriers}: audio, video or audio,video")
+        raise InputError(f"--carriers {args.carriers}: audio, band (or video) or audio,band")
     for path, what in ((args.output, "cued programme"), (args.score, "score"), (args.c3d, "C3D")):
         check_output(path, what)
     opts = DecodeOptions(key=rng.load_key(args.key), corner=args.corner, size=args.size, carriers=carriers,

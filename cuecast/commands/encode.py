@@ -53,8 +53,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="without --subs, for a DVB teletext track: the page the subtitles are on (default 888)")
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="the marked programme to write")
     p.add_argument("--carriers", default="audio", metavar="LIST",
-                   help="audio (the key layer in the sound; the picture is copied) or audio,video "
-                        "(also the parameter layer and the key layer again in the picture) (default audio)")
+                   help="audio (the key layer in the sound; the picture is copied) or band (also the "
+                        "parameter layer and the key layer again in a band of dashes in the picture's top "
+                        "lines, visible: for contribution links; audio,video is the same) (default audio)")
     p.add_argument("--timing", choices=("gibert2005", "attina"), default="gibert2005",
                    help="phasing of hand and sound: Table II of Gibert et al. 2005 (default) or Attina")
     p.add_argument("--score", metavar="score.json", help="also write the gestural score that was sent (JSON)")
@@ -86,9 +87,9 @@ def run(args: argparse.Namespace) -> int:
     from codec.errors import InputError
     from codec.stream.scheduler import StreamConfig
     from encoder.mux import VideoSettings
-    from encoder.pipeline import EncodeOptions, encode
+    from encoder.pipeline import EncodeOptions, encode, parse_carriers
 
-    carriers = tuple(c.strip() for c in args.carriers.split(",") if c.strip())
+    carriers = parse_carriers(args.carriers)
     if args.video_preset is not None and args.video_preset not in X264_PRESETS:
         raise InputError(f"--video-preset {args.video_preset}: give one of {', '.join(X264_PRESETS)}")
     if not 100 <= args.teletext_page <= 899:

@@ -372,3 +372,11 @@ def test_a_flat_slate_keeps_its_video_carrier_whatever_its_own_bit_rate(tmp_path
     assert report["mux"]["video_bit_rate_raised_from"] < 20_000
     found = [p for _i, p in scan_file(out, rng.DEFAULT_KEY) if p is not None]
     assert len(found) == 100
+
+
+def test_carriers_by_name_band_is_the_top_line_band_with_the_audio():
+    assert pipeline.parse_carriers("band") == ("audio", "video")
+    assert pipeline.parse_carriers("audio,band") == pipeline.parse_carriers("audio,video") == ("audio", "video")
+    assert pipeline.parse_carriers("audio") == ("audio",)
+    with pytest.raises(InputError, match="--carriers"):
+        pipeline.parse_carriers("audio,radio")
