@@ -267,6 +267,13 @@ def decode(src: str | os.PathLike, out: str | os.PathLike | None, options: Decod
         from codec.stream.reassembly import END_MARGIN_MS
         score.duration_ms = min(score.duration_ms, dur_ms + END_MARGIN_MS)
     seen = [name for name, r, L in (("K", rk, packet.T_K), ("P", rp, packet.T_P)) if r.windows(L)]
+    for name, r, L in (("key", rk, packet.T_K), ("parameter", rp, packet.T_P)):
+        if options.require_mac and r.mac_rejected(L):
+            n = len(r.mac_rejected(L))
+            warnings.append(f"{src}: {n} of the {name} layer's {r.held(L)} packets refused for want of a valid "
+                            f"MAC (not lost: they are there, and not this key's broadcaster's"
+                            + (", or the programme was marked without --mac)" if n == r.held(L) else ")"))
+            log.warning("%s", warnings[-1])
     times["reassemble"] = time.monotonic() - t
 
     # the cuer's parameters: the P layer, or the synthesizer on the K layer

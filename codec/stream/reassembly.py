@@ -133,6 +133,9 @@ class Reassembler:
         self._decoded: dict[tuple[int, int, bytes], object] = {}   # (seq, time, payload) -> window or error
         self._k_end_ms: int | None = None       # the K layer's last window kept, ms
         self._undecodable = {L: 0 for L in packet.LAYERS}
+        #: MAC groups checked as they complete (a live decoder never asks for ``windows``): result by group
+        self._mac_live: dict[tuple[int, int], bool] = {}
+        self.mac_live = {L: {"verified": 0, "failed": 0} for L in packet.LAYERS}
         self._out_of_bounds = {L: 0 for L in packet.LAYERS}
 
     # --- input ---------------------------------------------------------------------------
@@ -179,6 +182,7 @@ class Reassembler:
                 g = self._parity.get((p.ptype, first))
                 if g is not None and first + g["k"] > u:
                     out += self._try_restore(p.ptype, first, recv_ms)
+            self._check_mac_live(p.ptype, [s for s, _ in out])
             return out
         try:
             if p.ptype == packet.T_PARITY:
@@ -195,16 +199,37 @@ class Reassembler:
                 g["rows"][j] = row
                 if recv_ms is not None:
                     g["recv"] = recv_ms
-                return self._try_restore(layer, u, recv_ms)
+                got = self._try_restore(layer, u, recv_ms)
+                self._check_mac_live(layer, [u] + [s for s, _ in got])
+                return got
             if p.ptype == packet.T_MAC:
                 layer, k, tag = packet.mac_info(p)
                 u = self._useq(layer, p.seq)
                 self._mac[(layer, u)] = (k, tag)
+                self._check_mac_live(layer, [u])
         except StreamError as e:
             self.report.damaged += 1
             if e.field:
                 self.report.reject(e.field)
         return []
+
+    def _check_mac_live(self, layer: int, seqs: list[int]) -> None:
+        """Verify, once, every MAC group that the data packets ``seqs`` (or a tag for a group starting
+        there) complete: ``mac_live`` counts them as they come (``windows`` recounts everything)."""
+        if self.key is None or not seqs:
+            return
+        rows = self._rows[layer]
+        for first in range(min(seqs) - packet.MAX_GROUP + 1, max(seqs) + 1):
+            m = self._mac.get((layer, first))
+            if m is None or (layer, first) in self._mac_live:
+                continue
+            k, tag = m
+            grp = [rows.get(first + i) for i in range(k)]
+            if any(r is None for r in grp):
+                continue
+            ok = packet.mac_ok(self.key, [r[1] for r in grp], tag)
+            self._mac_live[(layer, first)] = ok
+            self.mac_live[layer]["verified" if ok else "failed"] += 1
 
     def _no_overlap(self, layer: int, first: int, k: int) -> None:
         """A new FEC group may not share a data packet with one already held (the encoder's groups
@@ -282,6 +307,8 @@ class Reassembler:
                 del self._parity[k]
             for k in [k for k in self._mac if k[0] == layer and k[1] < cut - packet.MAX_GROUP]:
                 del self._mac[k]
+            for k in [k for k in self._mac_live if k[0] == layer and k[1] < cut - packet.MAX_GROUP]:
+                del self._mac_live[k]
             for k in [k for k in self._recv if k[0] == layer and k[1] < cut]:
                 del self._recv[k]
             self._mac_rejected[layer] = {s for s in self._mac_rejected[layer] if s >= cut}

@@ -60,6 +60,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="phasing of hand and sound: Table II of Gibert et al. 2005 (default) or Attina")
     p.add_argument("--score", metavar="score.json", help="also write the gestural score that was sent (JSON)")
     p.add_argument("--key", metavar="FILE", help="the broadcaster's key file (default: the public test key)")
+    p.add_argument("--mac", action="store_true",
+                   help="authenticate the cue stream's packet groups with a MAC keyed by --key (8 bytes a group "
+                        "in each parity packet, about 10 bit/s): a decoder with --require-mac then refuses any "
+                        "packet that is not this broadcaster's (default: no MAC)")
     p.add_argument("--audio-track", type=int, default=None, metavar="N",
                    help="audio track to time on and mark (default: the one tagged in the subtitles' language, "
                         "else French; the centre's track of a master with one mono track per channel; else 0)")
@@ -99,9 +103,11 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.output)
     check_output(out, "marked programme")
     check_output(args.score, "score")
+    key = rng.load_key(args.key)
     opts = EncodeOptions(
-        carriers=carriers, timing=args.timing, key=rng.load_key(args.key),
-        stream=StreamConfig(window_ms=args.window_ms, lookahead_ms=args.lookahead_ms, fec_m=args.fec_m),
+        carriers=carriers, timing=args.timing, key=key,
+        stream=StreamConfig(window_ms=args.window_ms, lookahead_ms=args.lookahead_ms, fec_m=args.fec_m,
+                            mac_key=key if args.mac else None),
         adapt=not args.fixed_stream, audio_stream=args.audio_track, subtitle_stream=args.subtitle_track, vad=args.vad,
         teletext_page=args.teletext_page,
         subtitle_encoding=args.encoding,

@@ -453,6 +453,11 @@ class Engine:
                 if d > 0:
                     self.m.packets.labels(name, outcome).inc(d)
                 seen[(layer, outcome)] = v
+            for outcome, v in tr.reasm.mac_live[layer].items():
+                d = v - seen.get((layer, "mac " + outcome), 0)
+                if d > 0:
+                    self.m.mac_groups.labels(name, outcome).inc(d)
+                seen[(layer, "mac " + outcome)] = v
         for carrier, s in tr.split.items():
             d = s.damaged - seen.get(carrier, 0)
             if d > 0:

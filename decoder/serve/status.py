@@ -24,6 +24,10 @@ class Metrics:
         r = self.registry = CollectorRegistry()
         self.packets = Counter("cuecast_packets", "cue stream data packets by layer (K, P) and outcome "
                                "(good, repaired, lost)", ["layer", "outcome"], registry=r)
+        self.mac_groups = Counter("cuecast_mac_groups", "cue stream packet groups whose MAC was checked with the "
+                                  "daemon's key, by layer and outcome (verified, failed: packets not from "
+                                  "this key's broadcaster; counted apart from losses)", ["layer", "outcome"],
+                                  registry=r)
         self.carrier_frames = Counter("cuecast_carrier_frames", "carrier frames that checked", ["carrier"],
                                       registry=r)
         self.damaged = Counter("cuecast_damaged_runs", "byte runs between packets that did not parse",

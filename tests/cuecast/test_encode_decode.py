@@ -145,3 +145,21 @@ def test_wrong_key_unmarked_input_and_broken_subtitles_are_one_line_errors_with_
     assert main(["-q", "decode", str(marked), "-o", str(out)]) == 2          # default key: no stream
     assert "another key" in capsys.readouterr().err
     assert not out.exists() and not list(tmp_path.glob("*.part*"))
+
+
+@pytest.mark.slow
+def test_require_mac_decodes_a_programme_marked_with_a_mac_and_refuses_one_without_by_name(programme, tmp_path,
+                                                                                          capsys):
+    src, subs = programme.media, programme.srt
+    for mac in (True, False):
+        marked = tmp_path / f"m{mac}.mp4"
+        enc = _run_json(["encode", str(src), "--subs", str(subs), "-o", str(marked),
+                         "--score", str(tmp_path / "sent.json")] + (["--mac"] if mac else []), capsys)
+        dec = _run_json(["decode", str(marked), "--require-mac", "--score", str(tmp_path / "got.json")], capsys)
+        k = dec["K"]
+        assert k["lost"] == 0
+        if mac:
+            assert k["mac_rejected"] == 0 and k["mac_groups"]["ok"] > 0 and dec["keys"] == enc["keys"]
+        else:
+            assert k["mac_rejected"] == k["good"] + k["repaired"] > 0 and dec["keys"] == 0
+            assert any("refused for want of a valid MAC" in w and "without --mac" in w for w in dec["warnings"])

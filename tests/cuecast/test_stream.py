@@ -101,3 +101,29 @@ def test_a_hostile_p_packet_is_refused_by_name_not_an_internal_error(score_file,
     r = _run("stream", "unpack", str(cs), "--json")
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["report"]["rejections"] == {}     # no P track asked: nothing decoded
+
+
+def test_require_mac_with_another_key_says_the_packets_were_refused_not_lost(score_file, tmp_path):
+    pytest.importorskip("codec.synth")
+    (tmp_path / "ours.key").write_bytes(b"the broadcaster's own key, 32 b.")
+    (tmp_path / "theirs.key").write_bytes(b"somebody else's key, 32 bytes..")
+    cs = tmp_path / "mac.cs"
+    r = _run("stream", "pack", str(score_file), "-o", str(cs), "--with-p", "--rate", "6000",
+             "--key", str(tmp_path / "ours.key"))
+    if r.returncode == 2 and "synthesizer" in r.stderr:
+        pytest.skip(r.stderr)
+    assert r.returncode == 0, r.stderr
+    args = ["stream", "unpack", str(cs), "--require-mac", "--key", str(tmp_path / "theirs.key")]
+    r = _run(*args, "--json")
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout)["report"]
+    assert rep["mac_rejected"] == rep["good"] > 0 and rep["lost"] == 0 and rep["p_lost"] == 0
+    assert rep["mac_ok"] == 0 and rep["mac_failed"] > 0
+    r = _run(*args)
+    assert r.returncode == 0 and "refused for want of a valid MAC" in r.stdout and "0 lost" in r.stdout
+    r = _run(*args, "--track-out", str(tmp_path / "t.npz"))
+    assert r.returncode == 2 and "no P layer" not in r.stderr
+    assert "MAC" in r.stderr and "refused" in r.stderr and not (tmp_path / "t.npz").exists()
+    r = _run("stream", "unpack", str(cs), "--require-mac", "--key", str(tmp_path / "ours.key"),
+             "--track-out", str(tmp_path / "t.npz"), "--json")
+    assert r.returncode == 0 and json.loads(r.stdout)["report"]["mac_rejected"] == 0

@@ -193,3 +193,29 @@ def test_a_recording_cut_short_is_decoded_as_far_as_it_goes_and_says_so(stream, 
     assert rep["warnings"] and "truncated" in rep["warnings"][0] and "decoded up to there" in rep["warnings"][0]
     assert rep["duration_ms"] < dur * 1000 - 1500
     assert got.keys and (tmp_path / "cued.mp4").exists()
+
+
+def test_require_mac_refusals_are_reported_apart_from_losses_for_each_layer(stream):
+    sc, _ = stream
+    outs = scheduler.build(sc, StreamConfig(mac_key=b"the broadcaster's key"), rate_bps=233.0)
+    pk = [(i * 500, packet.parse(o.data)) for i, o in enumerate(outs)]
+    n_k = sum(p.ptype == packet.T_K for _, p in pk)
+    for key, refused in ((b"the broadcaster's key", 0), (b"somebody else's key", n_k)):
+        k = reassemble([Received("audio", packets=pk)], key, require_mac=True)[packet.T_K]
+        got = k.score()
+        rep = pipeline._layer_report(k, packet.T_K)
+        assert rep["mac_rejected"] == refused and rep["lost"] == 0
+        assert rep["mac_groups"]["ok" if not refused else "failed"] > 0
+        assert (len(got.keys) == len(sc.keys)) if not refused else not got.keys
+
+
+def test_no_decoded_window_passes_the_end_of_the_recording():
+    sc = _score(TEXT, start=30_000)                 # speech from 30 s on
+    pk = [(i * 500, packet.parse(o.data)) for i, o in enumerate(scheduler.build(sc, StreamConfig(), 4000))]
+    whole = reassemble([Received("audio", packets=pk)])[packet.T_K]
+    assert len(whole.score().keys) == len(sc.keys)
+    cut = reassemble([Received("audio", packets=pk)], end_ms=5_000)[packet.T_K]   # a recording of 5 s
+    got = cut.score()
+    assert not got.phonemes and got.duration_ms <= 5_000 + 11_000
+    n = sum(p.ptype == packet.T_K for _, p in pk)
+    assert cut.report.rejections == {"K time": n} and cut.report.lost == 0

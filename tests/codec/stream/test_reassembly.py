@@ -225,3 +225,45 @@ def test_a_forged_parity_group_costs_a_bounded_number_of_restorations(french_sco
     assert r.report.rejections == {"parity group": 31 * 8}
     assert len(calls) <= len(data)
     assert r.report.repaired == 0 and r.report.good == len(data) - 1
+
+
+# --- the MAC: refusals said as such, apart from losses, over both layers ---------------------------
+
+def _kp_stream(score, key):
+    import numpy as np
+    x = np.cumsum(np.random.default_rng(0).normal(0, 0.05, (score.duration_ms * 120 // 1000, 29)), axis=0)
+    from codec.stream import player
+    return scheduler.build_all(score, x, scheduler.StreamConfig(mac_key=key),
+                               player.PConfig(model_version=0), rate_bps=8000)
+
+
+def test_mac_refusals_are_counted_apart_from_losses_over_both_layers(french_score):
+    key = b"0123456789abcdef-broadcaster"
+    outs = _kp_stream(french_score, key)
+    n_k = sum(o.pkt.ptype == packet.T_K for o in outs)
+    n_p = sum(o.pkt.ptype == packet.T_P for o in outs)
+    groups = sum(o.pkt.ptype == packet.T_PARITY and o.pkt.payload[0] >> 3 & 7 == 0 for o in outs)
+    r, sc = _push(outs, lambda o: True, b"someone else's key", True)
+    tr = r.p_track()
+    rep = r.report
+    assert rep.mac_rejected == n_k + n_p and rep.rejections == {"MAC": n_k + n_p}
+    assert rep.lost == 0 and rep.p_lost == 0 and not sc.keys and tr.windows == []
+    assert rep.mac_failed == groups and rep.mac_ok == 0           # the groups of both layers
+    assert r.mac_rejected(packet.T_P) and r.held(packet.T_P) == n_p
+    good, _ = _push(outs, lambda o: True, key, True)
+    assert good.p_track().windows and good.report.mac_ok == groups and good.report.mac_rejected == 0
+
+
+def test_a_live_decoder_counts_the_mac_groups_as_they_complete(french_score):
+    from codec.stream import fuzz
+    key = b"0123456789abcdef-broadcaster"
+    outs = scheduler.build(french_score, scheduler.StreamConfig(mac_key=key), 4000)
+    ks = [i for i, o in enumerate(outs) if o.pkt.ptype == packet.T_K]
+    bad = bytearray(outs[ks[3]].data)
+    bad[6] ^= 0x10                                   # a changed payload with a valid CRC: forged
+    r = reassembly.Reassembler(key)
+    for i, o in enumerate(outs):
+        r.push(fuzz.refresh_crc(bytes(bad)) if i == ks[3] else o.data)
+    groups = sum(o.pkt.ptype == packet.T_PARITY and o.pkt.payload[0] >> 3 & 7 == 0 for o in outs)
+    assert r.mac_live[packet.T_K] == {"verified": groups - 1, "failed": 1}
+    assert r.mac_live[packet.T_P] == {"verified": 0, "failed": 0}

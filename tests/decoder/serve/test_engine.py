@@ -188,3 +188,24 @@ def test_ready_only_once_the_input_listens_a_datagram_sent_then_is_received(monk
     finally:
         eng.stop.set()
         t.join(3.0)
+
+
+def test_mac_groups_that_fail_are_counted_in_the_metrics_apart_from_losses():
+    from codec.stream import corpus, fuzz, scheduler
+    from decoder.serve.cues import CueTrack
+    eng = Engine(C.ServeConfig(input="udp://127.0.0.1:9", output="none", http=""))
+    outs = scheduler.build(corpus.french_score(20, seed=4), scheduler.StreamConfig(mac_key=eng.key), 4000)
+    data = [o.data for o in outs]
+    k = next(i for i, o in enumerate(outs) if o.pkt.ptype == 0 and i > 20)
+    forged = bytearray(data[k])
+    forged[6] ^= 0x10                      # valid CRC, changed payload: not the broadcaster's
+    data[k] = fuzz.refresh_crc(bytes(forged))
+    e = Epoch(1, CueTrack(eng.key))
+    for i, d in enumerate(data):
+        e.track.audio_payload(100 * i, d)
+    eng._windows(e)
+    text = eng.m.text().decode()
+    groups = sum(o.pkt.ptype == 2 and o.pkt.payload[0] >> 3 & 7 == 0 for o in outs)
+    assert f'cuecast_mac_groups_total{{layer="K",outcome="failed"}} 1.0' in text
+    assert f'cuecast_mac_groups_total{{layer="K",outcome="verified"}} {groups - 1}.0' in text
+    assert 'outcome="lost"} 1.0' not in text
