@@ -22,6 +22,9 @@ from .cliutil import set_quiet
 
 log = logging.getLogger("cuecast")
 
+#: cuecast's own top-level packages (a missing one of these is a broken install, not a missing extra)
+OUR_PACKAGES = ("codec", "encoder", "decoder", "cuecast", "lab", "bench")
+
 
 @dataclass(frozen=True)
 class Command:
@@ -31,6 +34,11 @@ class Command:
     run: Callable[[argparse.Namespace], int]
     description: str = ""
     side: str = "any"                            # "encoder", "decoder" or "any"
+    extra: str = ""                              # the pip extra it needs (default: its side's, "lab" for "any")
+
+    @property
+    def install(self) -> str:
+        return self.extra or (self.side if self.side in ("encoder", "decoder") else "lab")
 
 
 def discover() -> list[Command]:
@@ -62,7 +70,7 @@ def build_parser(cmds: Iterable[Command], prog: str = "cuecast") -> argparse.Arg
         p = target.add_parser(words[-1], help=c.help, description=c.description or c.help,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
         c.add_arguments(p)
-        p.set_defaults(_run=c.run)
+        p.set_defaults(_run=c.run, _command=c)
     return parser
 
 
@@ -87,14 +95,26 @@ def main(argv: Sequence[str] | None = None, prog: str = "cuecast", side: str | N
         return 130
     except BrokenPipeError:
         return 0
+    except ModuleNotFoundError as e:
+        if (e.name or "").split(".")[0] in OUR_PACKAGES:
+            return _internal_error(prog, e)
+        extra = args._command.install
+        print(f"{prog}: error: `{prog} {args._command.name}` needs the Python package {e.name!r}, which this "
+              f"install does not have: pip install 'cuecast[{extra}]'", file=sys.stderr)
+        return 2
     except MemoryError:
         print(f"{prog}: error: out of memory; split the input or give the job more memory", file=sys.stderr)
         return 3
-    except Exception as e:  # a bug: say so plainly, full trace only with -vv
-        log.debug("internal error", exc_info=True)
-        print(f"{prog}: internal error: {type(e).__name__}: {e} (run with -vv for the trace, "
-              f"and report it with the input that caused it)", file=sys.stderr)
-        return 70
+    except Exception as e:
+        return _internal_error(prog, e)
+
+
+def _internal_error(prog: str, e: Exception) -> int:
+    """A bug: say so plainly, the full trace only with -vv."""
+    log.debug("internal error", exc_info=e)
+    print(f"{prog}: internal error: {type(e).__name__}: {e} (run with -vv for the trace, "
+          f"and report it with the input that caused it)", file=sys.stderr)
+    return 70
 
 
 if __name__ == "__main__":

@@ -95,4 +95,5 @@ def run(args: argparse.Namespace) -> int:
 
 
 COMMANDS = [Command(name="batch", help="encode a catalogue of programmes on a Dask cluster",
-                    description=__doc__, add_arguments=add_arguments, run=run, side="encoder")]
+                    description=__doc__, add_arguments=add_arguments, run=run, side="encoder",
+                    extra="batch")]
