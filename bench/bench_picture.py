@@ -23,7 +23,7 @@ under ``bench/results/``:
 - ``picture_speed.{md,json}``: embedding and detection per 1080p frame, CPU time
   of one core, the modem alone (ffmpeg not counted).
 
-Set ``CUECAST_BENCH_PICTURE_SECONDS`` (default 8) for the length of each scene
+Set ``CUECAST_BENCH_PICTURE_SECONDS`` (default 20) for the length of each scene
 and ``CUECAST_BENCH_PICTURE_FALSE_FRAMES`` (default 90000) for the unmarked run.
 """
 
@@ -47,7 +47,7 @@ from codec.videomark.io import read_frames
 
 KEY = b"bench-picture-key-0123456789"
 WRONG_KEY = b"bench-picture-other-key-98765"
-SECONDS = int(os.environ.get("CUECAST_BENCH_PICTURE_SECONDS", "8"))
+SECONDS = int(os.environ.get("CUECAST_BENCH_PICTURE_SECONDS", "20"))
 FALSE_FRAMES = int(os.environ.get("CUECAST_BENCH_PICTURE_FALSE_FRAMES", "90000"))
 W, H = 1920, 1080
 MARKING = ["-c:v", "libx264", "-preset", "veryfast", "-b:v", "8M", "-maxrate", "12M", "-bufsize", "16M"]
@@ -98,19 +98,22 @@ def mark_scene(work: pathlib.Path, kind: str, fps: int, payloads) -> dict:
     prev_y = prev_m = None
     d_pic, d_mark = [], []
     n_packets = 0
-    for i, (y, u, v) in enumerate(M.frames(kind, W, H, n, seed=11 + fps)):
-        k = i // (PC.FRAMES_PER_PACKET * rep)
+    per = modem.packet_frames()
+    src = M.frames(kind, W, H, n, seed=11 + fps)
+    for k in range(0, -(-n // per)):
+        chunk = [f for f, _ in zip(src, range(per))]
         t = time.process_time()
-        y2 = modem.embed_frame(y, payloads[k], k)
+        marked_y = modem.embed_packet([c[0] for c in chunk], payloads[k], k)
         cpu += time.process_time() - t
-        n_packets = k + 1 if (i + 1) % (PC.FRAMES_PER_PACKET * rep) == 0 else n_packets
-        mark = y2.astype(np.int16) - y
-        if prev_y is not None:
-            d_pic.append(float(np.abs(y.astype(np.int16) - prev_y).mean()))
-            d_mark.append(float(np.abs(mark - prev_m).mean()))
-        prev_y, prev_m = y.astype(np.int16), mark
-        for name, img in (("orig", y), ("marked", y2), ("programme", y2)):
-            outs[name].stdin.write(img.tobytes() + u.tobytes() + v.tobytes())
+        n_packets += len(chunk) == per
+        for (y, u, v), y2 in zip(chunk, marked_y):
+            mark = y2.astype(np.int16) - y
+            if prev_y is not None:
+                d_pic.append(float(np.abs(y.astype(np.int16) - prev_y).mean()))
+                d_mark.append(float(np.abs(mark - prev_m).mean()))
+            prev_y, prev_m = y.astype(np.int16), mark
+            for name, img in (("orig", y), ("marked", y2), ("programme", y2)):
+                outs[name].stdin.write(img.tobytes() + u.tobytes() + v.tobytes())
     for p in outs.values():
         p.stdin.close()
         p.wait()
@@ -179,11 +182,9 @@ def read_packets(path, key, fps: int) -> tuple[list, int, float]:
     got, cpu, n = [], 0.0, 0
     for y, _u, _v in read_frames(path):
         t = time.process_time()
-        p = rx.push(np.ascontiguousarray(y))
+        got += rx.push(np.ascontiguousarray(y))
         cpu += time.process_time() - t
         n += 1
-        if p is not None:
-            got.append(p)
     return got, n, cpu
 
 
@@ -248,7 +249,7 @@ def false_packets(results, work) -> dict:
         enc.wait()
         for y, _u, _v in read_frames(p):
             frames += 1
-            found += rx.push(np.ascontiguousarray(y)) is not None
+            found += len(rx.push(np.ascontiguousarray(y)))
         if (c // per) % 10 == 0:
             print(f"  unmarked: {frames} frames, {found} false packets", flush=True)
     out = {"unmarked_frames": frames, "unmarked_false_packets": found, "decodes_tried": rx.decodes,
@@ -282,15 +283,26 @@ def speed(results, marked) -> dict:
     return out
 
 
+#: the parts run (CUECAST_BENCH_PICTURE_PARTS, comma-separated): all by default
+PARTS = tuple(os.environ.get("CUECAST_BENCH_PICTURE_PARTS", "visibility,speed,robustness,false").split(","))
+
+
 def main(results_dir: pathlib.Path) -> None:
     results_dir.mkdir(parents=True, exist_ok=True)
     payloads = _payloads(SECONDS * 50)
     with tempfile.TemporaryDirectory(prefix="bench-picture-") as d:
         work = pathlib.Path(d)
-        marked = {(k, 25): mark_scene(work, k, 25, payloads) for k in SCENES}
-        marked.update({(k, 50): mark_scene(work, k, 50, payloads) for k in SCENES})
-        print("  marked", flush=True)
-        visibility(results_dir, work, marked)
-        speed(results_dir, marked)
-        robustness(results_dir, work, marked, payloads)
-        false_packets(results_dir, work)
+        marked = {}
+        if {"visibility", "speed", "robustness"} & set(PARTS):
+            marked = {(k, 25): mark_scene(work, k, 25, payloads) for k in SCENES}
+            print("  marked", flush=True)
+        if "visibility" in PARTS:
+            visibility(results_dir, work, marked)
+        if "speed" in PARTS:
+            speed(results_dir, marked)
+        if "robustness" in PARTS:
+            # 50 fps sources only for the 50 -> 25 fps attack
+            marked.update({(k, 50): mark_scene(work, k, 50, payloads) for k in SCENES})
+            robustness(results_dir, work, marked, payloads)
+        if "false" in PARTS:
+            false_packets(results_dir, work)

@@ -19,9 +19,14 @@ specifies it bit-exactly):
   the mean absolute difference of its luma between pixels ``TEX_STRIDE``
   apart (horizontally and vertically); the weight ``clip((texture −
   TEX_LO) / (TEX_HI − TEX_LO), 0, 1)`` scales the move, so a flat cell
-  (a slate, a sky) gets none; the move is limited to ``MAX_STEP_PER_FRAME``
-  luma levels a frame (no flicker), and the receiver weights each soft value
-  by the texture it sees.
+  (a slate, a sky) gets none, and the receiver weights each soft value by
+  the texture it sees.
+- **A mark that stands still.** Each cell gets one offset for the whole
+  packet, chosen so that the cell's value *averaged over the packet's frames*
+  (after the ramp) lands on its bit's lattice: the picture moves, the mark
+  does not (a codec keeps what stands still in its skipped and predicted
+  blocks), and it changes only between packets, ramping over
+  ``RAMP_FRAMES`` frames.
 - **Packets.** One packet spans ``FRAMES_PER_PACKET`` = 25 frames: version (4
   bits) | length (4 bits, payload bytes / 4) | counter (16) | payload
   (``PAYLOAD_BYTES`` = 16) | CRC-32 over a keyed salt and the bytes before it
@@ -57,7 +62,6 @@ STEP = 6.0                      # QIM lattice step, luma levels (a cell moves at
 DC_ALPHA = 0.8                  # distortion compensation: a cell is moved this share of the way
 TEX_STRIDE = 4                  # texture: luma differences between pixels this far apart (1080p)
 TEX_LO, TEX_HI = 4.0, 14.0      # texture below TEX_LO: no move; above TEX_HI: the full move
-MAX_STEP_PER_FRAME = 1.5        # the most a cell's mark changes from one frame to the next
 FRAMES_PER_PACKET = 25
 PAYLOAD_BYTES = 16
 HEADER_BITS = 24
@@ -66,8 +70,8 @@ INFO_BITS = HEADER_BITS + 8 * PAYLOAD_BYTES + CRC_BITS              # 184
 CODED_BITS = conv.n_coded(INFO_BITS)                                 # 380
 SLOTS = N_CELLS                                                      # 576
 DITHER_SETS = 2
-#: frames a cell's mark takes to move from one packet's lattice point to the next (STEP at
-#: MAX_STEP_PER_FRAME a frame): the receiver leaves them out of a packet's sum
+#: frames over which a cell's offset moves from one packet's to the next (linearly): the receiver
+#: leaves them out of a packet's average
 RAMP_FRAMES = 4
 REPEAT_ABOVE_FPS = 30
 MAX_CROP = 0.02
@@ -102,25 +106,22 @@ def _edges(n: int, parts: int, a: float = 0.0, b: float = 1.0) -> np.ndarray:
     return np.clip(e, 0, n)
 
 
-def integral(y: np.ndarray) -> np.ndarray:
-    """The summed-area table of luma ``y``: ``(h + 1, w + 1)`` int64, a zero row and column first."""
-    h, w = y.shape
-    out = np.zeros((h + 1, w + 1), np.int64)
-    np.cumsum(y, axis=0, dtype=np.int64, out=out[1:, 1:])
-    np.cumsum(out[1:, 1:], axis=1, out=out[1:, 1:])
-    return out
-
-
-def box_means(table: np.ndarray, box=(0.0, 1.0, 0.0, 1.0)) -> np.ndarray:
+def box_means(y: np.ndarray, box=(0.0, 1.0, 0.0, 1.0)) -> np.ndarray:
     """Cell values ``(GY, GX)``: the mean of every pixel of each cell of ``box`` (x0, x1, y0, y1 as
-    fractions of the frame; cells outside the frame are cut to it)."""
-    h, w = table.shape[0] - 1, table.shape[1] - 1
+    fractions of the frame; cells outside the frame are cut to it, an empty cell is 0)."""
+    h, w = y.shape
     x0, x1, y0, y1 = box
     ex, ey = _edges(w, GX, x0, x1), _edges(h, GY, y0, y1)
-    t = table[ey][:, ex].astype(np.float64)
-    sums = t[1:, 1:] - t[:-1, 1:] - t[1:, :-1] + t[:-1, :-1]
-    cnt = np.outer(np.diff(ey), np.diff(ex)).astype(np.float64)
-    return np.where(cnt > 0, sums / np.maximum(cnt, 1), 0.0).astype(np.float32)
+    return _sums(y, ex, ey) / np.maximum(np.outer(np.diff(ey), np.diff(ex)), 1).astype(np.float32)
+
+
+def _sums(y: np.ndarray, ex: np.ndarray, ey: np.ndarray) -> np.ndarray:
+    """Sums of y over the cells between edges ``ex`` (columns) and ``ey`` (rows), float32."""
+    rows = np.add.reduceat(y, np.minimum(ey[:-1], y.shape[0] - 1), axis=0, dtype=np.uint32)
+    rows[np.diff(ey) == 0] = 0
+    out = np.add.reduceat(rows, np.minimum(ex[:-1], y.shape[1] - 1), axis=1)
+    out[:, np.diff(ex) == 0] = 0
+    return out.astype(np.float32)
 
 
 def cell_texture(y: np.ndarray, box=(0.0, 1.0, 0.0, 1.0), stride: int = 2) -> np.ndarray:
@@ -145,7 +146,11 @@ def cell_texture(y: np.ndarray, box=(0.0, 1.0, 0.0, 1.0), stride: int = 2) -> np
 
 def cell_stats(y: np.ndarray, box=(0.0, 1.0, 0.0, 1.0)) -> tuple[np.ndarray, np.ndarray]:
     """(cell values, cell texture), ``(GY, GX)`` float32 each, of luma ``y`` over ``box``."""
-    return box_means(integral(y), box), cell_texture(y, box)
+    h, w = y.shape
+    if box == (0.0, 1.0, 0.0, 1.0) and h % GY == 0 and w % GX == 0:     # whole cells: one reshape
+        means = y.reshape(GY, h // GY, GX, w // GX).mean(axis=(1, 3), dtype=np.float64).astype(np.float32)
+        return means, cell_texture(y, box)
+    return box_means(y, box), cell_texture(y, box)
 
 
 def weight(tex: np.ndarray) -> np.ndarray:
@@ -186,6 +191,13 @@ class PictureModem:
         # the cell means of the interpolated field are a blur of the cell marks: undone beforehand
         ia = [np.linalg.inv(_cell_mean_matrix(e, len(a)) @ a).astype(np.float32) for e, a in ((ey, ay), (ex, ax))]
         self._interp = (ay @ ia[0], ax @ ia[1])
+        # the field is smooth (cells of 60 px at 1080p): made at a quarter of the size, in whole luma
+        # levels with a 4x4 ordered dither (the cell means stay right on average), repeated 4x4
+        self._q = 4 if width % 4 == 0 and height % 4 == 0 else 1
+        q = self._q
+        self._interp_q = (ay[q // 2::q] @ ia[0], ax[q // 2::q] @ ia[1])
+        bayer = np.array([[0, 8, 2, 10], [12, 4, 14, 6], [3, 11, 1, 9], [15, 7, 13, 5]], np.float32) / 16
+        self._bayer = np.tile(bayer, (height // q // 4 + 1, width // q // 4 + 1))[:height // q, :width // q]
 
     @property
     def bitrate_bps(self) -> int:
@@ -210,39 +222,55 @@ class PictureModem:
         return body[3:3 + PAYLOAD_BYTES][:n] if n else b"", int.from_bytes(body[1:3], "big")
 
     # -- embedding -------------------------------------------------------------------------
-    def embed_frame(self, y: np.ndarray, payload: bytes | None, counter: int) -> np.ndarray:
-        """Luma ``y`` (uint8, full frame) marked with packet ``counter`` (every frame of the packet
-        gets the same call); ``payload`` None leaves the frame as it is (the mark fades out)."""
-        means, tex = cell_stats(y)
-        w = weight(tex)
-        if payload is None:
-            target = np.zeros_like(means)
-        else:
+    def packet_frames(self) -> int:
+        """Frames one packet spans at this frame rate."""
+        return FRAMES_PER_PACKET * self.repeat
+
+    def embed_packet(self, ys: list[np.ndarray], payload: bytes | None, counter: int) -> list[np.ndarray]:
+        """The frames of packet ``counter`` (luma planes, uint8, ``packet_frames()`` of them, fewer at
+        the end of a programme), marked. Each cell gets one offset for the whole packet, chosen so
+        that the cell's value averaged over the packet's frames after the ramp lands on its bit's
+        lattice; the offset ramps from the last packet's over RAMP_FRAMES (× repeat) frames.
+        ``payload`` None (or a packet cut short) ramps the mark out."""
+        ramp = RAMP_FRAMES * self.repeat
+        prev = self._prev_mark if self._prev_mark is not None else np.zeros((GY, GX), np.float32)
+        target = np.zeros((GY, GX), np.float32)
+        if payload is not None and len(ys) == self.packet_frames():
+            stats = [cell_stats(y) for y in ys[ramp:]]
+            means = np.mean([m for m, _ in stats], axis=0)
+            w = weight(np.mean([t for _, t in stats], axis=0))
             bits = self.coded_bits(payload, counter)[self._slot_bit].reshape(GY, GX)
-            d = self._dither[counter % DITHER_SETS].reshape(GY, GX)
-            off = d + bits * (STEP / 2)
+            off = self._dither[counter % DITHER_SETS].reshape(GY, GX) + bits * (STEP / 2)
             q = np.round((means - off) / STEP) * STEP + off
-            target = DC_ALPHA * (q - means) * w
-        prev = self._prev_mark if self._prev_mark is not None else np.zeros_like(target)
-        mark = prev + np.clip(target - prev, -MAX_STEP_PER_FRAME, MAX_STEP_PER_FRAME)
-        self._prev_mark = mark
-        return self._add(y, mark)
+            target = (DC_ALPHA * (q - means) * w).astype(np.float32)
+        out = []
+        for j, y in enumerate(ys):
+            a = min(1.0, (j + 1) / ramp)
+            out.append(self._add(y, prev * (1 - a) + target * a))
+        self._prev_mark = target
+        return out
 
     def _add(self, y: np.ndarray, mark: np.ndarray) -> np.ndarray:
         """y + the cell marks, interpolated bilinearly between cell centres (no block edges)."""
-        ay, ax = self._interp
-        field = (ay @ mark) @ ax.T                              # (h, w) float32
-        out = y.astype(np.float32)
-        out += field
+        if not mark.any():
+            return y.copy()
+        q = self._q
+        if q == 1:
+            ay, ax = self._interp
+            out = y.astype(np.float32) + (ay @ mark) @ ax.T
+            return np.rint(np.clip(out, 0, 255, out=out)).astype(np.uint8)
+        ay, ax = self._interp_q
+        f = np.floor((ay @ mark) @ ax.T + self._bayer).astype(np.int16)       # (h/4, w/4) whole levels
+        out = y.astype(np.int16)
+        out += np.repeat(np.repeat(f, q, axis=0), q, axis=1)
         np.clip(out, 0, 255, out=out)
-        return np.rint(out).astype(np.uint8)
+        return out.astype(np.uint8)
 
     # -- detection -------------------------------------------------------------------------
-    def soft_cells(self, y: np.ndarray, box=(0.0, 1.0, 0.0, 1.0), table: np.ndarray | None = None,
-                   tex: np.ndarray | None = None):
+    def soft_cells(self, y: np.ndarray, box=(0.0, 1.0, 0.0, 1.0), tex: np.ndarray | None = None):
         """(soft values (DITHER_SETS, N_CELLS), one per dither set, and weights (N_CELLS,)) of one frame
-        (``table``: its :func:`integral`, ``tex``: its cell texture, when already at hand)."""
-        m = box_means(integral(y) if table is None else table, box).reshape(-1)
+        (``tex``: its cell texture, when already at hand)."""
+        m = box_means(y, box).reshape(-1)
         t = cell_texture(y, box) if tex is None else tex
         s = np.cos(2 * np.pi * (m[None, :] - self._dither) / STEP)
         return s.astype(np.float32), weight(t.reshape(-1)).astype(np.float32)
@@ -306,87 +334,130 @@ CROP_STEPS = (0.0, 0.01, 0.02)
 
 
 def crop_boxes(active: tuple[float, float, float, float]) -> list[tuple[float, float, float, float]]:
-    """Where the marked picture's full grid lies, per crop hypothesis, in this frame's fractions."""
-    x0, x1, y0, y1 = active
+    """Where the marked picture's full grid lies, per crop hypothesis (left, right, top, bottom crops
+    from CROP_STEPS, the horizontal pair outer), in this frame's fractions."""
+    return [(x0, x1, y0, y1) for x0, x1 in _spans(active[0], active[1]) for y0, y1 in _spans(active[2], active[3])]
+
+
+def _spans(a: float, b: float) -> list[tuple[float, float]]:
     out = []
-    for cl in CROP_STEPS:
-        for cr in CROP_STEPS:
-            for ct in CROP_STEPS:
-                for cb in CROP_STEPS:
-                    sx, sy = (x1 - x0) / (1 - cl - cr), (y1 - y0) / (1 - ct - cb)
-                    out.append((x0 - cl * sx, x1 + cr * sx, y0 - ct * sy, y1 + cb * sy))
+    for c0 in CROP_STEPS:
+        for c1 in CROP_STEPS:
+            s = (b - a) / (1 - c0 - c1)
+            out.append((a - c0 * s, b + c1 * s))
     return out
 
 
-#: a window's alignment (the weighted soft values' mean magnitude against their chance level)
-#: below this is not decoded (the Viterbi decoder runs only on windows that look marked)
-GATE = 2.5
+def hypothesis_means(y: np.ndarray, active) -> np.ndarray:
+    """Cell values ``(len(crop_boxes), N_CELLS)`` of every crop hypothesis, exact: the rows are
+    summed once per vertical span, the columns of those sums once per horizontal span."""
+    h, w = y.shape
+    xs, ys = _spans(active[0], active[1]), _spans(active[2], active[3])
+    out = np.empty((len(xs) * len(ys), N_CELLS), np.float32)
+    for j, (y0, y1) in enumerate(ys):
+        ey = _edges(h, GY, y0, y1)
+        rows = np.add.reduceat(y, np.minimum(ey[:-1], h - 1), axis=0, dtype=np.uint32)
+        rows[np.diff(ey) == 0] = 0
+        for i, (x0, x1) in enumerate(xs):
+            ex = _edges(w, GX, x0, x1)
+            sums = np.add.reduceat(rows, np.minimum(ex[:-1], w - 1), axis=1)
+            sums[:, np.diff(ex) == 0] = 0
+            cnt = np.maximum(np.outer(np.diff(ey), np.diff(ex)), 1)
+            out[i * len(ys) + j] = (sums / cnt).reshape(-1)
+    return out
+
+
+#: a window whose cells sit no closer to this key's lattices than this (weighted mean |cos|: 2/π
+#: ≈ 0.64 off the lattice, 1 on it) is not decoded: the Viterbi decoder runs only where a mark may be
+GATE = 0.66
+#: packets' worth of frames the receiver searches the geometry and phase on
+SEARCH_PACKETS = 2
 
 
 class PictureReceiver:
     """Frames in, packets out: finds the geometry, the packet phase and the dither set by itself.
 
-    ``push(y)`` takes each frame's luma in order and returns a :class:`PicturePacket` when a
-    packet ends on that frame and checks."""
+    ``push(y)`` takes each frame's luma in order and returns the packets (a list, most often
+    empty) that end on that frame and check. The receiver averages each cell's value over the
+    packet's frames after the ramp and reads the bits off the lattices. For its first
+    ``SEARCH_PACKETS`` packets' frames it keeps the cell values of every crop hypothesis, then
+    takes the hypothesis and packet phase whose averages sit best on a lattice, and reads the
+    packets of those frames too."""
 
-    def __init__(self, modem: PictureModem, search_frames: int = FRAMES_PER_PACKET):
+    def __init__(self, modem: PictureModem):
         self.m = modem
         self.box = None
-        self.search_frames = search_frames
-        self._cand: list | None = None
-        self._acc: list[np.ndarray] = []          # per frame (DITHER_SETS, N_CELLS) weighted soft values
-        self._w2: list[float] = []
+        self._hyp: list | None = None             # crop boxes while searching
+        self._hyp_means: list[np.ndarray] = []    # per frame: (hypotheses, N_CELLS)
+        self._means: list[np.ndarray] = []        # per frame: cell values (N_CELLS,) in the chosen box
+        self._tex: list[np.ndarray] = []
         self.frame = -1
         self.phase: int | None = None
         self.decodes = 0
 
-    def _find_geometry(self, y, table, tex) -> None:
-        if self._cand is None:
-            self._cand = [[b, 0.0] for b in crop_boxes(active_box(y))]
-        for c in self._cand:                       # the texture of the uncropped grid ranks them all
-            s, w = self.m.soft_cells(y, c[0], table, tex)
-            # cells on their lattice have |cos| near 1, cells off it 2/pi on average, whatever the bits
-            c[1] += float((np.abs(s) * w[None, :]).sum(axis=1).max() / max(float(w.sum()), 1e-9))
-        if len(self._acc) + 1 >= self.search_frames:
-            self.box = max(self._cand, key=lambda c: c[1])[0]
-            self._cand = None
+    def _window(self, means: list[np.ndarray], tex: list[np.ndarray]):
+        skip = RAMP_FRAMES * self.m.repeat          # the mark still moving from the last packet's offsets
+        mean = np.mean(means[skip:], axis=0)
+        w = weight(np.mean(tex[skip:], axis=0))
+        soft = np.cos(2 * np.pi * (mean[..., None, :] - self.m._dither) / STEP) * w[None, :]
+        fit = np.abs(soft).sum(axis=-1) / max(float(w.sum()), 1e-9)
+        return soft, fit
 
-    def push(self, y: np.ndarray) -> PicturePacket | None:
-        self.frame += 1
-        table = integral(y)
-        if self.box is None:
-            box = crop_boxes(active_box(y))[0]
-            tex = cell_texture(y, box)
-            self._find_geometry(y, table, tex)
-        else:
-            box, tex = self.box, None
-        s, w = self.m.soft_cells(y, box, table, tex)
-        self._acc.append(s * w[None, :])
-        self._w2.append(float((w * w).sum()))
-        rep = self.m.repeat
-        n = FRAMES_PER_PACKET * rep
-        if len(self._acc) > n:
-            self._acc.pop(0)
-            self._w2.pop(0)
-        if len(self._acc) < n:
-            return None
-        if self.phase is not None and (self.frame + 1) % n != self.phase:
-            return None
-        skip = RAMP_FRAMES * rep                   # the mark still moving from the last packet's lattice
-        acc = np.sum(self._acc[skip:], axis=0)
-        w2 = float(np.sum(self._w2[skip:]))
-        for d in np.argsort([-_alignment(acc[k:k + 1], w2) for k in range(DITHER_SETS)]):
-            if _alignment(acc[d:d + 1], w2) < GATE:
+    def _decode(self, means, tex) -> PicturePacket | None:
+        soft, fit = self._window(means, tex)
+        for d in np.argsort(-fit):
+            if fit[d] < GATE:
                 continue
             self.decodes += 1
-            p = self.m.decode_cells(acc[d])
+            p = self.m.decode_cells(soft[d])
             if p is not None and p.counter % DITHER_SETS == d:
-                self.phase = (self.frame + 1) % n
-                return PicturePacket(p.payload, p.counter, p.metric, self.frame)
+                return p
         return None
 
+    def _choose_geometry(self) -> list[PicturePacket]:
+        """The crop hypothesis and phase whose window averages fit best; the packets they give."""
+        n = self.m.packet_frames()
+        hm = np.stack(self._hyp_means)                 # (frames, hypotheses, cells)
+        best = (-1.0, 0, 0)
+        for end in range(n - 1, len(hm)):
+            _soft, fit = self._window(list(hm[end - n + 1:end + 1]), self._tex[end - n + 1:end + 1])
+            f = fit.max(axis=-1)                       # (hypotheses,)
+            h = int(np.argmax(f))
+            if f[h] > best[0]:
+                best = (float(f[h]), h, end)
+        _f, h, end = best
+        self.box = self._hyp[h]
+        self.phase = (end + 1) % n
+        start = self.frame - len(hm) + 1
+        self._means = [m[h] for m in hm]
+        out = []
+        for e in range(n - 1, len(hm)):
+            if (start + e + 1) % n == self.phase:
+                p = self._decode(self._means[e - n + 1:e + 1], self._tex[e - n + 1:e + 1])
+                if p is not None:
+                    out.append(PicturePacket(p.payload, p.counter, p.metric, start + e))
+        self._means, self._tex = self._means[-n:], self._tex[-n:]
+        self._hyp, self._hyp_means = None, []
+        return out
 
-def _alignment(acc: np.ndarray, w2: float) -> float:
-    """How far the summed soft values stand above chance (≈ 1 unmarked, much larger when marked):
-    the sum of squares against its expectation under random lattice phases (E cos² = 1/2)."""
-    return float((acc.astype(np.float64) ** 2).sum() / max(0.5 * w2 * acc.shape[0], 1e-9))
+    def push(self, y: np.ndarray) -> list[PicturePacket]:
+        self.frame += 1
+        n = self.m.packet_frames()
+        if self.box is None:
+            if self._hyp is None:
+                self._active = active_box(y)
+                self._hyp = crop_boxes(self._active)
+            self._tex.append(cell_texture(y, self._hyp[0]).reshape(-1))
+            self._hyp_means.append(hypothesis_means(y, self._active))
+            if len(self._hyp_means) >= SEARCH_PACKETS * n:
+                return self._choose_geometry()
+            return []
+        self._means.append(box_means(y, self.box).reshape(-1))
+        self._tex.append(cell_texture(y, self.box).reshape(-1))
+        if len(self._means) > n:
+            self._means.pop(0)
+            self._tex.pop(0)
+        if (self.frame + 1) % n != self.phase:
+            return []
+        p = self._decode(self._means, self._tex)
+        return [PicturePacket(p.payload, p.counter, p.metric, self.frame)] if p is not None else []

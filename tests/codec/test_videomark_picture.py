@@ -34,8 +34,9 @@ def _mark(frames, key=KEY, fps=25):
     m = PC.PictureModem(W, H, fps, 1, key)
     g = np.random.default_rng(5)
     pays = [g.bytes(PC.PAYLOAD_BYTES) for _ in range(8)]
-    out = [m.embed_frame(y, pays[i // (PC.FRAMES_PER_PACKET * m.repeat)], i // (PC.FRAMES_PER_PACKET * m.repeat))
-           for i, y in enumerate(frames)]
+    frames, n, out = list(frames), m.packet_frames(), []
+    for k in range(0, len(frames), n):
+        out += m.embed_packet(frames[k:k + n], pays[k // n], k // n)
     return out, pays
 
 
@@ -50,7 +51,7 @@ def _x264(frames, path, *args, vf=None):
 
 def _read(frames, key=KEY, w=W, h=H):
     rx = PC.PictureReceiver(PC.PictureModem(w, h, 25, 1, key))
-    return [p for p in (rx.push(y) for y in frames) if p is not None]
+    return [p for y in frames for p in rx.push(y)]
 
 
 def test_the_convolutional_code_corrects_scattered_errors_and_erasures():
@@ -95,7 +96,7 @@ def test_the_mark_is_small_and_changes_less_than_the_picture_from_frame_to_frame
 def test_on_a_still_picture_the_mark_stands_still_within_a_packet():
     still = [next(_textured(1, seed=6))] * 30
     marked, _ = _mark(still)
-    ramp = int(np.ceil(PC.STEP / 2 / PC.MAX_STEP_PER_FRAME)) + 1             # frames the mark takes to settle
+    ramp = PC.RAMP_FRAMES                                                    # frames the mark takes to settle
     assert all(np.array_equal(marked[ramp], m) for m in marked[ramp:PC.FRAMES_PER_PACKET])
     assert not np.array_equal(marked[PC.FRAMES_PER_PACKET + ramp], marked[ramp])   # the next packet moves it
 
