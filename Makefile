@@ -35,6 +35,7 @@ bench: $(STAMP)
 	$(PY) -m bench
 
 models: $(STAMP)
+	$(PY) -m lab.acoustic train
 	$(PY) -m cuecast.cli models train
 	$(PY) -m cuecast.cli synth build
 

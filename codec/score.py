@@ -81,6 +81,8 @@ class CueInfo:
     text: str
     alignment: str = "duration"  # "audio" or "duration"
     note: str = ""
+    #: the aligner's confidence in the cue's times, 0-1 (None: no audio, or an aligner without one)
+    confidence: float | None = None
 
 
 @dataclass

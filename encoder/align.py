@@ -184,6 +184,15 @@ class ProgrammeAudio:
         pr = np.pad(pr, (0, (-len(pr)) % k))
         self.vprobs = pr.reshape(-1, k).mean(1) if len(pr) else pr
         self._feat: np.ndarray | None = None
+        self._logpost: np.ndarray | None = None
+
+    @property
+    def logpost(self) -> np.ndarray:
+        """The acoustic model's log posteriors every 10 ms (``encoder.acoustic``), computed once."""
+        if self._logpost is None:
+            from . import acoustic
+            self._logpost = acoustic.model().log_posteriors(acoustic.features(self.x16))
+        return self._logpost
 
     @property
     def feats(self) -> np.ndarray:
@@ -350,6 +359,9 @@ class Alignment:
     note: str = ""
     window: tuple[int, int] = (0, 0)
     detail: dict = field(default_factory=dict)
+    #: how far the phonemes can be trusted, 0-1 (the acoustic aligner's; None for DTW)
+    confidence: float | None = None
+    method: str = "dtw"
 
 
 def _map_symbols(ours: Sequence[str], ref: Sequence[tuple[str, int, int]]) -> list[tuple[int, int]]:
@@ -469,3 +481,51 @@ def align_cue(prog: ProgrammeAudio, text: str, symbols: Sequence[str], start_ms:
         out.append(PhonemeTime(chart.normalize(s), a, b, g[k]))
         prev = a
     return Alignment(out, span, ratio, "", (w0, w1), detail)
+
+
+# --- the acoustic model's forced alignment ----------------------------------------------
+
+#: the methods ``align_cue`` knows: forced alignment on the acoustic model, or DTW on espeak-ng
+METHODS = ("acoustic", "dtw")
+DEFAULT_METHOD = "acoustic"
+#: below this confidence a cue is not trusted (calibrated on held-out voices: docs/timing.md)
+MIN_CONFIDENCE = 0.40
+#: the acoustic model's onset bias: its state entries come this much after the phoneme's start
+ACOUSTIC_OFFSET_MS = 0
+
+
+def align_cue_acoustic(prog: ProgrammeAudio, symbols: Sequence[str], word_end: Sequence[bool],
+                       start_ms: int, end_ms: int, lo_ms: int = 0, hi_ms: int | None = None,
+                       groups: Sequence[int] | None = None) -> Alignment:
+    """Align one cue by forced alignment on the acoustic model's posteriors (``encoder.acoustic``)."""
+    from . import acoustic
+    hi = prog.duration_ms if hi_ms is None else min(hi_ms, prog.duration_ms)
+    w0 = max(lo_ms, start_ms - PRE_MS, 0)
+    w1 = min(hi, end_ms + POST_MS)
+    w0 -= w0 % acoustic.FRAME_MS
+    if not symbols:
+        return Alignment(None, None, note="no phonemes", window=(w0, w1), method="acoustic")
+    segs = prog.vad.speech_in(w0, w1)
+    if not segs:
+        return Alignment(None, None, note=f"no speech found between {w0} and {w1} ms", window=(w0, w1),
+                         method="acoustic")
+    span = (segs[0][0], segs[-1][1])
+    lp = prog.logpost[w0 // acoustic.FRAME_MS:w1 // acoustic.FRAME_MS]
+    if len(lp) < 2 * len(symbols) + 2:
+        return Alignment(None, span, note="window shorter than the cue's phonemes at 20 ms each",
+                         window=(w0, w1), method="acoustic")
+    k0 = w0 // acoustic.FRAME_MS
+    vp = prog.vad.probs[k0:k0 + len(lp)]
+    vp = np.pad(vp, (0, len(lp) - len(vp)))
+    fa = acoustic.force_align(lp, [chart.normalize(x) for x in symbols], word_end, vp)
+    detail = dict(fa.detail, confidence=round(fa.confidence, 3))
+    times = [(w0 + a + ACOUSTIC_OFFSET_MS, w0 + b + ACOUSTIC_OFFSET_MS) for a, b in zip(fa.starts, fa.ends)]
+    cover = [s for s in segs if s[1] > times[0][0] and s[0] < times[-1][1]]
+    if cover:
+        span = (cover[0][0], cover[-1][1])
+    if fa.confidence < MIN_CONFIDENCE:
+        return Alignment(None, span, 1.0, f"audio match not trusted (confidence {fa.confidence:.2f} < "
+                         f"{MIN_CONFIDENCE})", (w0, w1), detail, fa.confidence, "acoustic")
+    g = list(groups) if groups is not None else [0] * len(symbols)
+    out = [PhonemeTime(chart.normalize(x), a, max(b, a + 1), g[k]) for k, ((a, b), x) in enumerate(zip(times, symbols))]
+    return Alignment(out, span, 1.0, "", (w0, w1), detail, fa.confidence, "acoustic")

@@ -47,6 +47,12 @@ class CueTiming:
     alignment: str
     note: str = ""
     cost_ratio: float | None = None
+    confidence: float | None = None
+    detail: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def aligned_on_audio(self) -> bool:
+        return self.alignment == "audio"
 
 
 @dataclass
@@ -60,7 +66,9 @@ class TimingReport:
     def to_json(self) -> dict:
         return {"cues": len(self.cues), "aligned_to_audio": self.n_audio,
                 "duration_model": len(self.cues) - self.n_audio,
-                "fallbacks": [{"cue": c.index, "note": c.note} for c in self.cues if c.alignment != "audio"]}
+                "fallbacks": [{"cue": c.index, "note": c.note} for c in self.cues if c.alignment != "audio"],
+                "per_cue": [{"cue": c.index, "aligned_on_audio": c.aligned_on_audio, "confidence": c.confidence,
+                             "note": c.note} for c in self.cues]}
 
 
 def subtitle_offset_ms(info, stream: int = 0) -> int:
@@ -84,17 +92,19 @@ def load_audio(path: str, stream: int = 0):
     return a.samples.reshape(-1), a.sample_rate
 
 
-def _cue_symbols(cue, group_base: int) -> tuple[list[str], list[int], list[list], list[int]]:
+def _cue_symbols(cue, group_base: int) -> tuple[list[str], list[int], list[list], list[int], list[bool]]:
     syms: list[str] = []
     grp: list[int] = []
+    word_end: list[bool] = []
     for gi, g in enumerate(cue.groups):
         for w in g.words:
-            for p in w.phonemes:
+            for k, p in enumerate(w.phonemes):
                 syms.append(chart.normalize(p))
                 grp.append(group_base + gi)
+                word_end.append(k == len(w.phonemes) - 1)
     groups = [g.words for g in cue.groups]
     pauses = [durations.pause_for_text(g.pause_after) for g in cue.groups]
-    return syms, grp, groups, pauses
+    return syms, grp, groups, pauses, word_end
 
 
 def _duration_times(groups, pauses, grp: list[int], start_ms: int, end_ms: int,
@@ -133,16 +143,31 @@ def _programme_keys(cues, n_phonemes: Sequence[int], symbols: list[str]) -> list
 
 def score_analysis(analysis, audio: np.ndarray | None = None, sample_rate: int | None = None,
                    timing: str = "gibert2005", vad_backend: str | None = None,
-                   progress: Callable[[int], None] | None = None) -> tuple[Score, TimingReport]:
-    """The gestural score of a subtitle analysis (see the module doc)."""
+                   progress: Callable[[int], None] | None = None,
+                   aligner: str | None = None) -> tuple[Score, TimingReport]:
+    """The gestural score of a subtitle analysis (see the module doc).
+
+    ``aligner``: ``encoder.align.METHODS`` -- "acoustic" (forced alignment on the acoustic model,
+    the default when its weights are installed) or "dtw" (espeak-ng references)."""
     phasing.model(timing)  # unknown names fail before any work
+    method = resolve_aligner(aligner)
     # the matrices are small: BLAS threads would only spin against each other
     from threadpoolctl import threadpool_limits
     with threadpool_limits(limits=1, user_api="blas"):
-        return _score(analysis, audio, sample_rate, timing, vad_backend, progress)
+        return _score(analysis, audio, sample_rate, timing, vad_backend, progress, method)
 
 
-def _score(analysis, audio, sample_rate, timing, vad_backend, progress) -> tuple[Score, TimingReport]:
+def resolve_aligner(name: str | None) -> str:
+    from codec.errors import InputError
+    from . import acoustic, align
+    if name is None:
+        return align.DEFAULT_METHOD if acoustic.available() else "dtw"
+    if name not in align.METHODS:
+        raise InputError(f"unknown aligner {name!r}; use one of {', '.join(align.METHODS)}")
+    return name
+
+
+def _score(analysis, audio, sample_rate, timing, vad_backend, progress, method) -> tuple[Score, TimingReport]:
     prog = None
     if audio is not None:
         from . import align, vad
@@ -155,19 +180,26 @@ def _score(analysis, audio, sample_rate, timing, vad_backend, progress) -> tuple
     group_base = 0
     prev_end = 0
     for ci, cue in enumerate(analysis.cues):
-        syms, grp, groups, pauses = _cue_symbols(cue, group_base)
+        syms, grp, groups, pauses, word_end = _cue_symbols(cue, group_base)
         group_base += len(cue.groups)
         score.events.extend(Event(e.kind, e.start_ms, e.end_ms, e.text) for e in cue.events)
         info = CueInfo(cue.index, cue.start_ms, cue.end_ms, cue.text, "duration", "")
         times: list[PhonemeTime] = []
-        ratio = None
+        ratio = conf = None
+        detail: dict = {}
         if syms:
             span = None
             if prog is not None:
                 from . import align
-                al = align.align_cue(prog, cue.text, syms, cue.start_ms, cue.end_ms, lo_ms=prev_end,
-                                     groups=grp)
-                ratio = al.cost_ratio
+                if method == "acoustic":
+                    al = align.align_cue_acoustic(prog, syms, word_end, cue.start_ms, cue.end_ms, lo_ms=prev_end,
+                                                  groups=grp)
+                else:
+                    al = align.align_cue(prog, cue.text, syms, cue.start_ms, cue.end_ms, lo_ms=prev_end,
+                                         groups=grp)
+                ratio = al.cost_ratio if method == "dtw" else None
+                conf = al.confidence
+                detail = al.detail
                 span = al.speech
                 if al.phonemes is not None:
                     times, info.alignment = al.phonemes, "audio"
@@ -190,7 +222,8 @@ def _score(analysis, audio, sample_rate, timing, vad_backend, progress) -> tuple
         phon.extend(times)
         n_per_cue.append(len(syms))
         score.cues.append(info)
-        report.cues.append(CueTiming(cue.index, info.alignment, info.note, ratio))
+        info.confidence = None if conf is None else round(float(conf), 3)
+        report.cues.append(CueTiming(cue.index, info.alignment, info.note, ratio, info.confidence, detail))
         if progress is not None:
             progress(ci + 1)
     keys = _programme_keys(analysis.cues, n_per_cue, all_syms)

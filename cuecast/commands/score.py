@@ -24,6 +24,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "or Attina's rules")
     p.add_argument("--vad", choices=("silero", "energy", "webrtc"), default=None,
                    help="voice activity detector for the alignment (default: silero)")
+    from encoder.align import METHODS
+    p.add_argument("--aligner", choices=METHODS, default=None,
+                   help="how cues are aligned to the audio: forced alignment on the phonetic acoustic model "
+                        "(acoustic, the default) or DTW against espeak-ng renditions (dtw)")
     p.add_argument("--lexicon", metavar="FILE",
                    help="a TSV of word<TAB>phonemes that overrides espeak-ng and the starter lexicon")
     p.add_argument("-o", "--output", metavar="FILE", required=True, help="where to write score.json")
@@ -54,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
         def tick(n: int) -> None:
             bar.update(n - done[0])
             done[0] = n
-        score, report = timing.score_analysis(analysis, audio, sr, args.timing, args.vad, tick)
+        score, report = timing.score_analysis(analysis, audio, sr, args.timing, args.vad, tick, args.aligner)
     warnings = list(analysis.warnings)
     if audio is not None:
         warnings += timing.past_the_end(score, len(audio) * 1000 // sr, args.subs)

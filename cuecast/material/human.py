@@ -43,6 +43,13 @@ DEBIAN_PACKAGES = {"asterisk-fr": ("asterisk-core-sounds-fr-wav", "asterisk-core
                    "ktuberling-fr": ("ktuberling-data",)}
 
 
+#: ktuberling's file names lose accents and apostrophes: the words as written
+KTUBERLING_TEXT = {"boucle-d-oreille": "boucle d'oreille", "egypte_ane": "âne", "lune_fusee": "fusée",
+                   "lune_etoile": "étoile", "lune_planete": "planète", "lune_hotel": "hôtel",
+                   "noel_comete": "comète", "papillons_coeur": "cœur", "egypte_garcon": "garçon",
+                   "noel_paquet-cadeau": "paquet cadeau", "lune_etoile-filante": "étoile filante"}
+
+
 class RecordingsMissing(RuntimeError):
     pass
 
@@ -98,7 +105,7 @@ def recordings(source: str) -> list[Recording]:
         out = []
         for f in sorted(os.listdir(KTUBERLING_DIR)):
             if f.endswith(".wav"):
-                word = f[:-4].split("_", 1)[-1].replace("-", " ")
+                word = KTUBERLING_TEXT.get(f[:-4], f[:-4].split("_", 1)[-1].replace("-", " "))
                 out.append(Recording(source, f[:-4], word, os.path.join(KTUBERLING_DIR, f)))
         return out
     raise KeyError(source)

@@ -117,6 +117,10 @@ KOKORO_HOP = 600  # samples per predicted duration unit
 KOKORO_SPEED = (0.89, 1.12)
 #: the graph's rounded, clipped per-token durations
 KOKORO_DURATIONS = "/encoder/Clip_output_0"
+#: the decoder's audio leads its durations: the utterance's sound starts this long before its
+#: first phoneme's duration says (``kokoro_lag``: median over 40 utterances of the five voices,
+#: against the energy onset); the truth is moved back by it
+KOKORO_LAG_MS = 45
 
 
 class KokoroMissing(RuntimeError):
@@ -175,6 +179,9 @@ class Kokoro(Source):
     VOICES = ("jf_alpha", "jf_gongitsune", "jf_nezumi", "jf_tebukuro", "jm_kumo")
     SCHWA_DROP = 0.4
 
+    def __init__(self, lag_ms: int = KOKORO_LAG_MS):
+        self.lag_ms = lag_ms
+
     def voices(self) -> list[str]:
         return list(self.VOICES)
 
@@ -216,7 +223,32 @@ class Kokoro(Source):
             else:
                 ph[o][2] = int(starts[k + 1])
         x = np.asarray(audio, np.float32).reshape(-1)
-        return Spoken(x, KOKORO_RATE, [tuple(p) for p in ph], voice, text)
+        lag = self.lag_ms * KOKORO_RATE // 1000
+        return Spoken(x, KOKORO_RATE, [(s, max(0, a - lag), max(0, b - lag)) for s, a, b in ph], voice, text)
+
+
+def energy_onset_ms(x: np.ndarray, sr: int, below_peak_db: float = 35.0) -> int:
+    """Where a recording's sound starts: the first 10 ms frame within ``below_peak_db`` of its loudest."""
+    hop = sr // 200
+    n = max(0, (len(x) - 2 * hop) // hop)
+    e = np.array([float(np.sum(x[i * hop:i * hop + 2 * hop] ** 2)) for i in range(n)])
+    if not len(e):
+        return 0
+    db = 10 * np.log10(e + 1e-12)
+    return int(np.argmax(db > db.max() - below_peak_db)) * 5
+
+
+def kokoro_lag(n: int = 40, seed: int = 5) -> dict:
+    """Kokoro's lag: its first phoneme's onset by the durations minus the sound's energy onset."""
+    from cuecast.material.timed import SENTENCES
+    src = Kokoro(lag_ms=0)
+    rng = np.random.default_rng(seed)
+    lags = []
+    for k in range(n):
+        sp = src.speak(SENTENCES[k % len(SENTENCES)], rng, voice=Kokoro.VOICES[k % len(Kokoro.VOICES)])
+        lags.append(sp.phonemes[0][1] * 1000 // sp.sample_rate - energy_onset_ms(sp.samples, sp.sample_rate))
+    return {"median_ms": float(np.median(lags)), "p10_ms": float(np.percentile(lags, 10)),
+            "p90_ms": float(np.percentile(lags, 90)), "n": n}
 
 
 def sources() -> dict[str, Source]:

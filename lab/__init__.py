@@ -1,0 +1,1 @@
+"""Lab code: training and analysis that the products (codec, encoder, decoder) never import."""
