@@ -49,25 +49,47 @@ KEY = b"bench-picture-key-0123456789"
 WRONG_KEY = b"bench-picture-other-key-98765"
 SECONDS = int(os.environ.get("CUECAST_BENCH_PICTURE_SECONDS", "20"))
 FALSE_FRAMES = int(os.environ.get("CUECAST_BENCH_PICTURE_FALSE_FRAMES", "90000"))
-W, H = 1920, 1080
-MARKING = ["-c:v", "libx264", "-preset", "veryfast", "-b:v", "8M", "-maxrate", "12M", "-bufsize", "16M"]
+#: the picture size: 1080p by default; CUECAST_BENCH_PICTURE_HEIGHT=540 runs at 960x540 with every
+#: bit rate scaled by the pixel count (the codec's bits per carrier cell as at 1080p), a quarter of
+#: the work for a loaded machine
+H = int(os.environ.get("CUECAST_BENCH_PICTURE_HEIGHT", "1080"))
+W = H * 16 // 9
+SCALE = W * H / (1920 * 1080)
+
+
+def _rate(mbit: float) -> str:
+    """A 1080p bit rate scaled to the bench's picture size, in bit/s."""
+    return str(int(mbit * 1e6 * SCALE))
+
+
+def _px(x: int, full: int = 1080) -> int:
+    """A 1080p pixel measure at the bench's height, even."""
+    return int(round(x * H / full / 2)) * 2
+
+
+MARKING = ["-c:v", "libx264", "-preset", "veryfast", "-b:v", _rate(8), "-maxrate", _rate(12), "-bufsize", _rate(16)]
 X264 = ["-c:v", "libx264", "-preset", "veryfast"]
 
 #: name, source rate, [(video filter or None, encoder options)]
 ATTACKS = [
-    ("H.264 2 Mbit/s", 25, [(None, X264 + ["-b:v", "2M"])]),
-    ("H.264 1 Mbit/s", 25, [(None, X264 + ["-b:v", "1M"])]),
-    ("HEVC 1 Mbit/s", 25, [(None, ["-c:v", "libx265", "-preset", "veryfast", "-b:v", "1M",
+    ("H.264 2 Mbit/s", 25, [(None, X264 + ["-b:v", _rate(2)])]),
+    ("H.264 1 Mbit/s", 25, [(None, X264 + ["-b:v", _rate(1)])]),
+    ("HEVC 1 Mbit/s", 25, [(None, ["-c:v", "libx265", "-preset", "veryfast", "-b:v", _rate(1),
                                    "-x265-params", "log-level=error"])]),
-    ("MPEG-2 6 Mbit/s", 25, [(None, ["-c:v", "mpeg2video", "-b:v", "6M", "-maxrate", "9M", "-bufsize", "4M"])]),
-    ("1080 → 720 → 1080 (4 Mbit/s each)", 25, [("scale=1280:720", X264 + ["-b:v", "4M"]),
-                                                ("scale=1920:1080", X264 + ["-b:v", "4M"])]),
-    ("letterbox 16:9 in 4:3 (4 Mbit/s)", 25, [("scale=1440:810,pad=1440:1080:0:135", X264 + ["-b:v", "4M"])]),
-    ("pillarbox 4:3 in 16:9 (4 Mbit/s)", 25, [("scale=1440:1080,pad=1920:1080:240:0", X264 + ["-b:v", "4M"])]),
-    ("crop 1 % per edge, scaled back (4 Mbit/s)", 25, [("crop=1882:1058:19:11,scale=1920:1080", X264 + ["-b:v", "4M"])]),
-    ("crop 2 % per edge, scaled back (4 Mbit/s)", 25, [("crop=1844:1038:38:21,scale=1920:1080", X264 + ["-b:v", "4M"])]),
-    ("50 → 25 fps (4 Mbit/s)", 50, [("fps=25", X264 + ["-b:v", "4M"])]),
-    ("deinterlace (bwdif, 4 Mbit/s)", 25, [("setfield=tff,bwdif=mode=send_frame:parity=tff", X264 + ["-b:v", "4M"])]),
+    ("MPEG-2 6 Mbit/s", 25, [(None, ["-c:v", "mpeg2video", "-b:v", _rate(6), "-maxrate", _rate(9),
+                                     "-bufsize", _rate(4)])]),
+    ("1080 → 720 → 1080 (4 Mbit/s each)", 25, [(f"scale={_px(1280)}:{_px(720)}", X264 + ["-b:v", _rate(4)]),
+                                                (f"scale={W}:{H}", X264 + ["-b:v", _rate(4)])]),
+    ("letterbox 16:9 in 4:3 (4 Mbit/s)", 25, [(f"scale={_px(1440)}:{_px(810)},pad={_px(1440)}:{H}:0:{_px(135)}",
+                                               X264 + ["-b:v", _rate(4)])]),
+    ("pillarbox 4:3 in 16:9 (4 Mbit/s)", 25, [(f"scale={_px(1440)}:{H},pad={W}:{H}:{_px(240)}:0",
+                                               X264 + ["-b:v", _rate(4)])]),
+    ("crop 1 % per edge, scaled back (4 Mbit/s)", 25,
+     [(f"crop={W - 2 * _px(19)}:{H - 2 * _px(11)}:{_px(19)}:{_px(11)},scale={W}:{H}", X264 + ["-b:v", _rate(4)])]),
+    ("crop 2 % per edge, scaled back (4 Mbit/s)", 25,
+     [(f"crop={W - 2 * _px(38)}:{H - 2 * _px(22)}:{_px(38)}:{_px(22)},scale={W}:{H}", X264 + ["-b:v", _rate(4)])]),
+    ("50 → 25 fps (4 Mbit/s)", 50, [("fps=25", X264 + ["-b:v", _rate(4)])]),
+    ("deinterlace (bwdif, 4 Mbit/s)", 25, [("setfield=tff,bwdif=mode=send_frame:parity=tff", X264 + ["-b:v", _rate(4)])]),
 ]
 SCENES = ("textured", "flat", "dark", "moving", "slate")
 
@@ -149,7 +171,8 @@ def visibility(results, work, marked) -> list[dict]:
     for kind in SCENES:
         s = marked[(kind, 25)]
         h264 = work / f"{kind}_h264_2M.mp4"
-        run_ffmpeg(["-i", str(s["paths"]["orig"]), *X264, "-b:v", "2M", "-pix_fmt", "yuv420p", str(h264)], "h264 2M")
+        run_ffmpeg(["-i", str(s["paths"]["orig"]), *X264, "-b:v", _rate(2), "-pix_fmt", "yuv420p", str(h264)],
+                   "h264 2M")
         qm, qh = _quality(s["paths"]["orig"], s["paths"]["marked"]), _quality(s["paths"]["orig"], h264)
         qo = _quality(s["paths"]["orig"], s["paths"]["orig"])
         cost_m = (qo["vmaf"] - qm["vmaf"]) if qm["vmaf"] is not None else None
@@ -171,7 +194,7 @@ def visibility(results, work, marked) -> list[dict]:
         md.append(f"| {r['scene']} | {r['vmaf_cost_mark']} | {r['vmaf_cost_h264_2M']} | {r['cost_ratio']} | "
                   f"{r['psnr_marked']} / {r['psnr_h264_2M']} | {r['ssim_marked']} / {r['ssim_h264_2M']} | "
                   f"{r['flicker_mark']} / {r['flicker_picture']} |")
-    md += ["", f"{SECONDS} s per scene at 1080p25; VMAF cost = VMAF(original, original) − VMAF(original, X).",
+    md += ["", f"{SECONDS} s per scene at {W}x{H}, 25 fps (bit rates scaled by {SCALE:.3g} from 1080p); VMAF cost = VMAF(original, original) − VMAF(original, X).",
            "", "Command: `.venv/bin/python -m bench picture`"]
     (results / "picture_visibility.md").write_text("\n".join(md) + "\n")
     return rows
@@ -192,6 +215,8 @@ def robustness(results, work, marked, payloads) -> list[dict]:
     rows = []
     for name, fps, steps in [("none (the marking encode, 8 Mbit/s)", 25, [])] + ATTACKS:
         for kind in SCENES:
+            if (kind, fps) not in marked:
+                continue
             s = marked[(kind, fps)]
             path = s["paths"]["programme"]
             for j, (vf, enc) in enumerate(steps):
@@ -211,7 +236,8 @@ def robustness(results, work, marked, payloads) -> list[dict]:
     write_csv(results / "picture_robustness.csv", rows, list(rows[0]))
     (results / "picture_robustness.json").write_text(json.dumps(rows, indent=1))
     md = ["# Picture carrier: packets lost after the chain", "",
-          f"Natural-looking generated scenes, {SECONDS} s each at 1080p ({PC.PAYLOAD_BYTES}-byte packets, one per "
+          f"Natural-looking generated scenes, {SECONDS} s each at {W}x{H} (the bit rates named for 1080p, scaled by "
+          f"{SCALE:.3g}; {PC.PAYLOAD_BYTES}-byte packets, one per "
           f"{PC.FRAMES_PER_PACKET} frames). The slate carries nothing by design (no texture to hide a mark in): "
           "its loss is 100 % and is left out of the totals.", "",
           "| attack | textured | flat | dark | moving | slate | lost (all but the slate) | wrong | wrong key |",
@@ -263,23 +289,39 @@ def false_packets(results, work) -> dict:
     return out
 
 
-def speed(results, marked) -> dict:
-    s = marked[("textured", 25)]
-    frames = SECONDS * 25
-    emb = s["embed_cpu_s"] / frames
-    _got, n, det = read_packets(s["paths"]["programme"], KEY, 25)
-    det /= max(n, 1)
+def speed(results) -> dict:
+    """1080p25, one core, the modem alone: 3 packets (75 frames) of the textured scene embedded, then
+    detected (the first 50 frames with the geometry search, the rest locked)."""
+    fr = [y for (y, _u, _v), _ in zip(M.frames("textured", 1920, 1080, 75, seed=5), range(75))]
+    modem = PC.PictureModem(1920, 1080, 25, 1, KEY)
+    pays = _payloads(3)
+    t = time.process_time()
+    marked = []
+    for k in range(3):
+        marked += modem.embed_packet(fr[25 * k:25 * (k + 1)], pays[k], k)
+    emb = (time.process_time() - t) / len(fr)
+    rx = PC.PictureReceiver(PC.PictureModem(1920, 1080, 25, 1, KEY))
+    t = time.process_time()
+    got = [p for y in marked[:50] for p in rx.push(y)]
+    search = (time.process_time() - t) / 50
+    t = time.process_time()
+    got += [p for y in marked[50:] for p in rx.push(y)]
+    locked = (time.process_time() - t) / 25
     out = {"embed_ms_per_1080p_frame": round(emb * 1e3, 2), "embed_x_realtime": round(0.04 / emb, 2),
-           "detect_ms_per_1080p_frame": round(det * 1e3, 2), "detect_x_realtime": round(0.04 / det, 2),
-           "note": "CPU time of this process, the modem alone (numpy); detection includes the first packet's "
-                   "geometry search (81 crop hypotheses)"}
+           "detect_ms_per_1080p_frame": round(locked * 1e3, 2), "detect_x_realtime": round(0.04 / locked, 2),
+           "detect_search_ms_per_frame": round(search * 1e3, 2), "packets_read": len(got),
+           "load_average": round(os.getloadavg()[0], 1),
+           "note": "CPU time of this process (numpy, one thread), the modem alone; the search runs on the "
+                   "first 2 packets' frames only"}
     (results / "picture_speed.json").write_text(json.dumps(out, indent=1))
     (results / "picture_speed.md").write_text(
         "# Picture carrier: speed at 1080p25 (one core, the modem alone)\n\n| step | ms per frame | × real time "
         "(target) |\n|---|---|---|\n"
         f"| embed | {out['embed_ms_per_1080p_frame']} | {out['embed_x_realtime']} (≥ 50) |\n"
-        f"| detect | {out['detect_ms_per_1080p_frame']} | {out['detect_x_realtime']} (≥ 25) |\n\n"
-        f"{out['note']}.\n\nCommand: `.venv/bin/python -m bench picture`\n")
+        f"| detect, locked | {out['detect_ms_per_1080p_frame']} | {out['detect_x_realtime']} (≥ 25) |\n"
+        f"| detect, first 50 frames (81 crop hypotheses) | {out['detect_search_ms_per_frame']} | |\n\n"
+        f"{out['note']}; load average {out['load_average']} on the shared 2-core machine.\n\n"
+        "Command: `.venv/bin/python -m bench picture`\n")
     return out
 
 
@@ -293,16 +335,16 @@ def main(results_dir: pathlib.Path) -> None:
     with tempfile.TemporaryDirectory(prefix="bench-picture-") as d:
         work = pathlib.Path(d)
         marked = {}
-        if {"visibility", "speed", "robustness"} & set(PARTS):
+        if {"visibility", "robustness"} & set(PARTS):
             marked = {(k, 25): mark_scene(work, k, 25, payloads) for k in SCENES}
             print("  marked", flush=True)
         if "visibility" in PARTS:
             visibility(results_dir, work, marked)
         if "speed" in PARTS:
-            speed(results_dir, marked)
+            speed(results_dir)
         if "robustness" in PARTS:
             # 50 fps sources only for the 50 -> 25 fps attack
-            marked.update({(k, 50): mark_scene(work, k, 50, payloads) for k in SCENES})
+            marked.update({(k, 50): mark_scene(work, k, 50, payloads) for k in SCENES if k != "slate"})
             robustness(results_dir, work, marked, payloads)
         if "false" in PARTS:
             false_packets(results_dir, work)

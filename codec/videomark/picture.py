@@ -183,21 +183,16 @@ class PictureModem:
         self.key = bytes(key)
         self.repeat = default_repeat(fps_num, fps_den)
         self._dither, self._slot_bit, self._white, self._salt = _keyed(self.key)
-        self._prev_mark: np.ndarray | None = None
-        ex, ey = _edges(width, GX), _edges(height, GY)
-        self._cx = (ex[:-1] + ex[1:]) / 2.0 - 0.5          # cell centres, pixels
-        self._cy = (ey[:-1] + ey[1:]) / 2.0 - 0.5
-        ay, ax = _lerp_matrix(self._cy, height), _lerp_matrix(self._cx, width)
-        # the cell means of the interpolated field are a blur of the cell marks: undone beforehand
-        ia = [np.linalg.inv(_cell_mean_matrix(e, len(a)) @ a).astype(np.float32) for e, a in ((ey, ay), (ex, ax))]
-        self._interp = (ay @ ia[0], ax @ ia[1])
-        # the field is smooth (cells of 60 px at 1080p): made at a quarter of the size, in whole luma
-        # levels with a 4x4 ordered dither (the cell means stay right on average), repeated 4x4
-        self._q = 4 if width % 4 == 0 and height % 4 == 0 else 1
-        q = self._q
-        self._interp_q = (ay[q // 2::q] @ ia[0], ax[q // 2::q] @ ia[1])
+        # the field is smooth (cells of 60 px at 1080p): made on a grid of q x q pixel blocks, in whole
+        # luma levels with a 4x4 ordered dither (the cell means stay right on average)
+        self._q = next(q for q in (4, 2, 1) if width % q == 0 and height % q == 0)
+        gh, gw = height // self._q, width // self._q
+        ey, ex = _edges(gh, GY), _edges(gw, GX)
+        self._lerp = (_lerp_matrix((ey[:-1] + ey[1:]) / 2.0 - 0.5, gh), _lerp_matrix((ex[:-1] + ex[1:]) / 2.0 - 0.5, gw))
+        self._cmean = (_cell_mean_matrix(ey, gh).astype(np.float32), _cell_mean_matrix(ex, gw).astype(np.float32))
         bayer = np.array([[0, 8, 2, 10], [12, 4, 14, 6], [3, 11, 1, 9], [15, 7, 13, 5]], np.float32) / 16
-        self._bayer = np.tile(bayer, (height // q // 4 + 1, width // q // 4 + 1))[:height // q, :width // q]
+        self._bayer = np.tile(bayer, (gh // 4 + 1, gw // 4 + 1))[:gh, :gw]
+        self._prev_field = np.zeros((gh, gw), np.float32)
 
     @property
     def bitrate_bps(self) -> int:
@@ -233,8 +228,7 @@ class PictureModem:
         lattice; the offset ramps from the last packet's over RAMP_FRAMES (× repeat) frames.
         ``payload`` None (or a packet cut short) ramps the mark out."""
         ramp = RAMP_FRAMES * self.repeat
-        prev = self._prev_mark if self._prev_mark is not None else np.zeros((GY, GX), np.float32)
-        target = np.zeros((GY, GX), np.float32)
+        field = np.zeros_like(self._prev_field)
         if payload is not None and len(ys) == self.packet_frames():
             stats = [cell_stats(y) for y in ys[ramp:]]
             means = np.mean([m for m, _ in stats], axis=0)
@@ -242,27 +236,35 @@ class PictureModem:
             bits = self.coded_bits(payload, counter)[self._slot_bit].reshape(GY, GX)
             off = self._dither[counter % DITHER_SETS].reshape(GY, GX) + bits * (STEP / 2)
             q = np.round((means - off) / STEP) * STEP + off
-            target = (DC_ALPHA * (q - means) * w).astype(np.float32)
+            field = self._field((DC_ALPHA * (q - means) * w).astype(np.float32), w)
         out = []
         for j, y in enumerate(ys):
             a = min(1.0, (j + 1) / ramp)
-            out.append(self._add(y, prev * (1 - a) + target * a))
-        self._prev_mark = target
+            out.append(self._add(y, self._prev_field * (1 - a) + field * a))
+        self._prev_field = field
         return out
 
-    def _add(self, y: np.ndarray, mark: np.ndarray) -> np.ndarray:
-        """y + the cell marks, interpolated bilinearly between cell centres (no block edges)."""
-        if not mark.any():
+    def _field(self, target: np.ndarray, w: np.ndarray, rounds: int = 4) -> np.ndarray:
+        """The mark on the block grid whose cell means are ``target``: cell offsets interpolated
+        bilinearly between cell centres and faded by the interpolated weight (exactly 0 in flat
+        areas and nearly so at their edges), the offsets refined so each cell's mean is its target."""
+        (ly, lx), (cy, cx) = self._lerp, self._cmean
+        fade = ly @ w.astype(np.float32) @ lx.T
+        on = w > 0
+        d = target.copy()
+        for _ in range(rounds):
+            f = (ly @ d @ lx.T) * fade
+            d = np.clip(d + np.where(on, target - cy @ f @ cx.T, 0.0), -STEP, STEP).astype(np.float32)
+        return (ly @ d @ lx.T) * fade
+
+    def _add(self, y: np.ndarray, field: np.ndarray) -> np.ndarray:
+        """y + the field (on the block grid), in whole luma levels by the ordered dither."""
+        if not field.any():
             return y.copy()
         q = self._q
-        if q == 1:
-            ay, ax = self._interp
-            out = y.astype(np.float32) + (ay @ mark) @ ax.T
-            return np.rint(np.clip(out, 0, 255, out=out)).astype(np.uint8)
-        ay, ax = self._interp_q
-        f = np.floor((ay @ mark) @ ax.T + self._bayer).astype(np.int16)       # (h/4, w/4) whole levels
+        f = np.floor(field + self._bayer).astype(np.int16)
         out = y.astype(np.int16)
-        out += np.repeat(np.repeat(f, q, axis=0), q, axis=1)
+        out += np.repeat(np.repeat(f, q, axis=0), q, axis=1) if q > 1 else f
         np.clip(out, 0, 255, out=out)
         return out.astype(np.uint8)
 
