@@ -51,7 +51,7 @@ from typing import Callable, Iterator, Sequence
 import numpy as np
 
 from codec import rng
-from codec.errors import InputError, MediaError, WatermarkError
+from codec.errors import InputError, MediaError, StreamError, WatermarkError
 from codec.score import Score
 from codec.stream import klayer, packet
 from codec.stream.scheduler import (SlotPlaced, StreamConfig, k_packets, merge_by_deadline, p_packets, place_slots,
@@ -91,6 +91,9 @@ class EncodeOptions:
     vad: str | None = None
     lexicon: object = None
     subtitle_encoding: str | None = None  # the subtitle file's encoding when detection gets it wrong
+    capture: str | None = None          # a C3D capture of the interpreter: the cuer's motion and the keys
+    capture_names: str | None = None    # its marker-name map (TSV), if its labels are not cuecast's
+    capture_start_ms: int = 0           # the programme time of the capture's first frame
     audio_settings: object = None       # encoder.mux.AudioSettings
     video_settings: object = None       # encoder.mux.VideoSettings (e.g. preset="veryfast")
     adapt: bool = True                  # longer K windows / less parity when the audio cannot carry K
@@ -102,6 +105,9 @@ class EncodeOptions:
         if "audio" not in self.carriers:
             raise InputError("--carriers: the audio carrier is always on (it carries the key layer); "
                              "give audio or audio,video")
+        if self.capture and "video" not in self.carriers:
+            raise InputError("--capture: the captured motion travels in the picture (the parameter layer); "
+                             "give --carriers band")
 
 
 # --- placement on a slotted carrier ------------------------------------------------------------
@@ -325,6 +331,9 @@ def judge(wins, arrivals: dict[int, int | None], lookahead_ms: int):
 #: stream settings the encoder tries, in order, when the audio carrier cannot deliver every K window
 #: (window ms, parity packets per 8): longer windows and less parity spend fewer bits on overhead
 ADAPT = ((3000, 2), (4000, 2), (4000, 1), (6000, 1))
+#: K windows tried last, when those overflow a packet: keys without phonemes (a capture's with no
+#: subtitles) are coded one by one, and 2 s of them can pass a packet's 255 bytes
+SHORTER_MS = (1000, 500)
 
 
 def fit_k_to_audio(score: Score, cfg: StreamConfig, slots: Sequence[Slot]):
@@ -332,9 +341,14 @@ def fit_k_to_audio(score: Score, cfg: StreamConfig, slots: Sequence[Slot]):
     with the fewest keys never on air, then the fewest in windows arriving after their first gesture):
     (cfg, K outs, placement, frames, undelivered spans)."""
     best = None
-    for w, m in ((cfg.window_ms, cfg.fec_m),) + tuple(a for a in ADAPT if a[0] > cfg.window_ms):
+    tries = ((cfg.window_ms, cfg.fec_m),) + tuple(a for a in ADAPT if a[0] > cfg.window_ms)
+    tries += tuple((w, cfg.fec_m) for w in SHORTER_MS if w < cfg.window_ms)
+    for w, m in tries:
         c = replace(cfg, window_ms=w, fec_m=m)
-        outs = protect(packet.T_K, k_packets(klayer.split_score(score, c.window_ms)), c)
+        try:
+            outs = protect(packet.T_K, k_packets(klayer.split_score(score, c.window_ms)), c)
+        except StreamError:
+            continue                     # windows this long overflow a packet (keys dense, their times unphased)
         frames, placed = place_slots(outs, slots)
         wins, arr = _k_windows(score, c), _arrivals(placed)
         bad, _ = judge(wins, arr, c.lookahead_ms)
@@ -348,17 +362,19 @@ def fit_k_to_audio(score: Score, cfg: StreamConfig, slots: Sequence[Slot]):
             best = (n_bad, c, outs, placed, frames, bad)
         if n_bad == (0, 0):
             break
+    if best is None:
+        raise StreamError("the key layer overflows a packet even in 0.5 s windows")
     return best[1:]
 
 
-def build_streams(score: Score | None, track: np.ndarray | None, cfg: StreamConfig, p_fps: int):
+def build_streams(score: Score | None, track: np.ndarray | None, cfg: StreamConfig, p_fps: int, pcfg=None):
     """(K outs or None without a score, P outs or None): data, parity and MAC packets in
-    transmission order."""
+    transmission order. ``pcfg``: the P layer's settings (default: windows of half a second)."""
     from codec.stream.player import PConfig
     k = protect(packet.T_K, k_packets(klayer.split_score(score, cfg.window_ms)), cfg) if score is not None else None
     p = None
     if track is not None:
-        p = protect(packet.T_P, p_packets(track, PConfig(fps=p_fps, window_frames=p_fps // 2 or 1)), cfg)
+        p = protect(packet.T_P, p_packets(track, pcfg or PConfig(fps=p_fps, window_frames=p_fps // 2 or 1)), cfg)
     return k, p
 
 
@@ -380,6 +396,96 @@ def _not_french(src: Path, tracks, n: int, kind: str, option: str) -> list[str]:
         return [f"{src}: {kind} track {n} is tagged {lang!r}, and {kind} track {french[0]} is French: "
                 f"give {option} {french[0]} if that is the one to cue"]
     return []
+
+
+def _subtitle_file(src: Path, subs, info, options: EncodeOptions, td: str, optional: bool):
+    """(path, name as the user knows it) of the subtitles: the file, the programme's track, or the captions
+    in its picture; (None, None) when there are none and they are ``optional`` (a capture gives the keys)."""
+    from encoder import mux
+    if subs is not None:
+        if not Path(subs).is_file():
+            raise InputError(f"{subs}: no such subtitle file; give an SRT, WebVTT, EBU STL, TTML, SCC or ASS file")
+        return Path(subs), str(subs)
+    if info.subtitles:
+        return (mux.extract_subtitles(src, Path(td) / "track.srt", options.subtitle_stream, info, options.teletext_page),
+                f"{src} (subtitle track {options.subtitle_stream})")
+    path = mux.extract_captions(src, Path(td) / "captions.ass", info)   # CEA-608, as US programmes carry them
+    if path is not None:
+        return path, f"{src} (CEA-608 captions in the picture)"
+    if optional:
+        return None, None
+    raise InputError(f"{src}: has no subtitle track and no closed captions in its picture; give the "
+                     f"subtitles with --subs FILE")
+
+
+def _subtitle_score(src: Path, subs, info, options: EncodeOptions, say, optional: bool = False):
+    """(score timed on the programme's sound, cues aligned on it, warnings, subtitles' name, their offset),
+    or a None score when there are no subtitles and they are ``optional``."""
+    from encoder import frontend, timing
+    warnings = _not_french(src, info.audio, options.audio_stream, "audio", "--audio-track")
+    with tempfile.TemporaryDirectory(prefix="cuecast-encode-") as td:
+        subs_path, subs_name = _subtitle_file(src, subs, info, options, td, optional)
+        if subs_path is None:
+            return None, 0, warnings + [f"{src}: no subtitles: the keys are the capture's alone"], None, 0
+        pics = [v for v in info.video if "attached_pic" not in v.disposition]
+        fps = float(pics[0].frame_rate) if pics and pics[0].frame_rate else None   # MicroDVD counts frames
+        analysis = frontend.analyze_subtitles(str(subs_path), options.lexicon,
+                                              encoding=options.subtitle_encoding, fps=fps)
+        # what was repaired or skipped in the subtitles, named as the user knows them
+        warnings = [w.replace(str(subs_path), subs_name) for w in analysis.warnings] + warnings
+        if subs is None and info.subtitles:
+            warnings += _not_french(src, info.subtitles, options.subtitle_stream, "subtitle", "--subtitle-track")
+        # the subtitles' clock (the file's start) onto the programme's (the audio's first sample)
+        sub_offset = timing.subtitle_offset_ms(info, options.audio_stream)
+        analysis = analysis.shifted(sub_offset)
+        audio16, sr16 = timing.load_audio(str(src), options.audio_stream)
+        n_cues = len(analysis.cues)
+        score, trep = timing.score_analysis(analysis, audio16, sr16, options.timing, options.vad,
+                                            progress=lambda k: say("timing cues", k, n_cues))
+        del audio16
+    if not score.keys:
+        raise InputError(f"{subs_name}: no French words to cue in these subtitles")
+    return score, trep.n_audio, warnings, subs_name, sub_offset
+
+
+#: the P layer of a captured interpreter: quality 37 (a 0.77 mm step) over 0.8 s windows, which keeps
+#: a capture fitted by the models within 1 mm at under 2 kbit/s (bench_capture; the synthesized cuer's
+#: smoother motion keeps the default, 44)
+CAPTURE_P_QUALITY = 37
+CAPTURE_P_WINDOW_MS = 800
+
+
+def _capture_score(options: EncodeOptions, score: Score | None, p_fps: int, dur_ms: int, warnings: list[str]):
+    """(the score with the capture's keys, the P track, its P settings, the capture's report)."""
+    from codec.cuer import models as cmodels
+    from codec.cuer import recognize
+    from codec.stream.player import PConfig
+    from encoder import capture
+    cap = capture.read_capture(options.capture, options.capture_names, options.capture_start_ms)
+    if cap.missing:
+        warnings.append(f"{options.capture}: {len(cap.missing)} of 113 markers never captured "
+                        f"({', '.join(cap.missing[:6])}{' ...' if len(cap.missing) > 6 else ''}); the models "
+                        f"fill them in from the others")
+    models = cmodels.load()
+    n_frames = max(1, -(-dur_ms * p_fps // 1000))
+    track, fit = capture.p_track(cap, models, p_fps, n_frames)
+    keys = capture.recognize_keys(cap, models, recognize.load())
+    report = {"file": str(options.capture), "rate_hz": cap.rate_hz, "frames": len(cap.markers),
+              "start_ms": cap.start_ms, "duration_ms": cap.duration_ms, "markers_missing": cap.missing,
+              "labels_unknown": cap.unknown, "p_quality": CAPTURE_P_QUALITY,
+              "fit": {"frames": fit.frames, "markers_used_share": round(fit.markers_used_share, 4),
+                      "rejected_as_mislabelled_share": round(fit.rejected_share, 4),
+                      "frames_outside_capture": fit.outside_capture},
+              "keys_recognized": sum(k.kind != "rest" for k in keys)}
+    if score is not None:
+        ag = capture.compare(score.keys, keys)
+        report["against_subtitles"] = ag.to_json()
+        score = replace(score, keys=capture.merged_keys(score.keys, keys))
+    else:
+        score = capture.score_of_keys(keys, dur_ms)
+    # (a window whose payload would not fit a packet is shortened by the P coder itself)
+    pcfg = PConfig(fps=p_fps, window_frames=max(1, CAPTURE_P_WINDOW_MS * p_fps // 1000), quality=CAPTURE_P_QUALITY)
+    return score, track, pcfg, report
 
 
 def _subtitle_language(src: Path, subs, info, options: EncodeOptions) -> str | None:
@@ -452,58 +558,29 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
 
     # subtitles and score
     t = time.monotonic()
-    with tempfile.TemporaryDirectory(prefix="cuecast-encode-") as td:
-        if subs is None and info.subtitles:
-            subs_path = mux.extract_subtitles(src, Path(td) / "track.srt", options.subtitle_stream, info,
-                                              options.teletext_page)
-            subs_name = f"{src} (subtitle track {options.subtitle_stream})"
-        elif subs is None:                       # CEA-608 captions in the picture, as US programmes carry them
-            subs_path = mux.extract_captions(src, Path(td) / "captions.ass", info)
-            if subs_path is None:
-                raise InputError(f"{src}: has no subtitle track and no closed captions in its picture; give the "
-                                 f"subtitles with --subs FILE")
-            subs_name = f"{src} (CEA-608 captions in the picture)"
-        else:
-            subs_path = Path(subs)
-            subs_name = str(subs)
-            if not subs_path.is_file():
-                raise InputError(f"{subs}: no such subtitle file; give an SRT or WebVTT file")
-        from encoder import frontend
-        pics = [v for v in info.video if "attached_pic" not in v.disposition]
-        fps = float(pics[0].frame_rate) if pics and pics[0].frame_rate else None   # MicroDVD counts frames
-        analysis = frontend.analyze_subtitles(str(subs_path), options.lexicon,
-                                              encoding=options.subtitle_encoding, fps=fps)
-        # what was repaired or skipped in the subtitles, named as the user knows them
-        warnings = [w.replace(str(subs_path), subs_name) for w in analysis.warnings]
-        warnings += _not_french(src, info.audio, options.audio_stream, "audio", "--audio-track")
-        if subs is None:
-            warnings += _not_french(src, info.subtitles, options.subtitle_stream, "subtitle", "--subtitle-track")
-        # the subtitles' clock (the file's start) onto the programme's (the audio's first sample)
-        sub_offset = timing.subtitle_offset_ms(info, options.audio_stream)
-        analysis = analysis.shifted(sub_offset)
-        audio16, sr16 = timing.load_audio(str(src), options.audio_stream)
-        n_cues = len(analysis.cues)
-        score, trep = timing.score_analysis(analysis, audio16, sr16, options.timing, options.vad,
-                                            progress=lambda k: say("timing cues", k, n_cues))
-        del audio16
-    if not score.keys:
-        raise InputError(f"{subs_name}: no French words to cue in these subtitles")
-    warnings += timing.past_the_end(score, dur_ms, subs_name)
-    score = replace(score, duration_ms=max(score.duration_ms, dur_ms))
+    score, n_aligned, warnings, subs_name, sub_offset = _subtitle_score(src, subs, info, options, say,
+                                                                        optional=bool(options.capture))
+    if score is not None:
+        warnings += timing.past_the_end(score, dur_ms, subs_name)
+        score = replace(score, duration_ms=max(score.duration_ms, dur_ms))
     times["score"] = time.monotonic() - t
 
     cfg = options.stream
-    # P track (video carrier)
-    track, p_fps = None, 25
+    # P track (video carrier): the synthesized cuer, or the captured interpreter (and then the keys from it)
+    track, p_fps, pcfg, capture_report = None, 25, None, None
     if use_video:
         t = time.monotonic()
         from codec.cuer import models as cmodels
-        from codec.synth import Synthesizer
         p_fps = p_rate_for(v_info.frame_rate.numerator, v_info.frame_rate.denominator) \
             if v_info.frame_rate else 25
-        track = Synthesizer(cmodels.load()).synthesize(score, fps=p_fps, end_ms=max(score.duration_ms, 1)).params
-        times["synthesize"] = time.monotonic() - t
-    _, p_outs = build_streams(None, track, cfg, p_fps)          # the K layer waits for the audio's capacity
+        if options.capture:
+            score, track, pcfg, capture_report = _capture_score(options, score, p_fps, dur_ms, warnings)
+            times["capture"] = time.monotonic() - t
+        else:
+            from codec.synth import Synthesizer
+            track = Synthesizer(cmodels.load()).synthesize(score, fps=p_fps, end_ms=max(score.duration_ms, 1)).params
+            times["synthesize"] = time.monotonic() - t
+    _, p_outs = build_streams(None, track, cfg, p_fps, pcfg)    # the K layer waits for the audio's capacity
 
     # audio capacity
     t = time.monotonic()
@@ -622,7 +699,7 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
                         "marked_channels": [c for c, g in zip(a_info.channel_names, cmix.gains) if g > 0]
                         if cmix is not None else list(a_info.channel_names)},
         "carriers": list(options.carriers), "timing": options.timing,
-        "cues": len(score.cues), "cues_aligned_on_audio": trep.n_audio, "subtitle_offset_ms": sub_offset,
+        "cues": len(score.cues), "cues_aligned_on_audio": n_aligned, "subtitle_offset_ms": sub_offset,
         "phonemes": len(score.phonemes), "keys": len(score.keys),
         "speech_keys": sum(k.kind != "rest" for k in score.keys),
         "k_windows": len(spans), "k_window_ms": cfg_k.window_ms, "k_fec": [cfg_k.fec_k, cfg_k.fec_m],
@@ -635,6 +712,7 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
         "windows_late_ms": [a for a, _ in late_spans],
         "mux": rep.to_json(),
         "warnings": warnings,
+        **({"capture": capture_report} if capture_report is not None else {}),
         "seconds": {k: round(v, 3) for k, v in times.items()},
         "x_realtime": round(total_s / times["total"], 2) if times["total"] > 0 else None,
     }

@@ -428,3 +428,45 @@ def run_reference(models, key, train_idx, test_idx, stride: int = 2, progress=No
     an = analyze(rec, corpus.corpus3(test_idx, key), models=models, stride=stride, progress=progress,
                  competition=competition)
     return rec, an
+
+
+#: the recognizer trained on the reference cuer, shipped beside the models (``cuecast models train``)
+RECOGNIZER_NAME = "recognizer.npz"
+
+
+def save(rec: Recognizer, path) -> None:
+    """The recognizer's Gaussians and head reference as an .npz (a few kB)."""
+    np.savez_compressed(path, shape_means=rec.shape.means, shape_covs=rec.shape.covs,
+                        placement_means=rec.placement.means, placement_covs=rec.placement.covs,
+                        head_ref=rec.head.ref, pooling=np.array(rec.pooling))
+
+
+def load(path=None) -> Recognizer:
+    """The shipped recognizer (or the one at ``path``)."""
+    import pathlib
+    from ..errors import ModelError
+    from .models import default_dir
+    p = pathlib.Path(path) if path is not None else default_dir() / RECOGNIZER_NAME
+    if not p.is_file():
+        raise ModelError(f"{p}: no trained recognizer; run `make models` (or `cuecast models train`)")
+    try:
+        z = np.load(p, allow_pickle=False)
+        return Recognizer(Gaussians(z["shape_means"], z["shape_covs"], range(N_SHAPES)),
+                          Gaussians(z["placement_means"], z["placement_covs"], range(N_PLACEMENTS)),
+                          HeadFrame(z["head_ref"]), float(z["pooling"]))
+    except (OSError, KeyError, ValueError) as e:
+        raise ModelError(f"{p}: unreadable recognizer ({e}); run `make models` again") from None
+
+
+def train_reference(models, key: bytes | None = None, n_train: int = 68, progress=None) -> Recognizer:
+    """The recognizer of the reference cuer: trained on the first ``n_train`` sentences of corpus 3
+    (the models' own training sentences; the analysis measures on the others)."""
+    from .. import rng as crng
+    from . import corpus
+
+    def recs():
+        for r in corpus.corpus3(range(n_train), key or crng.DEFAULT_KEY):
+            if progress:
+                progress(1)
+            yield r
+    return train(recs(), models)

@@ -52,10 +52,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--teletext-page", type=int, default=888, metavar="PAGE",
                    help="without --subs, for a DVB teletext track: the page the subtitles are on (default 888)")
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="the marked programme to write")
-    p.add_argument("--carriers", default="audio", metavar="LIST",
+    p.add_argument("--carriers", default=None, metavar="LIST",
                    help="audio (the key layer in the sound; the picture is copied) or band (also the "
                         "parameter layer and the key layer again in a band of dashes in the picture's top "
-                        "lines, visible: for contribution links; audio,video is the same) (default audio)")
+                        "lines, visible: for contribution links; audio,video is the same) (default audio; "
+                        "band with --capture)")
+    p.add_argument("--capture", metavar="FILE.c3d",
+                   help="a motion capture of the interpreter cueing the programme (C3D, any rate): the cuer's "
+                        "motion (fitted by the hand and face models, in the parameter layer) and the keys "
+                        "(recognized from it, checked against the subtitles' where there are any)")
+    p.add_argument("--capture-names", metavar="TSV",
+                   help="the capture's marker names <TAB> cuecast's (hand:index_tip, face:chin...), when its "
+                        "labels are neither cuecast's nor SUBJECT:<cuecast marker>")
+    p.add_argument("--capture-start-ms", type=int, default=0, metavar="MS",
+                   help="the programme time of the capture's first frame (default 0)")
     p.add_argument("--timing", choices=("gibert2005", "attina"), default="gibert2005",
                    help="phasing of hand and sound: Table II of Gibert et al. 2005 (default) or Attina")
     p.add_argument("--score", metavar="score.json", help="also write the gestural score that was sent (JSON)")
@@ -93,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
     from encoder.mux import VideoSettings
     from encoder.pipeline import EncodeOptions, encode, parse_carriers
 
-    carriers = parse_carriers(args.carriers)
+    carriers = parse_carriers(args.carriers or ("audio,band" if args.capture else "audio"))
     if args.video_preset is not None and args.video_preset not in X264_PRESETS:
         raise InputError(f"--video-preset {args.video_preset}: give one of {', '.join(X264_PRESETS)}")
     if not 100 <= args.teletext_page <= 899:
@@ -109,7 +119,8 @@ def run(args: argparse.Namespace) -> int:
         stream=StreamConfig(window_ms=args.window_ms, lookahead_ms=args.lookahead_ms, fec_m=args.fec_m,
                             mac_key=key if args.mac else None),
         adapt=not args.fixed_stream, audio_stream=args.audio_track, subtitle_stream=args.subtitle_track, vad=args.vad,
-        teletext_page=args.teletext_page,
+        teletext_page=args.teletext_page, capture=args.capture, capture_names=args.capture_names,
+        capture_start_ms=args.capture_start_ms,
         subtitle_encoding=args.encoding,
         video_settings=VideoSettings(preset=args.video_preset) if args.video_preset else None)
     opts.check()

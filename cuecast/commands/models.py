@@ -71,6 +71,17 @@ def _train(args) -> int:
             m = models.train_reference(key, args.sentences, progress=pr.update)
     m.save(out / models.MODEL_NAME)
     onnx_export.export(m, out / models.ONNX_NAME)
+    from codec.cuer import recognize               # the recognizer of `encode --capture`, on the same cuer
+    from codec.errors import ModelError
+    try:
+        if args.c3d:
+            rec = recognize.train(recs, m)         # needs the keys given (<name>.truth.npz beside each file)
+        else:
+            with Progress(68, "recognizer (corpus 3)") as pr:
+                rec = recognize.train_reference(m, key, progress=pr.update)
+        recognize.save(rec, out / recognize.RECOGNIZER_NAME)
+    except ModelError as e:
+        print(f"warning: no recognizer trained ({e}); `encode --capture` keeps the shipped one")
     res = {"models": str(out / models.MODEL_NAME), "onnx": str(out / models.ONNX_NAME), **m.meta,
            "hand_variance_explained": m.hand.variance_explained, "face_variance_explained": m.face.variance_explained}
     if args.json:
