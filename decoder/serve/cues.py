@@ -87,6 +87,10 @@ WRAP_MS = packet.TIME_MOD * packet.TICK_MS
 MARGIN_MS = 1000
 #: P windows kept (the encoder's are half a second: 32 s of them)
 KEEP_P_WINDOWS = 64
+#: a K window is stale when its end is this long before the moment it arrives (the clock's tolerance)
+STALE_TOL_MS = 40
+#: the audio-alone clock judges staleness once it has this many deadline bounds
+STALE_VOTES = 3
 
 
 @dataclass(frozen=True)
@@ -197,6 +201,7 @@ class CueTrack:
         self.audio_frames = 0
         self.rebase_events = 0
         self.rebased = False
+        self.stale = 0                           # K windows dropped: their time had passed
 
     # --- carriers ---------------------------------------------------------------------
     def audio_payload(self, local_ms: int, payload: bytes, start_ms: int | None = None) -> None:
@@ -263,6 +268,8 @@ class CueTrack:
         except StreamError:
             return
         self._k_ref = t if self._k_ref is None else max(self._k_ref, t)
+        if self._passed(w, local_ms):
+            return
         if not self.reasm.restored(packet.T_K, u):  # a restored packet came late, with its group's parity
             bound = w.t_ms - MIN_LEAD_MS - local_ms
             self._offset_audio = bound if self._offset_audio is None else min(self._offset_audio, bound)
@@ -280,6 +287,23 @@ class CueTrack:
         self._stale = True
         if not self.p_windows:                   # no P layer (yet): resynthesize now, in the feeding thread
             self._refresh()
+
+    def _passed(self, w: klayer.KWindow, local_ms: int) -> bool:
+        """A window whose time has passed when it arrives (the encoder may place a window late, in a
+        later slot): not shown, not a clock vote, counted. Judged on a clock already set: the video
+        clock, or the audio clock once it has STALE_VOTES bounds (the first windows make it)."""
+        with self._lock:
+            video = bool(self._offset_video)
+        if not video and len(self._votes) < STALE_VOTES:
+            return False
+        now = self.prog_ms(local_ms)
+        end = max([w.t_ms + self.window_ms] + [max(k.shape_offset_ms, k.placement_offset_ms) for k in w.keys]
+                  + [p.end_ms for p in w.phonemes])
+        if now is None or end > now - STALE_TOL_MS:
+            return False
+        self.stale += 1
+        log.info("K window at %d ms arrived at programme time %d ms, after its end: dropped", w.t_ms, now)
+        return True
 
     def _refresh(self) -> None:
         if self._stale:

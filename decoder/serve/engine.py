@@ -1,32 +1,39 @@
-"""The live loop: input sessions, extraction, the cuer drawn on time, outputs.
+"""The live loop: input sessions, the programme out on the input's clock, the cuer drawn when it can be.
 
-Threads (all stop on ``Engine.stop``):
+Threads (a fixed set for the daemon's life; all stop on ``Engine.stop``):
 
-    input reader ─► ByteQueue ─► [demux] PyAV on the MPEG-TS, one *session* per stretch of input
-        audio frames ─► [audio] AudioModem.detect_blocks (streaming) ─► CueTrack.audio_payload
-        video frames ─► luma ─► VideoModem.detect_frame ─► CueTrack.video_payload
-                     ─► "newest picture" for the drawer, and the picture to the output queue
-    [draw]   the newest picture's programme time ─► CueTrack.params_at ─► models ─► renderer
-             (draws as fast as it can, always the newest moment: it skips rather than lags)
-    [output] each picture goes out ``delay_ms`` after it was decoded with the freshest cuer
-             drawn for it (or the last one: a dropped overlay frame, counted); later than
-             ``max_latency_ms``: out at once, no cuer waited for (counted as late)
+    input reader ─► ByteQueue (each chunk with its arrival time) ─► [demux] PyAV on the MPEG-TS,
+        one *session* per stretch of input; demuxing only, which never falls behind:
+        audio packets ─► the output's audio lane (copied), and decoded ─► [audio] AudioModem ─► CueTrack
+        video packets ─► at each key frame the Ladder says whether the GOP is cued or passed through
+                      ─► passed through: the video lane (copied) ─┐
+                      ─► [video] decoded ─► VideoModem ─► CueTrack; a cued GOP's pictures ─► video lane
+    [draw]   the newest cued picture's programme time ─► CueTrack.cuer_at ─► models ─► renderer, for one
+             picture in ``Ladder.draw_every()`` (it skips rather than lags)
+    [output] each item written ``delay_ms`` after its datagram arrived (``lanes.Lanes``): sound and
+             passed-through pictures copied, cued pictures composited with the freshest cuer drawn
+             for them (or the last one: reused, counted) and encoded, into one MPEG-TS / HLS output
+    [watch]  states that come from the absence of things; the allocator's trim
 
-A session ends when the input stops for ``loss_ms`` (the reader's file reports end of
-file), when the demuxer gives up on the bytes, or on a reload; the next one starts when
-bytes come again, with a new CueTrack (a new clock, new reassembler). Inside a session a
-jump of the input's own time (a sender restarted, a channel changed) also starts a new
-*epoch*: a new CueTrack and audio detector, same demuxer.
+The order in which the daemon gives way when the CPU is short (``ladder``): reuse the last cuer
+picture, lower the cuer's frame rate, pass the programme through uncued; never delay or drop the
+programme itself. Latency is measured from the datagram's arrival to the output's write.
+
+A session ends when the input stops for ``loss_ms`` (the reader's file reports end of file), when
+the demuxer gives up on the bytes, or on a reload; the next one starts when bytes come again, with
+a new CueTrack (a new clock, new reassembler). Inside a session a jump of the input's own time (a
+sender restarted, a channel changed) also starts a new *epoch*: a new CueTrack and audio detector,
+same demuxer, the output's clock carrying on.
 """
 
 from __future__ import annotations
 
-import collections
 import logging
 import queue
 import threading
 import time
 from dataclasses import dataclass, field
+from fractions import Fraction
 
 import numpy as np
 
@@ -35,6 +42,10 @@ from codec.errors import CuecastError
 
 from . import config as C
 from .cues import CueTrack
+from .ladder import Ladder, LatencyWindow
+from .lanes import Lanes, Marker
+from .outputs import TICKS, ProgrammeWriter, VideoSpec, spec_of
+from .picture import PicturePath
 from .status import Metrics
 
 log = logging.getLogger("cuecast.serve")
@@ -42,21 +53,18 @@ log = logging.getLogger("cuecast.serve")
 #: a jump of the input's PTS backwards by more than this, or forwards by more than JUMP_FWD_MS: a new time base
 JUMP_BACK_MS = 500
 JUMP_FWD_MS = 3000
-#: fade of the overlay when cues stop (ms)
-FADE_MS = 300
 #: no K window in this long of marked-looking input: "no mark" (unmarked programme or another key)
 NO_MARK_MS = 6000
-#: what compositing, encoding and sending one picture may take (the drop decision leaves this much)
-WRITE_MARGIN_MS = 200
-#: items (pictures and audio frames) waiting for the output: about 2 s of 25 fps pictures and 48 kHz AAC
-#: frames, twice the latency budget (a picture older than that is dropped as late anyway); it bounds
-#: what a stalled output can hold (400 items was up to ~280 MB of 640x360 pictures).
-OUT_QUEUE_ITEMS = 150
-#: the video carrier's band is hidden while a mark was read in the picture this recently (s)
-BAND_HOLD_S = 2.0
 #: the free pages the C allocator holds are given back this often (``memory.trim``): a stall's
 #: pictures would otherwise stay resident for good (a step in the soak's memory at each worse stall)
 TRIM_EVERY_MS = 30000
+#: audio blocks waiting for the audio carrier's detector (about 4 s); more: dropped and counted
+AUDIO_QUEUE_BLOCKS = 200
+#: the input is gone but the output still writes what came before: "no input" waits this long at most (s)
+DRAIN_WAIT_S = 3.0
+#: no bytes for this long: the demuxer gives its last packets (a TS marks no picture's end), so the
+#: last picture before a pause goes out now; the session carries on if bytes come before loss_ms (ms)
+FLUSH_MS = 300
 
 
 @dataclass
@@ -69,47 +77,56 @@ class Epoch:
     samples: int = 0
     last_v: int | None = None
     last_a: int | None = None
-    out_base: int = 0                  # output ms of local ms 0
     sample_rate: int = 48000
+    l0: int = 0                        # input ticks (90 kHz) of output tick ``base``
+    base: int = 0
+    rebase_asked: bool = False         # the video carrier saw the programme's own time jump
+
+    def out(self, ticks: int) -> int:
+        """Output ticks of an input time (90 kHz ticks)."""
+        return self.base + ticks - self.l0
 
 
-class Engine:
+def ticks_of(ts: int | None, tb) -> int | None:
+    if ts is None:
+        return None
+    return ts if tb == Fraction(1, TICKS) else int(ts * tb * TICKS)
+
+
+class Engine(PicturePath):
     def __init__(self, cfg: C.ServeConfig, metrics: Metrics | None = None, events=None):
         self.cfg = cfg
         self.m = metrics or Metrics()
+        self.m.on_scrape = self._scrape
         self.stop = threading.Event()
         self.reload = threading.Event()
         self.key = rng.load_key(cfg.key_file or None)
         self.events = events
         self.epoch: Epoch | None = None
         self._epochs = 0
-        self.out_q: queue.Queue = queue.Queue(maxsize=OUT_QUEUE_ITEMS)
-        self._audio_q: queue.Queue = queue.Queue(maxsize=200)     # (epoch, block | None) to the audio thread
+        self._audio_q: queue.Queue = queue.Queue(maxsize=AUDIO_QUEUE_BLOCKS)   # (epoch, block | None)
         self._audio_thread: threading.Thread | None = None
-        self.newest = None                  # (epoch n, local ms, track) of the newest picture
-        self.drawn: collections.deque = collections.deque(maxlen=12)   # (epoch n, local ms, rgba | None)
-        self._draw_cv = threading.Condition()
         self.state = "starting"
         self.state_since = time.monotonic()
-        self.overlay_on = False
-        self.programme = None               # ProgrammeWriter (made at the first picture)
-        self.overlay = None
-        self.sizes = None
-        self.out_ms = 0                     # the output clock's newest time
-        self.last_latency_ms = 0
         self.session_info: dict = {}
-        self.renderer_name = None
         self.reader = None
         self.errors: list[str] = []
         self._lock = threading.Lock()
         self._models = None
         self._synth = None
         self.windows_total = 0
-        self.cuer_source = None             # where the last cuer drawn came from: "P", "K"
-        self._lat_max = 0.0
         self.reloads = 0                    # SIGHUPs that loaded a configuration
         self.clock_check_ms = None          # the audio-alone clock minus the video clock, last K window
-        self.band = (0, 0.0)                # (lines, monotonic s): the video carrier's band, when last seen
+        self.lanes = Lanes()
+        self.ladder = Ladder(cfg.max_latency_ms - cfg.delay_ms)
+        self.latency = LatencyWindow()
+        self.sizes = None                   # the writer's spec (None: the next session makes outputs anew)
+        self.out_max: int | None = None     # the largest output tick handed to the lanes
+        self.reorder = 0                    # the input's largest pts - dts (ticks)
+        self._reported_input: dict = {}
+        self._lost_at: float | None = None
+        self.latest_local = None            # (epoch n, local ms) of the newest picture demuxed
+        PicturePath.__init__(self)
 
     # --- state ---------------------------------------------------------------------------
     def _set_state(self, s: str, why: str = "") -> None:
@@ -130,26 +147,67 @@ class Engine:
         tr = e.track if e else None
         q = self.reader.q if self.reader else None
         age = time.monotonic() - q.last_data if q and q.last_data else None
+        degraded, reason = self.degraded()
+        lat = self.latency.quantiles()
         return {
             "healthy": self.state not in ("no input", "starting"),
             # models loaded, the renderer warm and the input open (a UDP datagram sent before the
             # socket is bound is lost: the programme's first key frame with it)
             "ready": self.renderer_name is not None and self._synth is not None and self.reader is not None,
             "state": self.state, "since_s": round(time.monotonic() - self.state_since, 1),
+            "degraded": degraded, "degraded_reason": reason,
+            "degradation": self.ladder.state().__dict__,
             "overlay": "shown" if self.overlay_on else "hidden",
             "input": {"url": self.cfg.input, "bytes": q.bytes_in if q else 0,
                       "last_data_s_ago": round(age, 2) if age is not None else None,
-                      "connects": self.reader.connects if self.reader else 0},
+                      "connects": self.reader.connects if self.reader else 0,
+                      "dropped": q.drops.__dict__ if q else None},
             "epoch": e.n if e else 0,
             "clock": tr.clock_source if tr else "none",
             "audio_clock_minus_video_ms": self.clock_check_ms,
             "windows_decoded": self.windows_total,
             "cuer_from": {"P": "P layer", "K": "resynthesized from K"}.get(self.cuer_source),
+            # arrival of the datagram -> output write, the last picture and the last 30 s
             "latency_ms": self.last_latency_ms,
+            "latency_recent_ms": {k: round(v * 1000) for k, v in lat.items()} if lat else None,
             "renderer": self.renderer_name,
             "reloads": self.reloads,
             "errors": self.errors[-5:],
         }
+
+    def degraded(self) -> tuple[bool, str | None]:
+        """The alarm: a lag over the budget (a picture later than ``max_latency_ms`` in the last 5 s),
+        or a step of the ladder taken (the cuer reused or slowed, the programme passed through)."""
+        budget = self.cfg.max_latency_ms / 1000
+        over = self.latency.over(budget)
+        if over is not None:
+            return True, (f"lag over the budget: a picture written {over:.2f} s after its datagram "
+                          f"arrived (budget {budget:.2f} s) in the last 5 s")
+        st = self.ladder.state()
+        if st.step is not None:
+            return True, st.reason
+        return False, None
+
+    def _scrape(self) -> None:
+        """Before /metrics is read: the input's counters and the recent latencies."""
+        q = self.reader.q if self.reader else None
+        if q is not None:
+            self.m.bytes_in.set(q.bytes_in)
+            d = q.drops
+            for key, counter in (("socket_datagrams", self.m.in_dropped_dgrams.labels("socket")),
+                                 ("queue_chunks", self.m.in_dropped_dgrams.labels("queue")),
+                                 ("queue_bytes", self.m.in_dropped_bytes.labels("queue")),
+                                 ("continuity_errors", self.m.in_cc_errors),
+                                 ("datagrams", self.m.in_datagrams)):
+                v = getattr(d, key)
+                was = self._reported_input.get((id(q), key), 0)
+                if v > was:
+                    counter.inc(v - was)
+                self._reported_input[(id(q), key)] = v
+        lat = self.latency.quantiles()
+        for k, name in (("p50", "0.5"), ("p95", "0.95"), ("max", "1")):
+            self.m.latency_recent.labels(name).set(lat[k] if lat else 0)
+        self.m.degradation.set(self.ladder.level())
 
     # --- main ----------------------------------------------------------------------------
     def _load(self) -> None:
@@ -159,11 +217,11 @@ class Engine:
         self._synth = Synthesizer(self._models)
 
     def run(self) -> None:
-        """Until ``stop``: sessions of input, with the drawer and the output threads beside."""
+        """Until ``stop``: sessions of input, with the video, drawer and output threads beside."""
         self._load()                          # before any input: the first session must not wait for it
-        threads = [threading.Thread(target=self._guard(self._draw_loop), name="draw", daemon=True),
-                   threading.Thread(target=self._guard(self._output_loop), name="output", daemon=True),
-                   threading.Thread(target=self._guard(self._watch_loop), name="watch", daemon=True)]
+        threads = [threading.Thread(target=self._guard(fn), name=name, daemon=True)
+                   for name, fn in (("draw", self._draw_loop), ("video", self._video_loop),
+                                    ("output", self._output_loop), ("watch", self._watch_loop))]
         for t in threads:
             t.start()
         while not self.stop.is_set() and self.renderer_name is None:      # the drawer warms up first
@@ -214,8 +272,27 @@ class Engine:
 
     # --- input sessions --------------------------------------------------------------------
     def _session(self) -> None:
+        """One stretch of input: demuxers one after the other while the input only pauses (shorter
+        than ``loss_ms``: each pause flushes the last picture out), the same epoch carrying on."""
+        f = self.reader.session(self.cfg.loss_ms, FLUSH_MS)
+        first = True
+        try:
+            while not self.stop.is_set() and not self.reload.is_set():
+                if not self._demuxer(f, first):
+                    break
+                first = False
+                if not f.quiet or not f.resume():
+                    break
+        finally:
+            self._end_epoch()
+            self._video_end(clear=True)           # then the cuer fades out of the overlay
+        if f.ended_by_loss:
+            self.m.restarts.labels("input lost").inc()
+            self._lost()
+
+    def _demuxer(self, f, first: bool) -> bool:
+        """Demux ``f`` until it ends; False when it was not a stream at all."""
         import av
-        f = self.reader.session(self.cfg.loss_ms)
         try:
             c = av.open(f, format="mpegts", options={"probesize": "65536", "analyzeduration": "500000"},
                         timeout=None)
@@ -224,55 +301,133 @@ class Engine:
             log.info("input not readable as MPEG-TS (%s); waiting for a stream", e)
             if not f.ended_by_loss:
                 self.reader.q.clear()
-            return
+            return False
         try:
             v = c.streams.video[0] if c.streams.video else None
             a = c.streams.audio[0] if c.streams.audio else None
             if v is None and a is None:
                 self.m.restarts.labels("no streams").inc()
-                return
-            self.session_info = {"video": bool(v), "audio": bool(a)}
-            for s in c.streams:
-                s.thread_type = "SLICE" if s.type == "video" else s.thread_type
-            self._new_epoch("session", a.sample_rate if a else 48000)
-            vmodem = None
-            streams = [s for s in (v, a) if s is not None]
-            for pkt in c.demux(*streams):
-                if self.stop.is_set() or self.reload.is_set():
-                    break
-                try:
-                    frames = pkt.decode()
-                except av.FFmpegError:
-                    continue                         # a damaged packet: the decoder resyncs on the next
-                for fr in frames:
-                    if fr.pts is None:
-                        continue
-                    local = int(fr.pts * fr.time_base * 1000)
-                    if pkt.stream.type == "video":
-                        vmodem = self._video(fr, local, v, vmodem)
-                    else:
-                        self._audio(fr, local)
+                return False
+            self._start_session(c, v, a, first)
+            self._demux(c, f, v, a)
+            return True
         except Exception as e:
-            if self.stop.is_set():
-                return
-            self.m.restarts.labels("demux error").inc()
-            log.info("input session ended: %s", e)
+            if not self.stop.is_set():
+                self.m.restarts.labels("demux error").inc()
+                log.info("input session ended: %s", e)
+            return False
         finally:
             try:
                 c.close()
             except Exception:
                 pass
-            self._end_epoch()
-            # after the session's last pictures (the decoder's flush included): the cuer fades out
-            self._put(("clear", time.monotonic(), None, 0, None, 0))
-        if f.ended_by_loss:
-            self.m.restarts.labels("input lost").inc()
-            self._lost()
+            self._video_end(clear=False)          # the pictures still in the decoder, out
 
-    def _new_epoch(self, why: str, sample_rate: int) -> None:
+    def _start_session(self, c, v, a, first: bool = True) -> None:
+        """A new session (or a new demuxer after a pause, ``first`` False): its writer (kept from the
+        last session when the streams are alike), the ladder for its video, its first epoch (after a
+        pause, the epoch carries on unless the streams changed)."""
+        self.session_info = {"video": bool(v), "audio": bool(a)}
+        spec = None
+        if v is not None:
+            cc = v.codec_context
+            rate = v.average_rate or v.guessed_rate or Fraction(25)
+            spec = VideoSpec(cc.name, cc.width, cc.height, Fraction(rate))
+        self.video_spec = spec
+        self.ladder.can_pass = spec is not None and spec.codec == "h264"
+        self.ladder.set_slack(self.cfg.max_latency_ms - self.cfg.delay_ms)
+        self.reorder = 0
+        want = spec_of(spec, a)
+        if self.sizes is None or self.sizes != want:
+            kind, where = C.parse_output(self.cfg.output)
+            w = ProgrammeWriter(kind, where, spec, a, self.cfg.video_bitrate) if kind != "none" else None
+            self.lanes.marker(Marker("writer", w))
+            self.sizes = want
+            first = True
+        if first or self.epoch is None:
+            starts = [ticks_of(s.start_time, s.time_base) for s in (v, a) if s is not None and s.start_time is not None]
+            self._new_epoch("session", a.sample_rate if a else 48000, l0=min(starts) if starts else None)
+        self._video_start(v)
+
+    def _demux(self, c, f, v, a) -> None:
+        import av
+        streams = [s for s in (v, a) if s is not None]
+        delay = self.cfg.delay_ms / 1000
+        for pkt in c.demux(*streams):
+            if self.stop.is_set() or self.reload.is_set():
+                break
+            pts = ticks_of(pkt.pts, pkt.time_base)
+            dts = ticks_of(pkt.dts, pkt.time_base)
+            if pts is None and dts is None:
+                continue                             # the demuxer's flush packet
+            arrival = f.arrival_of(pkt.pos)
+            if pkt.stream.type == "video":
+                self.m.frames_in.inc()
+                self._demux_video(pkt, pts if pts is not None else dts, dts, arrival, arrival + delay)
+            else:
+                try:
+                    frames = pkt.decode()
+                except av.FFmpegError:
+                    frames = []                      # a damaged packet: copied all the same
+                self._demux_audio(pkt, pts if pts is not None else dts, dts, arrival, arrival + delay, frames)
+
+    def _demux_audio(self, pkt, pts: int, dts, arrival: float, due: float, frames) -> None:
+        import av
+        e = self._check_jump(self.epoch, pts * 1000 // TICKS, "last_a", pts)
+        out = e.out(pts)
+        self.out_max = out if self.out_max is None else max(self.out_max, out)
+        q = av.Packet(bytes(pkt))
+        self.lanes.audio(("copy", q, out, e.out(dts) if dts is not None else out, arrival), due)
+        for fr in frames:
+            if fr.pts is not None:
+                self._audio(fr, ticks_of(fr.pts, fr.time_base) * 1000 // TICKS, e)
+
+    def _demux_video(self, pkt, pts: int, dts, arrival: float, due: float) -> None:
+        import av
+        e = self._check_jump(self.epoch, pts * 1000 // TICKS, "last_v", pts)
+        if e.rebase_asked:                          # the programme's own time jumped (a splice, a loop)
+            self._new_epoch("programme time base changed", e.sample_rate, keep_clock=e)
+            e = self.epoch
+        if dts is not None:
+            self.reorder = max(self.reorder, pts - dts)
+        out = e.out(pts)
+        self.out_max = out if self.out_max is None else max(self.out_max, out)
+        self.latest_local = (e.n, pts * 1000 // TICKS)
+        gop = self._gop_for(pkt, due)
+        copy = None
+        if gop is None and self.ladder.can_pass:    # passed through: the packet as it came
+            copy = av.Packet(bytes(pkt))
+            copy.is_keyframe = pkt.is_keyframe
+            self.lanes.video(("copy", copy, out, e.out(dts) if dts is not None else out, arrival,
+                              pts * 1000 // TICKS, self.reorder), due)
+        self._video_put(pkt, pts, arrival, e, gop)
+
+    def _gop_for(self, pkt, due: float):
+        """At a key frame, the Ladder's choice for the GOP it starts: a CuedGop, or None (passed through)."""
+        if pkt.is_keyframe:
+            mode = self.ladder.gop_mode()
+            self.gop = self.lanes.cued_gop(due) if mode == "cued" or not self.ladder.can_pass else None
+            self._take_ladder_changes()
+        return self.gop
+
+    def _take_ladder_changes(self) -> None:
+        for _, to in self.ladder.take_changes():
+            self.m.degradation_changes.labels(to).inc()
+            st = self.ladder.state()
+            log.warning("degradation: %s (%s)", to, st.reason or "back to cueing every picture",
+                        extra={"fields": {"event": "degradation", "step": to, "reason": st.reason}})
+            self._event({"event": "degradation", "step": to, "reason": st.reason})
+
+    def _new_epoch(self, why: str, sample_rate: int, l0: int | None = None, keep_clock: Epoch | None = None) -> None:
         self._end_epoch()
         self._epochs += 1
         e = Epoch(self._epochs, CueTrack(self.key, self._synth), sample_rate=sample_rate)
+        if keep_clock is not None:                  # the programme's time jumped, not the input's
+            e.l0, e.base, e.last_v, e.last_a = keep_clock.l0, keep_clock.base, keep_clock.last_v, keep_clock.last_a
+        else:
+            e.l0 = l0 if l0 is not None else 0
+            e.base = 0 if self.out_max is None else self.out_max + TICKS // 25   # the output clock carries on
+            e.pending_l0 = l0 is None               # set from the epoch's first packet
         self._audio_worker()
         e.audio_q = self._audio_q
         self.epoch = e
@@ -301,52 +456,19 @@ class Engine:
             self._audio_thread = threading.Thread(target=self._audio_worker_loop, name="audio", daemon=True)
             self._audio_thread.start()
 
-    def _check_jump(self, e: Epoch, local: int, attr: str) -> Epoch:
+    def _check_jump(self, e: Epoch, local: int, attr: str, ticks: int) -> Epoch:
+        if getattr(e, "pending_l0", False):
+            e.l0, e.pending_l0 = ticks, False
         last = getattr(e, attr)
         if last is not None and (local < last - JUMP_BACK_MS or local > last + JUMP_FWD_MS):
-            self._new_epoch("time base changed", e.sample_rate)
+            self._new_epoch("time base changed", e.sample_rate, l0=ticks)
             e = self.epoch
         setattr(e, attr, local)
         return e
 
-    def _video(self, fr, local: int, stream, vmodem):
-        from codec.videomark.modem import VideoModem
-        e = self._check_jump(self.epoch, local, "last_v")
-        rate = stream.average_rate or stream.guessed_rate or 25
-        num, den = rate.numerator, rate.denominator
-        if vmodem is None or vmodem.width != fr.width or vmodem.height != fr.height:
-            try:
-                vmodem = VideoModem(fr.width, fr.height, num, den, self.key)
-            except CuecastError:
-                vmodem = False
-        y = fr.to_ndarray(format="gray")
-        if vmodem:
-            p = vmodem.detect_frame(y[:vmodem.band_lines + 2])
-            if p is not None:
-                from codec.videomark.params import embed_lines
-                self.band = (embed_lines(fr.height), time.monotonic())
-                self.m.carrier_frames.labels("video").inc()
-                tr = e.track
-                with tr_lock(tr):
-                    tr.video_payload(local, p.counter, p.payload, (num, den))
-                self._windows(e)
-                if tr.rebased:                       # the programme's own time jumped (a splice, a loop)
-                    self._new_epoch("programme time base changed", e.sample_rate)
-                    e = self.epoch
-                    with tr_lock(e.track):
-                        e.track.video_payload(local, p.counter, p.payload, (num, den))
-        rgb = fr.to_ndarray(format="rgb24")
-        now = time.monotonic()
-        self.m.frames_in.inc()
-        with self._draw_cv:
-            self.newest = (e.n, local, e.track)
-            self._draw_cv.notify_all()
-        fps = max(1, round(num / den))
-        self._put(("v", now, e, local, rgb, fps))
-        return vmodem
-
-    def _audio(self, fr, local: int) -> None:
-        e = self._check_jump(self.epoch, local, "last_a")
+    def _audio(self, fr, local: int, e: Epoch) -> None:
+        """A decoded audio frame to the audio carrier's detector (never blocks the demuxer: a block
+        the detector has no room for is dropped and counted)."""
         x = fr.to_ndarray()
         if x.dtype != np.float32:
             x = x.astype(np.float32) / (32768.0 if x.dtype == np.int16 else 1.0)
@@ -359,11 +481,11 @@ class Engine:
             e.sample_rate = fr.sample_rate
         if e.audio_q is not None:
             try:
-                e.audio_q.put((e, x), timeout=0.5)
+                e.audio_q.put_nowait((e, x))
             except queue.Full:
-                pass
-        self._put(("a", time.monotonic(), e, local, fr, 0))
+                self.m.audio_blocks_dropped.inc()
 
+    # --- the audio carrier ------------------------------------------------------------------
     def _audio_worker_loop(self) -> None:
         """Items ``(epoch, block)`` from the demuxer, ``(epoch, None)`` at an epoch's end: each epoch's
         blocks through its own detector; a block of another epoch also ends the current one."""
@@ -463,188 +585,16 @@ class Engine:
             if d > 0:
                 self.m.damaged.labels(carrier).inc(d)
             seen[carrier] = s.damaged
+        d = tr.stale - seen.get("stale", 0)
+        if d > 0:
+            self.m.stale_windows.inc(d)
+        seen["stale"] = tr.stale
         for outcome, v in (("decoded", tr.p_windows_total), ("undecodable", tr.p_undecodable)):
             d = v - seen.get(("P", outcome), 0)
             if d > 0:
                 self.m.p_windows.labels(outcome).inc(d)
             seen[("P", outcome)] = v
         tr._reported = seen
-
-    def _put(self, item) -> None:
-        try:
-            self.out_q.put(item, timeout=0.2)
-        except queue.Full:                       # the output is stuck: drop the oldest, never block the input
-            try:
-                self.out_q.get_nowait()
-            except queue.Empty:
-                pass
-            self.m.late.inc()
-
-    # --- the cuer ---------------------------------------------------------------------------
-    def _renderer(self):
-        from decoder.render.renderer import make_renderer
-        size = self.cfg.overlay_size
-        r = make_renderer((size, size), aa=self.cfg.aa, backend=self.cfg.backend or None)
-        # the first drawing compiles the shaders (seconds on a CPU rasterizer): before any programme
-        from decoder.pipeline import cuer_track
-        from codec.score import Score
-        t = time.perf_counter()
-        r.render_markers(self._models.generate(cuer_track(Score(), 25, 1))[0])
-        log.info("renderer %s ready (first frame %.2f s)", type(r).__name__, time.perf_counter() - t)
-        self.renderer_name = type(r).__name__
-        return r
-
-    def _draw_loop(self) -> None:
-        from codec.cuer.fitting import single_thread
-        r = self._renderer()                    # made here: a GL context belongs to the thread that made it
-        done = None
-        while not self.stop.is_set():
-            with self._draw_cv:
-                while not self.stop.is_set() and (self.newest is None or self.newest[:2] == done):
-                    self._draw_cv.wait(0.2)
-                if self.stop.is_set():
-                    return
-                n, local, tr = self.newest
-            done = (n, local)
-            if self.last_latency_ms > self.cfg.delay_ms + 150:
-                # the output is running late: give it the CPU, skip this drawing (a dropped overlay frame)
-                self.stop.wait(0.04)
-                continue
-            prog = tr.prog_ms(local)
-            params, source = tr.cuer_at(prog) if prog is not None else (None, None)
-            if params is None:
-                self.drawn.append((n, local, None))
-                continue
-            t = time.perf_counter()
-            with single_thread():
-                mk = self._models.generate(params[None])[0]
-            img = r.render_markers(mk)
-            self.m.render_s.set(time.perf_counter() - t)
-            self.m.cuer_from.labels(source).inc()
-            self.cuer_source = source
-            self.drawn.append((n, local, img))
-
-    # --- output -----------------------------------------------------------------------------
-    def _output_loop(self) -> None:
-        from decoder import mux as dmux
-        shown = None          # (rgba, local ms drawn for, monotonic when it went off)
-        off_since = None
-        while not self.stop.is_set():
-            try:
-                item = self.out_q.get(timeout=0.2)
-            except queue.Empty:
-                continue
-            kind, arrived, e, local, payload, fps = item
-            cfg = self.cfg
-            if kind == "clear":                      # the input is gone: fade the cuer out of the overlay
-                if shown is not None and self.overlay is not None:
-                    n = max(1, FADE_MS * self.overlay.fps // 1000)
-                    for i in range(n):
-                        self.out_ms += 1000 // self.overlay.fps
-                        self.overlay.frame(_fade(shown, 1 - (i + 1) / n), self.out_ms)
-                    self.out_ms += 1000 // self.overlay.fps
-                    self.overlay.frame(None, self.out_ms)
-                shown, off_since = None, None
-                self._set_overlay(False)
-                continue
-            wait = arrived + cfg.delay_ms / 1000 - time.monotonic()
-            if wait > 0:
-                if self.stop.wait(wait):
-                    return
-            if not hasattr(e, "_l0"):               # the output clock carries on where it was
-                e._l0 = local
-                e.out_base = self.out_ms + 40 if self.out_ms else 0
-            out_ms = e.out_base + local - e._l0
-            self.out_ms = max(self.out_ms, out_ms)
-            if kind == "a":
-                if self.programme is not None:
-                    self.programme.audio(payload, out_ms)
-                continue
-            rgb = payload
-            # a picture this late (what writing it costs included) is dropped: the output never falls behind
-            late = time.monotonic() - arrived > (cfg.max_latency_ms - WRITE_MARGIN_MS) / 1000
-            img = None
-            if late:                                 # starved: drop the picture rather than fall behind
-                self.m.late.inc()
-                continue
-            else:
-                cand = [d for d in list(self.drawn) if d[0] == e.n and d[1] <= local + 5]
-                if cand:
-                    best = max(cand, key=lambda d: d[1])
-                    if best[2] is not None:
-                        img = best[2]
-                        if best[1] >= local - 1000 // max(1, fps) // 2:
-                            self.m.rendered.inc()
-                        else:
-                            self.m.dropped.inc()
-                        shown, off_since = img, None
-                    elif shown is not None:
-                        off_since = off_since or time.monotonic()
-                elif shown is not None and self.overlay_on:
-                    img = shown                      # nothing drawn for this moment yet: the last picture
-                    self.m.dropped.inc()
-            alpha = 1.0
-            if img is None and shown is not None and off_since is not None:
-                k = (time.monotonic() - off_since) * 1000 / FADE_MS
-                if k < 1:
-                    img, alpha = shown, 1 - k          # fade out cleanly
-                else:
-                    shown = None
-            self._set_overlay(img is not None)
-            self._write(rgb, img, alpha, out_ms, fps, dmux)
-            lat = time.monotonic() - arrived
-            self.last_latency_ms = int(lat * 1000)
-            self.m.latency.set(lat)
-            self.m.latency_h.observe(lat)
-            if lat > self._lat_max:
-                self._lat_max = lat
-                self.m.latency_max.set(lat)
-            self.m.frames_out.inc()
-
-    def _lost(self) -> None:
-        with self._lock:
-            self._set_state("no input", f"nothing received for {self.cfg.loss_ms} ms")
-
-    def _set_overlay(self, on: bool) -> None:
-        if on != self.overlay_on:
-            self.overlay_on = on
-            self._event({"event": "overlay", "shown": on})
-
-    def _write(self, rgb, img, alpha, out_ms, fps, dmux) -> None:
-        from .outputs import OverlayWriter, ProgrammeWriter
-        h, w = rgb.shape[:2]
-        cfg = self.cfg
-        sz = self.sizes                          # a reload (another thread) may set it to None
-        if sz != (w, h, fps, cfg.corner, cfg.size):
-            kind, where = C.parse_output(cfg.output)
-            if sz is None:                       # first picture, or a reload that restarts: outputs anew
-                self._close_outputs()
-            elif self.programme is not None and sz[:3] != (w, h, fps):
-                self.programme.close()
-                self.programme = None
-            if self.programme is None and kind != "none":
-                self.programme = ProgrammeWriter(kind, where, w, h, fps, cfg.video_bitrate)
-            okind, owhere = C.parse_sink(cfg.overlay, "overlay")
-            if self.overlay is None and okind != "none":
-                self.overlay = OverlayWriter(okind, owhere, cfg.overlay_size, fps)
-            self.place = dmux.placement(w, h, cfg.corner, cfg.size)
-            self.sizes = (w, h, fps, cfg.corner, cfg.size)
-        if self.overlay is not None:
-            self.overlay.frame(img if alpha >= 1 or img is None else _fade(img, alpha), out_ms)
-        if self.programme is not None:
-            lines, seen = self.band
-            if lines and time.monotonic() - seen < BAND_HOLD_S and lines < h:
-                rgb = rgb.copy() if not rgb.flags.writeable else rgb
-                rgb[:lines] = rgb[lines]             # the carrier's dashes are of no use to the viewer
-            if img is not None:
-                rgb = _composite(rgb, img, self.place, alpha)
-            self.programme.video(rgb, out_ms)
-
-    def _close_outputs(self) -> None:
-        for o in (self.programme, self.overlay):
-            if o is not None:
-                o.close()
-        self.programme = self.overlay = None
 
     # --- watch: states that come from the absence of things ------------------------------------
     def _watch_loop(self) -> None:
@@ -664,6 +614,7 @@ class Engine:
                 if self.state not in ("starting",) or (q and q.last_data):
                     self._lost()
                 continue
+            self._lost_at = None
             if e is None:
                 continue
             tr = e.track
@@ -674,7 +625,7 @@ class Engine:
                 elif self.state in ("no input", "starting", "cueing", "idle"):
                     self._set_state("waiting for cues", "new input")
                 continue
-            nl = self.newest
+            nl = self.latest_local
             prog = tr.prog_ms(nl[1]) if nl and nl[0] == e.n else None
             if prog is not None and tr.covered(prog):
                 self._set_state("cueing")
@@ -682,23 +633,16 @@ class Engine:
                 self._set_state("idle", "no cue window covers the programme now")
 
 
+    def _lost(self) -> None:
+        """The input is gone: "no input", once the output has written what came before (at most
+        DRAIN_WAIT_S later): the box says it has no input only when it has stopped outputting."""
+        with self._lock:
+            now = time.monotonic()
+            self._lost_at = self._lost_at or now
+            if self._output_busy() and now - self._lost_at < DRAIN_WAIT_S:
+                return                              # the watch asks again in 0.25 s
+            self._set_state("no input", f"nothing received for {self.cfg.loss_ms} ms")
+
+
 def tr_lock(tr: CueTrack):
     return tr.plock
-
-
-def _fade(img: np.ndarray, alpha: float) -> np.ndarray:
-    out = img.copy()
-    out[..., 3] = (out[..., 3].astype(np.float32) * alpha).astype(np.uint8)
-    return out
-
-
-def _composite(rgb: np.ndarray, rgba: np.ndarray, place, alpha: float = 1.0) -> np.ndarray:
-    from PIL import Image
-    if rgba.shape[0] != place.height or rgba.shape[1] != place.width:
-        rgba = np.asarray(Image.fromarray(rgba, "RGBA").resize((place.width, place.height), Image.BILINEAR))
-    out = rgb.copy() if not rgb.flags.writeable else rgb
-    region = out[place.y:place.y + place.height, place.x:place.x + place.width].astype(np.float32)
-    a = rgba[..., 3:4].astype(np.float32) * (alpha / 255.0)
-    region = region * (1 - a) + rgba[..., :3].astype(np.float32) * a
-    out[place.y:place.y + place.height, place.x:place.x + place.width] = region.astype(np.uint8)
-    return out

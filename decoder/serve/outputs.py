@@ -1,7 +1,8 @@
 """Where the daemon's pictures and events go.
 
-    ProgrammeWriter(kind, where, width, height, fps, bitrate)  the programme with the cuer composited:
-        MPEG-TS over UDP (datagrams of 7 TS packets) or an HLS folder (2 s segments, 6 in the list)
+    ProgrammeWriter(kind, where, VideoSpec | None, audio stream | None, bitrate)  the programme: MPEG-TS
+        over UDP (datagrams of 7 TS packets) or an HLS folder (2 s segments, 6 in the list); its sound
+        copied, its pictures encoded with the cuer composited (``picture``) or copied (``copy``: passthrough)
     OverlayWriter(kind, where, size, fps)    the cuer alone, RGBA (NUT, rawvideo rgba): a path/FIFO or UDP
     EventWriter(kind, where)                 JSON lines: a path (appended, flushed), UDP datagrams, stdout
 
@@ -17,6 +18,7 @@ import logging
 import socket
 import sys
 import threading
+from dataclasses import dataclass
 from fractions import Fraction
 
 import numpy as np
@@ -69,62 +71,105 @@ class UdpSink:
         self.sock.close()
 
 
+#: the output's clock: 90 kHz ticks (MPEG-TS's own)
+TICKS = 90000
+TB = Fraction(1, TICKS)
+
+
+@dataclass(frozen=True)
+class VideoSpec:
+    codec: str              #: the input's codec ("h264": passthrough possible)
+    width: int
+    height: int
+    rate: Fraction          #: frames per second
+
+
 class ProgrammeWriter:
-    def __init__(self, kind: str, where, width: int, height: int, fps: int = 25, bitrate: str = "1500k"):
+    """The programme out: its sound and, in passthrough, its pictures copied packet for packet;
+    cued pictures encoded (libx264) into the same video stream. Every timestamp is given on the
+    output clock in 90 kHz ticks; decoding timestamps are kept increasing per stream (an encoded
+    picture's is its presentation time less the input's reordering delay, ``reorder``, so that the
+    input's packets and ours follow each other in one stream)."""
+
+    def __init__(self, kind: str, where, video: VideoSpec | None, audio=None, bitrate: str = "1500k"):
         import av
-        self.kind, self.fps = kind, fps
+        self.kind = kind
         self.sink = None
+        opts = {"max_interleave_delta": "100000"}     # never hold a stream back for long (live)
         if kind == "udp":
             self.sink = UdpSink(*where)
-            self.c = av.open(self.sink, "w", format="mpegts")
+            self.c = av.open(self.sink, "w", format="mpegts", options=opts)
         elif kind == "hls":
             where.mkdir(parents=True, exist_ok=True)
             self.c = av.open(str(where / "index.m3u8"), "w", format="hls",
-                             options={"hls_time": "2", "hls_list_size": "6",
+                             options={**opts, "hls_time": "2", "hls_list_size": "6",
                                       "hls_flags": "delete_segments+independent_segments"})
         else:
             raise MediaError(f"unknown output kind {kind}")
-        self.v = self.c.add_stream("libx264", rate=fps)
-        self.v.width, self.v.height = width, height
-        self.v.pix_fmt = "yuv420p"
-        self.v.bit_rate = _bits(bitrate)
-        self.v.options = {"preset": "ultrafast", "tune": "zerolatency", "g": str(2 * fps), "threads": "1"}
-        self.v.codec_context.time_base = Fraction(1, fps)
-        self.a = self.c.add_stream("aac", rate=48000, layout="stereo")
-        self.a.bit_rate = 128000
-        self.a.codec_context.time_base = Fraction(1, 48000)
-        self.resampler = av.AudioResampler(format="fltp", layout="stereo", rate=48000)
-        self.v_pts = -1
-        self.a_pts = 0
-        self.frames = 0
-        self.lock = threading.Lock()
+        self.video, self.v, self.a = video, None, None
+        if video is not None:
+            self.v = self.c.add_stream("libx264", rate=video.rate)
+            self.v.width, self.v.height = video.width, video.height
+            self.v.pix_fmt = "yuv420p"
+            self.v.bit_rate = _bits(bitrate)
+            fps = max(1, round(video.rate))
+            self.v.options = {"preset": "ultrafast", "tune": "zerolatency", "g": str(2 * fps), "threads": "1",
+                              "forced-idr": "1"}
+            self.v.time_base = TB
+            self.v.codec_context.time_base = TB
+        if audio is not None:
+            self.a = self.c.add_stream_from_template(audio)   # the programme's own sound, copied
+            self.a.time_base = TB
+        self.spec = spec_of(video, audio)
+        self.reorder = 0                    # ticks: the input's largest pts - dts
+        self._dts = {"v": None, "a": None}
+        self.frames = 0                     # pictures written (copied or encoded)
+        self.copied = 0
+        self.encoded = 0
+        self.audio_packets = 0
         self.broken = ""
 
-    def video(self, rgb: np.ndarray, out_ms: int) -> None:
+    def copy(self, pkt, kind: str, pts: int, dts: int | None) -> None:
+        """An input packet (kind "v" or "a") at ``pts``/``dts`` ticks of the output clock."""
+        stream = self.v if kind == "v" else self.a
+        if stream is None:
+            return
+        pkt.stream = stream
+        pkt.time_base = TB
+        self._stamp(pkt, kind, pts, dts if dts is not None else pts)
+        self._mux([pkt])
+        if kind == "v":
+            self.frames += 1
+            self.copied += 1
+        else:
+            self.audio_packets += 1
+
+    def picture(self, rgb: np.ndarray, pts: int, key: bool = False) -> None:
+        """A picture to encode, shown at ``pts`` ticks; ``key``: an IDR (after passed-through pictures)."""
         import av
-        pts = max(self.v_pts + 1, out_ms * self.fps // 1000)
         f = av.VideoFrame.from_ndarray(rgb, format="rgb24")
         f.pts = pts
-        f.time_base = Fraction(1, self.fps)
-        self.v_pts = pts
-        self._mux(self.v.encode(f))
+        f.time_base = TB
+        if key:
+            f.pict_type = av.video.frame.PictureType.I
+        pkts = self.v.encode(f)
+        for q in pkts:
+            self._stamp(q, "v", q.pts, q.pts - self.reorder)
+        self._mux(pkts)
         self.frames += 1
+        self.encoded += 1
 
-    def audio(self, frame, out_ms: int) -> None:
-        """``frame``: a decoded av.AudioFrame (any format/rate/layout)."""
-        want = out_ms * 48000 // 1000
-        if want > self.a_pts + 48000 // 5:        # a gap in the input: jump the clock (no silence filler)
-            self.a_pts = want
-        frame.pts = None
-        for r in self.resampler.resample(frame):
-            r.pts = self.a_pts
-            r.time_base = Fraction(1, 48000)
-            self.a_pts += r.samples
-            self._mux(self.a.encode(r))
+    def _stamp(self, pkt, kind: str, pts: int, dts: int) -> None:
+        last = self._dts[kind]
+        if last is not None and dts <= last:
+            dts = last + 1
+        pkt.dts, pkt.pts = dts, max(pts, dts)
+        self._dts[kind] = dts
 
     @property
     def audio_ms(self) -> int:
-        return self.a_pts * 1000 // 48000
+        d = self._dts["a"]
+        return 0 if d is None else d * 1000 // TICKS
 
     def _mux(self, pkts) -> None:
         if self.broken:
@@ -137,13 +182,24 @@ class ProgrammeWriter:
 
     def close(self) -> None:
         try:
-            self._mux(self.v.encode(None))
-            self._mux(self.a.encode(None))
+            if self.v is not None and self.encoded:
+                for q in self.v.encode(None):
+                    self._stamp(q, "v", q.pts, q.pts - self.reorder)
+                    self._mux([q])
             self.c.close()
         except Exception as e:
             log.warning("output close: %s", e)
         if self.sink is not None:
             self.sink.close()
+
+
+def spec_of(video: VideoSpec | None, audio) -> tuple:
+    """What a writer is made for: a new session with the same spec keeps the writer (and the output)."""
+    a = None
+    if audio is not None:
+        cc = audio.codec_context
+        a = (cc.name, cc.sample_rate, getattr(cc.layout, "name", None), bytes(cc.extradata or b""))
+    return (video, a)
 
 
 class OverlayWriter:

@@ -33,24 +33,54 @@ class Metrics:
         self.damaged = Counter("cuecast_damaged_runs", "byte runs between packets that did not parse",
                                ["carrier"], registry=r)
         self.sync = Gauge("cuecast_sync", "1 in the state named by the label", ["state"], registry=r)
-        self.latency = Gauge("cuecast_latency_seconds", "added latency of the last frame written "
-                             "(decoded -> out)", registry=r)
-        self.latency_h = Histogram("cuecast_frame_latency_seconds", "added latency per frame written",
+        self.latency = Gauge("cuecast_latency_seconds", "latency of the last picture written (its datagram's "
+                             "arrival -> the output's write)", registry=r)
+        self.latency_recent = Gauge("cuecast_latency_recent_seconds", "latency (arrival -> write) of the "
+                                    "pictures written in the last 30 s: p50, p95 and max (quantile 1)",
+                                    ["quantile"], registry=r)
+        self.latency_h = Histogram("cuecast_frame_latency_seconds", "latency per picture written (arrival -> "
+                                   "write)",
                                    buckets=(.1, .2, .3, .325, .35, .375, .4, .45, .5, .6, .7, .8, .9, 1.0, 1.5,
-                                            2, 5), registry=r)
-        self.latency_max = Gauge("cuecast_frame_latency_max_seconds", "largest added latency of a frame written "
-                                 "since start", registry=r)
-        self.frames_in = Counter("cuecast_frames_in", "programme pictures decoded", registry=r)
-        self.frames_out = Counter("cuecast_frames_out", "programme pictures written", registry=r)
+                                            2, 3, 5), registry=r)
+        self.latency_max = Gauge("cuecast_frame_latency_max_seconds", "largest latency (arrival -> write) of a "
+                                 "picture written since start", registry=r)
+        self.frames_in = Counter("cuecast_frames_in", "programme pictures received (video packets demuxed)",
+                                 registry=r)
+        self.frames_out = Counter("cuecast_frames_out", "programme pictures written (cued or passed through)",
+                                  registry=r)
+        self.undecodable = Counter("cuecast_frames_undecodable", "pictures of a cued GOP the decoder refused "
+                                   "(damaged input)", registry=r)
+        self.degraded = Counter("cuecast_degraded_pictures", "programme pictures written degraded, by step: "
+                                "reuse (an older cuer picture), cuer_rate (the cuer drawn for 1 picture in 2-8), "
+                                "passthrough (passed through uncued)", ["step"], registry=r)
+        self.degradation = Gauge("cuecast_degradation_step", "the ladder now: 0 all cued, 1 cuer reused, "
+                                 "2 cuer rate lowered, 3 passthrough", registry=r)
+        self.degradation_changes = Counter("cuecast_degradation_changes", "steps taken on the ladder, by the "
+                                           "step taken (cuer_rate, passthrough, retry, full)", ["to"], registry=r)
+        self.carrier_skipped = Counter("cuecast_carrier_pictures_skipped", "passed-through pictures not read for "
+                                       "the video carrier (the box was behind)", registry=r)
+        self.audio_blocks_dropped = Counter("cuecast_carrier_audio_blocks_dropped", "decoded audio blocks the "
+                                            "audio carrier's detector had no room for", registry=r)
         self.rendered = Counter("cuecast_overlay_frames_rendered", "frames that got a freshly drawn cuer",
                                 registry=r)
         self.dropped = Counter("cuecast_overlay_frames_dropped", "frames that showed an older cuer picture "
                                "(the drawing could not keep up)", registry=r)
-        self.late = Counter("cuecast_frames_late", "programme pictures dropped: later than max_latency_ms "
-                            "(the output never falls behind)", registry=r)
+        self.late = Counter("cuecast_frames_late", "programme pictures dropped late: only for an input that "
+                            "cannot be passed through (not H.264)", registry=r)
         self.restarts = Counter("cuecast_restarts", "input sessions restarted, by reason", ["reason"], registry=r)
         self.bytes_in = Gauge("cuecast_input_bytes", "bytes received on the input", registry=r)
+        self.in_datagrams = Counter("cuecast_input_datagrams", "datagrams (or reads) received on the input",
+                                    registry=r)
+        self.in_dropped_bytes = Counter("cuecast_input_dropped_bytes", "input bytes dropped, by where (queue: "
+                                        "the demuxer did not keep up)", ["where"], registry=r)
+        self.in_dropped_dgrams = Counter("cuecast_input_dropped_datagrams", "input datagrams dropped, by where "
+                                         "(socket: the kernel, the receive buffer full; queue)", ["where"],
+                                         registry=r)
+        self.in_cc_errors = Counter("cuecast_input_continuity_errors", "TS packets whose continuity counter "
+                                    "skipped (packets lost before the daemon, or by it)", registry=r)
         self.windows = Counter("cuecast_key_windows", "K windows decoded", registry=r)
+        self.stale_windows = Counter("cuecast_key_windows_stale", "K windows dropped: their time had passed "
+                                     "when they arrived (sent late by the encoder)", registry=r)
         self.p_windows = Counter("cuecast_p_windows", "P windows received, by outcome (decoded, undecodable)",
                                  ["outcome"], registry=r)
         self.clock_check = Histogram("cuecast_audio_clock_error_seconds", "|audio-alone clock - video clock| at "
@@ -67,9 +97,17 @@ class Metrics:
                                "got back, measured before its last trim (glibc only)", registry=r)
         self.up = Gauge("cuecast_uptime_seconds", "seconds since start", registry=r)
         self.t0 = time.monotonic()
+        self.on_scrape = None               # the engine's: the input's counters, the recent latencies
+        for x in ("socket", "queue"):
+            self.in_dropped_dgrams.labels(x)
+        self.in_dropped_bytes.labels("queue")
+        for x in ("reuse", "cuer_rate", "passthrough"):
+            self.degraded.labels(x)
 
     def text(self) -> bytes:
         from prometheus_client import generate_latest
+        if self.on_scrape is not None:
+            self.on_scrape()
         self.up.set(time.monotonic() - self.t0)
         self.rss.set(rss_bytes())
         return generate_latest(self.registry)

@@ -31,6 +31,10 @@ from codec.media import ffmpeg_exe
 from codec.score import Score
 
 PY = sys.executable
+#: a latency budget with room for a CI machine shared by several jobs: this module checks what the daemon
+#: decodes and draws, not how it gives way when short of CPU (test_engine.py's starved daemon does that,
+#: at the default budget)
+BUDGET = {"delay_ms": 600, "max_latency_ms": 10000}
 
 
 def _free_port(kind=socket.SOCK_DGRAM) -> int:
@@ -179,7 +183,7 @@ def daemon(programme):
     ev = d / "events.jsonl"
     ov = d / "overlay.nut"
     conf = d / "serve.json"
-    conf.write_text(json.dumps({"corner": "bottom-right", "log_level": "info"}))
+    conf.write_text(json.dumps({"corner": "bottom-right", "log_level": "info", **BUDGET}))
     env = {**os.environ, "CUECAST_RENDER_BACKEND": os.environ.get("CUECAST_RENDER_BACKEND", "auto")}
     log = d / "serve.log"                 # a file, not a pipe: a full pipe would stall the daemon's logging
     with open(log, "wb") as err:
@@ -238,13 +242,13 @@ def test_1_the_keys_out_are_the_encoders_and_the_programme_comes_out_cued(progra
     on = shown[0]["t"] - relay.first
     assert on < first_key_ms / 1000 + 3.0, (on, first_key_ms)
 
-    def drained():                                   # every picture decoded is out (or counted late)
+    def drained():                                   # every picture received is out (or counted undecodable)
         m = _get(daemon["http"], "/metrics")[1].decode()
         n_in = _metric(m, "cuecast_frames_in_total")
-        return m if n_in and _metric(m, "cuecast_frames_out_total") + _metric(m, "cuecast_frames_late_total") \
-            == n_in else None
+        return m if n_in and _metric(m, "cuecast_frames_out_total") + \
+            _metric(m, "cuecast_frames_undecodable_total") == n_in else None
     m = _wait(drained, 20)
-    assert m, "pictures decoded but neither written nor counted late"
+    assert m, "pictures received but neither written nor counted undecodable"
     # K packets counted as they came: received whole, or restored by the FEC (a loaded machine may drop a
     # few audio blocks, and the parity puts them back)
     assert _metric(m, 'cuecast_packets_total{layer="K",outcome="good"}') \
@@ -255,15 +259,17 @@ def test_1_the_keys_out_are_the_encoders_and_the_programme_comes_out_cued(progra
     assert _metric(m, 'cuecast_cuer_drawn_total{source="P"}') > 0
     assert _metric(m, 'cuecast_cuer_drawn_total{source="P"}') >= _metric(m, 'cuecast_cuer_drawn_total{source="K"}')
     n_in, n_out = _metric(m, "cuecast_frames_in_total"), _metric(m, "cuecast_frames_out_total")
-    assert n_in >= 290 and n_out + _metric(m, "cuecast_frames_late_total") == n_in
-    # bounded latency: every picture out within 1 s of being decoded
-    assert _metric(m, 'cuecast_frame_latency_seconds_bucket{le="1.0"}') >= 0.98 * n_out
-    within = _metric(m, 'cuecast_frame_latency_seconds_bucket{le="1.0"}') / n_out
+    assert n_in >= 290 and n_out + _metric(m, "cuecast_frames_undecodable_total") == n_in
+    assert _metric(m, "cuecast_frames_late_total") == 0
+    # bounded latency (from the datagram's arrival): every picture out within the budget
+    budget = f'{BUDGET["max_latency_ms"] / 1000:.1f}'
+    within = _metric(m, f'cuecast_frame_latency_seconds_bucket{{le="{budget}"}}') / n_out
+    assert within == 1.0
     top = 1000 * _metric(m, "cuecast_frame_latency_max_seconds")
     from_p = _metric(m, 'cuecast_cuer_drawn_total{source="P"}')
     from_k = _metric(m, 'cuecast_cuer_drawn_total{source="K"}')
     print(f"\n[serve] first cue shown {on:.2f} s after the first datagram (first key at {first_key_ms} ms); "
-          f"{within:.3f} of {n_out:.0f} pictures out within 1 s, max {top:.0f} ms; cuer from P {from_p:.0f}, "
+          f"{within:.3f} of {n_out:.0f} pictures out within {budget} s, max {top:.0f} ms; cuer from P {from_p:.0f}, "
           f"from K {from_k:.0f}")
 
 

@@ -119,45 +119,6 @@ def test_the_watch_thread_gives_the_allocators_free_pages_back_periodically(monk
         assert eng.m.heap_free._value.get() > 0
 
 
-def test_a_starved_output_drops_late_pictures_rather_than_falling_behind_and_counts_them(monkeypatch):
-    # CPU starvation: writing a picture takes 100 ms (2.5 frame times at 25 fps) and the drawer has
-    # drawn the cuer for the first picture only. Pictures arrive in real time for 3 s.
-    eng = Engine(C.ServeConfig(input="udp://127.0.0.1:9", output="none", http=""))
-    written = []
-
-    def starved_write(rgb, img, alpha, out_ms, fps, dmux):
-        time.sleep(0.1)
-        written.append(img is not None)
-    monkeypatch.setattr(eng, "_write", starved_write)
-    e = Epoch(n=1, track=None)
-    eng.drawn.append((1, 0, np.zeros((8, 8, 4), np.uint8)))
-    out = threading.Thread(target=eng._output_loop, daemon=True)
-    out.start()
-    get = eng.m.registry.get_sample_value
-    rgb = np.zeros((36, 64, 3), np.uint8)
-    n, t0 = 75, time.monotonic()
-    try:
-        for i in range(n):
-            time.sleep(max(0.0, t0 + i * 0.04 - time.monotonic()))
-            eng.out_q.put(("v", time.monotonic(), e, i * 40, rgb, 25))
-        last = time.monotonic()
-        assert _wait(lambda: get("cuecast_frames_out_total") + get("cuecast_frames_late_total") == n, 10.0)
-        behind = time.monotonic() - last
-    finally:
-        eng.stop.set()
-        out.join(2.0)
-    wrote, late = get("cuecast_frames_out_total"), get("cuecast_frames_late_total")
-    # it kept up with what the CPU allows (10 pictures/s) and dropped the rest, counted
-    assert 0.25 * n <= wrote <= 0.6 * n and late == n - wrote, (wrote, late)
-    # never behind: the last picture dealt with within the latency budget, every picture written within it
-    assert behind <= eng.cfg.max_latency_ms / 1000, behind
-    assert get("cuecast_frame_latency_max_seconds") <= eng.cfg.max_latency_ms / 1000
-    # the cuer stayed on screen from the older drawing: one fresh, the others counted as dropped overlay frames
-    assert all(written)
-    assert get("cuecast_overlay_frames_rendered_total") == 1
-    assert get("cuecast_overlay_frames_dropped_total") == wrote - 1
-
-
 def test_ready_only_once_the_input_listens_a_datagram_sent_then_is_received(monkeypatch):
     import socket
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

@@ -1,0 +1,148 @@
+"""What waits to be written, in the order it must be written: the output's two lanes.
+
+The demuxer puts, in the order it reads them, the programme's sound (audio lane) and its pictures
+(video lane): a passed-through GOP as its packets, a cued GOP as a ``CuedGop`` the video worker fills
+with decoded pictures and closes when its last picture is in. Each item is due ``delay`` after its
+datagram arrived. The output thread takes the earliest due item that is ready: the sound never waits
+for a cued GOP still being decoded, and within the video lane the order is kept (a GOP's pictures,
+then the next GOP's). A ``Marker`` (a new writer for a new session) is in both lanes: the lane that
+reaches it first waits for the other.
+
+    lanes = Lanes()
+    lanes.audio(item, due) ; lanes.video(item, due) ; g = lanes.cued_gop(...) ; g.add(item, due) ; g.close()
+    lanes.marker(m)
+    lane, item = lanes.take(stop, timeout)     # blocks until an item is due (or timeout): ("a"|"v"|"m", item)
+"""
+
+from __future__ import annotations
+
+import collections
+import itertools
+import threading
+import time
+from dataclasses import dataclass, field
+
+
+@dataclass
+class Marker:
+    """Something both lanes must reach before it is done (a new writer for a new session)."""
+    what: str
+    payload: object = None
+    n: int = field(default_factory=itertools.count().__next__)
+
+
+class CuedGop:
+    """A GOP whose pictures the video worker decodes: filled with (due, item), then closed."""
+
+    def __init__(self, lanes: "Lanes", n: int):
+        self.lanes, self.n = lanes, n
+        self.items: collections.deque = collections.deque()
+        self.closed = False
+
+    def add(self, item, due: float) -> None:
+        with self.lanes.cv:
+            self.items.append((due, item))
+            self.lanes.cv.notify_all()
+
+    def close(self) -> None:
+        with self.lanes.cv:
+            self.closed = True
+            self.lanes.cv.notify_all()
+
+
+class Lanes:
+    def __init__(self, clock=time.monotonic):
+        self.clock = clock
+        self.cv = threading.Condition()
+        self._a: collections.deque = collections.deque()      # (due, item | Marker)
+        self._v: collections.deque = collections.deque()      # (due, item | Marker | CuedGop)
+        self._gops = itertools.count(1)
+
+    def audio(self, item, due: float) -> None:
+        with self.cv:
+            self._a.append((due, item))
+            self.cv.notify_all()
+
+    def video(self, item, due: float) -> None:
+        with self.cv:
+            self._v.append((due, item))
+            self.cv.notify_all()
+
+    def cued_gop(self, due: float) -> CuedGop:
+        with self.cv:
+            g = CuedGop(self, next(self._gops))
+            self._v.append((due, g))
+            self.cv.notify_all()
+            return g
+
+    def marker(self, m: Marker) -> None:
+        with self.cv:
+            self._a.append((0.0, m))
+            self._v.append((0.0, m))
+            self.cv.notify_all()
+
+    def pending(self) -> int:
+        """Items waiting (a cued GOP counts its pictures, and 1 while open)."""
+        with self.cv:
+            n = len(self._a)
+            for _, x in self._v:
+                n += len(x.items) + (0 if x.closed else 1) if isinstance(x, CuedGop) else 1
+            return n
+
+    def _video_head(self):
+        """(due, item) of the video lane's next ready item, "wait" (a cued GOP still decoding), or None."""
+        while self._v:
+            due, x = self._v[0]
+            if not isinstance(x, CuedGop):
+                return due, x
+            if x.items:
+                return x.items[0]
+            if not x.closed:
+                return "wait"
+            self._v.popleft()                  # a cued GOP all written
+        return None
+
+    def take(self, stop: threading.Event, timeout: float = 0.2):
+        """The next item once due: ("a", item), ("v", item) or ("m", Marker); None after ``timeout``."""
+        end = self.clock() + timeout
+        with self.cv:
+            while not stop.is_set():
+                a = self._a[0] if self._a else None
+                v = self._video_head()
+                if isinstance(a, tuple) and isinstance(a[1], Marker) and isinstance(v, tuple) \
+                        and v[1] is a[1]:
+                    self._a.popleft()
+                    self._v.popleft()
+                    return "m", a[1]
+                cands = []
+                if a is not None and not isinstance(a[1], Marker):
+                    cands.append((a[0], "a"))
+                if isinstance(v, tuple) and not isinstance(v[1], Marker):
+                    cands.append((v[0], "v"))
+                now = self.clock()
+                if cands:
+                    due, lane = min(cands)
+                    if due <= now:
+                        return lane, self._pop(lane)
+                    wake = min(due, end)
+                else:
+                    wake = end
+                if now >= end:
+                    return None
+                self.cv.wait(max(0.0, wake - now))
+        return None
+
+    def _pop(self, lane: str):
+        if lane == "a":
+            return self._a.popleft()[1]
+        due, x = self._v[0]
+        if isinstance(x, CuedGop):
+            return x.items.popleft()[1]
+        self._v.popleft()
+        return x
+
+    def clear(self) -> None:
+        with self.cv:
+            self._a.clear()
+            self._v.clear()
+            self.cv.notify_all()
