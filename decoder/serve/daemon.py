@@ -23,7 +23,7 @@ from .status import Metrics, StatusServer, setup_logging
 log = logging.getLogger("cuecast.serve")
 
 #: SIGTERM: the threads get this long before the process exits regardless
-STOP_GRACE_S = 1.5
+STOP_GRACE_S = 1.2
 #: glibc malloc arenas at most (default 8 per core): each thread may get an arena of its own, which
 #: glibc seldom gives back to the system; a daemon of a dozen threads running for days keeps few
 ARENA_MAX = 2

@@ -62,6 +62,8 @@ TRIM_EVERY_MS = 30000
 AUDIO_QUEUE_BLOCKS = 200
 #: the input is gone but the output still writes what came before: "no input" waits this long at most (s)
 DRAIN_WAIT_S = 3.0
+#: at a stop, the threads get this long in all to end (SIGTERM: the process exits within 2 s) (s)
+STOP_JOIN_S = 0.8
 #: no bytes for this long: the demuxer gives its last packets (a TS marks no picture's end), so the
 #: last picture before a pause goes out now; the session carries on if bytes come before loss_ms (ms)
 FLUSH_MS = 300
@@ -125,6 +127,9 @@ class Engine(PicturePath):
         self.reorder = 0                    # the input's largest pts - dts (ticks)
         self._reported_input: dict = {}
         self._lost_at: float | None = None
+        self._pending_writer: Marker | None = None  # a writer the first decoded picture will make
+        self._pending_audio = None
+        self.opened = 0.0                   # when the current demuxer was opened (after its probe)
         self.latest_local = None            # (epoch n, local ms) of the newest picture demuxed
         PicturePath.__init__(self)
 
@@ -180,13 +185,14 @@ class Engine(PicturePath):
         or a step of the ladder taken (the cuer reused or slowed, the programme passed through)."""
         budget = self.cfg.max_latency_ms / 1000
         over = self.latency.over(budget)
+        why = []
         if over is not None:
-            return True, (f"lag over the budget: a picture written {over:.2f} s after its datagram "
-                          f"arrived (budget {budget:.2f} s) in the last 5 s")
+            why.append(f"lag over the budget: a picture written {over:.2f} s after its datagram "
+                       f"arrived (budget {budget:.2f} s) in the last 5 s")
         st = self.ladder.state()
-        if st.step is not None:
-            return True, st.reason
-        return False, None
+        if st.step is not None and st.reason:
+            why.append(st.reason)
+        return bool(why), "; ".join(why) or None
 
     def _scrape(self) -> None:
         """Before /metrics is read: the input's counters and the recent latencies."""
@@ -243,11 +249,13 @@ class Engine(PicturePath):
                 self._close_reader()
         finally:
             self.stop.set()
-            with self._draw_cv:
-                self._draw_cv.notify_all()
+            for cv in (self._draw_cv, self._vcv, self.lanes.cv):    # every waiting thread wakes now
+                with cv:
+                    cv.notify_all()
             self._end_epoch()
+            deadline = time.monotonic() + STOP_JOIN_S
             for t in threads:
-                t.join(timeout=1.0)
+                t.join(timeout=max(0.05, deadline - time.monotonic()))
             self._close_outputs()
 
     def _guard(self, fn):
@@ -337,17 +345,33 @@ class Engine(PicturePath):
         self.ladder.can_pass = spec is not None and spec.codec == "h264"
         self.ladder.set_slack(self.cfg.max_latency_ms - self.cfg.delay_ms)
         self.reorder = 0
-        want = spec_of(spec, a)
-        if self.sizes is None or self.sizes != want:
-            kind, where = C.parse_output(self.cfg.output)
-            w = ProgrammeWriter(kind, where, spec, a, self.cfg.video_bitrate) if kind != "none" else None
-            self.lanes.marker(Marker("writer", w))
-            self.sizes = want
+        self.opened = time.monotonic()             # what arrived before: the probe's, not a lag
+        if spec is not None and not spec.width:     # joined between key frames: the size comes with the first
+            self._pending_writer = Marker("writer")  # picture decoded (the worker makes the writer then)
+            self._pending_audio = a
+            self.lanes.marker(self._pending_writer)
+        elif self._writer_for(spec, a):
             first = True
         if first or self.epoch is None:
             starts = [ticks_of(s.start_time, s.time_base) for s in (v, a) if s is not None and s.start_time is not None]
             self._new_epoch("session", a.sample_rate if a else 48000, l0=min(starts) if starts else None)
         self._video_start(v)
+
+    def _writer_for(self, spec, a, marker: Marker | None = None) -> bool:
+        """A new writer when the streams differ from the current writer's (or a reload asked for one),
+        handed to the output through a marker in both lanes; True when one was made."""
+        want = spec_of(spec, a)
+        new = self.sizes is None or self.sizes != want
+        if new:
+            kind, where = C.parse_output(self.cfg.output)
+            w = ProgrammeWriter(kind, where, spec, a, self.cfg.video_bitrate) if kind != "none" else None
+            self.sizes = want
+        if marker is not None:                   # the marker already in the lanes: its writer now
+            marker.payload = w if new else "keep"
+            marker.ready.set()
+        elif new:
+            self.lanes.marker(Marker("writer", w, ready_now=True))
+        return new
 
     def _demux(self, c, f, v, a) -> None:
         import av
@@ -405,7 +429,7 @@ class Engine(PicturePath):
     def _gop_for(self, pkt, due: float):
         """At a key frame, the Ladder's choice for the GOP it starts: a CuedGop, or None (passed through)."""
         if pkt.is_keyframe:
-            mode = self.ladder.gop_mode()
+            mode = self.ladder.gop_mode(self._caught_up())
             self.gop = self.lanes.cued_gop(due) if mode == "cued" or not self.ladder.can_pass else None
             self._take_ladder_changes()
         return self.gop
@@ -608,6 +632,9 @@ class Engine(PicturePath):
                     self.m.heap_free.set(held)
                     self.m.heap_used.set(used)
                 memory.trim()
+            late = self._backlog_late_ms()
+            if late is not None and late > 0:      # the worker behind on a cued GOP: the ladder sees it
+                self.ladder.late(late)
             e = self.epoch
             q = self.reader.q if self.reader else None
             if q is None or not q.last_data or time.monotonic() - q.last_data > self.cfg.loss_ms / 1000:

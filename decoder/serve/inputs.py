@@ -199,7 +199,8 @@ class Session:
         self.quiet = False
         self._waited = 0.0
         self.ended_by_loss = False
-        self.pos = 0
+        self.pos = 0                             # bytes read, in all
+        self.base = 0                            # where the current demuxer's position 0 is
         self._ends: list[int] = []               # stream position just after each chunk read
         self._times: list[float] = []            # ... and when that chunk arrived
         self.last_arrival = 0.0
@@ -237,6 +238,7 @@ class Session:
         left = self.loss_s - self._waited
         if left > 0 and self.q.wait_data(left):
             self.quiet = False
+            self.base = self.pos                 # a new demuxer counts its positions from here
             return True
         self.ended_by_loss = not self.stop.is_set()
         return False
@@ -246,7 +248,7 @@ class Session:
         than what is kept."""
         if pos is None or pos < 0 or not self._ends:
             return self.last_arrival or time.monotonic()
-        i = bisect.bisect_right(self._ends, pos)
+        i = bisect.bisect_right(self._ends, pos + self.base)
         return self._times[i] if i < len(self._times) else self.last_arrival
 
     def readable(self) -> bool:
@@ -256,7 +258,7 @@ class Session:
         return False
 
     def tell(self) -> int:
-        return self.pos
+        return self.pos - self.base
 
 
 class Reader(threading.Thread):

@@ -29,14 +29,14 @@ from dataclasses import dataclass
 #: sustained lateness of the cued path (ms past the pictures' due times), as a share of the slack the
 #: budget leaves after the delay (max_latency_ms - delay_ms, 700 ms by default), that lowers the cuer's
 #: rate (140 ms by default) ...
-STEP_SHARE = 0.2
-#: ... and that passes the programme through from the next key frame (315 ms by default): the lag
-#: still grows until that key frame, by the GOP's length times the deficit
-PASS_SHARE = 0.45
+STEP_SHARE = 0.12
+#: ... and that passes the programme through from the next key frame (210 ms by default): the lag
+#: still grows until that key frame, by the GOP's length times the deficit, so the decision is early
+PASS_SHARE = 0.3
 #: the cuer's rate is never lowered below one picture in this many
 MAX_INTERVAL = 8
 #: a step is held at least this long before the next one down (s)
-HOLD_S = 1.0
+HOLD_S = 0.3
 #: lateness under this for RELAX_S seconds raises the cuer's rate again
 RELAX_MS = 20
 RELAX_S = 5.0
@@ -93,7 +93,9 @@ class Ladder:
         now = self.clock()
         with self._lock:
             self._late.append((now, ms))
-            while self._late and self._late[0][0] < now - LATE_WINDOW_S:
+            # the window, or the last few when pictures come seldom (a box so starved that fewer than
+            # LATE_MIN_SEEN are seen in the window must still be judged)
+            while len(self._late) > LATE_MIN_SEEN and self._late[0][0] < now - LATE_WINDOW_S:
                 self._late.popleft()
             if ms > RELAX_MS:
                 self._calm_since = now
@@ -102,6 +104,9 @@ class Ladder:
             worst = min(m for _, m in self._late)          # sustained: every picture that late
             if worst > self.pass_ms or (worst > self.step_ms and self.interval >= MAX_INTERVAL
                                         and now - self.changed >= HOLD_S):
+                if self.interval < MAX_INTERVAL:      # the stated order: the cuer's rate first, at once
+                    self.interval = MAX_INTERVAL
+                    self.changes.append((now, "cuer_rate"))
                 self._to_pass(now, f"the cued path is {worst:.0f} ms late")
             elif worst > self.step_ms and now - self.changed >= HOLD_S:
                 self.interval *= 2
@@ -138,8 +143,9 @@ class Ladder:
         self.last_reuse = self.clock()
 
     # --- decisions ---------------------------------------------------------------------------
-    def gop_mode(self) -> str:
-        """At each key frame of the input: "cued" or "pass" for the GOP it starts."""
+    def gop_mode(self, caught_up: bool = True) -> str:
+        """At each key frame of the input: "cued" or "pass" for the GOP it starts. ``caught_up``: the
+        video worker is not behind the input (a retry waits for it)."""
         now = self.clock()
         with self._lock:
             if self.pending_pass:
@@ -147,7 +153,7 @@ class Ladder:
                 self.retry_at = now + self.backoff
                 self.changed = now
                 self.changes.append((now, "passthrough"))
-            elif self.passthrough and now >= self.retry_at:
+            elif self.passthrough and now >= self.retry_at and caught_up:
                 self.passthrough = False
                 self.cued_since = self.changed = self._calm_since = now
                 self._late.clear()
@@ -156,6 +162,11 @@ class Ladder:
                 self.reason = f"trying to cue again after {self.backoff:.0f} s of passthrough"
                 self.changes.append((now, "retry"))
             return "pass" if self.passthrough else "cued"
+
+    @property
+    def giving_up(self) -> bool:
+        """Passthrough decided or in force: the cued pictures still to come need no cuer (nor carrier)."""
+        return self.passthrough or self.pending_pass
 
     def draw_every(self) -> int:
         """The drawer draws the cuer for one picture in this many (0: not at all)."""

@@ -25,10 +25,17 @@ from dataclasses import dataclass, field
 
 @dataclass
 class Marker:
-    """Something both lanes must reach before it is done (a new writer for a new session)."""
+    """Something both lanes must reach before it is done (a new writer for a new session). ``ready``
+    is set once its payload is known (a writer waiting for the first picture's size)."""
     what: str
     payload: object = None
+    ready_now: bool = False
     n: int = field(default_factory=itertools.count().__next__)
+    ready: threading.Event = field(default_factory=threading.Event)
+
+    def __post_init__(self):
+        if self.ready_now:
+            self.ready.set()
 
 
 class CuedGop:

@@ -98,7 +98,11 @@ class ProgrammeWriter:
         opts = {"max_interleave_delta": "100000"}     # never hold a stream back for long (live)
         if kind == "udp":
             self.sink = UdpSink(*where)
-            self.c = av.open(self.sink, "w", format="mpegts", options=opts)
+            # a small I/O buffer, flushed after each packet, and the sink's part datagram sent after each
+            # write: a picture's last bytes would otherwise wait for the next picture's (32 KB: ~0.5 s
+            # of a 500 kbit/s programme, the whole tail at the input's end)
+            self.c = av.open(self.sink, "w", format="mpegts", options={**opts, "flush_packets": "1"},
+                             buffer_size=TS_DATAGRAM)
         elif kind == "hls":
             where.mkdir(parents=True, exist_ok=True)
             self.c = av.open(str(where / "index.m3u8"), "w", format="hls",
@@ -176,6 +180,8 @@ class ProgrammeWriter:
             return
         try:
             self.c.mux(pkts)
+            if self.sink is not None:
+                self.sink.flush()
         except Exception as e:                      # a full disk, a removed folder: that output stops
             self.broken = str(e)
             log.error("output %s stopped: %s", self.kind, e)

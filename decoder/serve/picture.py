@@ -36,8 +36,9 @@ FADE_MS = 300
 WRITE_MARGIN_MS = 200
 #: the video carrier's band is hidden while a mark was read in the picture this recently (s)
 BAND_HOLD_S = 2.0
-#: a passed-through picture later than this is not decoded for the carrier (up to the next key frame)
-CARRIER_LAG_S = 0.5
+#: a passed-through picture later than this is not decoded for the carrier (up to the next key frame);
+#: cueing is tried again only when the worker is less behind than this
+CARRIER_LAG_S = 0.2
 #: video packets waiting for the worker at most (about 80 s at 25 fps): past that, passed-through
 #: packets waiting only for the carrier are forgotten (a cued GOP's never are)
 VIDEO_BACKLOG = 2000
@@ -66,6 +67,7 @@ class PicturePath:
         self._last_v = None                 # what the last picture written was: "copy", "pic" or None
         self._shown = None                  # (rgba, off_since): the cuer on screen
         self._busy = 0                      # items the video worker holds
+        self._worker = None
 
     # --- demuxer side --------------------------------------------------------------------------
     def _video_start(self, v) -> None:
@@ -99,6 +101,23 @@ class PicturePath:
             self._busy = 1
             return self._vwork.popleft()
 
+    def _backlog_late_ms(self) -> float | None:
+        """How late (ms past its due time) the oldest picture of a cued GOP waiting for the worker is:
+        the watch tells the ladder, so that a worker stuck on one picture is still seen behind."""
+        with self._vcv:
+            head = next((x for x in self._vwork if x[0] == "pkt" and x[5] is not None), None)
+        if head is None:
+            return None
+        return (time.monotonic() - head[3]) * 1000 - self.cfg.delay_ms
+
+    def _caught_up(self) -> bool:
+        """Is the video worker within CARRIER_LAG_S of the input (so that cueing may be tried again)?"""
+        w = self._worker
+        with self._vcv:
+            waiting = self._vwork[0][3] if self._vwork and self._vwork[0][0] == "pkt" else None
+        behind = time.monotonic() - waiting if waiting is not None else (w.lag if w and self._busy else 0.0)
+        return behind < CARRIER_LAG_S
+
     def _output_busy(self) -> bool:
         """Is anything of the input still to be written (decoded, or waiting in the lanes)?"""
         with self._vcv:
@@ -107,7 +126,7 @@ class PicturePath:
 
     # --- the video worker ------------------------------------------------------------------------
     def _video_loop(self) -> None:
-        w = _Worker(self)
+        w = self._worker = _Worker(self)
         while not self.stop.is_set():
             item = self._vget(0.2)
             if item is None:
@@ -198,7 +217,11 @@ class PicturePath:
                 continue
             lane, item = got
             if lane == "m":
-                self._switch_writer(item.payload)
+                while not item.ready.wait(0.2):      # the first picture's size still to come
+                    if self.stop.is_set():
+                        return
+                if item.payload != "keep":
+                    self._switch_writer(item.payload)
             elif lane == "a":
                 if self.programme is not None:
                     _, pkt, pts, dts, _arrival = item
@@ -231,7 +254,8 @@ class PicturePath:
     def _write_picture(self, item) -> None:
         _, rgb, pts, local, arrival, e, fps, reorder = item
         now = time.monotonic()
-        self.ladder.late((now - arrival) * 1000 - self.cfg.delay_ms)
+        if arrival >= self.opened:
+            self.ladder.late((now - arrival) * 1000 - self.cfg.delay_ms)
         if not self.ladder.can_pass and now - arrival > (self.cfg.max_latency_ms - WRITE_MARGIN_MS) / 1000:
             self.m.late.inc()                     # no passthrough for this input: late pictures dropped
             return
@@ -350,6 +374,7 @@ class _Worker:
         self.open: list = []                # cued GOPs not yet closed, oldest first
         self.skipping = False
         self.vmodem = None
+        self.lag = 0.0                      # how far behind its packets' arrival the worker is (s)
 
     def take(self, item) -> None:
         kind = item[0]
@@ -369,6 +394,7 @@ class _Worker:
                 self.eng.lanes.video(("clear",), time.monotonic())
             return
         _, pkt, pts, arrival, e, gop = item
+        self.lag = time.monotonic() - arrival
         if self.dec is None:
             if gop is not None:
                 gop.close()
@@ -431,10 +457,20 @@ class _Worker:
         if m is None:
             return
         pts, arrival, e, gop = m
+        if eng._pending_writer is not None:      # the session's size, known now: its writer
+            from dataclasses import replace
+            eng.video_spec = replace(eng.video_spec, width=fr.width, height=fr.height)
+            eng._writer_for(eng.video_spec, eng._pending_audio, eng._pending_writer)
+            eng._pending_writer = None
         while gop is not None and self.open and self.open[0] is not gop:
             self.open.pop(0).close()              # a later GOP's picture: the earlier GOP is complete
         local = pts * 1000 // TICKS
-        self.vmodem = eng._carrier(fr, local, e, self.vmodem)
+        self.lag = time.monotonic() - arrival
+        due = arrival + eng.cfg.delay_ms / 1000
+        if gop is not None and eng.ladder.giving_up and time.monotonic() > due:
+            eng.m.carrier_skipped.inc()           # passthrough decided: the late GOP's pictures, quickly
+        else:
+            self.vmodem = eng._carrier(fr, local, e, self.vmodem)
         if gop is None:
             return
         rgb = fr.to_ndarray(format="rgb24")
@@ -442,10 +478,10 @@ class _Worker:
         with eng._draw_cv:
             eng.newest = (e.n, local, e.track, eng._pictures)
             eng._draw_cv.notify_all()
-        due = arrival + eng.cfg.delay_ms / 1000
         fps = max(1, round(eng.video_spec.rate)) if eng.video_spec else 25
         gop.add(("pic", rgb, e.out(pts), local, arrival, e, fps, eng.reorder), due)
-        eng.ladder.late((time.monotonic() - due) * 1000)
+        if arrival >= eng.opened:                 # the probe's backlog is the demuxer's start, not a lag
+            eng.ladder.late((time.monotonic() - due) * 1000)
 
 
 def _fade(img: np.ndarray, alpha: float) -> np.ndarray:

@@ -45,10 +45,15 @@ SUMMARY_MD = "batch-summary.md"
 
 
 def local_cluster(workers: int = 2, threads_per_worker: int = 1, memory_limit: str | int = "auto"):
-    """Worker processes on this machine, listening on 127.0.0.1 only, no dashboard."""
+    """Worker processes on this machine, everything listening on 127.0.0.1 only (scheduler, nannies,
+    workers, and the scheduler's HTTP server), on ports the system picks, no dashboard.
+
+    The scheduler starts its HTTP server (health, metrics) even without the dashboard, on
+    127.0.0.1:8787 when given no address: a second batch on the machine would collide there."""
     from distributed import LocalCluster
     return LocalCluster(n_workers=workers, threads_per_worker=threads_per_worker, processes=True,
-                        host="127.0.0.1", scheduler_port=0, dashboard_address=None,
+                        host="127.0.0.1", scheduler_port=0, dashboard_address="127.0.0.1:0",
+                        worker_dashboard_address=None, scheduler_kwargs={"dashboard": False},
                         memory_limit=memory_limit, silence_logs=logging.ERROR)
 
 

@@ -8,7 +8,8 @@ input:  a ``ReviewSession``, the programme's decoded audio (or None), and two
 output: ``ReviewServer(...).serve_forever()``.
 
 Routes (GET unless said):
-  /                          the page (static/index.html); /static/NAME its CSS and JS
+  /                          the page (static/index.html); /static/NAME its CSS, JS and icon
+  /favicon.ico               the icon (static/favicon.svg), for browsers that ask there
   /api/cues                  cues: text, words with phonemes and flags, keys, timing
   /api/score                 the gestural score (codec.score JSON)
   /api/peaks?n=N             the waveform: N min/max buckets
@@ -54,7 +55,7 @@ PREVIEW_FPS = 12
 PREVIEW_CACHE = 12
 #: the largest request body taken (the editor's JSON)
 MAX_BODY = 4096
-STATIC_FILES = ("index.html", "review.css", "review.js")
+STATIC_FILES = ("index.html", "review.css", "review.js", "favicon.svg")
 
 log = logging.getLogger(__name__)
 
@@ -132,6 +133,7 @@ class ReviewServer(ThreadingHTTPServer):
         self.drawing = Drawing(render_key, render_preview)
         self._wav: bytes | None = None
         self._wav_lock = threading.Lock()
+        self.refused: list[tuple[str, str, int]] = []     # (method, path, status) of every error answered
         super().__init__((HOST, int(port)), Handler)
 
     @property
@@ -215,6 +217,7 @@ class Handler(BaseHTTPRequestHandler):
         self._send(status, json.dumps(obj, ensure_ascii=False).encode("utf-8"), "application/json; charset=utf-8")
 
     def _error(self, status: HTTPStatus, message: str) -> None:
+        self.server.refused.append((self.command, self.path, int(status)))
         self._json({"error": message, "status": int(status)}, int(status))
 
     def _check_host(self) -> None:
@@ -264,6 +267,8 @@ class Handler(BaseHTTPRequestHandler):
         s = self.server.session
         if path in ("/", "/index.html"):
             return self._static("index.html")
+        if path == "/favicon.ico":
+            return self._static("favicon.svg")
         if path.startswith("/static/"):
             return self._static(path[len("/static/"):])
         if path == "/api/cues":
@@ -309,8 +314,10 @@ class Handler(BaseHTTPRequestHandler):
         if name not in STATIC_FILES:
             raise HTTPError(HTTPStatus.NOT_FOUND, f"{name}: no such asset")
         body = resources.files(__package__).joinpath("static", name).read_bytes()
-        ctype = {"html": "text/html", "css": "text/css", "js": "text/javascript"}[name.rsplit(".", 1)[1]]
-        self._send(200, body, ctype + "; charset=utf-8")
+        ctype = {"html": "text/html", "css": "text/css", "js": "text/javascript",
+                 "svg": "image/svg+xml"}[name.rsplit(".", 1)[1]]
+        self._send(200, body, ctype + "; charset=utf-8", {"Cache-Control": "max-age=86400"} if name.endswith(".svg")
+                   else None)
 
     def _range(self, n: int) -> tuple[int, int] | None:
         """The byte range asked for (first, last), None for the whole; HTTPError 416 if unsatisfiable."""
@@ -412,7 +419,9 @@ class Handler(BaseHTTPRequestHandler):
 
 def chart_json() -> dict:
     out = {"phonemes": chart.inventory(), "shapes": {}, "placements": {},
-           "placement_names": {str(k): v for k, v in chart.PLACEMENT_NAMES.items()}}
+           "placement_names": {str(k): v for k, v in chart.PLACEMENT_NAMES.items()},
+           # other tools' spellings the server takes for the chart's (the page checks an entry as it would)
+           "aliases": {k: v for k, v in chart.ALIASES.items() if v in chart.table()}}
     for p in chart.inventory():
         if chart.is_vowel(p):
             out["placements"][p] = chart.placement_of(p)

@@ -168,12 +168,18 @@ function splitPhonemes(text) {
   return out.map((s) => s.normalize("NFC"));
 }
 
+// the symbols outside the chart, as the server would find them (its inventory and aliases)
+function outsideChart(text) {
+  const inv = new Set(state.chart.phonemes), al = state.chart.aliases || {};
+  return splitPhonemes(text).filter((s) => !inv.has(al[s] || s));
+}
+
 function checkPhonemes() {
   const input = $("edit-phonemes");
   if (!state.chart) return true;
-  const syms = splitPhonemes(input.value);
-  const inv = new Set(state.chart.phonemes.concat(["g", "r"]));
-  const bad = syms.filter((s) => !inv.has(s));
+  const al = state.chart.aliases || {};
+  const syms = splitPhonemes(input.value).map((s) => al[s] || s);
+  const bad = outsideChart(input.value);
   input.setAttribute("aria-invalid", bad.length ? "true" : "false");
   const sh = state.chart.shapes, pl = state.chart.placements;
   $("edit-keys").textContent = bad.length ? `Not in the chart: ${[...new Set(bad)].join(" ")}` :
@@ -186,6 +192,16 @@ async function saveEdit(ev) {
   const word = $("edit-word").value.trim(), phonemes = $("edit-phonemes").value.trim();
   const st = $("edit-status");
   if (!word) { st.textContent = "Give the word to correct."; st.className = "status error"; return; }
+  // known to be refused: said here, not sent (the server would answer 400)
+  const bad = state.chart ? outsideChart(phonemes) : [];
+  if (bad.length) {
+    checkPhonemes();
+    st.textContent = `Not saved: ${[...new Set(bad)].join(" ")} ${bad.length > 1 ? "are" : "is"} not in the chart. ` +
+      "Use the chart's symbols (listed below).";
+    st.className = "status error";
+    $("edit-phonemes").focus();
+    return;
+  }
   st.textContent = "Saving and re-cueing…"; st.className = "status";
   $("edit-save").disabled = true;
   try {

@@ -83,11 +83,13 @@ class Receiver(threading.Thread):
         self.sock.settimeout(0.2)
         self.data = bytearray()
         self.stop = threading.Event()
+        self.last = None                   # wall time of the latest datagram
 
     def run(self):
         while not self.stop.is_set():
             try:
                 self.data += self.sock.recv(65536)
+                self.last = time.time()
             except socket.timeout:
                 pass
         self.sock.close()
@@ -253,7 +255,8 @@ def test_1_the_keys_out_are_the_encoders_and_the_programme_comes_out_cued(progra
     # few audio blocks, and the parity puts them back)
     assert _metric(m, 'cuecast_packets_total{layer="K",outcome="good"}') \
         + _metric(m, 'cuecast_packets_total{layer="K",outcome="repaired"}') >= 5
-    assert _metric(m, "cuecast_overlay_frames_rendered_total") > 0
+    # the cuer on the pictures (drawn for them, or the last drawing reused when the drawer was behind)
+    assert _metric(m, "cuecast_overlay_frames_rendered_total") + _metric(m, "cuecast_overlay_frames_dropped_total") > 0
     # the video carrier brings the P layer: the cuer is drawn from it (K resynthesis only where P is missing)
     assert _metric(m, 'cuecast_p_windows_total{outcome="decoded"}') >= 10
     assert _metric(m, 'cuecast_cuer_drawn_total{source="P"}') > 0
@@ -262,14 +265,14 @@ def test_1_the_keys_out_are_the_encoders_and_the_programme_comes_out_cued(progra
     assert n_in >= 290 and n_out + _metric(m, "cuecast_frames_undecodable_total") == n_in
     assert _metric(m, "cuecast_frames_late_total") == 0
     # bounded latency (from the datagram's arrival): every picture out within the budget
-    budget = f'{BUDGET["max_latency_ms"] / 1000:.1f}'
-    within = _metric(m, f'cuecast_frame_latency_seconds_bucket{{le="{budget}"}}') / n_out
-    assert within == 1.0
+    budget = BUDGET["max_latency_ms"] / 1000
+    assert _metric(m, "cuecast_frame_latency_max_seconds") <= budget
+    within = _metric(m, 'cuecast_frame_latency_seconds_bucket{le="1.0"}') / n_out
     top = 1000 * _metric(m, "cuecast_frame_latency_max_seconds")
     from_p = _metric(m, 'cuecast_cuer_drawn_total{source="P"}')
     from_k = _metric(m, 'cuecast_cuer_drawn_total{source="K"}')
     print(f"\n[serve] first cue shown {on:.2f} s after the first datagram (first key at {first_key_ms} ms); "
-          f"{within:.3f} of {n_out:.0f} pictures out within {budget} s, max {top:.0f} ms; cuer from P {from_p:.0f}, "
+          f"{within:.3f} of {n_out:.0f} pictures out within 1 s, max {top:.0f} ms; cuer from P {from_p:.0f}, "
           f"from K {from_k:.0f}")
 
 
@@ -292,10 +295,13 @@ def test_2_the_output_is_a_playable_programme_with_the_cuer_on_it(programme, dae
     br = np.array([f[-72:, -72:].astype(float).mean() for f in frames])
     assert br.std() > 1.0
     # the video carrier's dashes are hidden once the mark is read: the band repeats the line below it
+    # (on every picture the daemon cued; one it had to pass through uncued is the programme as it came)
     from codec.videomark.params import embed_lines
     band = embed_lines(240)
     late = frames[len(frames) // 2:]
-    assert all(np.abs(f[:band].astype(int) - f[band].astype(int)).mean() < 30 for f in late)
+    shown = sum(np.abs(f[:band].astype(int) - f[band].astype(int)).mean() >= 30 for f in late)
+    passed = _metric(_get(daemon["http"], "/metrics")[1].decode(), 'cuecast_degraded_pictures_total{step="passthrough"}')
+    assert shown <= passed, (shown, passed)
     # the overlay stream: RGBA, transparent when off, drawn while cueing
     with av.open(str(daemon["overlay"])) as c:
         a = [f.to_ndarray(format="rgba")[..., 3] for f in c.decode(video=0)]
@@ -419,6 +425,85 @@ def test_a_taken_port_or_a_bad_setting_is_one_line_on_stderr_exit_2(capsys):
 
 
 
+def _pictures(data: bytes, path) -> list[int]:
+    """The presentation times (90 kHz) of the pictures in an MPEG-TS."""
+    import av
+    path.write_bytes(data)
+    with av.open(str(path)) as c:
+        return [f.pts for f in c.decode(video=0)]
+
+
+@pytest.mark.slow
+def test_a_starved_daemon_keeps_the_inputs_clock_and_counts_how_it_gave_way(programme, monkeypatch, tmp_path):
+    """The decoder made slow (60 ms a picture: 1.5 frame times at 25 fps), the daemon in this process
+    at the default latency budget: the programme still comes out on the input's clock, every picture of
+    it, and the steps taken to get there are counted and said in /health."""
+    from codec.videomark import modem
+    from decoder.serve import config as C
+    from decoder.serve.engine import Engine
+    from decoder.serve.outputs import EventWriter
+    real = modem.VideoModem.detect_frame
+
+    def slow(self, y):
+        time.sleep(0.06)
+        return real(self, y)
+    monkeypatch.setattr(modem.VideoModem, "detect_frame", slow)
+    pin, pout = _free_port(), _free_port()
+    rec = Receiver(pout)
+    rec.start()
+    ev = tmp_path / "events.jsonl"
+    eng = Engine(C.load(None, input=f"udp://127.0.0.1:{pin}", output=f"udp://127.0.0.1:{pout}", http="none"),
+                 events=EventWriter("file", ev))
+    th = threading.Thread(target=eng.run, daemon=True)
+    th.start()
+    relay = Relay(pin)
+    relay.start()
+    said = []
+    watching = threading.Event()
+
+    def watch():                                      # what /health says while it gives way
+        while not watching.wait(0.1):
+            h = eng.health()
+            if h.get("degraded"):
+                said.append(h.get("degraded_reason"))
+    try:
+        assert _wait(lambda: eng.health()["ready"], 120), "the engine never got ready"
+        threading.Thread(target=watch, daemon=True).start()
+        relay.arm()
+        _send(programme["ts"], relay.port)
+        end_in = relay.last
+        _wait(lambda: rec.last and time.time() - rec.last > 1.5, 60)
+        out_end = rec.last                           # before the engine stops (closing writes a trailer)
+        get = eng.m.registry.get_sample_value
+        n_in, n_out = get("cuecast_frames_in_total"), get("cuecast_frames_out_total")
+    finally:
+        watching.set()
+        eng.stop.set()
+        th.join(10)
+        rec.stop.set()
+        relay.stop.set()
+    lag = out_end - end_in
+    pts = _pictures(bytes(rec.data), tmp_path / "out.ts")
+    src = _pictures(programme["ts"].read_bytes(), tmp_path / "in.ts")
+    steps = [e["step"] for e in _events(ev) if e["event"] == "degradation"]
+    print(f"\n[serve] starved: the output ended {lag:.2f} s after the input; {n_out:.0f} of {n_in:.0f} pictures "
+          f"out, {len(pts)} in the output (input {len(src)}); steps {steps}; passed through "
+          f"{get('cuecast_degraded_pictures_total', {'step': 'passthrough'})}, cuer slowed "
+          f"{get('cuecast_degraded_pictures_total', {'step': 'cuer_rate'})}; recent latency "
+          f"{eng.health().get('latency_recent_ms')}")
+    assert lag <= 1.0, lag                           # the output's end within 1 s of the input's end
+    assert n_in >= 290 and n_out == n_in             # no programme picture dropped ...
+    assert len(pts) == len(src)                      # ... in what came out either
+    # on the input's clock: the pictures one frame apart, the span the input's
+    assert (pts[-1] - pts[0]) == pytest.approx(src[-1] - src[0], abs=3600)
+    # the degradation, in its order, counted and said
+    assert "cuer_rate" in steps and "passthrough" in steps
+    assert steps.index("cuer_rate") < steps.index("passthrough")
+    assert get("cuecast_degraded_pictures_total", {"step": "passthrough"}) > 0
+    assert get("cuecast_degradation_changes_total", {"to": "passthrough"}) >= 1
+    assert said and any("passed through" in (r or "") for r in said)
+
+
 class _PacedTS(threading.Thread):
     """An IPTV head-end on loopback: GET /live.ts streams the programme at its own pace (its bytes over
     its duration), as a live channel does, then ends the response."""
@@ -469,7 +554,9 @@ def test_6_an_http_input_paced_like_a_head_end_and_an_hls_output(programme, tmp_
                                 stdout=subprocess.DEVNULL, stderr=err)
     try:
         assert _wait(lambda: src.served.is_set(), 120), "the daemon never asked for the stream"
-        assert _wait(lambda: _overlay_off(ev), 60), "the showing never ended in the event stream"
+        # the showing ended (the response over, reconnections refused): "no input", once all was written
+        assert _wait(lambda: any(e["event"] == "status" and e["state"] == "no input" for e in _events(ev)), 60), \
+            "the showing never ended in the event stream"
         sent = programme["sent"]
         got = _keys(_events(ev))
         want = [(k.placement_target_ms, k.shape, k.placement, k.kind) for k in sent.keys]

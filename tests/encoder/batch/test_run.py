@@ -113,3 +113,54 @@ def test_cuecast_batch_refuses_a_bad_manifest_in_one_line(tmp_path, capsys):
     assert main(["-q", "batch", str(m), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "line 3" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def _listening(pids) -> list:
+    import psutil                                       # distributed's own dependency
+    out = []
+    for pid in pids:
+        for c in psutil.Process(pid).net_connections(kind="inet"):
+            if c.status == psutil.CONN_LISTEN:
+                out.append((pid, c.laddr.ip, c.laddr.port))
+    return out
+
+
+def test_the_local_cluster_listens_on_loopback_only_scheduler_nannies_workers_and_no_dashboard(monkeypatch):
+    from distributed import Client
+    before = {(ip, port) for _, ip, port in _listening([os.getpid()])}
+    with local_cluster(2) as cluster, Client(cluster) as client:
+        workers = set(client.run(os.getpid).values())
+        assert len(workers) == 2
+        # the scheduler and the nannies live in this process, each worker in its own
+        socks = [s for s in _listening([os.getpid(), *workers]) if (s[1], s[2]) not in before]
+        assert {pid for pid, _, _ in socks} >= workers and any(pid == os.getpid() for pid, _, _ in socks)
+        assert all(ip == "127.0.0.1" for _, ip, _ in socks), socks
+        # the scheduler's HTTP server on a port of the system's choosing (given none, it takes 8787,
+        # where a second batch on the machine would collide), and no dashboard on it
+        assert 8787 not in {port for _, _, port in socks}
+        info = client.scheduler_info()
+        assert info["address"].startswith("tcp://127.0.0.1:")
+        assert all(a.startswith("tcp://127.0.0.1:") for a in info["workers"])
+        http = info.get("services", {}).get("dashboard")       # the HTTP server's port (named so)
+        if http:
+            import urllib.error
+            import urllib.request
+            with urllib.request.urlopen(f"http://127.0.0.1:{http}/health", timeout=5) as r:
+                assert r.status == 200
+            with pytest.raises(urllib.error.HTTPError) as e:   # no dashboard pages on it
+                urllib.request.urlopen(f"http://127.0.0.1:{http}/status", timeout=5)
+            assert e.value.code == 404
+
+
+def test_cuecast_batch_workers_n_starts_that_loopback_cluster(catalogue, tmp_path, monkeypatch, capsys):
+    import encoder.batch as B
+    made = []
+
+    def spy(workers, *a, **k):
+        made.append(workers)
+        return local_cluster(workers, *a, **k)
+    monkeypatch.setattr(B, "local_cluster", spy)
+    m = tmp_path / "m.csv"
+    m.write_text(f"programme,subtitles\n{catalogue.parent / 'one-quiet.mp4'},gone.srt\n", encoding="utf-8")
+    assert main(["-q", "batch", str(m), "--workers", "2", "--out", str(tmp_path / "o")]) == 1   # the line fails
+    assert made == [2]

@@ -54,13 +54,15 @@ def test_a_flagged_word_is_corrected_and_the_keys_change(server, browser):
     assert d.switch_to.active_element == field
     assert d.find_element("id", "edit-word").get_attribute("value") == FLAGGED
 
-    # a symbol outside the chart is refused, and said so
+    # a symbol outside the chart is refused by the page itself, and said so: nothing is sent
     field.send_keys(Keys.CONTROL, "a")
     field.send_keys("kɔvalxik", Keys.ENTER)
     status = d.find_element("id", "edit-status")
     shoot.wait_for(lambda: "error" in status.get_attribute("class"), what="the refusal")
-    assert "x" in status.text and field.get_attribute("aria-invalid") == "true"
+    assert "x" in status.text and "not in the chart" in status.text
+    assert field.get_attribute("aria-invalid") == "true"
     assert not server.session.lexicon_path.exists()
+    assert server.refused == []                 # no request the page knew would be refused (400, 404 icon)
 
     field.send_keys(Keys.CONTROL, "a")
     field.send_keys("kɔvalʃik", Keys.ENTER)
@@ -77,6 +79,7 @@ def test_a_flagged_word_is_corrected_and_the_keys_change(server, browser):
     # the lexicon file the page wrote
     lines = server.session.lexicon_path.read_text("utf-8").splitlines()
     assert lines[-1] == f"{FLAGGED}\tk ɔ v a l ʃ i k"
+    assert server.refused == []
 
 
 def test_playing_a_cue_runs_the_audio_and_the_preview_follows(server, browser):

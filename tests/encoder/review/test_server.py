@@ -204,3 +204,20 @@ def test_a_drawing_failure_is_reported_and_tried_again(sample, audio, renderers,
     finally:
         srv.shutdown()
         srv.server_close()
+
+
+def test_the_icon_is_served_where_browsers_ask_and_the_page_names_it(server):
+    status, headers, body = get(server, "/favicon.ico")
+    assert status == 200 and headers["Content-Type"].startswith("image/svg+xml") and body.startswith(b"<svg")
+    assert get(server, "/static/favicon.svg")[2] == body
+    page = get(server, "/")[2].decode()
+    assert '<link rel="icon" href="/static/favicon.svg"' in page
+    assert not [r for r in server.refused if "favicon" in r[1]]
+
+
+def test_the_chart_gives_the_page_the_spellings_the_editor_takes(server):
+    from encoder.review.session import check_phonemes
+    ch = json.loads(get(server, "/api/chart")[2])
+    for alias, sym in ch["aliases"].items():
+        assert check_phonemes(alias) == (sym,)            # what the page takes, the server takes
+    assert ch["aliases"]["r"] == "ʁ" and "q" not in ch["aliases"] and "q" not in ch["phonemes"]
