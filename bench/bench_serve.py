@@ -2,6 +2,7 @@
 default 3600), memory, latency, frames drawn/dropped and key windows sampled from /metrics over time.
 
     python -m bench serve          # CUECAST_BENCH_SERVE_SECONDS=300 for a short run
+    python -m bench serve --starved       # short of CPU instead (bench/serve_starved.py)
     python -m bench.bench_serve compare   # the kept hours and the last run, resident memory on one plot
 
 The daemon reads the programme as a file input with --loop (ffmpeg -re -stream_loop -1, remuxed to MPEG-TS):
@@ -149,6 +150,9 @@ def _key_match(work: Path) -> dict:
 
 
 def main(results_dir: Path) -> None:
+    if "--starved" in sys.argv[1:] or "starved" in sys.argv[1:]:
+        from bench import serve_starved
+        return serve_starved.main(results_dir)
     seconds = float(os.environ.get("CUECAST_BENCH_SERVE_SECONDS", "3600"))
     every = float(os.environ.get("CUECAST_BENCH_SERVE_EVERY", "10"))
     work = results_dir / "serve_work"
@@ -367,5 +371,7 @@ def compare(results_dir: Path) -> Path | None:
 if __name__ == "__main__":
     if sys.argv[1:] == ["compare"]:
         print(compare(Path(__file__).resolve().parent / "results"))
+    elif sys.argv[1:] == ["starved"]:
+        main(Path(__file__).resolve().parent / "results")
     else:
         print(__doc__)

@@ -548,10 +548,12 @@ def test_6_an_http_input_paced_like_a_head_end_and_an_hls_output(programme, tmp_
     phttp = _free_port(socket.SOCK_STREAM)
     hls, ev = tmp_path / "hls", tmp_path / "events.jsonl"
     log = tmp_path / "serve.log"
+    conf = tmp_path / "serve.json"
+    conf.write_text(json.dumps(BUDGET))
     with open(log, "wb") as err:
         proc = subprocess.Popen([PY, "-m", "cuecast", "serve", "--input", f"http://127.0.0.1:{src.port}/live.ts",
-                                 "--output", f"hls:{hls}", "--http", f"127.0.0.1:{phttp}", "--events", str(ev)],
-                                stdout=subprocess.DEVNULL, stderr=err)
+                                 "--output", f"hls:{hls}", "--http", f"127.0.0.1:{phttp}", "--events", str(ev),
+                                 "--config", str(conf)], stdout=subprocess.DEVNULL, stderr=err)
     try:
         assert _wait(lambda: src.served.is_set(), 120), "the daemon never asked for the stream"
         # the showing ended (the response over, reconnections refused): "no input", once all was written
