@@ -544,6 +544,36 @@ def same_language(a: str | None, b: str | None) -> bool:
     return a == b or any(a in codes and b in codes for codes in LANGUAGE_CODES)
 
 
+#: titles of a master's mono tracks, by the channel they carry
+ROLE_TITLES = {"FL": ("l", "fl", "left", "front left"), "FR": ("r", "fr", "right", "front right"),
+               "FC": CENTRE_TITLES}
+#: the usual order of unlabelled mono tracks (EBU R 123, SMPTE 320M)
+UNLABELLED_ORDER = ("FL", "FR", "FC", "LFE", "BL", "BR", "FL", "FR")
+
+
+def mono_roles(audio: list[StreamInfo]) -> dict[str, int]:
+    """In a master with one mono track per channel (three or more), the audio track of the front left,
+    front right and centre channels (those found), by title, by label, or by the usual order."""
+    monos = [k for k, s in enumerate(audio) if s.channels == 1]
+    if len(monos) < 3:
+        return {}
+    out: dict[str, int] = {}
+    for role, titles in ROLE_TITLES.items():
+        hit = [k for k in monos if (audio[k].title or "").strip().lower() in titles]
+        if len(hit) == 1:
+            out[role] = hit[0]
+    if len(out) == 3:
+        return out
+    labels = [audio[k].channel_names for k in monos]
+    if len(set(labels)) == len(labels):
+        lab = {lab_[0]: k for k, lab_ in zip(monos, labels) if len(lab_) == 1}
+        if all(r in lab for r in ROLE_TITLES):
+            return {r: lab[r] for r in ROLE_TITLES}
+    if len(monos) >= 6 and len(monos) == len(audio):
+        return {r: monos[UNLABELLED_ORDER.index(r)] for r in ROLE_TITLES}
+    return out
+
+
 def _centre_track(audio: list[StreamInfo]) -> tuple[int, str] | None:
     """In a master with one mono track per channel: the centre's track, and how it was known."""
     monos = [k for k, s in enumerate(audio) if s.channels == 1]

@@ -94,10 +94,13 @@ def write_programme(src: str | os.PathLike, out: str | os.PathLike, *,
                     audio=None, audio_stream: int = 0, audio_settings: AudioSettings | None = None,
                     video=None, video_stream: int = 0, video_pix_fmt: str = "yuv420p",
                     video_settings: VideoSettings | None = None, video_min_bit_rate: int | None = None,
-                    info: MediaInfo | None = None,
+                    info: MediaInfo | None = None, audio_split: tuple[int, ...] | None = None,
                     progress: Callable[[str, int], None] | None = None,
                     timeout: float | None = None) -> MuxReport:
     """Write OUT: SRC with audio track ``audio_stream`` and/or video track ``video_stream`` replaced.
+
+    ``audio_split``: the mono audio tracks (counted among audio tracks) that ``audio``'s columns replace,
+    one each (a master with one mono track per channel), instead of ``audio_stream``.
 
     ``audio``: float32 (n, channels) samples, an ``Audio``, or an iterable of such blocks, at the
     track's own sample rate and channel count. ``video``: an iterable of uint8 frames in
@@ -124,16 +127,19 @@ def write_programme(src: str | os.PathLike, out: str | os.PathLike, *,
     stdin_blocks = None
     a_src = v_src = None
     n_input = 1
+    split = {}
+    if audio is not None and audio_split:
+        split = {info.audio_stream(t).index: j for j, t in enumerate(audio_split)}
     if audio is not None:
-        a_src = info.audio_stream(audio_stream)
-        ch = a_src.channels
+        a_src = info.audio_stream(audio_split[0] if audio_split else audio_stream)
+        ch = len(audio_split) if audio_split else a_src.channels
 
         def check_audio(b, ch=ch):
             if b.ndim != 2 or b.shape[1] != ch:
                 raise ValueError(f"marked audio must be (n, {ch}) samples, got {b.shape}")
 
         inputs += ["-f", "f32le", "-ar", str(a_src.sample_rate), "-ac", str(ch)]
-        if a_src.layout:
+        if a_src.layout and not split:
             inputs += ["-ch_layout", a_src.layout]
         inputs += ["-i", "pipe:0"]
         stdin_blocks = as_blocks(audio, "<f4", check_audio)
@@ -169,10 +175,20 @@ def write_programme(src: str | os.PathLike, out: str | os.PathLike, *,
         if v_src is not None:
             report.video_bit_rate, report.video_bit_rate_raised_from = v_rate, v_raised
         o = 0
+        graph = []
+        if split:                              # the piped columns, one mono stream each, each in its place
+            graph.append(f"[{a_in}:a]asplit={len(split)}" + "".join(f"[s{j}]" for j in range(len(split))))
         for s in info.streams:
             if is_mp4_chapter_track(info, s):
                 continue
-            if a_src is not None and s.index == a_src.index:
+            if s.index in split:
+                j = split[s.index]
+                place = place_filter(s, o, "asetpts")
+                graph.append(f"[s{j}]pan=mono|c0=c{j}" + (f",{place[1]}" if place else "") + f"[m{j}]")
+                maps += ["-map", f"[m{j}]", *audio_args(s, ast, o, src),
+                         f"-map_metadata:s:{o}", f"0:s:{s.index}", f"-disposition:{o}", disposition_flags(s)]
+                action = "re-encoded (marked audio, one channel of the mark)"
+            elif a_src is not None and s.index == a_src.index and not split:
                 maps += ["-map", f"{a_in}:a:0", *audio_args(s, ast, o, src), *place_filter(s, o, "asetpts"),
                          f"-map_metadata:s:{o}", f"0:s:{s.index}", f"-disposition:{o}", disposition_flags(s)]
                 action = "re-encoded (marked audio)"
@@ -191,6 +207,8 @@ def write_programme(src: str | os.PathLike, out: str | os.PathLike, *,
         # -copyts: the copied streams keep their timestamps exactly; the piped streams are placed
         # at their original stream's start (a setpts filter), so sync holds to the sample
         globals_ = ["-copyts", "-map_metadata", "0", "-map_chapters", "0", "-copy_unknown", "-max_muxing_queue_size", "4096"]
+        if graph:
+            globals_ += ["-filter_complex", ";".join(graph)]
         if fmt == "mpegts":
             # the input's timestamps already hold the transport stream's mux delay: add none again
             globals_ += ["-muxdelay", "0", "-muxpreload", "0"]

@@ -90,8 +90,8 @@ PICTURE = {"mxf": ["-c:v", "mpeg2video", "-b:v", "4M"], "default": ["-c:v", "lib
 def master(name: str, folder: str | os.PathLike, layout: str = "5.1", codec: str = "aac", container: str = "mp4",
            mono_tracks: bool = False, languages: tuple[str, ...] = ("fra",), size: tuple[int, int] = (320, 180)
            ) -> Master:
-    """Write programme NAME's master into FOLDER: one ``layout`` track per language (the other languages
-    carry the bed alone, as an international sound would), or with ``mono_tracks`` one mono track per
+    """Write programme NAME's master into FOLDER: one ``layout`` track per language (the French one with the
+    speech, the others the bed alone, as an international sound would), or with ``mono_tracks`` one mono track per
     channel, each tagged with its channel (ffmpeg's ``FL``, ``FC``...) and titled so."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -108,8 +108,8 @@ def master(name: str, folder: str | os.PathLike, layout: str = "5.1", codec: str
             for k, c in enumerate(names):
                 raws.append((x[:, k:k + 1], "mono", c))
         else:
-            for lang_i, lang in enumerate(languages):
-                y = x if lang_i == 0 else np.where(np.array([c == "FC" for c in names])[None, :], 0.0, x)
+            for lang in languages:          # the French track has the speech; the others the international sound
+                y = x if lang == "fra" else np.where(np.array([c == "FC" for c in names])[None, :], 0.0, x)
                 raws.append((y, layout, lang))
         dur = p.duration_ms / 1000
         inputs += ["-f", "lavfi", "-i", f"testsrc2=size={size[0]}x{size[1]}:rate=25:duration={dur}"]

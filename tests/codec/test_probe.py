@@ -242,14 +242,15 @@ def _multi_mono(path, ext, labels, titles):
 
 @pytest.mark.parametrize("ext, titles, centre, how", [
     ("mov", [None] * 6, 2, "labelled FC"),                         # MOV keeps each track's channel label
-    ("mkv", ["L", "R", "Centre", "LFE", "Ls", "Rs"], 2, "titled 'Centre'"),
+    ("mkv", ["Left", "Right", "Centre", "LFE", "Ls", "Rs"], 2, "titled 'Centre'"),
     ("mxf", [None] * 6, 2, "unlabelled"),                          # MXF as ffmpeg reads it: the usual order
 ])
 def test_the_centre_track_of_a_master_with_one_mono_track_per_channel_is_chosen(tmp_path, ext, titles, centre, how):
-    from codec.probe import cued_audio_track
+    from codec.probe import cued_audio_track, mono_roles
     p = _multi_mono(tmp_path / f"master.{ext}", ext, ["FL", "FR", "FC", "LFE", "BL", "BR"], titles)
     k, why = cued_audio_track(probe(p))
     assert k == centre and how in why
+    assert mono_roles(probe(p).audio) == {"FL": 0, "FR": 1, "FC": 2}      # the tracks the mark goes into
 
 
 def test_the_audio_track_in_the_subtitles_language_is_chosen(tmp_path):

@@ -390,3 +390,25 @@ def test_a_multichannel_or_pcm_master_is_written_back_as_it_came(tmp_path, ext, 
     o = probe(out, scan=True).audio[0]
     assert (o.codec, o.sample_rate, o.channels, o.layout) == (i.codec, i.sample_rate, i.channels, i.layout)
     assert packets(out)[0] == packets(src)[0]
+
+
+def test_the_columns_of_a_mark_replace_one_mono_track_each_and_the_others_are_copied(tmp_path):
+    src = tmp_path / "master.mov"
+    expr = "0.2*sin(300*2*PI*t)"
+    cmd = [ffmpeg_exe(), "-v", "error", "-y", "-f", "lavfi", "-i", "testsrc2=size=320x180:rate=25:duration=3"]
+    maps = []
+    for k, lab in enumerate(["FL", "FR", "FC", "LFE"]):
+        cmd += ["-f", "lavfi", "-i", f"aevalsrc={expr}:c={lab}:s=48000:d=3"]
+        maps += ["-map", f"{k + 1}:a"]
+    subprocess.run(cmd + ["-map", "0:v", *maps, "-c:v", "libx264", "-c:a", "pcm_s24le", str(src)], check=True)
+    x = np.concatenate([read_audio(src, t).samples for t in (0, 1, 2)], axis=1)
+    marks = x * np.array([0.25, 0.5, 0.75], np.float32)
+    out = tmp_path / "marked.mov"
+    rep = write_programme(src, out, audio=marks, audio_split=(0, 1, 2))
+    assert [s["action"].split(" (")[0] for s in rep.streams] == ["copied", "re-encoded", "re-encoded", "re-encoded",
+                                                                  "copied"]
+    for t, g in zip((0, 1, 2), (0.25, 0.5, 0.75)):
+        y, ref = read_audio(out, t).samples[:, 0], read_audio(src, t).samples[:, 0] * g
+        assert np.max(np.abs(y[:len(ref)] - ref[:len(y)])) < 1e-4
+    assert packets(out)[4] == packets(src)[4]                  # the LFE track untouched
+    assert [s.channel_names for s in probe(out).audio] == [("FL",), ("FR",), ("FC",), ("LFE",)]
