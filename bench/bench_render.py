@@ -328,8 +328,10 @@ def _report(rows, results: pathlib.Path, conditions) -> dict:
     return out
 
 
-def main(results_dir: pathlib.Path, parts=("speed", "legibility"), fine_placement: int = 4) -> None:
-    """``make bench``: speed and the main legibility sweep (``--fine`` adds the fine sweep, ~8 min)."""
+def main(results_dir: pathlib.Path, parts=("speed", "still", "legibility"), fine_placement: int = 4,
+         tv_set: str = "heldout", window: bool = False) -> None:
+    """``make bench``: speed, the still-render sweep and the programmes as viewers see them
+    (``--fine`` adds the fine sweep, ~8 min)."""
     results = pathlib.Path(results_dir) / "render"
     results.mkdir(parents=True, exist_ok=True)
     if "speed" in parts:
@@ -337,20 +339,38 @@ def main(results_dir: pathlib.Path, parts=("speed", "legibility"), fine_placemen
         for r in s["rows"]:
             print(f"render {r['backend']} {r['size']} {r['aa']}: {r['cpu_ms_per_frame']} ms/frame CPU ({r['fps_cpu']} fps), "
                   f"wall {r['wall_ms_per_frame']} ms")
-    leg = legibility(results) if "legibility" in parts else None
+    leg = legibility(results) if "still" in parts else None
     if leg is not None:
         t = leg["total"]
-        print(f"legibility: shape {t['shape_ok']}/{t['keys']}, placement {t['placement_ok']}/{t['keys']}, "
+        print(f"legibility, still renders: shape {t['shape_ok']}/{t['keys']}, placement {t['placement_ok']}/{t['keys']}, "
               f"key {t['key_ok']}/{t['keys']}")
     fine = legibility_fine(results, fine_placement) if "fine" in parts else None
     if fine is not None:
         print(f"legibility, fine sweep at placement {fine_placement}: {fine['total']}/{fine['views']} keys right")
+    if "legibility" in parts:
+        from bench import legibility_tv
+        tv = legibility_tv.run(results, legibility_tv.SETS[tv_set], window=window)
+        if tv is not None:
+            for br, b in tv["bitrates"].items():
+                f = b["figures"]
+                print(f"legibility, {tv_set} programmes at {br}: shapes {100 * f['shape_share']:.1f} %, placements "
+                      f"{100 * f['placement_share']:.1f} % of {f['keys']} keys; bilabials below every close vowel "
+                      f"{f['lips']['below_every_close_vowel']}/{f['lips']['bilabials']}")
 
 
 if __name__ == "__main__":
     import argparse
     ap = argparse.ArgumentParser(prog="python -m bench.bench_render", description=__doc__.split("\n")[0])
-    ap.add_argument("--legibility", action="store_true", help="only the legibility sweep")
+    ap.add_argument("--legibility", action="store_true",
+                    help="only the programmes as viewers see them: held-out programmes encoded, transcoded to 2 "
+                         "and 1 Mbit/s H.264, decoded at the default corner, read at every key target "
+                         "(bench/legibility_tv.py; legibility_tv_heldout.md)")
+    ap.add_argument("--tuning", action="store_true",
+                    help="with --legibility: the tuning programmes instead of the held-out ones")
+    ap.add_argument("--window", action="store_true",
+                    help="with --legibility: also read the frames within +-80 ms of each target")
+    ap.add_argument("--still", action="store_true",
+                    help="only the still-render sweep: 8 shapes x 5 placements x 5 views at 360x360 (legibility.md)")
     ap.add_argument("--speed", action="store_true", help="only the speed measurement")
     ap.add_argument("--fine", action="store_true",
                     help="the fine legibility sweep: the cheek's 8 keys under 9 small camera turns per condition")
@@ -358,5 +378,6 @@ if __name__ == "__main__":
                     help="the placement of the fine sweep (default 4, the cheek; others write "
                          "legibility_fine_p<N>.md/.json)")
     a = ap.parse_args()
-    chosen = tuple(n for n in ("speed", "legibility", "fine") if getattr(a, n)) or ("speed", "legibility")
-    main(ROOT / "bench" / "results", chosen, a.placement)
+    chosen = tuple(n for n in ("speed", "still", "legibility", "fine") if getattr(a, n)) or \
+        ("speed", "still", "legibility")
+    main(ROOT / "bench" / "results", chosen, a.placement, "tuning" if a.tuning else "heldout", a.window)

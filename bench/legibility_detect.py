@@ -8,7 +8,7 @@ models, the joint angles or the markers: only PNG files.
 
 manifest.json: {"images": [{"id": ..., "path": ...}, ...]}
 out.json: {"results": [{"id", "hand_found", "face_found", "shape", "placement",
-                       "features": {...}}, ...]}
+                       "features": {...}, "lips": {"gap", "width"}}, ...]}
 
 How a key is read, from the chart alone (``shared/reference/lpc-chart.md``):
 - shape: mediapipe's 21 hand landmarks in the image plane; a finger is
@@ -53,6 +53,15 @@ PLACEMENTS = {1: "side", 2: "mouth", 3: "chin", 4: "cheek", 5: "throat"}
 WRIST, THUMB, INDEX, MIDDLE, RING, LITTLE = 0, (1, 2, 3, 4), (5, 6, 7, 8), (9, 10, 11, 12), (13, 14, 15, 16), (17, 18, 19, 20)
 # mediapipe face mesh landmarks (the subject's right is the picture's left)
 EYE_R_OUT, EYE_L_OUT, NOSE_TIP, MOUTH_R, LOWER_LIP, CHIN, JAW_R, CHEEK_R, FACE_EDGE_R = 33, 263, 1, 61, 17, 152, 172, 50, 234
+# the lips: inner contour's middle (upper, lower), the mouth's corners
+INNER_UP, INNER_LO, MOUTH_L = 13, 14, 291
+
+
+def lips(face: np.ndarray) -> dict:
+    """The inner-lip gap and the mouth's width, in outer-eye-corner distances (a measure, no threshold)."""
+    unit = float(np.linalg.norm(face[EYE_L_OUT] - face[EYE_R_OUT])) + 1e-9
+    return {"gap": float(np.linalg.norm(face[INNER_UP] - face[INNER_LO])) / unit,
+            "width": float(np.linalg.norm(face[MOUTH_L] - face[MOUTH_R])) / unit}
 
 
 def _soft(x, lo, hi):
@@ -179,6 +188,7 @@ def main(argv=None) -> int:
         if rf.multi_face_landmarks:
             face = np.array([[p.x * w, p.y * h] for p in rf.multi_face_landmarks[0].landmark])
             res["face_found"] = True
+            res["lips"] = lips(face)
         looks = _looks(hands, img)
         if not looks:
             # a second look, closer: the lower-left two thirds, enlarged twice (where a right hand cues)
