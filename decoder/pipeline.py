@@ -392,22 +392,14 @@ def cuer_track(score: Score, fps: int, n_frames: int | None = None, *, models=No
 
 def _overlay(models, renderer, params: np.ndarray, fps: int, n: int, rate, offset_ms: int, stats: dict,
              progress=None, chunk: int = 100) -> Iterator[np.ndarray]:
-    """RGBA frames for programme frames 0..n-1 (parameters sampled at each frame's time).
+    """RGBA frames for programme frames 0..n-1 (parameters sampled at each frame's time), drawn by
+    ``decoder.render.drive.ScoreDriver``: the same cuer `cuecast render --score` and the review page show.
 
     ``renderer()`` gives the renderer (made on first use, in the thread that consumes the frames)."""
-    from codec.cuer.fitting import single_thread
-    for a in range(0, n, chunk):
-        idx = []
-        for k in range(a, min(n, a + chunk)):
-            t_ms = offset_ms + k * 1000 * rate.denominator // rate.numerator
-            idx.append(min(len(params) - 1, max(0, (t_ms * fps + 500) // 1000)))
-        with single_thread():
-            mk = models.generate(params[np.array(idx)])
-        for m in mk:
-            t = time.perf_counter()
-            img = renderer().render_markers(m)
-            stats["render_s"] += time.perf_counter() - t
-            stats["frames"] += 1
-            yield img
-        if progress:
-            progress(a + len(idx))
+    from decoder.render.drive import ScoreDriver
+    drv = ScoreDriver(fps=fps, models=models, params=params)
+    times = [offset_ms + k * 1000 * rate.denominator // rate.numerator for k in range(n)]
+    for k, img in enumerate(drv.frames(renderer, times, chunk, stats)):
+        yield img
+        if progress and ((k + 1) % chunk == 0 or k + 1 == n):
+            progress(k + 1)

@@ -5,10 +5,11 @@
     cuecast render --contact-sheet docs/shapes.png
     cuecast render --mouth-sheet docs/mouth.png
 
-Until the synthesizer exists the cuer is driven by the renderer's own preview
-path (``decoder.render.drive``: interpolation between the score's key
-targets). TEXT goes through the encoder's front end (phonemes, keys), the
-duration model and the paper's phasing (Table II) to make a score first.
+The cuer is the one ``cuecast decode`` draws for the same score: the
+synthesizer's motion (``decoder.render.drive.ScoreDriver``: codec.synth through
+the trained models). TEXT goes through the encoder's front end (phonemes,
+keys), the duration model and the paper's phasing (Table II) to make a score
+first.
 """
 
 from __future__ import annotations
@@ -92,16 +93,14 @@ def run(args: argparse.Namespace) -> int:
         score, source = _load_score(args.score)
         from decoder.render.drive import ScoreDriver
         from decoder.render.video import open_writer
-        drv = ScoreDriver(score)
+        drv = ScoreDriver(score, fps=args.fps)
         r = make_renderer(args.size, aa=args.aa, backend=args.backend)
         n = max(1, drv.duration_ms * args.fps // 1000)
         t0 = time.monotonic()
         with open_writer(args.output, args.size, args.fps) as w, \
                 Progress(n, f"rendering {os.path.basename(args.output.rstrip('/')) or args.output}") as bar:
-            for i in range(n):
-                t_ms = (i * 1000 + args.fps // 2) // args.fps
-                face, hand = drv.frame(t_ms)
-                w.write(r.render(face, hand, blink=drv.blink(t_ms)))
+            for img in drv.frames(r, [(i * 1000 + args.fps // 2) // args.fps for i in range(n)]):
+                w.write(img)
                 bar.update(1)
         el = time.monotonic() - t0
     except GLUnavailable as e:

@@ -85,15 +85,10 @@ def renderer_callables():
     def render_preview(score, fps: int) -> list[bytes]:
         from decoder.render.drive import ScoreDriver
         from decoder.render.renderer import composite
-        drv = ScoreDriver(score)
+        drv = ScoreDriver(score, fps=fps)          # the synthesizer's cuer, as `cuecast decode` draws it
         r = _r(PREVIEW_SIZE)
         n = max(1, score.duration_ms * fps // 1000)
-        out = []
-        for i in range(n):
-            t = (i * 1000 + fps // 2) // fps
-            face, hand = drv.frame(t)
-            out.append(_png(composite(r.render(face, hand, blink=drv.blink(t)))))
-        return out
+        return [_png(composite(img)) for img in drv.frames(r, [(i * 1000 + fps // 2) // fps for i in range(n)])]
 
     return _on_gl_thread(render_key), _on_gl_thread(render_preview)
 

@@ -192,9 +192,9 @@ class CpuRenderer:
         from .renderer import _unpremultiply
         return _unpremultiply(np.asarray(img).copy())
 
-    def render_markers(self, markers, camera=None, lights=None):
+    def render_markers(self, markers, camera=None, lights=None, blink: float = 0.0):
         from .renderer import Renderer
-        return Renderer.render_markers(self, markers, camera, lights)
+        return Renderer.render_markers(self, markers, camera, lights, blink)
 
     def info(self) -> dict:
         return {"size": [self.width, self.height], "aa": self.aa, "renderer": "cpu (numpy + Pillow)"}

@@ -1,21 +1,23 @@
-"""The renderer's own preview path: a gestural score straight to poses.
+"""The synthesizer's front for the renderer: a gestural score (or a parameter track) -> the cuer per frame.
 
 input: a ``codec.score.Score`` (keys with shape/placement onset, target and
-       offset times; phonemes with times) and a frame time in ms;
-output: per frame the 63 face markers and the hand's joint centres (codec
-       frame, mm) that ``Renderer.render`` draws.
+       offset times; phonemes with times), or the 29-parameter track the P
+       layer carried, and a frame time in ms;
+output: per frame the models' 113 markers (50 hand, then 63 face) that
+       ``Renderer.render_markers`` draws, and the eyelids' closure (``blink``).
 
-This is NOT the paper's synthesizer (dikey concatenation with anticipatory
-smoothing, issue 7): it interpolates between key targets with minimum-jerk
-transitions, the hand shape from ``shape_onset_ms`` to ``shape_target_ms``
-and the hand's position from ``placement_onset_ms`` to
-``placement_target_ms``; the lips go from viseme to viseme
-(``faceskel.viseme``) through the phonemes' middles. It uses the reference
-performer's shape targets (``codec.cuer.shapes``) and placement points
-(``codec.cuer.faceskel.PLACEMENT_POINTS``). Use it to preview a score before
-the models exist, and for the renderer's own checks (contact sheet,
-legibility). Hand orientation at each placement (back of the hand toward the
-viewer, fingers toward the face) is this module's choice.
+One motion path: ``cuecast render --score``, the review page's preview and
+``cuecast decode`` all draw ``ScoreDriver``: the parameters of the
+synthesizer (``codec.synth``, dikey concatenation and anticipatory smoothing,
+the encoder's own, through ``decoder.pipeline.cuer_track``), or of the P layer
+that the encoder made with it, through the trained models
+(``codec.cuer.models``). For the same score, reviewers and viewers see the
+same cuer.
+
+The module also keeps the poses of single keys for pictures of the chart
+(``hand_points``, ``face_markers``, ``mouth_markers``: the reference
+performer's shape targets, placement points and palm orientations), which the
+contact sheet and the renderer's own checks draw.
 """
 
 from __future__ import annotations
@@ -26,7 +28,6 @@ import numpy as np
 
 from codec import chart
 from codec.cuer import faceskel, handskel, shapes
-from codec.cuer.geometry import minimum_jerk
 
 #: fingertip used to point at the placement: handskel point name per shape
 REF_TIP = {s: ("index" if chart.REFERENCE_FINGER[s] == 1 else "middle") for s in range(0, 9)}
@@ -126,102 +127,89 @@ def mouth_markers(symbol: str) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------
-# a score -> tracks
+# a score -> the synthesizer's cuer, frame by frame
+
+#: a 160 ms blink every 2.6 to 4.4 s (a fixed, irregular rhythm)
+BLINK_PERIODS_MS = (2600, 4400, 3100, 3700)
+BLINK_MS = 160
 
 
 class ScoreDriver:
-    """Poses at any time of a score: ``frame(t_ms) -> (face_markers, hand_points)``."""
+    """The cuer of a score: ``markers(times_ms) -> (n, 113, 3)``, ``draw(renderer, t_ms) -> RGBA``.
 
-    def __init__(self, score, rest_ms: int = 400):
+    The parameters are the synthesizer's for ``score`` at ``fps`` (what a
+    decoder draws without a P layer), or ``params`` when given (the P
+    layer's track at ``fps``); frame time t shows the parameter frame
+    nearest t, as ``cuecast decode`` does."""
+
+    def __init__(self, score=None, fps: int = 25, models=None, params=None, synthesizer=None,
+                 n_frames: int | None = None):
+        if models is None:
+            from codec.cuer import models as cmodels
+            models = cmodels.load()
+        self.models = models
+        self.fps = int(fps)
         self.score = score
-        keys = [k for k in score.keys]
-        self.keys = keys
-        # face keyframes: one per phoneme at its middle, closed lips at the ends
-        times, arts = [], []
-        prev = faceskel.NEUTRAL.copy()
-        for p in score.phonemes:
-            a = viseme_articulation(p.symbol, prev)
-            times.append((p.start_ms + p.end_ms) // 2)
-            arts.append(a)
-            prev = a
-        if not times:
-            times, arts = [0], [faceskel.NEUTRAL.copy()]
-        self.f_times = np.array(times, np.int64)
-        self.f_arts = np.array(arts)
-        # hand keyframes: rest, then each key's target held from target to offset
-        self.rest = hand_target(0, 0)
-        self.targets = [hand_target(k.shape, k.placement) for k in keys]
-        done = [max(k.shape_target_ms, k.placement_target_ms) for k in keys]
-        self._done = np.maximum.accumulate(np.array(done, np.int64)) if done else np.zeros(0, np.int64)
+        if params is None:
+            import dataclasses
+            from decoder.pipeline import cuer_track
+            from codec.score import Score
+            sc = score if score is not None else Score()
+            # synthesized up to the hand's return to rest (the frames past a score's end hold the last)
+            sc = dataclasses.replace(sc, duration_ms=max(sc.duration_ms, _ends(sc)))
+            params = cuer_track(sc, self.fps, n_frames, models=models, synthesizer=synthesizer)
+        self.params = np.asarray(params, float)
 
-    def _face(self, t: int) -> np.ndarray:
-        ft, fa = self.f_times, self.f_arts
-        if t <= ft[0]:
-            w = minimum_jerk((t - (ft[0] - 200)) / 200.0)
-            return face_markers(faceskel.NEUTRAL + w * (fa[0] - faceskel.NEUTRAL))
-        if t >= ft[-1]:
-            w = minimum_jerk((t - ft[-1]) / 200.0)
-            return face_markers(fa[-1] + w * (faceskel.NEUTRAL - fa[-1]))
-        i = int(np.searchsorted(ft, t, side="right")) - 1
-        s = (t - ft[i]) / max(1, ft[i + 1] - ft[i])
-        s = 0.5 - 0.5 * np.cos(np.pi * s)
-        return face_markers(fa[i] + s * (fa[i + 1] - fa[i]))
+    def index(self, t_ms: int) -> int:
+        return int(min(len(self.params) - 1, max(0, (int(t_ms) * self.fps + 500) // 1000)))
 
-    def _hand_state(self, t: int):
-        """(angles, rot, tip, ref tip name) at t by interpolating between key targets."""
-        cur_a, cur_r, cur_p, name = self.rest.angles, self.rest.rot, self.rest.tip, REF_TIP[0]
-        # every key up to j has reached both its targets: the hand is at key j's, start there
-        j = int(np.searchsorted(self._done, t, side="right")) - 1
-        if j >= 0:
-            tj = self.targets[j]
-            cur_a, cur_r, cur_p, name = tj.angles, tj.rot, tj.tip, REF_TIP[self.keys[j].shape]
-        for k, tgt in zip(self.keys[j + 1:], self.targets[j + 1:]):
-            if t < k.shape_onset_ms and t < k.placement_onset_ms:
-                break
-            ws = minimum_jerk((t - k.shape_onset_ms) / max(1, k.shape_target_ms - k.shape_onset_ms))
-            wp = minimum_jerk((t - k.placement_onset_ms) / max(1, k.placement_target_ms - k.placement_onset_ms))
-            cur_a = cur_a + ws * (tgt.angles - cur_a)
-            # the position moves the reference fingertip; its name switches halfway through the shape change
-            cur_p = cur_p + wp * (tgt.tip - cur_p)
-            cur_r = _slerp(cur_r, tgt.rot, wp)
-            new = REF_TIP[k.shape]
-            base = name if isinstance(name, str) else (name[1] if name[2] >= 0.5 else name[0])
-            name = new if (ws >= 1 or new == base) else (base, new, float(ws))
-        # back to rest after the last key
-        if self.keys:
-            end = max(k.placement_offset_ms for k in self.keys)
-            w = minimum_jerk((t - end) / 400.0)
-            if w > 0:
-                cur_a = cur_a + w * (self.rest.angles - cur_a)
-                cur_p = cur_p + w * (self.rest.tip - cur_p)
-                cur_r = _slerp(cur_r, self.rest.rot, w)
-        return cur_a, cur_r, cur_p, name
+    def markers(self, times_ms) -> np.ndarray:
+        """(n, 113, 3) markers at the given programme times (ms)."""
+        from codec.cuer.fitting import single_thread
+        idx = np.array([self.index(t) for t in times_ms], np.int64)
+        with single_thread():
+            return self.models.generate(self.params[idx])
 
-    def frame(self, t_ms: int) -> tuple[np.ndarray, np.ndarray]:
-        a, r, p, name = self._hand_state(int(t_ms))
-        return self._face(int(t_ms)), place(a, r, p, name)
+    def draw(self, renderer, t_ms: int, **kw) -> np.ndarray:
+        """RGBA of the cuer at t_ms (eyelids from ``blink``)."""
+        return renderer.render_markers(self.markers([t_ms])[0], blink=self.blink(t_ms), **kw)
+
+    def frames(self, renderer, times_ms, chunk: int = 100, stats: dict | None = None):
+        """RGBA frames at the given times, the markers generated ``chunk`` frames at a time;
+        ``stats`` counts "frames" and "render_s" (the drawing's wall time)."""
+        import time
+        times_ms = list(times_ms)
+        for a in range(0, len(times_ms), chunk):
+            part = times_ms[a:a + chunk]
+            for t, m in zip(part, self.markers(part)):
+                t0 = time.perf_counter()
+                img = renderer().render_markers(m, blink=self.blink(t)) if callable(renderer) else \
+                    renderer.render_markers(m, blink=self.blink(t))
+                if stats is not None:
+                    stats["render_s"] = stats.get("render_s", 0.0) + time.perf_counter() - t0
+                    stats["frames"] = stats.get("frames", 0) + 1
+                yield img
 
     @staticmethod
     def blink(t_ms: int) -> float:
         """Eyelid closure at t: a 160 ms blink every 2.6 to 4.4 s (a fixed, irregular rhythm)."""
-        period = (2600, 4400, 3100, 3700)
-        t = int(t_ms) % sum(period)
+        t = int(t_ms) % sum(BLINK_PERIODS_MS)
         start = 0
-        for p in period:
+        for p in BLINK_PERIODS_MS:
             if t < start + p:
-                s = (t - start - (p - 160)) / 160.0
+                s = (t - start - (p - BLINK_MS)) / BLINK_MS
                 return float(np.sin(np.pi * s)) if 0.0 <= s <= 1.0 else 0.0
             start += p
         return 0.0
 
     @property
     def duration_ms(self) -> int:
-        ends = [self.score.duration_ms] + [k.placement_offset_ms + 600 for k in self.keys] + \
-               [p.end_ms + 300 for p in self.score.phonemes]
-        return int(max(ends))
+        """The score's length with the hand's return to rest (or the track's length)."""
+        track = len(self.params) * 1000 // self.fps
+        return int(track) if self.score is None else _ends(self.score)
 
 
-def _slerp(r0: np.ndarray, r1: np.ndarray, w: float) -> np.ndarray:
-    from codec.cuer.geometry import matrix_to_rotvec, rotvec_to_matrix
-    d = matrix_to_rotvec(r0.T @ r1)
-    return r0 @ rotvec_to_matrix(w * d)
+def _ends(score) -> int:
+    ends = [score.duration_ms] + [k.placement_offset_ms + 600 for k in score.keys] + \
+           [p.end_ms + 300 for p in score.phonemes]
+    return int(max(ends))

@@ -483,11 +483,12 @@ class Renderer:
         img = np.frombuffer(raw, np.uint8).reshape(self.height, self.width, 4)[::-1]
         return _unpremultiply(img)
 
-    def render_markers(self, markers, camera: Camera | None = None, lights: Lights | None = None) -> np.ndarray:
+    def render_markers(self, markers, camera: Camera | None = None, lights: Lights | None = None,
+                       blink: float = 0.0) -> np.ndarray:
         """One frame from the models' 113 markers (50 hand then 63 face, ``Models.generate``).
 
         The hand's joint centres are fitted to its 50 markers (``hand.MarkerSkeleton``);
-        a hand whose markers are not all finite is not drawn."""
+        a hand whose markers are not all finite is not drawn. blink: as for ``render``."""
         m = np.asarray(markers, float)
         if m.shape != (113, 3):
             raise ValueError(f"markers must be (113, 3): 50 hand then 63 face, got {m.shape}")
@@ -498,7 +499,7 @@ class Renderer:
                 from .hand import MarkerSkeleton
                 self._skeleton = MarkerSkeleton()
             pts = self._skeleton(hand)
-        return self.render(m[50:], pts, camera=camera, lights=lights)
+        return self.render(m[50:], pts, camera=camera, lights=lights, blink=blink)
 
     def _brow_caps(self, brows):
         rows = []
