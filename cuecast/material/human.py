@@ -125,10 +125,9 @@ def load(rec: Recording) -> tuple[np.ndarray, int]:
 
 class Recorded(Source):
     kind = "human"
-    held_out = True
 
-    def __init__(self, name: str, licence: str):
-        self.name, self.licence = name, licence
+    def __init__(self, name: str, licence: str, held_out: bool):
+        self.name, self.licence, self.held_out = name, licence, held_out
 
     @lru_cache(maxsize=1)
     def _labelled(self) -> dict[str, Recording]:
@@ -158,8 +157,9 @@ class Recorded(Source):
 
 
 def sources() -> dict[str, Source]:
-    return {"asterisk-fr": Recorded("asterisk-fr", "CC-BY-SA-3.0 (Digium)"),
-            "ktuberling-fr": Recorded("ktuberling-fr", "GPL-2+ (KDE)")}
+    # June served to calibrate the acoustic aligner's trust measure (never to train it): not held out
+    return {"asterisk-fr": Recorded("asterisk-fr", "CC-BY-SA-3.0 (Digium)", held_out=False),
+            "ktuberling-fr": Recorded("ktuberling-fr", "GPL-2+ (KDE)", held_out=True)}
 
 
 def snap(x: np.ndarray, sr: int, ms: int, radius_ms: int = 10) -> int:

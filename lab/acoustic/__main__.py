@@ -15,6 +15,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--programmes", type=int, default=90, help="40 s training programmes to generate")
     ap.add_argument("--epochs", type=int, default=8)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--freq-mask", type=int, default=None, help="widest frequency mask in mel bands (0: none)")
+    ap.add_argument("--cache", help="keep the generated corpus in this .npz (and reuse it)")
     here = pathlib.Path(__file__).resolve().parents[2]
     ap.add_argument("-o", "--output", default=str(here / "encoder" / "data" / "acoustic_fr.onnx"))
     ap.add_argument("--json", action="store_true", help="print the training record as JSON")
@@ -28,18 +30,21 @@ def main(argv: list[str] | None = None) -> int:
     voices = list(espeak_split()[0])
     texts = corpus.sentences()
     t0 = time.process_time()
-    pieces = []
+    pieces = corpus.load(a.cache) if a.cache and pathlib.Path(a.cache).exists() else []
     with threadpool_limits(limits=1):
-        for k in range(a.programmes):
+        for k in range(len(pieces), a.programmes):
             pieces.append(corpus.programme(1000 * a.seed + k, voices, texts))
             if (k + 1) % 10 == 0:
                 print(f"corpus: {k + 1}/{a.programmes} programmes", file=sys.stderr, flush=True)
+        if a.cache:
+            corpus.save(a.cache, pieces)
         n_val = max(2, a.programmes // 12)
         tr, va = pieces[n_val:], pieces[:n_val]
         gen_s = time.process_time() - t0
         net = train.train([p.feats for p in tr], [p.labels for p in tr],
                           ([p.feats for p in va], [p.labels for p in va]), epochs=a.epochs, seed=a.seed,
-                          log=lambda s: print(s, file=sys.stderr, flush=True))
+                          log=lambda s: print(s, file=sys.stderr, flush=True),
+                          freq_mask=train.FREQ_MASK if a.freq_mask is None else a.freq_mask)
     meta = {"classes": list(acoustic.CLASSES), "training_voices": len(voices),
             "training_frames": int(sum(len(p.labels) for p in tr)), "programmes": a.programmes,
             "history": net.history, "corpus_cpu_s": round(gen_s, 1)}

@@ -117,3 +117,14 @@ def programme(seed: int, voices: list[str], texts: list[str], seconds: float = 4
     f = acoustic.features(np.clip(track, -1, 1))
     m = min(len(f), len(lab))
     return Piece(f[:m], lab[:m])
+
+
+def save(path: str, pieces: list[Piece]) -> None:
+    np.savez_compressed(path, **{f"f{k}": p.feats for k, p in enumerate(pieces)},
+                        **{f"y{k}": p.labels for k, p in enumerate(pieces)})
+
+
+def load(path: str) -> list[Piece]:
+    z = np.load(path)
+    n = len([k for k in z.files if k.startswith("f")])
+    return [Piece(z[f"f{k}"], z[f"y{k}"]) for k in range(n)]

@@ -2,7 +2,8 @@
 
 A time-delay network: the normalized log mel frames t-5..t+5 (``encoder.acoustic.CONTEXT``) ->
 ``HIDDEN`` ReLU units -> ``HIDDEN`` ReLU units -> log posteriors of ``encoder.acoustic.CLASSES``;
-cross-entropy, Adam, mini-batches of frames drawn across all programmes. Written as ONNX with the
+cross-entropy, Adam, mini-batches of frames drawn across all programmes, SpecAugment-style
+frequency masks (``FREQ_MASK`` bands at most) and input noise. Written as ONNX with the
 first layer as a 1-D convolution over time (the same arithmetic as the stacked frames), so the
 run time feeds whole stretches of frames at once.
 """
@@ -17,6 +18,7 @@ import numpy as np
 from encoder import acoustic
 
 HIDDEN = 256
+FREQ_MASK = 8
 
 
 @dataclass
@@ -52,8 +54,23 @@ def forward(net: Net, X: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
     return acts, logp
 
 
+def _mask_bands(X: np.ndarray, rng: np.random.Generator, width: int) -> np.ndarray:
+    """SpecAugment's frequency masking: per example, a random run of up to ``width`` mel bands set
+    to their mean (0 after normalization) in every frame of the context, and a little noise."""
+    D = acoustic.N_MELS
+    K = X.shape[1] // D
+    Y = X.reshape(len(X), K, D).copy()
+    w = rng.integers(0, width + 1, len(X))
+    f0 = rng.integers(0, D, len(X))
+    band = np.arange(D)[None, :]
+    m = (band >= f0[:, None]) & (band < (f0 + w)[:, None])
+    Y[np.broadcast_to(m[:, None, :], Y.shape)] = 0.0
+    Y += rng.standard_normal(Y.shape).astype(np.float32) * np.float32(0.1)
+    return Y.reshape(len(X), -1)
+
+
 def train(feats: list[np.ndarray], labels: list[np.ndarray], val: tuple[list, list], epochs: int = 8,
-          batch: int = 256, lr: float = 1e-3, seed: int = 0, log=print) -> Net:
+          batch: int = 256, lr: float = 1e-3, seed: int = 0, log=print, freq_mask: int = 0) -> Net:
     rng = np.random.default_rng(seed)
     C = len(acoustic.CLASSES)
     net = init(feats[0].shape[1] * (2 * acoustic.CONTEXT + 1), C, rng)
@@ -77,6 +94,8 @@ def train(feats: list[np.ndarray], labels: list[np.ndarray], val: tuple[list, li
         for i in range(0, n - batch + 1, batch):
             sel = order[i:i + batch]
             X = np.stack([Fp[starts[j]][local[j] + offs].reshape(-1) for j in sel])
+            if freq_mask:
+                X = _mask_bands(X, rng, freq_mask)
             y = Y[sel]
             acts, logp = forward(net, X)
             loss_sum += -float(logp[np.arange(len(y)), y].sum())
