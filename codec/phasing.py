@@ -62,7 +62,7 @@ from typing import Sequence
 
 from . import chart
 from .keys import Key
-from .score import KeyGesture, PhonemeTime, TIMINGS
+from .score import DEFAULT_TIMING, KeyGesture, PhonemeTime, TIMINGS
 
 MIN_TARGET_GAP_MS = 40
 REST_MIN_GAP_MS = 500
@@ -135,7 +135,7 @@ def model(name: str) -> PhasingModel:
         raise ValueError(f"unknown phasing model {name!r}; use one of {', '.join(MODELS)}") from None
 
 
-def phase(keys: Sequence[Key], phonemes: Sequence[PhonemeTime], timing: str = "gibert2005",
+def phase(keys: Sequence[Key], phonemes: Sequence[PhonemeTime], timing: str = DEFAULT_TIMING,
           rests: bool = True) -> list[KeyGesture]:
     """Gestures for ``keys`` given the times of their phonemes (see the module doc)."""
     m = model(timing)

@@ -33,6 +33,7 @@ from .errors import InputError
 FORMAT = "cuecast-score"
 VERSION = 1
 TIMINGS = ("gibert2005", "attina")
+DEFAULT_TIMING = TIMINGS[0]      #: the paper's Table II
 EVENT_KINDS = ("non-speech", "pause", "music", "gap")
 
 
@@ -87,7 +88,7 @@ class CueInfo:
 
 @dataclass
 class Score:
-    timing: str = "gibert2005"
+    timing: str = DEFAULT_TIMING
     duration_ms: int = 0
     phonemes: list[PhonemeTime] = field(default_factory=list)
     keys: list[KeyGesture] = field(default_factory=list)
@@ -120,7 +121,7 @@ class Score:
         if d.get("version") != VERSION:
             raise InputError(f"{where}: score version {d.get('version')!r} is not supported (this cuecast reads {VERSION})")
         try:
-            s = cls(timing=str(d.get("timing", "gibert2005")), duration_ms=int(d.get("duration_ms", 0)),
+            s = cls(timing=str(d.get("timing", DEFAULT_TIMING)), duration_ms=int(d.get("duration_ms", 0)),
                     phonemes=[_build(PhonemeTime, p) for p in d.get("phonemes", [])],
                     keys=[_build(KeyGesture, k) for k in d.get("keys", [])],
                     events=[_build(Event, e) for e in d.get("events", [])],

@@ -52,8 +52,9 @@ import numpy as np
 
 from codec import rng
 from codec.errors import InputError, MediaError, StreamError, WatermarkError
-from codec.score import Score
+from codec.score import DEFAULT_TIMING, Score
 from codec.stream import klayer, packet
+from codec.stream.player import FPS_CODES
 from codec.stream.scheduler import (SlotPlaced, StreamConfig, k_packets, merge_by_deadline, p_packets, place_slots,
                                     protect)
 
@@ -68,8 +69,8 @@ def parse_carriers(text: str) -> tuple[str, ...]:
         raise InputError(f"--carriers {text}: give audio, band (the top-line band, with the audio) or audio,band")
     got = {CARRIER_NAMES[c] for c in names} | {"audio"}
     return tuple(c for c in CARRIERS if c in got)
-#: frame rates the P layer can carry (``docs/stream.md``, P payload)
-P_RATES = (25, 30, 50, 60, 100, 120, 24, 48)
+
+
 #: audio slots analysed per chunk, and slots of context on each side (the analysis is local)
 CHUNK_SLOTS = 32
 MARGIN_SLOTS = 1
@@ -81,7 +82,7 @@ WINDOW_MS = 2000
 @dataclass(frozen=True)
 class EncodeOptions:
     carriers: tuple[str, ...] = ("audio",)
-    timing: str = "gibert2005"
+    timing: str = DEFAULT_TIMING
     key: bytes = rng.DEFAULT_KEY
     stream: StreamConfig = StreamConfig(window_ms=WINDOW_MS)
     audio_stream: int | None = None     # None: chosen (codec.probe.cued_audio_track)
@@ -381,7 +382,7 @@ def build_streams(score: Score | None, track: np.ndarray | None, cfg: StreamConf
 def p_rate_for(fps_num: int, fps_den: int) -> int:
     """The P layer's frame rate for a picture rate: the nearest one the format has, at most 60."""
     f = fps_num / fps_den
-    return min((r for r in P_RATES if r <= 60), key=lambda r: (abs(r - f), r))
+    return min((r for r in FPS_CODES if r <= 60), key=lambda r: (abs(r - f), r))
 
 
 #: language tags of French (ISO 639-2/B and /T, 639-1)

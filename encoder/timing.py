@@ -30,7 +30,7 @@ import numpy as np
 
 from codec import chart, phasing
 from codec.keys import Key, keys_for_groups
-from codec.score import CueInfo, Event, PhonemeTime, Score
+from codec.score import CueInfo, DEFAULT_TIMING, Event, PhonemeTime, Score
 
 from . import durations
 
@@ -142,7 +142,7 @@ def _programme_keys(cues, n_phonemes: Sequence[int], symbols: list[str]) -> list
 
 
 def score_analysis(analysis, audio: np.ndarray | None = None, sample_rate: int | None = None,
-                   timing: str = "gibert2005", vad_backend: str | None = None,
+                   timing: str = DEFAULT_TIMING, vad_backend: str | None = None,
                    progress: Callable[[int], None] | None = None,
                    aligner: str | None = None) -> tuple[Score, TimingReport]:
     """The gestural score of a subtitle analysis (see the module doc).
@@ -283,7 +283,7 @@ def _monotonic(times: list[PhonemeTime], floor: int) -> list[PhonemeTime]:
     return out
 
 
-def score_subtitles(subs: str, audio_path: str | None = None, timing: str = "gibert2005",
+def score_subtitles(subs: str, audio_path: str | None = None, timing: str = DEFAULT_TIMING,
                     lexicon=None, vad_backend: str | None = None,
                     progress: Callable[[int], None] | None = None) -> tuple[Score, TimingReport]:
     """Read a subtitle file (and the programme's audio) and score it."""
@@ -295,7 +295,7 @@ def score_subtitles(subs: str, audio_path: str | None = None, timing: str = "gib
     return score_analysis(analysis, audio, sr, timing, vad_backend, progress)
 
 
-def score_text(text: str, timing: str = "gibert2005", start_ms: int = 600, tempo: int = 100,
+def score_text(text: str, timing: str = DEFAULT_TIMING, start_ms: int = 600, tempo: int = 100,
                tail_ms: int = 600) -> Score:
     """TEXT -> gestural score: front end, the duration model, phasing (`cuecast score` without audio).
 

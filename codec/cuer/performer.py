@@ -29,7 +29,7 @@ import numpy as np
 from .. import chart
 from ..keys import keys_for_group, Word
 from ..phasing import phase
-from ..score import KeyGesture, PhonemeTime
+from ..score import DEFAULT_TIMING, KeyGesture, PhonemeTime
 from . import RATE_HZ, faceskel, handskel, shapes
 from .geometry import matrix_to_rotvec, minimum_jerk, pose, rotvec_to_matrix
 
@@ -144,7 +144,7 @@ def _gestures(groups, ptimes, rng) -> list[KeyGesture]:
     keys = []
     for g, group in enumerate(groups):
         keys += keys_for_group([Word("", tuple(group))], g)
-    gs = phase(keys, ptimes, "gibert2005", rests=True)
+    gs = phase(keys, ptimes, DEFAULT_TIMING, rests=True)
     first = min(k.shape_target_ms for k in gs)
     rest0 = KeyGesture(0, 0, "rest", [], "", -1, 0, 0, max(0, min(150, first - 400)), 0, 0,
                        max(0, min(150, first - 400)), 0)

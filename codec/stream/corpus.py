@@ -24,7 +24,7 @@ import numpy as np
 
 from .. import chart, phasing
 from ..keys import Word, keys_for_groups
-from ..score import CueInfo, Event, PhonemeTime, Score
+from ..score import CueInfo, DEFAULT_TIMING, Event, PhonemeTime, Score
 
 _VOC = {
     "train": dict(
@@ -146,7 +146,7 @@ _CLASS = {**{p: "V" for p in "a o œ i ɛ u ɔ ø y e".split()}, **{p: "N" for p
 
 
 def synthetic_score(text_groups: Sequence[Sequence[Sequence[Word]]], seed: int = 0,
-                    timing: str = "gibert2005", syl_rate: tuple[float, float] = (4.0, 7.0),
+                    timing: str = DEFAULT_TIMING, syl_rate: tuple[float, float] = (4.0, 7.0),
                     jitter: float = 0.25, gap_prob: float = 0.08) -> Score:
     """A score for subtitle texts (each a list of breath groups), timed with noise.
 
@@ -193,7 +193,7 @@ def synthetic_score(text_groups: Sequence[Sequence[Sequence[Word]]], seed: int =
     return Score(timing=timing, duration_ms=t + 500, phonemes=phon, keys=gestures, events=events, cues=cues)
 
 
-def french_score(seconds: float, seed: int = 0, split: str = "test", timing: str = "gibert2005",
+def french_score(seconds: float, seed: int = 0, split: str = "test", timing: str = DEFAULT_TIMING,
                  **kw) -> Score:
     """About ``seconds`` of generated French subtitles, as a score."""
     texts: list[list[list[Word]]] = []

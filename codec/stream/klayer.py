@@ -40,7 +40,7 @@ from typing import Callable, Sequence
 from .. import chart, phasing
 from ..errors import StreamError
 from ..keys import Key, Word, keys_for_group
-from ..score import EVENT_KINDS, TIMINGS, Event, KeyGesture, PhonemeTime
+from ..score import DEFAULT_TIMING, Event, EVENT_KINDS, KeyGesture, PhonemeTime, TIMINGS
 from .arith import BitContext, Decoder, Encoder, FreqTable
 
 TICK_MS = 10                      #: time resolution of the K layer
@@ -97,7 +97,7 @@ class KWindow:
     ``keys[j].first_phoneme`` indexes ``phonemes`` (-1: none).
     """
     t_ms: int
-    timing: str = "gibert2005"
+    timing: str = DEFAULT_TIMING
     phonemes: list[PhonemeTime] = field(default_factory=list)
     keys: list[KeyGesture] = field(default_factory=list)
     events: list[Event] = field(default_factory=list)
@@ -362,7 +362,7 @@ def encode(win: KWindow, tabs: Tables | None = None, counter: Callable | None = 
     return best[0]
 
 
-def decode(payload: bytes, t_ms: int, timing: str = "gibert2005", tabs: Tables | None = None) -> KWindow:
+def decode(payload: bytes, t_ms: int, timing: str = DEFAULT_TIMING, tabs: Tables | None = None) -> KWindow:
     """Payload bytes -> KWindow; any bytes either decode or raise StreamError."""
     tabs = tabs or tables()
     c = _Dec(tabs, bytes(payload))
@@ -785,7 +785,7 @@ def join_windows(windows: Sequence[KWindow | None], timing: str | None = None):
     stay distinct (they match the original exactly when nothing was lost).
     """
     from ..score import Score
-    s = Score(timing=timing or next((w.timing for w in windows if w is not None), "gibert2005"))
+    s = Score(timing=timing or next((w.timing for w in windows if w is not None), DEFAULT_TIMING))
     group = -1
     lost_before = False
     for w in windows:

@@ -31,13 +31,14 @@ import numpy as np
 
 from . import corpus, klayer
 from .arith import FreqTable, PROB_MAX, PROB_MIN
+from ..score import TIMINGS
 
 
 def _corpus(hours: float, seed: int, lexique: str | None):
     n_chunks = max(2, int(hours * 3600 / 600))
     lex = corpus.lexique_words(lexique) if lexique else None
     for q in range(n_chunks):
-        timing = ("gibert2005", "attina")[q % 2]
+        timing = TIMINGS[q % 2]
         lo = 4.0 + 3.0 * (q % 5) / 5
         kw = dict(syl_rate=(lo, lo + 1.2), jitter=0.2 + 0.05 * (q % 3))
         if lex is not None and q % 3 != 0:

@@ -38,6 +38,8 @@ X264_PRESETS = ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from codec.score import DEFAULT_TIMING, TIMINGS
+    from encoder import vad
     from codec.stream.scheduler import StreamConfig
     from encoder.pipeline import WINDOW_MS
     d = StreamConfig()
@@ -66,7 +68,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "labels are neither cuecast's nor SUBJECT:<cuecast marker>")
     p.add_argument("--capture-start-ms", type=int, default=0, metavar="MS",
                    help="the programme time of the capture's first frame (default 0)")
-    p.add_argument("--timing", choices=("gibert2005", "attina"), default="gibert2005",
+    p.add_argument("--timing", choices=TIMINGS, default=DEFAULT_TIMING,
                    help="phasing of hand and sound: Table II of Gibert et al. 2005 (default) or Attina")
     p.add_argument("--score", metavar="score.json", help="also write the gestural score that was sent (JSON)")
     p.add_argument("--key", metavar="FILE", help="the broadcaster's key file (default: the public test key)")
@@ -91,8 +93,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--allow-undelivered", action="store_true",
                    help=f"exit 0 even when some cues cannot be delivered before they start (default: exit "
                         f"{UNDELIVERED}, naming them: the programme would go to air partly uncued)")
-    p.add_argument("--vad", choices=("silero", "energy", "webrtc"), default=None,
-                   help="voice activity detector for the alignment (default: silero)")
+    p.add_argument("--vad", choices=tuple(vad.BACKENDS), default=None,
+                   help=f"voice activity detector for the alignment (default: {vad.DEFAULT})")
     add_json(p)
 
 

@@ -28,6 +28,7 @@ PREVIEW_SIZE = (240, 240)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from codec.score import DEFAULT_TIMING, TIMINGS
     p.add_argument("programme", metavar="PROGRAMME", help="the programme (mp4, ts, mkv, wav...): its audio times the cues")
     p.add_argument("--subs", required=True, metavar="FILE", help="its subtitles (SRT or WebVTT)")
     p.add_argument("--lexicon", metavar="FILE",
@@ -36,7 +37,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-browser", action="store_true", help="do not open a browser; print the address only")
     p.add_argument("--no-audio", action="store_true",
                    help="do not decode the programme's audio: cues timed by the duration model, no waveform")
-    p.add_argument("--timing", default="gibert2005", help="phasing of hand and speech (default gibert2005)")
+    p.add_argument("--timing", choices=TIMINGS, default=DEFAULT_TIMING,
+                   help=f"phasing of hand and speech (default {DEFAULT_TIMING})")
     p.add_argument("--no-pictures", action="store_true", help="no key pictures or preview (no renderer needed)")
     add_json(p)
 

@@ -11,6 +11,8 @@ from cuecast.cliutil import Progress, add_json, check_output, print_json
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from codec.score import DEFAULT_TIMING, TIMINGS
+    from encoder import vad
     p.add_argument("--subs", metavar="FILE", required=True, help="the subtitle file (.srt or .vtt)")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--audio", metavar="FILE",
@@ -19,11 +21,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                      help="the programme itself (MP4, MKV, TS...): its first audio track is used")
     p.add_argument("--encoding", metavar="NAME",
                    help="the subtitle file's encoding, when detection gets it wrong (e.g. cp1252)")
-    p.add_argument("--timing", choices=("gibert2005", "attina"), default="gibert2005",
+    p.add_argument("--timing", choices=TIMINGS, default=DEFAULT_TIMING,
                    help="phasing of the hand against the speech: the paper's Table II (default) "
                         "or Attina's rules")
-    p.add_argument("--vad", choices=("silero", "energy", "webrtc"), default=None,
-                   help="voice activity detector for the alignment (default: silero)")
+    p.add_argument("--vad", choices=tuple(vad.BACKENDS), default=None,
+                   help=f"voice activity detector for the alignment (default: {vad.DEFAULT})")
     from encoder.align import METHODS
     p.add_argument("--aligner", choices=METHODS, default=None,
                    help="how cues are aligned to the audio: forced alignment on the phonetic acoustic model "

@@ -19,18 +19,20 @@ import pathlib
 import sys
 
 from codec.errors import InputError
+from codec.score import DEFAULT_TIMING
 from cuecast.cli import Command
 from cuecast.cliutil import Progress, add_json, print_json
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from codec.score import TIMINGS
     p.add_argument("text", nargs="*", metavar="TEXT",
                    help="French text to cue (quote it), or the word `build` to rebuild the dictionary")
     p.add_argument("--score", metavar="FILE", help="a gestural score (cuecast score -o ...) instead of TEXT")
     p.add_argument("-o", "--output", metavar="FILE", help="write the synthesized markers (.c3d, 113 markers)")
     p.add_argument("--png", metavar="FILE", help="write a chronograph: recognized keys and hand/face parameters")
     p.add_argument("--fps", type=int, default=120, help="frame rate of the output (default 120; 25/30/50/60 for video)")
-    p.add_argument("--timing", choices=("gibert2005", "attina"), default="gibert2005",
+    p.add_argument("--timing", choices=TIMINGS, default=DEFAULT_TIMING,
                    help="phasing of the hand for TEXT (default: the paper's Table II)")
     p.add_argument("--tempo", type=int, default=100, metavar="PCT",
                    help="for TEXT: durations in percent of the duration model's (default 100; 180 is about "
@@ -47,7 +49,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_json(p)
 
 
-def score_for_text(text: str, timing: str = "gibert2005", start_ms: int = 600, tempo: int = 100):
+def score_for_text(text: str, timing: str = DEFAULT_TIMING, start_ms: int = 600, tempo: int = 100):
     """TEXT -> gestural score without audio (`encoder.timing.score_text`)."""
     from encoder.timing import score_text
     return score_text(text, timing, start_ms, tempo)

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cuecast.material.programmes import srt_time
+from codec.score import DEFAULT_TIMING
 
 SR = 48000
 LOOP_S = 47
@@ -373,7 +374,7 @@ def cue_errors(P: Programme, score) -> list[CueError]:
 
 
 def score_programme(P: Programme, srt_dir: pathlib.Path, name: str, audio: bool = True,
-                    vad_backend: str | None = None, timing: str = "gibert2005"):
+                    vad_backend: str | None = None, timing: str = DEFAULT_TIMING):
     """The real stage on a programme: front end on its SRT, then timing (with or without audio)."""
     from encoder import frontend
     from encoder import timing as etiming

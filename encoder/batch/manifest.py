@@ -29,7 +29,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path, PurePosixPath
 
 from codec.errors import InputError
-from codec.score import TIMINGS
+from codec.score import DEFAULT_TIMING, TIMINGS
 
 FIELDS = ("programme", "subtitles", "name", "output", "carriers", "timing", "window_ms", "video_preset",
           "audio_track", "subtitle_track")
@@ -93,7 +93,7 @@ def _entry(raw: dict, line: int, base: Path, where: str) -> Entry:
                      if c.strip())
     if not carriers or any(c not in CARRIERS for c in carriers) or "audio" not in carriers:
         raise InputError(f"{where}: carriers {val.get('carriers')!r}: give audio or audio,video")
-    timing = val.get("timing") or "gibert2005"
+    timing = val.get("timing") or DEFAULT_TIMING
     if timing not in TIMINGS:
         raise InputError(f"{where}: timing {timing!r}: give {' or '.join(TIMINGS)}")
     opts = {

@@ -26,7 +26,7 @@ from typing import Callable
 
 from codec import chart
 from codec.errors import InputError, PhonemeError
-from codec.score import Score
+from codec.score import DEFAULT_TIMING, Score
 
 from ..phonetize import Lexicon
 
@@ -134,7 +134,7 @@ class ReviewSession:
     """
 
     def __init__(self, programme: str | os.PathLike, subs: str | os.PathLike,
-                 lexicon: str | os.PathLike | None = None, *, audio=None, timing: str = "gibert2005",
+                 lexicon: str | os.PathLike | None = None, *, audio=None, timing: str = DEFAULT_TIMING,
                  progress: Callable[[str], None] | None = None):
         self.programme = Path(programme).resolve()
         self.folder = self.programme.parent
