@@ -29,6 +29,7 @@ and ``CUECAST_BENCH_PICTURE_FALSE_FRAMES`` (default 90000) for the unmarked run.
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import pathlib
@@ -123,7 +124,7 @@ def mark_scene(work: pathlib.Path, kind: str, fps: int, payloads) -> dict:
     per = modem.packet_frames()
     src = M.frames(kind, W, H, n, seed=11 + fps)
     for k in range(0, -(-n // per)):
-        chunk = [f for f, _ in zip(src, range(per))]
+        chunk = list(itertools.islice(src, per))
         t = time.process_time()
         marked_y = modem.embed_packet([c[0] for c in chunk], payloads[k], k)
         cpu += time.process_time() - t

@@ -115,3 +115,16 @@ def test_active_box_finds_letterbox_and_pillarbox_bars():
     x0, x1, y0, y1 = PC.active_box(y)
     assert (x0, x1) == (0.0, 1.0) and abs(y0 - 0.125) < 0.02 and abs(y1 - 0.875) < 0.02
     assert PC.active_box(y.T.copy())[0] == pytest.approx(0.125, abs=0.02)
+
+
+def test_a_flat_sky_over_a_textured_ground_is_left_untouched_away_from_the_ground():
+    # the mark of the textured cells fades out within a cell or two of the flat ones
+    frames = []
+    for y in _textured(25, seed=8):
+        y = y.copy()
+        y[:H // 2] = np.linspace(170, 140, H // 2)[:, None].astype(np.uint8)      # a smooth sky
+        frames.append(y)
+    marked, _ = _mark(frames)
+    cell = H // PC.GY
+    assert all(np.array_equal(m[:H // 2 - 2 * cell], f[:H // 2 - 2 * cell]) for m, f in zip(marked, frames))
+    assert any(not np.array_equal(m[H // 2:], f[H // 2:]) for m, f in zip(marked, frames))

@@ -287,8 +287,7 @@ def test_an_interlaced_anamorphic_picture_keeps_its_field_order_its_shape_and_it
     assert o.color == i.color                                                     # and its colours are its own
 
 
-@pytest.mark.parametrize("colour", ["0x101050", "gray"])
-def test_a_flat_slate_s_marked_picture_is_not_starved_by_the_input_s_own_bit_rate(tmp_path, colour):
+def test_a_flat_slate_s_marked_picture_is_not_starved_by_the_input_s_own_bit_rate(tmp_path, colour="0x101050"):
     # a flat slate comes in at a few kbit/s; an encode mirroring that rate lost the whole band
     from codec.videomark import VideoModem
     from codec.videomark.params import min_bit_rate

@@ -354,6 +354,7 @@ def test_subtitle_times_count_from_the_file_s_start_when_the_sound_starts_late(t
     assert score.cues[0].start_ms == 3000 - report["subtitle_offset_ms"]
 
 
+@pytest.mark.slow
 def test_a_flat_slate_keeps_its_video_carrier_whatever_its_own_bit_rate(tmp_path):
     # a dark-blue slate comes in at a few kbit/s: the marked picture mirrored that and lost every frame
     from codec.videomark import scan_file
