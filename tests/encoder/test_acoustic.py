@@ -95,3 +95,20 @@ def test_a_neural_voice_it_never_heard_is_timed_within_the_targets():
 def test_the_dtw_aligner_still_aligns_espeak_and_says_it_cannot_on_the_neural_voice():
     e, rep, _ = _clip_errors("dtw")
     assert rep.n_audio == 0 and all("too weak" in c.note for c in rep.cues)
+
+
+@pytest.mark.skipif(not acoustic.available(), reason="the acoustic model is not built (make models)")
+def test_score_json_says_per_cue_whether_it_was_aligned_on_audio_and_how_surely(tmp_path, capsys):
+    from codec.score import Score
+    from cuecast.cli import main as cli
+    out = tmp_path / "s.json"
+    assert cli(["score", "--subs", str(DATA / "kokoro_clip.srt"), "--audio", str(DATA / "kokoro_clip.flac"),
+                "--json", "-o", str(out)]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert [c["cue"] for c in rep["per_cue"]] == [1, 2]
+    assert all(c["aligned_on_audio"] is True and 0.4 <= c["confidence"] <= 1 for c in rep["per_cue"])
+    assert [c.confidence for c in Score.load(str(out)).cues] == [c["confidence"] for c in rep["per_cue"]]
+    assert cli(["score", "--subs", str(DATA / "kokoro_clip.srt"), "--audio", str(DATA / "kokoro_clip.flac"),
+                "--aligner", "dtw", "--json", "-o", str(out)]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert all(c["aligned_on_audio"] is False and c["note"] for c in rep["per_cue"])
