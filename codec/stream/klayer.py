@@ -397,7 +397,7 @@ def check_span(win: KWindow) -> None:
     lim = MAX_SPAN_TICKS * TICK_MS
     for what, t in window_times(win):
         if abs(t - win.t_ms) > lim:
-            raise StreamError(f"K packet at {win.t_ms} ms: a {what} time {t} ms is {abs(t - win.t_ms) / 1000:.1f} s "
+            raise StreamError(f"K packet at {win.t_ms} ms: its {what} time {t} ms is {abs(t - win.t_ms) / 1000:.1f} s "
                               f"from the window's time (at most {lim / 1000:.2f} s)", field="K span")
     for k in win.keys:
         if k.first_phoneme >= len(win.phonemes):

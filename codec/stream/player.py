@@ -192,6 +192,18 @@ def _contexts() -> list[BitContext]:
     return out
 
 
+class _LazyContexts(dict):
+    """The contexts of ``_contexts()``, each made when the decoder first reads it (a window reads a
+    few hundred of the 4408: a third of the decoder's time was spent making the others)."""
+    __slots__ = ()
+
+    def __missing__(self, i: int) -> BitContext:
+        c = BitContext.__new__(BitContext)
+        c.p = initial_contexts()[i]
+        self[i] = c
+        return c
+
+
 def _ctx_base(c: int, b: int) -> int:
     return (c * (N_BANDS + 1) + b) * CTX_PER_BAND
 
@@ -386,7 +398,7 @@ def _decode_coefficients(d: Decoder, n: int, ctx: list[BitContext]) -> np.ndarra
             if d.bit(ctx[base + GT1]):
                 a = 2
                 if d.bit(ctx[base + GT2]):
-                    a = d.uint(ctx[base + MAG:base + MAG + N_MAG_CTX]) + 3
+                    a = d.uint([ctx[i] for i in range(base + MAG, base + MAG + N_MAG_CTX)]) + 3
                     if a > MAX_COEF:
                         raise StreamError("P packet: coefficient out of range")
             prev = a
@@ -462,7 +474,7 @@ def decode_indices(payload: bytes) -> tuple[PConfig, int, np.ndarray]:
     """Payload -> (settings, first frame mod 2^8, quantized coefficients (n, 29))."""
     d = Decoder(bytes(payload))
     mv, fps, quality, f0, n = decode_header(d)
-    q = _decode_coefficients(d, n, _contexts())
+    q = _decode_coefficients(d, n, _LazyContexts())
     return PConfig(fps, n, quality, mv), f0, q
 
 
@@ -473,7 +485,7 @@ def decode_window(payload: bytes, model_version_expected: int | None = None) -> 
     if model_version_expected is not None and mv != model_version_expected:
         raise StreamError(f"P packet for model version {mv}, this decoder has {model_version_expected}")
     tf = _transform_or_stream_error(mv)
-    q = _decode_coefficients(d, n, _contexts())
+    q = _decode_coefficients(d, n, _LazyContexts())
     return PConfig(fps, n, quality, mv), f0, synthesize(q, quality, tf)
 
 
