@@ -12,8 +12,8 @@ import time
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m lab.acoustic", description=__doc__)
     ap.add_argument("command", choices=("train",))
-    ap.add_argument("--programmes", type=int, default=90, help="40 s training programmes to generate")
-    ap.add_argument("--epochs", type=int, default=8)
+    ap.add_argument("--programmes", type=int, default=150, help="40 s training programmes to generate")
+    ap.add_argument("--epochs", type=int, default=12)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--freq-mask", type=int, default=None, help="widest frequency mask in mel bands (0: none)")
     ap.add_argument("--cache", help="keep the generated corpus in this .npz (and reuse it)")

@@ -88,7 +88,7 @@ def test_a_neural_voice_it_never_heard_is_timed_within_the_targets():
     assert len(e) > 0.9 * n
     assert rep.n_audio == len(rep.cues)
     assert all(c.confidence is not None and c.confidence >= 0.4 for c in rep.cues)
-    # the median target; its p95 target (80 ms) is not reached on this voice yet (123 ms)
+    # the median target; its p95 target (80 ms) is not reached on this voice yet (92 ms)
     assert np.median(e) <= 30 and np.percentile(e, 95) <= 150
 
 
