@@ -574,6 +574,34 @@ def mono_roles(audio: list[StreamInfo]) -> dict[str, int]:
     return out
 
 
+def carrier_tracks(info: MediaInfo, n: int) -> tuple[list[int], tuple[str, ...]]:
+    """The audio tracks the audio carrier of track n lives in, and their channels: track n alone, or,
+    when n is the centre of a master with one mono track per channel, the front left, front right and
+    centre tracks, read side by side as one track of those three channels (both sides use it)."""
+    a = info.audio_stream(n)
+    roles = mono_roles(info.audio) if a.channels == 1 else {}
+    if len(roles) == 3 and roles.get("FC") == n:
+        return [roles["FL"], roles["FR"], roles["FC"]], ("FL", "FR", "FC")
+    return [n], a.channel_names
+
+
+def carrier_mix_of(info: MediaInfo, tracks: list[int], names: tuple[str, ...]) -> CarrierMix | None:
+    """``carrier_mix`` of the track (or the mono tracks side by side) ``carrier_tracks`` gave."""
+    a = info.audio_stream(tracks[0])
+    return carrier_mix(replace(a, channels=len(names), channel_names=names) if len(tracks) > 1 else a)
+
+
+def track_blocks(path, tracks: list[int], info: MediaInfo, block: int = 1 << 18) -> Iterator[np.ndarray]:
+    """Blocks of one audio track, or of several mono tracks side by side (one column each)."""
+    its = [audio_blocks(path, block, t, info=info) for t in tracks]
+    if len(its) == 1:
+        yield from its[0]
+        return
+    for parts in zip(*its):
+        k = min(len(p) for p in parts)
+        yield np.hstack([p[:k] for p in parts])
+
+
 def _centre_track(audio: list[StreamInfo]) -> tuple[int, str] | None:
     """In a master with one mono track per channel: the centre's track, and how it was known."""
     monos = [k for k, s in enumerate(audio) if s.channels == 1]

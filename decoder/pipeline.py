@@ -107,18 +107,19 @@ def split_timed(chunks: Iterable[tuple[int, bytes]]) -> tuple[list[tuple[int, pa
 
 def read_audio_carrier(src, info, opts: DecodeOptions, progress=None) -> Received:
     from codec.audiomark import AudioModem
-    from codec.probe import audio_blocks
     t0 = time.monotonic()
     a = info.audio_stream(opts.audio_stream)
     modem = AudioModem(a.sample_rate, opts.key)
     r = Received("audio")
     seen = [0]
 
-    from codec.probe import carrier_mix
-    mix = carrier_mix(a)                     # 5.1, 7.1: the carrier is in the mix a stereo downmix makes
+    from codec.probe import carrier_mix_of, carrier_tracks, track_blocks
+    # 5.1, 7.1 (or one mono track per channel): the carrier is in the mix a stereo downmix makes
+    tracks, names = carrier_tracks(info, opts.audio_stream)
+    mix = carrier_mix_of(info, tracks, names)
 
     def blocks():
-        for b in audio_blocks(src, 1 << 16, opts.audio_stream, info=info):
+        for b in track_blocks(src, tracks, info, 1 << 16):
             seen[0] += len(b)
             if progress:
                 progress("audio", seen[0] / a.sample_rate)

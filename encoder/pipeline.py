@@ -489,29 +489,6 @@ def _capture_score(options: EncodeOptions, score: Score | None, p_fps: int, dur_
     return score, track, pcfg, report
 
 
-def _marked_tracks(info, n: int) -> tuple[list[int], tuple[str, ...]]:
-    """The audio tracks the mark goes into and their channels: track n alone, or, when n is the centre
-    of a master with one mono track per channel, the front left, front right and centre tracks."""
-    from codec.probe import mono_roles
-    a = info.audio_stream(n)
-    roles = mono_roles(info.audio) if a.channels == 1 else {}
-    if len(roles) == 3 and roles.get("FC") == n:
-        return [roles["FL"], roles["FR"], roles["FC"]], ("FL", "FR", "FC")
-    return [n], a.channel_names
-
-
-def _track_blocks(src, tracks: list[int], info) -> Iterator[np.ndarray]:
-    """Blocks of one track, or of several mono tracks side by side (as one track of their channels)."""
-    from encoder import mux
-    its = [mux.audio_blocks(src, 1 << 18, t, info=info) for t in tracks]
-    if len(its) == 1:
-        yield from its[0]
-        return
-    for parts in zip(*its):
-        n = min(len(p) for p in parts)
-        yield np.hstack([p[:n] for p in parts])
-
-
 def _subtitle_language(src: Path, subs, info, options: EncodeOptions) -> str | None:
     """The language the subtitles say they are in: the track's tag, or the file's own (TTML, STL...)."""
     if subs is None:
@@ -616,15 +593,14 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
         done[0] += n
         say("capacity", done[0] / a_info.sample_rate, dur_ms / 1000)
 
-    from codec.probe import carrier_mix
-    tracks, names = _marked_tracks(info, options.audio_stream)
-    if len(tracks) > 1:                           # one mono track per channel: front pair and centre as one
-        ch = len(tracks)
-        cmix = carrier_mix(replace(a_info, channels=ch, channel_names=names))
-    else:
-        cmix = carrier_mix(a_info)                 # 5.1, 7.1: the mark in the downmix, on centre and front pair
+    from codec.probe import carrier_mix_of, carrier_tracks, track_blocks
+    # 5.1, 7.1: the mark in the downmix, on the centre and front pair; one mono track per channel: the
+    # front pair's and centre's tracks read as one track of three channels
+    tracks, names = carrier_tracks(info, options.audio_stream)
+    ch = len(names) if len(tracks) > 1 else ch
+    cmix = carrier_mix_of(info, tracks, names)
     starts, usable, n_samples = audio_capacity(
-        carrier_blocks(_track_blocks(src, tracks, info), cmix), 1 if cmix is not None else ch, modem, cap_progress)
+        carrier_blocks(track_blocks(src, tracks, info), cmix), 1 if cmix is not None else ch, modem, cap_progress)
     sr = a_info.sample_rate
     fl = int(round(modem.params.frame_samples * sr / modem.params.sample_rate))
     a_slots_idx = [i for i, u in enumerate(usable) if u]
@@ -665,7 +641,7 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
 
     # write
     t = time.monotonic()
-    a_blocks = marked_audio(_track_blocks(src, tracks, info), ch, modem, audio_frames, cmix)
+    a_blocks = marked_audio(track_blocks(src, tracks, info), ch, modem, audio_frames, cmix)
     video = None
     if use_video:
         h = v_info.height

@@ -219,3 +219,41 @@ def test_no_decoded_window_passes_the_end_of_the_recording():
     assert not got.phonemes and got.duration_ms <= 5_000 + 11_000
     n = sum(p.ptype == packet.T_K for _, p in pk)
     assert cut.report.rejections == {"K time": n} and cut.report.lost == 0
+
+
+def test_a_master_with_one_mono_track_per_channel_is_read_in_the_mix_it_was_marked_in(tmp_path):
+    """The front pair and centre tracks marked as one (encoder) are read as one (decoder), not the centre's
+    track alone, whose own sound the mark was not shaped on."""
+    from codec.probe import carrier_mix_of, carrier_tracks, probe
+    from encoder.pipeline import audio_capacity, carrier_blocks, marked_audio
+    sr, n = 48000, 48000 * 12
+    g = np.random.default_rng(4)
+    t = np.arange(n) / sr
+    bed = np.convolve(g.standard_normal(n) * 0.1, np.ones(9) / 9, "same") * (0.6 + 0.4 * np.sin(2 * np.pi * 0.7 * t))
+    voice = g.standard_normal(n) * 0.05 * (np.sin(2 * np.pi * 3.1 * t) > 0.3)          # the centre: bursts
+    x = np.stack([bed, np.roll(bed, 480), voice, 0.3 * bed], 1).astype(np.float32)   # FL FR FC LFE
+    raw = [tmp_path / f"c{k}.f32" for k in range(4)]
+    cmd = [ffmpeg_exe(), "-v", "error", "-y"]
+    for k, (lab, p) in enumerate(zip(("FL", "FR", "FC", "LFE"), raw)):
+        x[:, k].astype("<f4").tofile(p)
+        cmd += ["-f", "f32le", "-ar", str(sr), "-ch_layout", lab, "-i", str(p)]
+    src = tmp_path / "master.mov"
+    subprocess.run(cmd + [a for k in range(4) for a in ("-map", f"{k}:a")] + ["-c:a", "pcm_f32le", str(src)],
+                   check=True)
+    info = probe(src)
+    tracks, names = carrier_tracks(info, 2)
+    assert tracks == [0, 1, 2] and names == ("FL", "FR", "FC")
+    mix = carrier_mix_of(info, tracks, names)
+    m = AudioModem(sr)
+    starts, usable, _ = audio_capacity(carrier_blocks(iter([x[:, :3]]), mix), 1, m)
+    frames = {s: g.integers(0, 256, 12).astype(np.uint8).tobytes() for s, u in zip(starts, usable) if u}
+    y = np.concatenate(list(marked_audio(iter([x[:, :3]]), 3, m, frames, mix)))
+    cmd = [ffmpeg_exe(), "-v", "error", "-y"]
+    for k, lab in enumerate(("FL", "FR", "FC", "LFE")):
+        (y[:, k] if k < 3 else x[:, 3]).astype("<f4").tofile(raw[k])
+        cmd += ["-f", "f32le", "-ar", str(sr), "-ch_layout", lab, "-i", str(raw[k])]
+    out = tmp_path / "marked.mov"
+    subprocess.run(cmd + [a for k in range(4) for a in ("-map", f"{k}:a")] + ["-c:a", "pcm_f32le", str(out)],
+                   check=True)
+    r = pipeline.read_audio_carrier(out, probe(out), DecodeOptions(audio_stream=2))
+    assert len(frames) >= 5 and r.frames >= len(frames)
