@@ -22,6 +22,8 @@ under ``bench/results/``:
   small picture gives as well as a large one) and with a wrong key.
 - ``picture_speed.{md,json}``: embedding and detection per 1080p frame, CPU time
   of one core, the modem alone (ffmpeg not counted).
+- ``picture_geometry.{md,json}``: the receiver's resync alone (crop 2 % per edge,
+  letterbox, pillarbox, 720p; re-encoded at CRF 12 so only the geometry is in the way).
 
 Set ``CUECAST_BENCH_PICTURE_SECONDS`` (default 20) for the length of each scene
 and ``CUECAST_BENCH_PICTURE_FALSE_FRAMES`` (default 90000) for the unmarked run.
@@ -326,8 +328,51 @@ def speed(results) -> dict:
     return out
 
 
+def geometry(results) -> dict:
+    """The receiver's resync alone: 3 packets of the textured scene at 1080p, stored losslessly, then
+    cropped 2 % per edge and scaled back, letterboxed, pillarboxed, scaled to 720p — each re-encoded
+    at libx264 CRF 12, so that only the geometry is in the way."""
+    fr = list(M.frames("textured", 1920, 1080, 75, seed=3))
+    modem = PC.PictureModem(1920, 1080, 25, 1, KEY)
+    pays = _payloads(3)
+    marked = []
+    for k in range(3):
+        marked += modem.embed_packet([f[0] for f in fr[25 * k:25 * (k + 1)]], pays[k], k)
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="bench-picture-geo-") as d:
+        src = pathlib.Path(d) / "marked.mkv"
+        enc = subprocess.Popen([ffmpeg_exe(), "-hide_banner", "-nostdin", "-loglevel", "error", "-y", "-f", "rawvideo",
+                                "-pix_fmt", "yuv420p", "-s", "1920x1080", "-r", "25", "-i", "-", "-c:v", "ffv1",
+                                str(src)], stdin=subprocess.PIPE)
+        for y2, (_y, u, v) in zip(marked, fr):
+            enc.stdin.write(y2.tobytes() + u.tobytes() + v.tobytes())
+        enc.stdin.close()
+        enc.wait()
+        for name, vf in (("crop 2 % per edge, scaled back", "crop=1844:1038:38:21,scale=1920:1080"),
+                         ("letterbox 16:9 in 4:3", "scale=1440:810,pad=1440:1080:0:136"),
+                         ("pillarbox 4:3 in 16:9", "scale=1440:1080,pad=1920:1080:240:0"),
+                         ("1080p → 720p", "scale=1280:720")):
+            out = pathlib.Path(d) / "attacked.mp4"
+            run_ffmpeg(["-i", str(src), "-vf", vf, *X264, "-crf", "12", "-pix_fmt", "yuv420p", str(out)], name)
+            ys = [np.ascontiguousarray(y) for y, _u, _v in read_frames(out)]
+            h, w = ys[0].shape
+            rx = PC.PictureReceiver(PC.PictureModem(w, h, 25, 1, KEY))
+            got = [p for y in ys for p in rx.push(y)]
+            ok = sum(p.payload == pays[p.counter] for p in got if p.counter < 3)
+            rows.append({"attack": name, "read_at": f"{w}x{h}", "packets_sent": 3, "packets_found": ok,
+                         "box": [round(b, 4) for b in rx.box] if rx.box else None})
+            print(f"  geometry {name}: {ok}/3, box {rows[-1]['box']}", flush=True)
+    (results / "picture_geometry.json").write_text(json.dumps(rows, indent=1))
+    md = ["# Picture carrier: geometric resync alone (1080p textured, re-encoded at CRF 12)", "",
+          "| attack | read at | packets | grid found (x0, x1, y0, y1 of the frame) |", "|---|---|---|---|"]
+    md += [f"| {r['attack']} | {r['read_at']} | {r['packets_found']}/3 | {r['box']} |" for r in rows]
+    md += ["", "Command: `CUECAST_BENCH_PICTURE_PARTS=geometry .venv/bin/python -m bench picture`"]
+    (results / "picture_geometry.md").write_text("\n".join(md) + "\n")
+    return {"rows": rows}
+
+
 #: the parts run (CUECAST_BENCH_PICTURE_PARTS, comma-separated): all by default
-PARTS = tuple(os.environ.get("CUECAST_BENCH_PICTURE_PARTS", "visibility,speed,robustness,false").split(","))
+PARTS = tuple(os.environ.get("CUECAST_BENCH_PICTURE_PARTS", "visibility,speed,geometry,robustness,false").split(","))
 
 
 def main(results_dir: pathlib.Path) -> None:
@@ -343,6 +388,8 @@ def main(results_dir: pathlib.Path) -> None:
             visibility(results_dir, work, marked)
         if "speed" in PARTS:
             speed(results_dir)
+        if "geometry" in PARTS:
+            geometry(results_dir)
         if "robustness" in PARTS:
             # 50 fps sources only for the 50 -> 25 fps attack
             marked.update({(k, 50): mark_scene(work, k, 50, payloads) for k in SCENES if k != "slate"})
