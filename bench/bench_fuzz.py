@@ -8,7 +8,7 @@ half byte mutations of them (``mutated_case``: every seed stream under every mut
 case goes through what ``cuecast stream unpack -o --track-out``, ``cuecast decode`` and the daemon do
 with a stream (``bench.stream_fuzz.run``). Measured: internal errors (any exception but a
 CuecastError, or a track longer than the programme plus the margin), CPU time per case
-(``time.process_time``, the three paths together), the largest allocation of every seventh case
+(``time.process_time``, the three paths together), the largest allocation of every twentieth case
 (tracemalloc: Python and numpy) and the process's peak resident memory over the whole run.
 
 Writes ``bench/results/fuzz.md`` (tables), ``fuzz.json`` (summary), ``fuzz.csv`` (per kind) and the
@@ -33,7 +33,7 @@ from bench import stream_fuzz as F
 from bench.tables import md_table, write_csv
 
 CASES = 20_000
-TRACE_EVERY = 7
+TRACE_EVERY = 20
 BATCH = 250
 #: the targets the issue sets
 MAX_CPU_S = 1.0

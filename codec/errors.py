@@ -41,9 +41,11 @@ class StreamError(CuecastError):
     (length, CRC, an arithmetic-coded payload that does not decode).
     """
 
-    def __init__(self, message: str = "", field: str | None = None):
+    def __init__(self, message: str = "", field: str | None = None, at_ms: int | None = None):
         super().__init__(message)
         self.field = field
+        #: the programme time it concerns, when it concerns one (the encoder names the cue there)
+        self.at_ms = at_ms
 
 
 class WatermarkError(CuecastError):

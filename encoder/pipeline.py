@@ -341,15 +341,16 @@ def fit_k_to_audio(score: Score, cfg: StreamConfig, slots: Sequence[Slot]):
     """The first of cfg and ADAPT whose K layer the audio slots deliver entirely in time (else the one
     with the fewest keys never on air, then the fewest in windows arriving after their first gesture):
     (cfg, K outs, placement, frames, undelivered spans)."""
-    best = None
+    best, err = None, None
     tries = ((cfg.window_ms, cfg.fec_m),) + tuple(a for a in ADAPT if a[0] > cfg.window_ms)
     tries += tuple((w, cfg.fec_m) for w in SHORTER_MS if w < cfg.window_ms)
     for w, m in tries:
         c = replace(cfg, window_ms=w, fec_m=m)
         try:
             outs = protect(packet.T_K, k_packets(klayer.split_score(score, c.window_ms)), c)
-        except StreamError:
-            continue                     # windows this long overflow a packet (keys dense, their times unphased)
+        except StreamError as e:         # a key the format cannot carry (windows over a packet are split)
+            err = e
+            continue
         frames, placed = place_slots(outs, slots)
         wins, arr = _k_windows(score, c), _arrivals(placed)
         bad, _ = judge(wins, arr, c.lookahead_ms)
@@ -364,7 +365,7 @@ def fit_k_to_audio(score: Score, cfg: StreamConfig, slots: Sequence[Slot]):
         if n_bad == (0, 0):
             break
     if best is None:
-        raise StreamError("the key layer overflows a packet even in 0.5 s windows")
+        raise err
     return best[1:]
 
 
@@ -419,9 +420,24 @@ def _subtitle_file(src: Path, subs, info, options: EncodeOptions, td: str, optio
                      f"subtitles with --subs FILE")
 
 
-def _subtitle_score(src: Path, subs, info, options: EncodeOptions, say, optional: bool = False):
+def _named(e: StreamError, score: Score | None, subs_name: str | None) -> StreamError:
+    """A stream the encoder cannot build, said with the subtitle file and the cue it comes from."""
+    from encoder.subtitles import fmt_ms
+    where = subs_name or "the programme"
+    if e.at_ms is not None:
+        cues = (score.cues if score is not None else []) or []
+        c = min(cues, key=lambda c: (not c.start_ms <= e.at_ms < max(c.end_ms, c.start_ms + 1),
+                                     abs(c.start_ms - e.at_ms)), default=None)
+        where += (f": cue {c.index} ({fmt_ms(c.start_ms)} --> {fmt_ms(c.end_ms)}, \"{c.text[:40]}\")" if c is not None
+                  else f": at {fmt_ms(e.at_ms)}")
+    return StreamError(f"{where}: {e}", field=e.field, at_ms=e.at_ms)
+
+
+def _subtitle_score(src: Path, subs, info, options: EncodeOptions, say, optional: bool = False,
+                    dur_ms: int | None = None):
     """(score timed on the programme's sound, cues aligned on it, warnings, subtitles' name, their offset),
-    or a None score when there are no subtitles and they are ``optional``."""
+    or a None score when there are no subtitles and they are ``optional``. Cues that start at or after
+    ``dur_ms`` (the programme's end) are said and cut before any timing."""
     from encoder import frontend, timing
     warnings = _not_french(src, info.audio, options.audio_stream, "audio", "--audio-track")
     with tempfile.TemporaryDirectory(prefix="cuecast-encode-") as td:
@@ -439,6 +455,9 @@ def _subtitle_score(src: Path, subs, info, options: EncodeOptions, say, optional
         # the subtitles' clock (the file's start) onto the programme's (the audio's first sample)
         sub_offset = timing.subtitle_offset_ms(info, options.audio_stream)
         analysis = analysis.shifted(sub_offset)
+        if dur_ms is not None:
+            warnings += timing.past_the_end(analysis, dur_ms, subs_name)
+            analysis = replace(analysis, cues=[c for c in analysis.cues if c.start_ms < dur_ms])
         audio16, sr16 = timing.load_audio(str(src), options.audio_stream)
         n_cues = len(analysis.cues)
         score, trep = timing.score_analysis(analysis, audio16, sr16, options.timing, options.vad,
@@ -513,7 +532,7 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
     """
     from codec.audiomark import AudioModem
     from codec.probe import cued_audio_track
-    from encoder import mux, timing
+    from encoder import mux
     from encoder.mux import probe
 
     options.check()
@@ -560,9 +579,9 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
     # subtitles and score
     t = time.monotonic()
     score, n_aligned, warnings, subs_name, sub_offset = _subtitle_score(src, subs, info, options, say,
-                                                                        optional=bool(options.capture))
+                                                                        optional=bool(options.capture),
+                                                                        dur_ms=dur_ms)
     if score is not None:
-        warnings += timing.past_the_end(score, dur_ms, subs_name)
         score = replace(score, duration_ms=max(score.duration_ms, dur_ms))
     times["score"] = time.monotonic() - t
 
@@ -581,7 +600,10 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
             from codec.synth import Synthesizer
             track = Synthesizer(cmodels.load()).synthesize(score, fps=p_fps, end_ms=max(score.duration_ms, 1)).params
             times["synthesize"] = time.monotonic() - t
-    _, p_outs = build_streams(None, track, cfg, p_fps, pcfg)    # the K layer waits for the audio's capacity
+    try:
+        _, p_outs = build_streams(None, track, cfg, p_fps, pcfg)    # the K layer waits for the audio's capacity
+    except StreamError as e:
+        raise _named(e, score, subs_name) from None
 
     # audio capacity
     t = time.monotonic()
@@ -606,12 +628,15 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
     a_slots_idx = [i for i, u in enumerate(usable) if u]
     a_slots = [Slot(starts[i] * 1000 // sr, (starts[i] + fl) * 1000 // sr, modem.params.payload_bytes)
                for i in a_slots_idx]
-    if options.adapt:
-        cfg_k, k_outs, a_placed, a_frames, _ = fit_k_to_audio(score, cfg, a_slots)
-    else:
-        cfg_k = cfg
-        k_outs, _ = build_streams(score, None, cfg, p_fps)
-        a_frames, a_placed = place_slots(k_outs, a_slots)
+    try:
+        if options.adapt:
+            cfg_k, k_outs, a_placed, a_frames, _ = fit_k_to_audio(score, cfg, a_slots)
+        else:
+            cfg_k = cfg
+            k_outs, _ = build_streams(score, None, cfg, p_fps)
+            a_frames, a_placed = place_slots(k_outs, a_slots)
+    except StreamError as e:
+        raise _named(e, score, subs_name) from None
     # every slot carries a frame: the K packets' bytes, or a beacon (no bytes, every bit known) that
     # lets a receiver tuning in lock within a slot or two even where nothing is sent
     data_frames = {starts[i]: f for i, f in zip(a_slots_idx, a_frames) if f}

@@ -772,6 +772,57 @@ def split_score(score, window_ms: int = DEFAULT_WINDOW_MS) -> list[KWindow]:
     return out
 
 
+def _key_starts(phs: Sequence[PhonemeTime]) -> list[int]:
+    """Indices of the phonemes where a predicted key starts (never across a breath group)."""
+    cuts, i, n = [], 0, len(phs)
+    while i < n:
+        j = i
+        while j < n and phs[j].group == phs[i].group:
+            j += 1
+        pos = i
+        for k in keys_for_group([Word("", tuple(chart.normalize(p.symbol) for p in phs[i:j]))]):
+            cuts.append(pos)
+            pos += len(k.phonemes)
+        i = j
+    return cuts
+
+
+def split_window(w: KWindow) -> tuple[KWindow, KWindow] | None:
+    """A window cut in two (encoder side, for a payload over a packet's limit): at the predicted key
+    boundary nearest its middle phoneme, or, without phonemes, between the two halves of its keys.
+    The two decode to the window's score (groups stay relative to the phoneme before each, the
+    first gets the second's first key as its hint). None when it holds a single key."""
+    phs, keys = w.phonemes, w.keys
+    cand = [c for c in _key_starts(phs) if c > 0]
+    if cand:
+        c = min(cand, key=lambda x: abs(x - len(phs) // 2))
+        last_before = max((q for q, k in enumerate(keys) if 0 <= k.first_phoneme < c), default=-1)
+        # rest keys stay with the key before them, as split_score keeps them
+        q = next((i for i in range(last_before + 1, len(keys)) if keys[i].first_phoneme >= c), len(keys))
+        if any(k.first_phoneme >= c for k in keys[:q]):
+            return None                    # keys out of phoneme order: no clean cut
+        t2 = tick(phs[c].start_ms) * TICK_MS
+        g_in = phs[c - 1].group
+        k0 = keys_for_group([Word("", tuple(chart.normalize(p.symbol) for p in phs[c:c + 2]))])[0]
+        b = c + len(k0.phonemes) - 1
+        hint = (k0.kind, phs[c].start_ms, phs[b].end_ms - phs[c].start_ms) \
+            if phs[c].start_ms - phs[c - 1].end_ms < phasing.REST_MIN_GAP_MS * 4 else None
+        second_ph = [PhonemeTime(p.symbol, p.start_ms, p.end_ms, p.group - g_in) for p in phs[c:]]
+        second_k = [KeyGesture(**{**k.__dict__, "first_phoneme": k.first_phoneme - c if k.first_phoneme >= 0 else -1,
+                                  "group": k.group - g_in}) for k in keys[q:]]
+        first_ph, first_k = list(phs[:c]), list(keys[:q])
+    elif len(keys) > 1 and not phs:
+        q = len(keys) // 2
+        t2, hint = w.t_ms, None
+        first_ph, first_k, second_ph, second_k = [], keys[:q], [], list(keys[q:])
+    else:
+        return None
+    evs1 = [e for e in w.events if e.start_ms < t2 or t2 == w.t_ms]
+    evs2 = [e for e in w.events if not (e.start_ms < t2 or t2 == w.t_ms)]
+    return (KWindow(w.t_ms, w.timing, first_ph, first_k, evs1, hint),
+            KWindow(t2, w.timing, second_ph, second_k, evs2, w.next_key))
+
+
 def _window_end(w: KWindow) -> int:
     ends = [w.t_ms] + [p.end_ms for p in w.phonemes] + [k.placement_offset_ms for k in w.keys]
     return max(ends)

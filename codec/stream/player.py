@@ -512,7 +512,8 @@ def encode_track(x: np.ndarray, cfg: PConfig, max_payload: int = 255) -> list[tu
             if len(pl) <= max_payload:
                 break
             if n == 1:
-                raise StreamError("a single P frame does not fit a packet; raise the quality number")
+                raise StreamError(f"the P frame at {a * 1000 // cfg.fps} ms does not fit a packet even alone; raise "
+                                  f"the quality number", at_ms=a * 1000 // cfg.fps)
             n = max(1, n * 3 // 4)
         out.append((a, pl))
         a += n

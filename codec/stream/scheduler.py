@@ -81,13 +81,34 @@ class Out:
         return self.end_ms > self.deadline_ms
 
 
-def k_packets(windows: Sequence[klayer.KWindow], tabs=None) -> list[tuple[Packet, int]]:
-    """K windows -> (packet, window time ms), sequence numbers from 0."""
+#: data payloads stay below this so that a packet fits a parity row with its MAC tag (2 + 8 + 245 <= 255)
+MAX_DATA_PAYLOAD = packet.MAX_PAYLOAD - 2 - packet.MAC_BYTES - packet.OVERHEAD
+
+
+def k_packets(windows: Sequence[klayer.KWindow], tabs=None,
+              max_payload: int = MAX_DATA_PAYLOAD) -> list[tuple[Packet, int]]:
+    """K windows -> (packet, window time ms), sequence numbers from 0. A window whose payload is over
+    ``max_payload`` is split (``klayer.split_window``) until every part fits; StreamError (with the
+    window's time, ``at_ms``) for a window that cannot be carried."""
+    from ..errors import StreamError
     out = []
-    for i, w in enumerate(windows):
-        payload = klayer.encode(w, tabs)
+    todo = list(windows)[::-1]
+    while todo:
+        w = todo.pop()
+        try:
+            payload = klayer.encode(w, tabs)
+        except StreamError as e:
+            raise StreamError(f"the key window at {w.t_ms} ms: {e}", field=e.field, at_ms=w.t_ms) from None
+        if len(payload) > max_payload:
+            parts = klayer.split_window(w)
+            if parts is None:
+                raise StreamError(f"the key window at {w.t_ms} ms ({len(w.keys)} key(s) and {len(w.events)} "
+                                  f"event(s) in one) needs {len(payload)} bytes, over a packet's {max_payload}",
+                                  at_ms=w.t_ms)
+            todo += parts[::-1]
+            continue
         flags = klayer.TIMING_CODES.index(w.timing)
-        out.append((Packet(packet.T_K, i % packet.SEQ_MOD, packet.time_field(w.t_ms), payload, flags), w.t_ms))
+        out.append((Packet(packet.T_K, len(out) % packet.SEQ_MOD, packet.time_field(w.t_ms), payload, flags), w.t_ms))
     return out
 
 
@@ -375,7 +396,7 @@ def join_times(outs: Sequence[Out], speech: Sequence[tuple[int, int]], step_ms: 
 
 
 #: P payloads stay below this so that a packet fits a parity row with its MAC tag (2 + 8 + 245 <= 255)
-MAX_P_PAYLOAD = packet.MAX_PAYLOAD - 2 - packet.MAC_BYTES - packet.OVERHEAD
+MAX_P_PAYLOAD = MAX_DATA_PAYLOAD
 
 
 def p_packets(track, pcfg) -> list[tuple[Packet, int]]:

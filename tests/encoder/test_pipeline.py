@@ -242,15 +242,22 @@ def _noise_programme(path, seconds: int = 5, size: str = "160x90", video: bool =
     return path
 
 
-def test_encode_reports_skipped_cues_and_cues_after_the_programme_ends(tmp_path):
+def test_encode_reports_skipped_cues_and_cues_after_the_programme_ends(tmp_path, monkeypatch):
     src = _noise_programme(tmp_path / "prog.mp4")
     subs = tmp_path / "s.srt"
     subs.write_text(SRT + "2\n00:0x:02,000 --> 00:00:03,000\nCe texte a une heure illisible.\n\n"
                     "3\n00:00:07,000 --> 00:00:09,000\nAu revoir et à demain.\n", encoding="utf-8")
-    report, _ = pipeline.encode(src, tmp_path / "out.mp4", subs, EncodeOptions(vad="energy"))
+    from encoder import timing
+    timed = []
+    real = timing.score_analysis
+    monkeypatch.setattr(timing, "score_analysis", lambda a, *x, **k: timed.append(len(a.cues)) or real(a, *x, **k))
+    report, score = pipeline.encode(src, tmp_path / "out.mp4", subs, EncodeOptions(vad="energy"))
     w = report["warnings"]
     assert any("cue 2" in x and "illisible" in x for x in w), w          # the file's own defects are told
     assert any("after the end of the programme" in x and "cue 3" in x and "demain" in x for x in w), w
+    # and what the warning says is so: cue 3 is not timed, not in the score, not on air
+    assert timed == [1] and [c.index for c in score.cues] == [1] and report["cues"] == 1
+    assert all(p.start_ms < 5000 for p in score.phonemes)
 
 
 def test_encode_names_the_programme_s_own_subtitle_track_in_its_warnings(tmp_path):
@@ -381,3 +388,13 @@ def test_carriers_by_name_band_is_the_top_line_band_with_the_audio():
     assert pipeline.parse_carriers("audio") == ("audio",)
     with pytest.raises(InputError, match="--carriers"):
         pipeline.parse_carriers("audio,radio")
+
+
+def test_a_stream_the_encoder_cannot_build_is_refused_naming_the_file_and_the_cue():
+    from codec.errors import StreamError
+    from codec.score import CueInfo, Score
+    sc = Score(cues=[CueInfo(1, 0, 1000, "Bonjour.", "audio", ""), CueInfo(7, 1200, 3400, "Au revoir.", "audio", "")])
+    e = pipeline._named(StreamError("the key window at 1500 ms: a key too long", at_ms=1500), sc, "s.srt")
+    assert str(e).startswith("s.srt: cue 7 (00:00:01,200 --> 00:00:03,400, \"Au revoir.\"): the key window at 1500")
+    e = pipeline._named(StreamError("no time"), sc, "s.srt")
+    assert str(e) == "s.srt: no time"

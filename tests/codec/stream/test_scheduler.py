@@ -1,5 +1,7 @@
 import random
 
+import pytest
+
 from codec.stream import klayer, packet, reassembly, scheduler
 
 
@@ -163,3 +165,42 @@ def test_spare_bytes_carry_k_copies_in_time_without_moving_anything(french_score
         for u, q in r2.push(p.out.data, p.arrival_ms):
             got.setdefault(u, (p.arrival_ms, q))
     assert sum(a <= packet.unwrap(q.time, 0) * packet.TICK_MS for a, q in got.values()) >= 0.9 * len(copies)
+
+
+def _squeezed(score, ms_per_phoneme: int = 2):
+    """The score with its phonemes and keys squeezed to ``ms_per_phoneme`` each: a window of any
+    length then holds more than a packet can carry (what the duration model does to cues it has no
+    room for)."""
+    from codec.score import KeyGesture, PhonemeTime, Score
+    t0 = score.phonemes[0].start_ms
+    f = lambda t: t0 + (t - t0) * ms_per_phoneme // 70
+    ph = [PhonemeTime(p.symbol, f(p.start_ms), max(f(p.start_ms), f(p.end_ms)), p.group) for p in score.phonemes]
+    keys = [KeyGesture(**{**k.__dict__, **{n: f(getattr(k, n)) for n in klayer.FIELDS}}) for k in score.keys]
+    return Score(timing=score.timing, duration_ms=f(score.duration_ms), phonemes=ph, keys=keys)
+
+
+def test_a_window_over_a_packet_is_split_until_every_part_fits_and_decodes_to_the_same_score(french_score):
+    sc = _squeezed(french_score)
+    wins = klayer.split_score(sc, 6000)
+    assert max(len(klayer.encode(w)) for w in wins) > scheduler.MAX_DATA_PAYLOAD   # the issue's overflow
+    pk = scheduler.k_packets(wins)
+    assert len(pk) > len(wins) and max(len(p.payload) for p, _ in pk) <= scheduler.MAX_DATA_PAYLOAD
+    assert [p.seq for p, _ in pk] == [i % 256 for i in range(len(pk))]
+    dec = [klayer.decode(p.payload, t, klayer.TIMING_CODES[p.flags]) for p, t in pk]
+    got = klayer.join_windows(dec)
+    assert [(p.symbol, p.group) for p in got.phonemes] == [(p.symbol, p.group) for p in sc.phonemes]
+    assert [klayer._ident(k) for k in got.keys] == [klayer._ident(k) for k in sc.keys]
+    # with FEC and a MAC every packet fits its parity row
+    outs = scheduler.protect(packet.T_K, pk, scheduler.StreamConfig(mac_key=b"k" * 16))
+    assert all(len(o.data) <= packet.MAX_PACKET for o in outs)
+
+
+def test_a_window_that_cannot_be_split_is_refused_with_its_time():
+    from codec.errors import StreamError
+    from codec.score import KeyGesture
+    keys = [KeyGesture(1, 1, "C", ["p"] * 8, "", -1, 0, *(1000 + 10 * i,) * 6) for i in range(1)]
+    w = klayer.KWindow(1000, keys=keys)
+    assert klayer.split_window(w) is None
+    with pytest.raises(StreamError) as e:
+        scheduler.k_packets([w], max_payload=4)
+    assert e.value.at_ms == 1000 and "1000 ms" in str(e.value)
