@@ -232,7 +232,8 @@ def source_row(name: str, kind: str, held_out: bool, errs: list[np.ndarray], cue
             "cues_off_250ms": len(off), "off_unflagged": sum(c.aligned_on_audio for c in off)}
 
 
-def by_source(work: pathlib.Path, names: list[str] | None = None, seconds: int = PROGRAMME_S) -> list[dict]:
+def by_source(work: pathlib.Path, names: list[str] | None = None, seconds: int = PROGRAMME_S,
+              aligner: str | None = None) -> list[dict]:
     """The aligner on each voice source (``cuecast.material.voices``), under a bed, noise, a room."""
     from cuecast.material import human, voices
     srcs = dict(voices.sources())
@@ -245,7 +246,7 @@ def by_source(work: pathlib.Path, names: list[str] | None = None, seconds: int =
         try:
             for cond, bed, snr, vary, k in SOURCE_CONDITIONS:
                 P = make_programme(9000 + 10 * si + k, seconds, bed=bed, snr_db=snr, vary=vary, source=src)
-                sa, _ = score_programme(P, work, f"src{si}{k}")
+                sa, _ = score_programme(P, work, f"src{si}{k}", aligner=aligner)
                 ce = cue_errors(P, sa)
                 e = [c.errors for c in ce]
                 errs += e
@@ -262,10 +263,9 @@ def by_source(work: pathlib.Path, names: list[str] | None = None, seconds: int =
     return rows
 
 
-def write_sources(results_dir: pathlib.Path, rows: list[dict]) -> None:
-    write_csv(results_dir / "timing_sources.csv", rows)
-    (results_dir / "timing_sources.json").write_text(json.dumps(rows, indent=1, ensure_ascii=False),
-                                                     encoding="utf-8")
+def write_sources(results_dir: pathlib.Path, rows: list[dict], name: str = "timing_sources") -> None:
+    write_csv(results_dir / f"{name}.csv", rows)
+    (results_dir / f"{name}.json").write_text(json.dumps(rows, indent=1, ensure_ascii=False), encoding="utf-8")
     md = ["# Timing per voice source (`python -m bench timing`, bench/bench_timing.py)", "",
           "Each source: three 60 s programmes (music bed at 12 dB, pink noise at 10 dB, tempo warps + tilt "
           "+ a synthetic room + music at 10 dB), subtitles shifted by up to +-400 ms, 30 % of consecutive "
@@ -273,7 +273,7 @@ def write_sources(results_dir: pathlib.Path, rows: list[dict]) -> None:
           f"onset error of its phonemes exceeds {CUE_OFF_MS} ms; unflagged: off yet timed on the audio.", "",
           "Targets on every source but the aligner's own: median <= 30 ms, p95 <= 80 ms, >= 95 % of cues "
           "aligned on audio, no cue off unflagged.", "", md_table(rows), ""]
-    (results_dir / "timing_sources.md").write_text("\n".join(md), encoding="utf-8")
+    (results_dir / f"{name}.md").write_text("\n".join(md), encoding="utf-8")
 
 
 def main(results_dir: pathlib.Path) -> None:
@@ -327,6 +327,9 @@ if __name__ == "__main__":
     ap.add_argument("part", choices=("all", "sources"), nargs="?", default="all")
     ap.add_argument("--source", action="append", help="only this voice source (repeatable)")
     ap.add_argument("--seconds", type=int, default=PROGRAMME_S, help="length of each programme")
+    from encoder.align import METHODS
+    ap.add_argument("--aligner", choices=METHODS, default=None, help="the aligner to measure (default: the default)")
+    ap.add_argument("--out", default="timing_sources", help="name of the tables written under bench/results")
     a = ap.parse_args()
     out_dir = pathlib.Path(__file__).resolve().parent / "results"
     out_dir.mkdir(exist_ok=True)
@@ -334,5 +337,5 @@ if __name__ == "__main__":
         main(out_dir)
     else:
         with tempfile.TemporaryDirectory(prefix="bench-timing-") as tmp:
-            write_sources(out_dir, by_source(pathlib.Path(tmp), a.source, a.seconds))
-        print((out_dir / "timing_sources.md").read_text(encoding="utf-8"))
+            write_sources(out_dir, by_source(pathlib.Path(tmp), a.source, a.seconds, a.aligner), a.out)
+        print((out_dir / f"{a.out}.md").read_text(encoding="utf-8"))

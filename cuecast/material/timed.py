@@ -374,7 +374,7 @@ def cue_errors(P: Programme, score) -> list[CueError]:
 
 
 def score_programme(P: Programme, srt_dir: pathlib.Path, name: str, audio: bool = True,
-                    vad_backend: str | None = None, timing: str = DEFAULT_TIMING):
+                    vad_backend: str | None = None, timing: str = DEFAULT_TIMING, aligner: str | None = None):
     """The real stage on a programme: front end on its SRT, then timing (with or without audio)."""
     from encoder import frontend
     from encoder import timing as etiming
@@ -382,5 +382,5 @@ def score_programme(P: Programme, srt_dir: pathlib.Path, name: str, audio: bool 
     path.write_text(P.srt(), encoding="utf-8")
     an = frontend.analyze_subtitles(str(path))
     if audio:
-        return etiming.score_analysis(an, P.samples, P.sample_rate, timing, vad_backend)
+        return etiming.score_analysis(an, P.samples, P.sample_rate, timing, vad_backend, aligner=aligner)
     return etiming.score_analysis(an, None, None, timing)
