@@ -240,3 +240,73 @@ def test_audio_alone_the_clock_is_on_the_carriers_slot_grid_within_its_bound(off
     assert min(slack) - F - 3 <= err <= max(slack) + 3, (err, slack)
     # the smallest bound alone: off by up to the worst lateness, never more than the least slack ahead
     assert min(slack) - 10 <= plain.prog_ms(0) - offset <= max(0, min(slack)) + 10
+
+
+def _two_lines(first: str, first_ms: int, second: str, second_ms: int) -> Score:
+    """Two spoken lines, the second from ``second_ms`` (its phoneme groups after the first's)."""
+    from decoder.serve.cues import _shift
+    a = _score(first, start=first_ms)
+    b = _shift(_score(second, start=0), second_ms)
+    g, n = max(p.group for p in a.phonemes) + 1, len(a.phonemes)
+    for p in b.phonemes:
+        p.group += g
+    for k in b.keys:
+        k.group, k.first_phoneme = k.group + g, k.first_phoneme + n
+    a.phonemes += b.phonemes
+    a.keys += b.keys
+    a.duration_ms = b.duration_ms + second_ms         # (_shift keeps the duration it was given)
+    return a
+
+
+@pytest.mark.parametrize("clock", ["video", "audio"])
+def test_a_key_window_placed_10_s_late_is_dropped_counted_and_never_shown(clock, tmp_path):
+    """The encoder's own placement on an audio carrier whose slots are unusable for 11.5 s (a quiet
+    stretch, say): the K window at 5950 ms has no room before its deadline and its packet ends in the
+    first usable slot, 9.5 s after its time (late, after its window's time); the windows before and
+    after are on time. The daemon must drop it (its cues are for speech long gone), count it in
+    cuecast_key_windows_stale_total, and neither send it in the event stream nor keep it for the
+    cuer. Judged on the video carrier's clock, and on the audio carrier's alone (4 windows before it
+    made that clock)."""
+    import json
+    from codec.videomark.io import default_repeat
+    from decoder.serve import config as C
+    from decoder.serve.engine import Engine, Epoch
+    from decoder.serve.outputs import EventWriter
+    from encoder.pipeline import Slot
+    from codec.stream.scheduler import place_slots, protect, k_packets
+    from codec.stream import klayer
+    sc = _two_lines("Bonjour à tous, et bienvenue dans votre journal. Ce soir, la météo reste capricieuse.", 1000,
+                    "Des orages sont attendus dans le sud-ouest dès demain matin.", 20000)
+    cfg = StreamConfig()
+    outs = protect(packet.T_K, k_packets(klayer.split_score(sc, cfg.window_ms)), cfg)
+    F = 960
+    slots = [Slot(j * F, (j + 1) * F, 28 if j < 3 or j >= 15 else 0) for j in range(sc.duration_ms // F + 4)]
+    frames, placed = place_slots(outs, slots)
+    data = [p for p in placed if p.out.pkt.ptype == packet.T_K]
+    late = [p for p in data if p.undelivered]
+    # the premise, as the encoder reports it: one K window late, after its time, by ~10 s
+    assert [p.out.window_ms for p in late] == [5950] and 9000 <= late[0].arrival_ms - 5950 <= 10000
+    # (its group's parity comes after it: the FEC does not bring it back sooner)
+    assert all(p.arrival_ms > late[0].arrival_ms for p in placed if p.out.pkt.ptype != packet.T_K)
+    offset = 7013                                   # the input's clock started 7 s before the programme
+    ev = tmp_path / "events.jsonl"
+    eng = Engine(C.load(None, input="udp://127.0.0.1:9", output="none", http="none"), events=EventWriter("file", ev))
+    tr = CueTrack()
+    e = Epoch(1, tr)
+    rep, video_at = default_repeat(25, 1), 0
+    held = []                                       # the windows the track keeps, after each frame
+    for s, b in zip(slots, frames):
+        while clock == "video" and video_at <= s.end_ms:      # the picture carrier's counters, 25 fps
+            tr.video_payload(video_at + offset, video_at // 40 // rep, b"", (25, 1))
+            video_at += 40
+        if b:
+            tr.audio_payload(s.end_ms + offset, b, s.start_ms + offset)
+            eng._windows(e)
+            held.append(sorted(w.t_ms for w in tr.windows.values()))
+    shown = [x["t_ms"] for x in map(json.loads, ev.read_text().splitlines()) if x["event"] == "window"]
+    assert tr.clock_source == ("video" if clock == "video" else "audio")
+    assert tr.prog_ms(0) == -offset if clock == "video" else abs(tr.prog_ms(0) + offset) <= 20
+    assert tr.stale == 1
+    assert eng.m.registry.get_sample_value("cuecast_key_windows_stale_total") == 1
+    assert 5950 not in shown and shown == [p.out.window_ms for p in data if p is not late[0]]
+    assert all(5950 not in h for h in held)         # never among the windows the cuer is drawn from

@@ -99,8 +99,9 @@ class Relay(threading.Thread):
     """UDP in on ``port`` -> the daemon's port; ``first``: wall time the first datagram since ``arm()``
     went through; ``last``: the latest."""
 
-    def __init__(self, to_port: int):
+    def __init__(self, to_port: int, keep: bool = False):
         super().__init__(daemon=True)
+        self.data = bytearray() if keep else None     # what went on to the daemon, when kept
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         # as large as the daemon's own: a test process starved of CPU must not drop what the sender sent
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
@@ -122,6 +123,8 @@ class Relay(threading.Thread):
             except socket.timeout:
                 continue
             self.out.sendto(b, self.to)
+            if self.data is not None:
+                self.data += b
             self.last = time.time()
             if self.first is None:
                 self.first = self.last
@@ -308,6 +311,81 @@ def test_2_the_output_is_a_playable_programme_with_the_cuer_on_it(programme, dae
     assert len(a) > 200 and a[0].shape == (240, 240)
     on = [x.max() > 0 for x in a]
     assert any(on) and not on[0] and not on[-1]
+
+
+def _audio(path, seconds: float) -> tuple[np.ndarray, int, int | None]:
+    """The first ``seconds`` of a file's sound, mono float at its own rate; its first sample's time (90 kHz)."""
+    import av
+    with av.open(str(path)) as c:
+        s = c.streams.audio[0]
+        rate = s.codec_context.sample_rate
+        rs = av.AudioResampler(format="flt", layout="mono", rate=rate)
+        out, n, t0 = [], 0, None
+        for fr in c.decode(s):
+            if t0 is None and fr.pts is not None:
+                t0 = int(fr.pts * fr.time_base * 90000)
+            for r in rs.resample(fr):
+                x = r.to_ndarray().reshape(-1)
+                out.append(x)
+                n += len(x)
+            if n >= seconds * rate:
+                break
+    return np.concatenate(out)[:int(seconds * rate)], rate, t0
+
+
+def _where_in(x: np.ndarray, y: np.ndarray) -> tuple[int, float]:
+    """Where ``y`` starts in ``x`` (samples, the normalized cross-correlation's peak) and that peak."""
+    n = len(x) + len(y)
+    f = 1 << (n - 1).bit_length()
+    c = np.fft.irfft(np.fft.rfft(x, f) * np.conj(np.fft.rfft(y, f)), f)[:len(x) - len(y) + 1]
+    cs = np.concatenate([[0.0], np.cumsum(x.astype(np.float64) ** 2)])
+    e = np.sqrt((cs[len(y):] - cs[:-len(y)]) * float(y @ y)) + 1e-12          # |x[k:k+len(y)]| |y|
+    k = int(np.argmax(c / e))
+    return k, float(c[k] / e[k])
+
+
+def _first_sound(inp, out, tmp) -> tuple[int, int, float, int, int]:
+    """Where the output's first audio sample is in the input (samples; found by the sound itself: the
+    output's sound from 0.25 s on placed in the input's first 6 s, which allows an output that starts
+    early), the sample rate, the correlation's peak, and the sound before the first picture (90 kHz
+    ticks) in the input and in the output."""
+    import av
+    paths = []
+    for name, b in (("in", inp), ("out", out)):
+        p = tmp / f"first_sound_{name}.ts"
+        if isinstance(b, (bytes, bytearray)):
+            p.write_bytes(bytes(b))
+        else:
+            p = b
+        paths.append(p)
+    x, rate, a_in = _audio(paths[0], 6.0)
+    y, rate_out, a_out = _audio(paths[1], 3.0)
+    assert rate_out == rate
+    w = rate // 4
+    k, peak = _where_in(x, y[w:])
+
+    def first_picture(p):
+        with av.open(str(p)) as c:
+            fr = next(c.decode(video=0))
+            return int(fr.pts * fr.time_base * 90000)
+    return k - w, rate, peak, first_picture(paths[0]) - a_in, first_picture(paths[1]) - a_out
+
+
+def _check_first_sound(what: str, got) -> None:
+    n, rate, peak, lead_in, lead_out = got
+    print(f"\n[serve] {what}: the output's first audio sample is the input's sample {n} "
+          f"({1000 * n / rate:.1f} ms, correlation {peak:.3f}); sound before the first picture: input "
+          f"{lead_in / 90:.1f} ms, output {lead_out / 90:.1f} ms")
+    assert peak > 0.9, peak                          # the same sound (copied)
+    # nothing of the input's first sound lost (an output starting up to one AAC frame early is not a loss)
+    assert -1024 <= n <= rate // 100, n / rate
+    frame = 90 * 1024 * 1000 // rate + 90
+    assert abs(lead_out - lead_in) <= frame, (lead_in, lead_out)      # and as far ahead of the picture
+
+
+def test_2b_the_programmes_first_sound_is_in_the_output(programme, daemon):
+    """The session of test 1 (the programme from its start): its first sound is the output's first."""
+    _check_first_sound("programme's start", _first_sound(programme["ts"], daemon["rec"].data, programme["dir"]))
 
 
 def test_3_input_cut_for_5_s_then_resumed_mid_programme_cues_again_within_3_s(programme, daemon):
@@ -502,6 +580,47 @@ def test_a_starved_daemon_keeps_the_inputs_clock_and_counts_how_it_gave_way(prog
     assert get("cuecast_degraded_pictures_total", {"step": "passthrough"}) > 0
     assert get("cuecast_degradation_changes_total", {"to": "passthrough"}) >= 1
     assert said and any("passed through" in (r or "") for r in said)
+
+
+@pytest.mark.slow
+def test_a_session_joined_between_key_frames_keeps_its_first_sound(programme, tmp_path):
+    """A box tuning in mid-GOP (every channel change): the sound comes before the first key frame, about
+    1 s here. None of it is lost (before issue 24 the output began at the first picture decoded, and
+    that sound was missing from every session). The daemon in this process, at the default budget;
+    what it received is kept by the relay and compared with what it sent out."""
+    import av
+    from decoder.serve import config as C
+    from decoder.serve.engine import Engine
+    with av.open(str(programme["ts"])) as c:
+        vid = [(p.pos, p.is_keyframe, p.pts) for p in c.demux(video=0) if p.pts is not None]
+    t0 = vid[0][2]
+    key = next(i for i, (_, k, pts) in enumerate(vid) if k and pts - t0 >= 4 * 90000)
+    # the bytes from 22 pictures before that key frame: further than the demuxer's 64 kB probe reads, so
+    # the session starts without the picture's size and its writer waits for the first picture decoded
+    cut = tmp_path / "joined.ts"
+    data = programme["ts"].read_bytes()
+    cut.write_bytes(data[vid[key - 22][0] // 188 * 188:])
+    pin, pout = _free_port(), _free_port()
+    rec = Receiver(pout)
+    rec.start()
+    eng = Engine(C.load(None, input=f"udp://127.0.0.1:{pin}", output=f"udp://127.0.0.1:{pout}", http="none"))
+    th = threading.Thread(target=eng.run, daemon=True)
+    th.start()
+    relay = Relay(pin, keep=True)
+    relay.start()
+    try:
+        assert _wait(lambda: eng.health()["ready"], 120), "the engine never got ready"
+        # as a head-end's stream is joined: the pictures before the key frame sent too (-copyinkf)
+        _send(cut, relay.port, "-copyinkf", seconds=4)
+        _wait(lambda: rec.last and time.time() - rec.last > 1.5, 60)
+    finally:
+        eng.stop.set()
+        th.join(10)
+        rec.stop.set()
+        relay.stop.set()
+    got = _first_sound(relay.data, rec.data, tmp_path)
+    assert got[3] >= 90 * 500, got[3] / 90             # the joined input: sound ~1 s before its first picture
+    _check_first_sound("joined between key frames", got)
 
 
 class _PacedTS(threading.Thread):
