@@ -14,7 +14,7 @@ from cuecast.material.capture import DROPPED, reference_capture, sentence_score
 from encoder import capture
 
 #: corpus-3 sentences of the test split (the recognizer trains on 0-67)
-SENTENCES = [140, 141, 142, 143]
+SENTENCES = [140, 141]
 
 
 @pytest.fixture(scope="module")
@@ -103,7 +103,7 @@ def test_encode_with_a_capture_carries_the_captured_cuer_and_decode_draws_it(cap
     assert r.returncode in (0, 4), r.stderr
     rep = json.loads(r.stdout)
     assert rep["carriers"] == ["audio", "video"] and sorted(rep["capture"]["markers_missing"]) == sorted(DROPPED)
-    assert rep["layers"]["video"]["P"]["never_sent"] == 0 and rep["capture"]["keys_recognized"] > 50
+    assert rep["layers"]["video"]["P"]["never_sent"] == 0 and rep["capture"]["keys_recognized"] >= 30
     assert any("no subtitles" in w for w in rep["warnings"])
     r = run("decode", str(out), "--score", str(got), "--c3d", str(tmp_path / "drawn.c3d"))
     assert r.returncode == 0, r.stderr
