@@ -1,6 +1,7 @@
 """Picture carrier benchmark: visibility, robustness, false packets, speed.
 
-`python -m bench picture` (about 40 min on the shared 2-core machine) writes
+`python -m bench picture` (about an hour at 1080p on an idle 2-core machine; at
+load 20 the 540p run of visibility and robustness took 40 min) writes
 under ``bench/results/``:
 
 - ``picture_visibility.{md,json}``: per scene (natural-looking generated
