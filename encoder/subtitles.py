@@ -226,6 +226,7 @@ _ARROW = re.compile(r"-+ ?>|[—–] ?>")     # -->, ->, -- >, —>, — > (a wo
 _VTT_TIME = re.compile(r"^\s*(?:(\d+):)?(\d{1,2}):(\d{1,2})[.,](\d{1,3})\s*$")
 #: hh:mm:ss:ff — a broadcast timecode's frames where SRT has milliseconds
 _FRAMES_TIME = re.compile(r"\b\d{1,2}:\d{2}:\d{2}:\d{2}\b")
+_SBV_TIME = re.compile(r"^\s*(\d+:\d{1,2}:\d{1,2}[.,]\d{1,3})\s*,\s*(\d+:\d{1,2}:\d{1,2}[.,]\d{1,3})\s*$")
 _SRT_TIME = re.compile(r"^\s*(\d+)\s*:\s*(\d{1,2})\s*:\s*(\d{1,2})\s*[,.:]\s*(\d{1,3})\s*$")
 
 
@@ -296,7 +297,14 @@ def parse_subtitles(text: str, name: str, warnings: list[str]) -> list[Cue]:
     text = text.replace("\r\r\n", "\n").replace("\r\n", "\n").replace("\r", "\n").lstrip("\ufeff")
     lines = text.split("\n")
     vtt = lines[0].strip().startswith("WEBVTT")
+    if not vtt and not any("-->" in ln for ln in lines):
+        lines = [_SBV_TIME.sub(r"\1 --> \2", ln) for ln in lines]     # YouTube SubViewer (.sbv): "0:00:01.000,0:00:02.000"
     if not any(_is_timing(ln.strip()) for ln in lines):
+        if vtt:
+            rest = sum(1 for ln in lines[1:] if ln.strip())
+            raise SubtitleError(f"{name}: a WebVTT file with no cues (its WEBVTT header"
+                                + (f" and {rest} line(s) of header, notes or styles" if rest else "")
+                                + ", no timing line \"00:00:01.000 --> 00:00:02.000\"): nothing to cue")
         other = _other_format(text, name)
         if other:
             raise SubtitleError(f"{name}: {other}")

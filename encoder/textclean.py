@@ -14,8 +14,10 @@ import html
 import re
 from dataclasses import dataclass, field
 
-# ASS/SSA override blocks {\an8} {\i1} {\pos(10,20)}, and stray {...}
-_ASS = re.compile(r"\{\\[^}]*\}|\{[^}]*\}")
+# ASS/SSA override blocks {\an8} {\i1} {\pos(10,20)} and MicroDVD control codes {y:i} {C:$0000ff}, which
+# players hide; other braces are text a player shows ("{normal text}": the words are kept, the braces not)
+_ASS = re.compile(r"\{\\[^}]*\}|\{[A-Za-z]:[^}]*\}")
+_BRACES = re.compile(r"\{([^{}]*)\}")
 # WebVTT voice tags keep the speaker's name: <v Marie> or <v.loud Marie>
 _VOICE = re.compile(r"<v(?:\.[\w.-]+)?(?:\s+([^>]*))?>", re.I)
 # WebVTT ruby text is a reading aid, not speech
@@ -85,7 +87,7 @@ def _is_caps_description(line: str) -> bool:
 def strip_markup(raw: str) -> tuple[str, list[str]]:
     """Remove SRT/ASS/WebVTT markup and entities; return the text and voice-tag names."""
     speakers = [m.group(1).strip() for m in _VOICE.finditer(raw) if m.group(1)]
-    t = _ASS.sub("", raw)
+    t = _BRACES.sub(r"\1", _ASS.sub("", raw))
     t = t.replace("\\N", "\n").replace("\\n", "\n").replace("\\h", " ")
     t = _RUBY_TEXT.sub("", t)
     t = _VOICE.sub("\n-", t) if len(speakers) > 1 else _VOICE.sub("", t)

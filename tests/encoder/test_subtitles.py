@@ -295,3 +295,22 @@ def test_if_arrows_a_word_processor_made_are_read(tmp_path):
                  "3\n00:00:05,000 –> 00:00:06,000\nAu revoir.\n", encoding="utf-8")
     cues, warnings = read_subtitles(str(p))
     assert [(c.start_ms, c.end_ms) for c in cues] == [(1000, 2000), (3000, 4000), (5000, 6000)] and not warnings
+
+
+PEERS = os.path.join(os.path.dirname(__file__), "data", "peers")
+
+
+def test_if_a_valid_webvtt_file_with_no_cues_is_told_so_not_that_it_is_not_webvtt():
+    path = os.path.join(PEERS, "webvtt-py-0.6.0", "no_captions.vtt")      # "WEBVTT" and nothing else
+    with pytest.raises(SubtitleError) as e:
+        read_subtitles(path)
+    msg = str(e.value)
+    assert "no_captions.vtt" in msg and "a WebVTT file with no cues" in msg and "not an SRT" not in msg
+
+
+def test_if_a_youtube_subviewer_file_is_read_as_webvtt_py_reads_it():
+    import webvtt
+    path = os.path.join(PEERS, "webvtt-py-0.6.0", "sample.sbv")
+    cues, _ = read_subtitles(path)
+    peer = webvtt.from_sbv(path)
+    assert [(c.start_ms, c.text) for c in cues] == [(p.start_time.in_milliseconds(), p.text) for p in peer]

@@ -15,6 +15,8 @@ from encoder.textclean import clean_cue_text, event_kind, strip_markup
     ("Fin de\nligne coupée.", "Fin de ligne coupée."),
     ("Ligne\\Ncoupée ASS.", "Ligne coupée ASS."),
     ("Tom &amp; Jerry", "Tom & Jerry"),
+    # pysrt's capability tester: override blocks and control codes hidden, other braces' words shown
+    ("Cachés : {\\some_tag} {Y:i}, montré : {texte normal}", "Cachés : , montré : texte normal"),
 ])
 def test_if_markup_and_line_breaks_are_removed(raw, text):
     assert clean_cue_text(raw).text == text
