@@ -243,6 +243,8 @@ def by_source(work: pathlib.Path, names: list[str] | None = None, seconds: int =
         if names and name not in names:
             continue
         errs, cues, sub = [], [], []
+        if name in human.DEBIAN_PACKAGES:
+            human.ensure_installed(name)
         try:
             for cond, bed, snr, vary, k in SOURCE_CONDITIONS:
                 P = make_programme(9000 + 10 * si + k, seconds, bed=bed, snr_db=snr, vary=vary, source=src)

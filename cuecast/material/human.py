@@ -62,6 +62,23 @@ class Recording:
     path: str
 
 
+def ensure_installed(source: str, log=print) -> None:
+    """Install ``source``'s Debian packages when they are missing and we are root (the bench does)."""
+    import shutil
+    import subprocess
+    need = [p for p in DEBIAN_PACKAGES[source]
+            if subprocess.run(["dpkg", "-s", p], capture_output=True).returncode != 0] \
+        if shutil.which("dpkg") else []
+    if not need:
+        return
+    if os.geteuid() != 0 or not shutil.which("apt-get"):
+        log(f"  {source}: needs {' '.join(need)} (apt-get install as root); skipped")
+        return
+    log(f"  {source}: installing {' '.join(need)}")
+    subprocess.run(["apt-get", "-o", "DPkg::Lock::Timeout=600", "install", "-y", "-q", *need],
+                   capture_output=True, env=dict(os.environ, DEBIAN_FRONTEND="noninteractive"))
+
+
 @lru_cache(maxsize=1)
 def labels() -> dict[tuple[str, str], dict[int, tuple[str, int]]]:
     """(source, file) -> {phoneme index: (symbol, onset ms)} from ``data/human_onsets.tsv``."""
