@@ -3,7 +3,7 @@
 input (encoder): a ``KWindow`` -- the phonemes, keys and events of a stretch of
 programme (about a second), with window-relative phoneme indices and groups;
 output: payload bytes (one K packet's). The decoder inverts it exactly, times
-on a 10 ms grid (every time within 5 ms of the original).
+on a 10 ms grid (every time within [-4, +5] ms of the original).
 
 What is coded, in this order (``docs/stream.md`` has every bit):
 

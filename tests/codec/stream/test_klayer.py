@@ -115,3 +115,27 @@ def test_long_silences_get_keepalive_windows():
     assert max(gaps) <= klayer.KEEPALIVE_MS
     out, _ = _round_trip(sc)
     _assert_same(sc, out)
+
+
+@pytest.mark.parametrize("timing", ["gibert2005", "attina"])
+def test_decoded_times_are_within_minus_4_and_plus_5_ms_of_the_encoders(french_score, timing):
+    """docs/stream.md's bound, measured: every residue of a time on the 10 ms grid, both ends reached."""
+    import random
+    sc = Score.from_json(french_score.to_json())
+    sc.timing = timing
+    rnd = random.Random(5)
+    for p in sc.phonemes:
+        p.start_ms += rnd.randrange(10)
+        p.end_ms = max(p.start_ms, p.end_ms + rnd.randrange(10))
+    for k in sc.keys:
+        for art in ("shape", "placement"):
+            f = [f"{art}_onset_ms", f"{art}_target_ms", f"{art}_offset_ms"]
+            v = sorted(getattr(k, n) + rnd.randrange(10) for n in f)
+            for n, x in zip(f, v):
+                setattr(k, n, x)
+    out, _ = _round_trip(sc)
+    err = [q.start_ms - p.start_ms for p, q in zip(sc.phonemes, out.phonemes)]
+    err += [q.end_ms - p.end_ms for p, q in zip(sc.phonemes, out.phonemes)]
+    err += [getattr(q, f) - getattr(k, f) for k, q in zip(sc.keys, out.keys) for f in klayer.FIELDS]
+    assert len(out.keys) == len(sc.keys) and len(err) > 1000
+    assert (min(err), max(err)) == (-4, 5)
