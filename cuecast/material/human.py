@@ -16,11 +16,10 @@ output: ``Source``s (``cuecast.material.voices``) whose ``speak`` returns a reco
 How the onsets were checked (``data/human_onsets.tsv``, one line per labelled phoneme: source,
 file, phoneme index in the transcription, symbol, onset ms): each recording was drawn as a
 spectrogram (5 ms hop, 0-8 kHz) with its waveform and a 10 ms grid, with the transcription's
-phonemes; the onsets that a spectrogram shows unambiguously (a stop's burst or closure, a
-fricative's noise, a nasal's or a vowel's formant onset after a consonant, the start of voicing
-after silence) were placed by eye and written down, then snapped to the largest spectral change
-within 10 ms (``snap``). Transitions that cannot be seen (glides into vowels, vowel to vowel)
-were left untimed. Nothing of the aligner took part in it. The recordings are not shipped (their
+phonemes (``python -m lab.human_labels``); the onsets that a spectrogram shows unambiguously (a
+stop's closure, the start of voicing after a burst, a voiceless fricative or silence, a
+fricative's noise, a nasal's murmur) were read by eye (about +-5 ms) and written down.
+Transitions that cannot be seen (glides into vowels, vowel to vowel, most /ʁ/) were left untimed. Nothing of the aligner took part in it. The recordings are not shipped (their
 licences differ from ours); the onsets are ours.
 """
 
@@ -177,23 +176,3 @@ def sources() -> dict[str, Source]:
     # June served to calibrate the acoustic aligner's trust measure (never to train it): not held out
     return {"asterisk-fr": Recorded("asterisk-fr", "CC-BY-SA-3.0 (Digium)", held_out=False),
             "ktuberling-fr": Recorded("ktuberling-fr", "GPL-2+ (KDE)", held_out=True)}
-
-
-def snap(x: np.ndarray, sr: int, ms: int, radius_ms: int = 10) -> int:
-    """The largest spectral change (log-spectral flux, 5 ms hop) within ``radius_ms`` of ``ms``."""
-    hop = sr // 200
-    n = 2 * hop * 2
-    a = max(0, (ms - radius_ms) * sr // 1000 - n)
-    b = min(len(x), (ms + radius_ms) * sr // 1000 + n)
-    seg = x[a:b]
-    if len(seg) < 3 * n:
-        return ms
-    idx = np.arange(0, len(seg) - n, hop)
-    w = np.hanning(n)
-    spec = np.log(np.abs(np.fft.rfft(np.stack([seg[i:i + n] * w for i in idx]), axis=1)) ** 2 + 1e-9)
-    flux = np.r_[0, np.sqrt(np.mean(np.clip(np.diff(spec, axis=0), 0, None) ** 2, axis=1))]
-    centres = (a + idx + n // 2) * 1000 // sr
-    ok = np.abs(centres - ms) <= radius_ms
-    if not ok.any():
-        return ms
-    return int(centres[ok][np.argmax(flux[ok])])

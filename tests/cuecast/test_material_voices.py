@@ -55,10 +55,3 @@ def test_human_onsets_name_real_phonemes_of_their_transcription():
         assert src in human.sources()
         assert all(ms >= 0 for _, ms in on.values())
         assert list(on) == sorted(on) and [ms for _, ms in on.values()] == sorted(ms for _, ms in on.values())
-
-
-def test_snap_finds_an_onset_within_its_radius():
-    sr = 16000
-    x = np.zeros(sr, np.float32)
-    x[8000:] = np.random.default_rng(0).standard_normal(8000).astype(np.float32) * 0.3
-    assert abs(human.snap(x, sr, 505) - 500) <= 5
