@@ -4,7 +4,7 @@
 spectrogram (5 ms hop, 0-4 or 0-8 kHz) over panels of 800 ms, its waveform, a 10 ms grid (50 ms
 lines numbered), and its transcription with each phoneme's index -- what the onsets in
 ``cuecast/material/data/human_onsets.tsv`` were read from. `--check` draws the onsets written
-there (after ``snap``) over it, to be checked again.
+there over it, to be checked again.
 """
 
 from __future__ import annotations
