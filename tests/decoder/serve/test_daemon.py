@@ -31,10 +31,41 @@ from codec.media import ffmpeg_exe
 from codec.score import Score
 
 PY = sys.executable
-#: a latency budget with room for a CI machine shared by several jobs: this module checks what the daemon
-#: decodes and draws, not how it gives way when short of CPU (test_engine.py's starved daemon does that,
-#: at the default budget)
-BUDGET = {"delay_ms": 600, "max_latency_ms": 10000}
+#: the latency budget of the daemons of tests 1-6: the default (delay 300 ms, budget 1000 ms) when this
+#: process gets the CPU a box would (CI: 2 cores running only make test), else a loosened one, on a
+#: machine shared with other jobs only. Why: at the default budget a daemon short of CPU rightly gives
+#: way (cuer slowed, programme passed through, lag over the budget while the switch waits for a key
+#: frame), and test 1's checks of the fully cued output (every picture within the budget, the cuer from
+#: P) fail; how it gives way is the starved test's subject, at the default budget. Measured at 7e1d41b
+#: on a 2-core machine at load average 18-23: with one core guaranteed to the test (a cgroup CPU
+#: quota, an under-estimate of CI; the busy loop below got 0.96) the default budget held in 4 runs of
+#: tests 1-6 (300/300 pictures within 1 s, max 537-618 ms, first cue 0.34-0.40 s, join 0.18-0.24 s);
+#: without it (a busy loop got 0.1-0.3 of a core) test 1 failed at the default budget (a picture 1.68 s
+#: late: passed through), the others passed.
+DEFAULT_BUDGET = {"delay_ms": 300, "max_latency_ms": 1000}
+LOOSE_BUDGET = {"delay_ms": 600, "max_latency_ms": 10000}
+#: below this share of a core for a busy loop, the machine is shared: the loosened budget
+SHARED_BELOW = 0.5
+
+
+def _cpu_share(seconds: float = 0.5) -> float:
+    """The share of one core a busy loop in this thread gets (CPU time over wall time)."""
+    t, c = time.monotonic(), time.thread_time()
+    while time.monotonic() - t < seconds:
+        pass
+    return (time.thread_time() - c) / (time.monotonic() - t)
+
+
+@pytest.fixture(scope="module")
+def budget():
+    from decoder.serve.config import ServeConfig
+    d = ServeConfig()
+    assert DEFAULT_BUDGET == {"delay_ms": d.delay_ms, "max_latency_ms": d.max_latency_ms}
+    share = _cpu_share()
+    b = DEFAULT_BUDGET if share >= SHARED_BELOW else LOOSE_BUDGET
+    print(f"\n[serve] a busy loop got {share:.2f} of a core (load average {os.getloadavg()[0]:.1f}): "
+          f"{'the default' if b is DEFAULT_BUDGET else 'a loosened'} budget {b}")
+    return b
 
 
 def _free_port(kind=socket.SOCK_DGRAM) -> int:
@@ -180,7 +211,7 @@ def _metric(text: str, name: str) -> float:
 
 
 @pytest.fixture(scope="module")
-def daemon(programme):
+def daemon(programme, budget):
     d = programme["dir"]
     pin, pout, phttp = _free_port(), _free_port(), _free_port(socket.SOCK_STREAM)
     rec = Receiver(pout)
@@ -188,7 +219,7 @@ def daemon(programme):
     ev = d / "events.jsonl"
     ov = d / "overlay.nut"
     conf = d / "serve.json"
-    conf.write_text(json.dumps({"corner": "bottom-right", "log_level": "info", **BUDGET}))
+    conf.write_text(json.dumps({"corner": "bottom-right", "log_level": "info", **budget}))
     env = {**os.environ, "CUECAST_RENDER_BACKEND": os.environ.get("CUECAST_RENDER_BACKEND", "auto")}
     log = d / "serve.log"                 # a file, not a pipe: a full pipe would stall the daemon's logging
     with open(log, "wb") as err:
@@ -199,7 +230,7 @@ def daemon(programme):
     relay = Relay(pin)
     relay.start()
     assert _wait(lambda: (_try_health(phttp) or {}).get("ready"), 120), "the daemon never got ready"
-    info = {"conf": conf, "proc": proc, "in": relay.port, "relay": relay, "http": phttp, "events": ev,
+    info = {"budget": budget, "conf": conf, "proc": proc, "in": relay.port, "relay": relay, "http": phttp, "events": ev,
             "overlay": ov, "rec": rec, "log": log}
     yield info
     if proc.poll() is None:
@@ -268,7 +299,7 @@ def test_1_the_keys_out_are_the_encoders_and_the_programme_comes_out_cued(progra
     assert n_in >= 290 and n_out + _metric(m, "cuecast_frames_undecodable_total") == n_in
     assert _metric(m, "cuecast_frames_late_total") == 0
     # bounded latency (from the datagram's arrival): every picture out within the budget
-    budget = BUDGET["max_latency_ms"] / 1000
+    budget = daemon["budget"]["max_latency_ms"] / 1000
     assert _metric(m, "cuecast_frame_latency_max_seconds") <= budget
     within = _metric(m, 'cuecast_frame_latency_seconds_bucket{le="1.0"}') / n_out
     top = 1000 * _metric(m, "cuecast_frame_latency_max_seconds")
@@ -458,7 +489,8 @@ def test_5_sighup_to_another_key_makes_the_marked_programme_no_mark_sigterm_stop
     p, h = daemon["proc"], daemon["http"]
     key = programme["dir"] / "other.key"
     key.write_bytes(np.random.default_rng(9).integers(0, 256, 32, dtype=np.uint8).tobytes())
-    daemon["conf"].write_text(json.dumps({"corner": "top-left", "log_level": "info", "key_file": str(key)}))
+    daemon["conf"].write_text(json.dumps({"corner": "top-left", "log_level": "info", "key_file": str(key),
+                                          **daemon["budget"]}))
     p.send_signal(signal.SIGHUP)
     assert _wait(lambda: _health(h)["reloads"] == 1, 20)
     assert p.poll() is None
@@ -660,7 +692,7 @@ class _PacedTS(threading.Thread):
         self.httpd.serve_forever(poll_interval=0.2)
 
 
-def test_6_an_http_input_paced_like_a_head_end_and_an_hls_output(programme, tmp_path):
+def test_6_an_http_input_paced_like_a_head_end_and_an_hls_output(programme, budget, tmp_path):
     import av
     src = _PacedTS(programme["ts"], 12.0)
     src.start()
@@ -668,7 +700,7 @@ def test_6_an_http_input_paced_like_a_head_end_and_an_hls_output(programme, tmp_
     hls, ev = tmp_path / "hls", tmp_path / "events.jsonl"
     log = tmp_path / "serve.log"
     conf = tmp_path / "serve.json"
-    conf.write_text(json.dumps(BUDGET))
+    conf.write_text(json.dumps(budget))
     with open(log, "wb") as err:
         proc = subprocess.Popen([PY, "-m", "cuecast", "serve", "--input", f"http://127.0.0.1:{src.port}/live.ts",
                                  "--output", f"hls:{hls}", "--http", f"127.0.0.1:{phttp}", "--events", str(ev),
