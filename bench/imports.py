@@ -32,7 +32,7 @@ ALLOWED = {
     "media": {"codec"},
     "encoder": {"codec", "media"},
     "decoder": {"codec", "media"},
-    "lab": {"codec", "media", "encoder", "decoder"},
+    "lab": {"codec", "media", "encoder", "decoder", "cuecast"},     # cuecast.material: test material
     "cuecast": {"codec", "media", "encoder", "decoder"},
     "bench": set(PACKAGES) - {"tests"},
     "tests": set(PACKAGES),
