@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import ast
 import json
+import subprocess
 import sys
 from collections import Counter
 from dataclasses import asdict, dataclass
@@ -50,26 +51,33 @@ class Edge:
     target: str             # the imported package
 
 
-def _package_of(path: Path) -> str | None:
-    top = path.relative_to(ROOT).parts[0]
+def _package_of(path: Path, root: Path) -> str | None:
+    top = path.relative_to(root).parts[0]
     return top if top in PACKAGES else None
 
 
-def _absolute(node: ast.ImportFrom, path: Path) -> str:
+def _absolute(node: ast.ImportFrom, path: Path, root: Path) -> str:
     if not node.level:
         return node.module or ""
-    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    parts = list(path.relative_to(root).with_suffix("").parts)
     base = parts[:len(parts) - node.level]
     return ".".join(base + ([node.module] if node.module else []))
+
+
+def _sources(root: Path) -> list[Path]:
+    """The Python files of the tree: those git tracks or would track (not venvs, results, builds)."""
+    r = subprocess.run(["git", "ls-files", "-co", "--exclude-standard", "*.py"], cwd=root,
+                       capture_output=True, text=True)
+    if r.returncode == 0 and r.stdout.strip():
+        return sorted(root / line for line in r.stdout.splitlines() if (root / line).is_file())
+    return sorted(root.glob("*/**/*.py"))
 
 
 def edges(root: Path = ROOT) -> list[Edge]:
     """Every import from one of cuecast's packages into another."""
     out = []
-    for path in sorted(root.glob("*/**/*.py")):
-        if ".venv" in path.parts or "build" in path.parts:
-            continue
-        source = _package_of(path)
+    for path in _sources(root):
+        source = _package_of(path, root)
         if source is None:
             continue
         tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
@@ -77,7 +85,7 @@ def edges(root: Path = ROOT) -> list[Edge]:
             if isinstance(node, ast.Import):
                 names = [a.name for a in node.names]
             elif isinstance(node, ast.ImportFrom):
-                names = [_absolute(node, path)]
+                names = [_absolute(node, path, root)]
             else:
                 continue
             for name in names:

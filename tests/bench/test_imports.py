@@ -16,19 +16,17 @@ def test_the_tree_keeps_the_rules():
     assert not bad, "\n".join(f"{e.module}:{e.line}: {e.imported}" for e in bad)
 
 
-def test_encoder_importing_decoder_inside_a_function_is_a_violation(tmp_path, monkeypatch):
+def test_encoder_importing_decoder_inside_a_function_is_a_violation(tmp_path):
     root = _tree(tmp_path, {"encoder/a.py": "def f():\n    from decoder.render import x\n",
                             "decoder/b.py": "from ..codec import score\n"})
-    monkeypatch.setattr(imports, "ROOT", root)
     bad = imports.violations(imports.edges(root))
     assert [(e.module, e.target) for e in bad] == [("encoder/a.py", "decoder")]
 
 
-def test_lab_is_for_bench_tests_and_the_lab_commands(tmp_path, monkeypatch):
+def test_lab_is_for_bench_tests_and_the_lab_commands(tmp_path):
     root = _tree(tmp_path, {"decoder/a.py": "import lab.cuer\n",
                             "bench/b.py": "import lab.cuer\n",
                             "cuecast/commands/models.py": "from lab import cuer\n",
                             "cuecast/commands/decode.py": "from lab import cuer\n"})
-    monkeypatch.setattr(imports, "ROOT", root)
     bad = imports.violations(imports.edges(root))
     assert sorted(e.module for e in bad) == ["cuecast/commands/decode.py", "decoder/a.py"]
