@@ -83,6 +83,37 @@ def none(x, sr, rng):
     return x
 
 
+def speed(factor: float) -> Attack:
+    """Played faster by ``factor`` (pitch and tempo together: 25/24 is film shown at 25 fps)."""
+    def f(x, sr, rng):
+        return _through(x, sr, ["-af", f"asetrate={sr * factor:.6f},aresample={sr}", "-c:a", "pcm_f32le"], "wav",
+                        channels=x.shape[1])
+    return f
+
+
+def tempo(factor: float) -> Attack:
+    """Tempo changed by ``factor`` with the pitch kept (ffmpeg's atempo, a WSOLA time stretch)."""
+    def f(x, sr, rng):
+        return _through(x, sr, ["-af", f"atempo={factor}", "-c:a", "pcm_f32le"], "wav", channels=x.shape[1])
+    return f
+
+
+def carrier_chain() -> dict[str, Attack]:
+    """Issue 19's list: the codecs a programme meets on air, and the speed changes some channels apply."""
+    return {
+        "none": none,
+        "aac-128k": codec("aac", "128k", "m4a"),
+        "aac-96k": codec("aac", "96k", "m4a"),
+        "mp2-192k": codec("mp2", "192k", "mp2"),
+        "ac3-192k": codec("ac3", "192k", "ac3"),
+        "eac3-192k": codec("eac3", "192k", "eac3"),
+        "opus-64k": codec("libopus", "64k", "opus"),
+        "speed+4%": speed(25 / 24),
+        "tempo+1%": tempo(1.01),
+        "tempo-1%": tempo(0.99),
+    }
+
+
 def broadcast_chain() -> dict[str, Attack]:
     """The issue's list, in order (HE-AAC is absent: this ffmpeg has no libfdk_aac)."""
     aac128 = codec("aac", "128k", "m4a")

@@ -74,7 +74,7 @@ PIECES = [("som-pop", "som", "pop", 1), ("som-ambient", "som", "ambient", 2), ("
 #: design (fixed strength re the spread energy, lowered only before onsets)
 def _point(margin: float, strength: float) -> Params:
     return Params(mask_mode="model2", mask_margin_db=margin, strength_db=strength, sync_strength_db=strength,
-                  usable_share=0.6)
+                  usable_share=0.6, frame_format=1, speeds=(1.0,))
 
 
 POINTS = {
@@ -407,7 +407,8 @@ def main(results_dir: pathlib.Path) -> None:
     material = _material(results_dir / "audiomark-material")
     som = [n for n in material if n.startswith("som-")]
     print(f"material ready ({time.monotonic() - t0:.0f} s)", flush=True)
-    parts = os.environ.get("CUECAST_BENCH_AUDIOMARK_PARTS", "capacity,tradeoff,robustness,quality,lock,speed,false")
+    parts = os.environ.get("CUECAST_BENCH_AUDIOMARK_PARTS",
+                           "capacity,tradeoff,robustness,quality,lock,speed,false,corpus")
     parts = set(parts.split(","))
     summary = {}
     summary["commit_params"] = {p: POINTS[p].__dict__ for p in POINTS}
@@ -570,4 +571,92 @@ def main(results_dir: pathlib.Path) -> None:
         (results_dir / "audiomark_false.md").write_text(
             "# Audio mark: false packets\n\n" + md_table([fp], list(fp)) + "\n")
         _dump(results_dir, summary)
+    if "corpus" in parts:
+        corpus_part(results_dir, summary)
     print(f"audiomark bench done in {time.monotonic() - t0:.0f} s", flush=True)
+
+
+# ------------------------------------------------------------------ the held-out-style corpus (issue 19)
+
+#: today's modem as it was before format 2 (one 28-byte mode, the slot rules of format 1, no speed search)
+BASELINE = Params(frame_format=1, speeds=(1.0,))
+
+
+def _corpus(results_dir: pathlib.Path, seconds: float):
+    """The corpus's pieces (generated, cached as WAV with their speech spans and cues in JSON)."""
+    from cuecast.material import carrier_corpus as C
+    cache = results_dir / "audiomark-corpus"
+    cache.mkdir(parents=True, exist_ok=True)
+    out = []
+    for kind in C.KINDS:
+        for lv in C.LEVELS:
+            name = f"{kind}{int(lv)}"
+            wav, meta = cache / f"{name}.wav", cache / f"{name}.json"
+            if wav.exists() and meta.exists():
+                x, _ = sf.read(wav, dtype="float64", always_2d=True)
+                j = json.loads(meta.read_text())
+                out.append(C.Piece(name, kind, lv, x, [tuple(s) for s in j["speech_spans"]],
+                                   [C.Cue(**c) for c in j["cues"]]))
+                continue
+            pc = C.build_piece(kind, lv, seconds)
+            sf.write(wav, pc.audio, C.SR, subtype="FLOAT")
+            meta.write_text(json.dumps({"speech_spans": pc.speech_spans, "cues": [c.__dict__ for c in pc.cues]}))
+            out.append(pc)
+    return out + _recorded_pieces(cache)
+
+
+def _recorded_pieces(cache: pathlib.Path) -> list:
+    """Recorded speech (and speech over recorded music) from Debian packages, when the shared module is there."""
+    try:
+        from bench.audiomark_recorded import recorded_pieces
+    except ImportError:
+        return []
+    return recorded_pieces(cache)
+
+
+def corpus_part(results_dir: pathlib.Path, summary: dict) -> None:
+    """Per piece: capacity (mean, and per second of speech min / median) and frame loss after issue 19's
+    attacks, for today's modem (format 1) and the default (format 2)."""
+    from bench.audiomark_measure import capacity_row, loss_rows, embed_random
+    seconds = float(os.environ.get("CUECAST_BENCH_CORPUS_SECONDS", "40"))
+    pieces = _corpus(results_dir, seconds)
+    only = os.environ.get("CUECAST_BENCH_CORPUS_ONLY")
+    if only:
+        pieces = [p for p in pieces if p.name in only.split(",")]
+    attacks = A.carrier_chain()
+    rows_cap, rows_loss = [], []
+    for label, params in (("format 1 (before)", BASELINE), ("format 2 (default)", POINTS["default"])):
+        m = AudioModem(SR, KEY, params)
+        for i, pc in enumerate(pieces):
+            t = time.process_time()
+            c = capacity_row(m, pc)
+            y, frames = embed_random(m, pc.audio, 500 + i)
+            t_emb = time.process_time() - t
+            lr = loss_rows(m, pc, attacks, 500 + i, marked=(y, frames))
+            rows_cap.append({"modem": label, **c, "embed_x_realtime": round(pc.seconds / max(t_emb, 1e-6), 1)})
+            rows_loss += [{"modem": label, **r} for r in lr]
+            print(f"  {label:20s} {pc.name:14s} {c['mean_bps']:6.1f} bit/s, speech min/median "
+                  f"{c['speech_bps_min']:.0f}/{c['speech_bps_median']:.0f}; "
+                  + " ".join(f"{r['attack']}:{r['loss_pct']}%" for r in lr), flush=True)
+    write_csv(results_dir / "audiomark_corpus_capacity.csv", rows_cap)
+    write_csv(results_dir / "audiomark_corpus_loss.csv", rows_loss)
+    wide = {}
+    for r in rows_loss:
+        wide.setdefault((r["modem"], r["piece"]), {"modem": r["modem"], "piece": r["piece"], "frames": r["frames"]})
+        wide[(r["modem"], r["piece"])][r["attack"]] = r["loss_pct"]
+        wide[(r["modem"], r["piece"])]["false"] = wide[(r["modem"], r["piece"])].get("false", 0) + r["false"]
+    md = ["# Audio mark on the held-out-style corpus (issue 19)\n",
+          "Generated pieces (`cuecast/material/carrier_corpus.py`; voices, rates, texts and music seeds nothing was "
+          "tuned on) and recorded ones where available, 48 kHz stereo. Capacity: `AudioModem.capacity` "
+          "(what `cuecast mark capacity --json` prints); during speech: the bit/s of the seconds that are at "
+          "least half speech, min and median. Loss: share of the embedded frames (random payloads in every "
+          "slot that carries bytes, beacons elsewhere) not found after each attack. "
+          "`CUECAST_BENCH_AUDIOMARK_PARTS=corpus python -m bench audiomark`.\n",
+          "## Capacity\n", md_table(rows_cap, ["modem", "piece", "mean_bps", "speech_bps_min", "speech_bps_median",
+                                                "speech_bps_mean", "slots", "slots_carrying", "embed_x_realtime"]),
+          "\n## Frame loss (%)\n", md_table(list(wide.values()), ["modem", "piece", "frames"] + list(attacks)
+                                            + ["false"]) + "\n"]
+    (results_dir / "audiomark_corpus.md").write_text("\n".join(md))
+    summary["corpus_capacity"] = rows_cap
+    summary["corpus_loss"] = rows_loss
+    _dump(results_dir, summary)

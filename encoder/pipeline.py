@@ -172,15 +172,16 @@ def carrier_blocks(blocks: Iterator[np.ndarray], mix) -> Iterator[np.ndarray]:
 
 
 def audio_capacity(blocks: Iterator[np.ndarray], channels: int, modem,
-                   progress: Callable[[int], None] | None = None) -> tuple[list[int], list[bool], int]:
-    """(slot start samples, usable, total samples) of a whole track, analysed chunk by chunk."""
+                   progress: Callable[[int], None] | None = None) -> tuple[list[int], list[int], int]:
+    """(slot start samples, bytes each slot carries (0: none; the modem's mode for its sound), total
+    samples) of a whole track, analysed chunk by chunk."""
     L = _slot_native(modem)
     src = _Samples(blocks, channels)
     if L is None:                                    # odd rates: the whole track at once
         x = src.get(0, 1 << 62)
         prof = modem.capacity(x)
-        return prof.slot_starts, prof.usable, len(x)
-    starts, usable = [], []
+        return prof.slot_starts, prof.slot_bytes, len(x)
+    starts, nbytes = [], []
     c = 0
     while True:
         a = max(0, (c * CHUNK_SLOTS - MARGIN_SLOTS) * L)
@@ -190,11 +191,11 @@ def audio_capacity(blocks: Iterator[np.ndarray], channels: int, modem,
             break
         prof = modem.capacity(seg)
         first = a // L
-        for j, (s, u) in enumerate(zip(prof.slot_starts, prof.usable)):
+        for j, (s, nb) in enumerate(zip(prof.slot_starts, prof.slot_bytes)):
             g = first + j
             if c * CHUNK_SLOTS <= g < (c + 1) * CHUNK_SLOTS:
                 starts.append(g * L)
-                usable.append(bool(u))
+                nbytes.append(int(nb))
         if progress:
             progress(min(len(seg), CHUNK_SLOTS * L))
         end = src.known_end
@@ -203,7 +204,7 @@ def audio_capacity(blocks: Iterator[np.ndarray], channels: int, modem,
         src.drop_before((c + 1) * CHUNK_SLOTS * L - MARGIN_SLOTS * L)
         c += 1
     end = src.base + len(src.buf)
-    return starts, usable, end
+    return starts, nbytes, end
 
 
 def marked_audio(blocks: Iterator[np.ndarray], channels: int, modem, frames: dict[int, bytes],
@@ -250,10 +251,10 @@ def marked_audio(blocks: Iterator[np.ndarray], channels: int, modem, frames: dic
             m = mixed(seg)
             try:
                 y = modem.embed_frames(m, sorted(mine))
-            except WatermarkError:                   # a slot the local analysis finds too quiet: skip it
+            except WatermarkError:                   # a slot the local analysis finds too small: skip it
                 prof = modem.capacity(m)
-                ok = {s for s, u in zip(prof.slot_starts, prof.usable) if u}
-                y = modem.embed_frames(m, sorted(f for f in mine if f[0] in ok))
+                room = dict(zip(prof.slot_starts, prof.slot_bytes))
+                y = modem.embed_frames(m, sorted(f for f in mine if room.get(f[0], 0) >= len(f[1])))
             d = y - m                            # the same mark is on every channel (of the mix)
             acc[a - emitted:seg_end - emitted] += d.mean(axis=1, dtype=np.float32) if d.ndim == 2 else d
         end = src.known_end
@@ -261,8 +262,10 @@ def marked_audio(blocks: Iterator[np.ndarray], channels: int, modem, frames: dic
         upto = seg_end if last else max(emitted, hi - MARGIN_SLOTS * L)
         if upto > emitted:
             x = src.get(emitted, upto)
-            mark = acc[:upto - emitted, None] if gains is None else acc[:upto - emitted, None] * gains[None, :]
-            out = np.clip(x + mark, -1.0, 1.0, dtype=np.float32)
+            from codec.audiomark.modem import limit_mark
+            mk = limit_mark(x, acc[:upto - emitted], modem.sample_rate, gains)    # no clipping added
+            mark = mk[:, None] if gains is None else mk[:, None] * gains[None, :]
+            out = np.clip(x + mark, -1.0, 1.0).astype(np.float32)
             yield out
             acc = acc[upto - emitted:]
             emitted = upto
@@ -621,13 +624,12 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
     tracks, names = carrier_tracks(info, options.audio_stream)
     ch = len(names) if len(tracks) > 1 else ch
     cmix = carrier_mix_of(info, tracks, names)
-    starts, usable, n_samples = audio_capacity(
+    starts, nbytes, n_samples = audio_capacity(
         carrier_blocks(track_blocks(src, tracks, info), cmix), 1 if cmix is not None else ch, modem, cap_progress)
     sr = a_info.sample_rate
     fl = int(round(modem.params.frame_samples * sr / modem.params.sample_rate))
-    a_slots_idx = [i for i, u in enumerate(usable) if u]
-    a_slots = [Slot(starts[i] * 1000 // sr, (starts[i] + fl) * 1000 // sr, modem.params.payload_bytes)
-               for i in a_slots_idx]
+    a_slots_idx = [i for i, b in enumerate(nbytes) if b]
+    a_slots = [Slot(starts[i] * 1000 // sr, (starts[i] + fl) * 1000 // sr, nbytes[i]) for i in a_slots_idx]
     try:
         if options.adapt:
             cfg_k, k_outs, a_placed, a_frames, _ = fit_k_to_audio(score, cfg, a_slots)
@@ -713,8 +715,8 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
                 "after_window_time": sum(p.undelivered and p.arrival_ms is not None for p in mine),
                 "never_sent": sum(p.arrival_ms is None for p in mine)}
 
-    carriers = {"audio": {"sample_rate": sr, "slots": len(usable), "usable_slots": len(a_slots),
-                          "capacity_bps": round(8 * modem.params.payload_bytes * len(a_slots) / max(total_s, 1e-3), 1),
+    carriers = {"audio": {"sample_rate": sr, "slots": len(nbytes), "usable_slots": len(a_slots),
+                          "capacity_bps": round(8 * sum(nbytes) / max(total_s, 1e-3), 1),
                           "frames_sent": len(data_frames), "beacons": len(audio_frames) - len(data_frames),
                           "K": layer_stats(a_placed, packet.T_K)}}
     if use_video:

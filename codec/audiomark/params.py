@@ -75,6 +75,36 @@ class Params:
     coarse_step: int = 128       # search: transforms every 128 samples, interpolated between
     crc_bits: int = 32
     len_bits: int = 8
+    # frame format: 1 = one mode (28 bytes), the slot used only when nearly every bit can be moved
+    # and its quietest fifth is loud enough; 2 = the modes below, chosen per slot from what its host
+    # carries, the receiver told by the keyed CRC of each mode (docs/audiomark.md, Format 2)
+    frame_format: int = 2
+    #: payload bytes of each frame mode; mode 0 is format 1's frame, bit for bit; the others put
+    #: fewer bytes into the same raw bits, every coded bit repeated (1.3x, 2x, 3x the energy a bit)
+    modes: tuple[int, ...] = (28, 20, 12, 6)
+    #: a slot carries a mode when its coded bits, each counted by the best of its copies (how far
+    #: its move reaches), reach this share on average
+    mode_share: float = 0.80
+    #: format 2: no mark in a hop whose band power is below this (dBFS, 0.2-4.3 kHz: room tone,
+    #: dither), and the receiver erases the bits of such hops
+    hop_floor_db: float = -70.0
+    #: format 2: a slot where the nominal mark would be louder than the host's own energy in at least
+    #: these shares of the band's coefficients (sparse, tonal hosts) carries a mode one more robust for
+    #: each share reached
+    sparse_share: tuple[float, ...] = (0.05, 0.07)
+    #: playback speeds the detector tries where it finds nothing at the speed it last found frames at
+    #: (decoder only: the embedder always marks at 1.0); 25/24 is film shown at 25 fps
+    speeds: tuple[float, ...] = (1.0, 25 / 24)
+    #: format 2: after a frame is found, the next slots are decoded at their expected starts (the grid)
+    #: even where the sync search finds no peak, for this many slots without a frame; their exact sync
+    #: score must reach track_threshold (the search's sync_threshold applies too)
+    track_slots: int = 16
+    #: format 2: the bits moved again this many times with the scale S re-estimated on the marked sound
+    settle_passes: int = 2
+    settle_db: float = 1.0
+    track_threshold: float = 0.30
+    #: format 2: a coefficient's change is at most this many times the nominal amplitude
+    #: (strength_db re S, tilted); each bit's move is water-filled under these caps (``modem._move``)
 
     @property
     def data_bits_per_hop(self) -> int:
@@ -106,10 +136,27 @@ class Params:
         """Payload bit/s of a frame slot that can carry data."""
         return 8 * self.payload_bytes * self.sample_rate / self.frame_samples
 
+    def mode_len_bits(self, m: int) -> int:
+        """Bits of a mode-m frame's length field (format 1's 8 for mode 0)."""
+        return self.len_bits if m == 0 else int(self.modes[m]).bit_length()
+
+    def mode_info_bits(self, m: int) -> int:
+        return self.mode_len_bits(m) + 8 * self.modes[m] + self.crc_bits
+
+    def mode_coded_bits(self, m: int) -> int:
+        return conv_code_size(self.mode_info_bits(m))
+
+    @property
+    def n_modes(self) -> int:
+        return len(self.modes) if self.frame_format >= 2 else 1
+
     def check(self) -> None:
         if self.payload_bytes < 1 or self.payload_bytes > 255:
             raise ValueError(f"Params give {self.payload_bytes} payload bytes per frame; need 1..255")
         if self.coded_bits > self.raw_bits:
             raise ValueError("coded frame does not fit the raw bits")
+        if self.modes[0] != self.payload_bytes or any(self.mode_coded_bits(m) > self.raw_bits
+                                                      for m in range(len(self.modes))):
+            raise ValueError("mode 0 is the frame of payload_bytes, and every mode fits the raw bits")
         if self.sample_rate % 100 or self.hop % self.coarse_step:
             raise ValueError("hop must be a multiple of coarse_step")

@@ -62,7 +62,6 @@ def _embed(args) -> int:
         raise InputError(f"{out}: the folder {out.resolve().parent} does not exist")
     x, sr, subtype = _read(args.input)
     m = AudioModem(sr, _key(args))
-    pb = m.params.payload_bytes
     if args.payload:
         try:
             with open(args.payload, "rb") as f:
@@ -75,16 +74,20 @@ def _embed(args) -> int:
         if args.random_bits < 0:
             raise InputError("--random-bits must be 0 or more")
         cap = m.capacity(x)
-        n = -(-args.random_bits // 8) if args.random_bits else pb * sum(cap.usable)
+        n = -(-args.random_bits // 8) if args.random_bits else sum(cap.slot_bytes)
         data = np.random.default_rng(args.seed).bytes(n)
-    frames = [data[i:i + pb] for i in range(0, len(data), pb)]
     with Progress(None, "embedding"):
         cap = m.capacity(x)
-        starts = [s for s, u in zip(cap.slot_starts, cap.usable) if u][:len(frames)]
-        if len(starts) < len(frames):
-            m.embed(x, frames)              # raises: the audio has room for only ... frames
-        placed = list(zip(starts, frames))
+        placed, i = [], 0                   # the bytes cut to what each slot carries (its mode)
+        for s, b in zip(cap.slot_starts, cap.slot_bytes):
+            if b and i < len(data):
+                placed.append((s, data[i:i + b]))
+                i += b
+        if i < len(data):
+            raise InputError(f"{args.input}: its sound ({len(x) / sr:.1f} s) carries {sum(cap.slot_bytes)} bytes, "
+                             f"not {len(data)}; give less payload (see `cuecast mark capacity`)")
         y = m.embed_frames(x, placed if args.no_beacons else m.with_beacons(cap, placed))
+        starts, frames = [s for s, _ in placed], [f for _, f in placed]
     from codec.probe import atomic_output
     try:
         with atomic_output(out) as part:      # OUT appears only when complete
@@ -157,8 +160,13 @@ def _capacity(args) -> int:
     if args.json:
         print_json(cap.as_dict())
     else:
-        print(f"{args.input}: {cap.mean_bps:.0f} bit/s on average; {sum(cap.usable)} of {len(cap.usable)} frames "
-              f"of {cap.frame_samples * 1000 // sr} ms carry {cap.payload_bytes} bytes each")
+        from collections import Counter
+        modes = Counter(b for b in cap.slot_bytes if b)
+        st = cap.stats_bps()
+        print(f"{args.input}: {cap.mean_bps:.0f} bit/s on average (per second: min {st['min_bps']:.0f}, median "
+              f"{st['median_bps']:.0f}); {sum(cap.usable)} of {len(cap.usable)} frames of "
+              f"{cap.frame_samples * 1000 // sr} ms carry bytes ("
+              + ", ".join(f"{n} x {b}" for b, n in sorted(modes.items(), reverse=True)) + ")")
         for a, b in cap.zero_stretches_ms():
             print(f"  nothing from {a / 1000:.2f} s to {b / 1000:.2f} s")
         print("  bit/s per second: " + " ".join(f"{v:.0f}" for v in cap.per_second_bps))
@@ -169,8 +177,8 @@ COMMANDS = [
     Command(name="mark embed", help="hide bytes in a WAV file's sound (the audio watermark)",
             add_arguments=_embed_args, run=_embed, side="encoder",
             description="Hide bytes in IN.wav's sound and write OUT.wav. The payload is cut into frames of the "
-                        "modem (28 bytes each, 0.96 s) placed in the frame slots that can carry data "
-                        "(see `cuecast mark capacity`)."),
+                        "modem (one per 0.96 s slot: 28, 20, 12 or 6 bytes, as much as the slot's sound carries) "
+                        "placed in the slots that can carry data (see `cuecast mark capacity`)."),
     Command(name="mark detect", help="find audio watermark frames in a WAV file",
             add_arguments=_detect_args, run=_detect, side="decoder",
             description="Find every watermark frame in IN.wav: its time, payload, sync score (1 = perfect, "
@@ -179,5 +187,6 @@ COMMANDS = [
                         "Exit status 1 when nothing is found."),
     Command(name="mark capacity", help="how many bits per second a WAV file's sound can carry",
             add_arguments=_capacity_args, run=_capacity, side="any",
-            description="The capacity profile: bit/s for each second, the frame slots that carry nothing."),
+            description="The capacity profile: bit/s for each second (min, median, mean), the bytes each frame "
+                        "slot carries (its mode: 28, 20, 12 or 6 bytes, or nothing), the slots that carry nothing."),
 ]

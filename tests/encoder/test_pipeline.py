@@ -94,13 +94,13 @@ def test_marked_audio_chunk_by_chunk_is_the_whole_track_embedding(sr, monkeypatc
     x = _programme_audio(14, sr)
     m = AudioModem(sr)
     prof = m.capacity(x)
-    starts, usable, n = audio_capacity(_blocks(x), 2, m)
+    starts, nbytes, n = audio_capacity(_blocks(x), 2, m)
     assert n == len(x)
-    assert starts == prof.slot_starts and usable == prof.usable
-    assert not all(usable)                           # the quiet stretch is found
+    assert starts == prof.slot_starts and nbytes == prof.slot_bytes
+    assert not all(nbytes)                           # the quiet stretch is found
     g = np.random.default_rng(5)
-    frames = {s: g.integers(0, 256, int(g.integers(1, 29))).astype(np.uint8).tobytes()
-              for s, u in zip(starts, usable) if u}
+    frames = {s: g.integers(0, 256, int(g.integers(1, b + 1))).astype(np.uint8).tobytes()
+              for s, b in zip(starts, nbytes) if b}
     y = np.concatenate(list(marked_audio(_blocks(x), 2, m, frames)))
     ref = m.embed_frames(x, sorted(frames.items()))
     assert y.shape == x.shape and y.dtype == np.float32
@@ -114,7 +114,8 @@ def test_free_slots_carry_beacons_a_receiver_locks_on(monkeypatch):
     monkeypatch.setattr(pipeline, "CHUNK_SLOTS", 5)
     x = _programme_audio(14, 48000)
     m = AudioModem(48000)
-    starts, usable, _ = audio_capacity(_blocks(x), 2, m)
+    starts, nbytes, _ = audio_capacity(_blocks(x), 2, m)
+    usable = [b >= 20 for b in nbytes]
     g = np.random.default_rng(6)
     data = {s: g.integers(0, 256, 20).astype(np.uint8).tobytes() for k, s in enumerate(starts) if usable[k] and k % 3 == 0}
     frames = {s: data.get(s, b"") for s in starts}             # as the encoder sends them

@@ -66,4 +66,4 @@ def test_errors_are_one_line_without_traceback(tmp_path, capsys):
     big = tmp_path / "big.bin"
     big.write_bytes(b"x" * 5000)
     assert main(["mark", "embed", str(src), str(tmp_path / "o.wav"), "--payload", str(big)]) == 2
-    assert "room for only" in capsys.readouterr().err
+    assert "carries 56 bytes, not 5000" in capsys.readouterr().err

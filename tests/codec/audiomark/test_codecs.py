@@ -12,7 +12,7 @@ def test_frames_survive_aac_at_128_kbit_s(tmp_path):
     x = music(5000, 48000, "rock", seed=11)
     m = AudioModem(48000, b"codec test key")
     rng = np.random.default_rng(2)
-    frames = [rng.bytes(m.params.payload_bytes) for _ in range(sum(m.capacity(x).usable))]
+    frames = [rng.bytes(b) for b in m.capacity(x).slot_bytes if b]
     y = m.embed(x, frames)
     src, mid, out = tmp_path / "in.wav", tmp_path / "mid.m4a", tmp_path / "out.wav"
     sf.write(src, y, 48000, subtype="PCM_16")

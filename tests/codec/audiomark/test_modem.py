@@ -15,11 +15,19 @@ def host():
     return music(6000, 48000, "pop", seed=3)
 
 
+def fill(m, x, rng):
+    """A random payload as large as each slot carries (its mode), in every slot that carries one:
+    [(start, payload)]."""
+    cap = m.capacity(x)
+    return [(s, rng.bytes(b)) for s, b in zip(cap.slot_starts, cap.slot_bytes) if b]
+
+
 @pytest.fixture(scope="module")
 def marked(host):
     m = AudioModem(48000, KEY_A)
-    rng = np.random.default_rng(7)
-    frames = [rng.bytes(m.params.payload_bytes) for _ in range(sum(m.capacity(host).usable))]
+    placed = fill(m, host, np.random.default_rng(7))
+    frames = [f for _, f in placed]
+    m.starts = [s for s, _ in placed]
     return m, frames, m.embed(host, frames)
 
 
@@ -31,7 +39,7 @@ def test_frames_come_back_intact_with_their_times_and_confidence(marked):
     m, frames, y = marked
     found = m.detect(y)
     assert _payloads(found) == frames
-    assert [f.start_sample for f in found] == [i * m.params.frame_samples for i in range(len(frames))]
+    assert [f.start_sample for f in found] == m.starts
     assert all(f.sync_score > 0.6 and f.error_estimate < 0.03 for f in found)
 
 
@@ -62,7 +70,7 @@ def test_gain_and_an_arbitrary_start_are_followed(marked):
     m, frames, y = marked
     cut = 12345
     found = m.detect(0.3 * y[cut:])
-    starts = [i * m.params.frame_samples - cut for i in range(len(frames))]
+    starts = [s - cut for s in m.starts]
     expect = [(s, f) for s, f in zip(starts, frames) if s >= 0]
     assert [(f.start_sample, f.payload) for f in found] == expect
 
@@ -84,7 +92,7 @@ def test_white_noise_at_30_db_snr_costs_at_most_one_frame(marked):
 def test_a_44_1_khz_programme_is_marked_and_read_and_survives_resampling_to_48_khz(host):
     x = resample_poly(host, 147, 160, axis=0)
     m = AudioModem(44100, KEY_A)
-    frames = [bytes([i]) * 10 for i in range(sum(m.capacity(x).usable))]
+    frames = [bytes([i]) * min(10, b) for i, b in enumerate(b for b in m.capacity(x).slot_bytes if b)]
     y = m.embed(x, frames)
     assert _payloads(m.detect(y)) == frames
     # the same programme delivered at 48 kHz
@@ -97,7 +105,7 @@ def test_nothing_is_added_to_silence_and_silence_has_no_capacity():
     x[2 * 48000:] = 0.0
     m = AudioModem(48000, KEY_A)
     cap = m.capacity(x)
-    y = m.embed(x, [b"x" * 5] * sum(cap.usable))
+    y = m.embed(x, [b"x" * 5] * sum(cap.usable))    # 5 bytes fit every mode
     assert np.all(y[2 * 48000:] == 0.0)             # silence stays exactly silent
     # beacons too, and in a gap of silence between two sounds
     x[3 * 48000 + 7000:] = x[:48000 - 7000]
@@ -114,7 +122,9 @@ def test_capacity_profile_counts_bits_per_second(host):
     d = cap.as_dict()
     assert d["usable_frames"] == sum(cap.usable) >= 5
     assert len(cap.per_second_bps) == 6
-    assert abs(sum(cap.per_second_bps) - 8 * m.params.payload_bytes * sum(cap.usable)) < 1e-6
+    assert abs(sum(cap.per_second_bps) - 8 * sum(cap.slot_bytes)) < 1e-6
+    assert set(cap.slot_bytes) <= {0, *m.params.modes} and cap.mean_bps == 8 * sum(cap.slot_bytes) / 6
+    assert d["slots"][0]["bytes"] == cap.slot_bytes[0] and {"min_bps", "median_bps", "mean_bps"} <= set(d)
 
 
 def test_too_much_payload_and_bad_slots_are_refused_with_a_reason(host):
@@ -143,8 +153,8 @@ def test_frame_bits_carry_the_length_and_a_keyed_check():
     m = AudioModem(48000, KEY_A)
     raw = m.frame_bits(b"hello")
     soft = 2.0 * raw - 1.0
-    data, err = m._frame_decode(soft)
-    assert data == b"hello" and err == 0.0
+    data, err, mode = m._frame_decode(soft)
+    assert data == b"hello" and err == 0.0 and mode == m.mode_for(5) == 3     # the most robust mode that fits
     bad = soft.copy()
     bad[:40] *= -1  # far more errors than the code corrects
     assert m._frame_decode(bad)[0] in (None, b"hello")
