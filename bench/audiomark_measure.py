@@ -63,3 +63,26 @@ def loss_rows(modem, piece: Piece, attacks: dict, seed: int = 0, marked=None) ->
                      "false": len(got - want),
                      "bps_delivered": round(8 * sum(len(p) for p in want & got) / piece.seconds, 1)})
     return rows
+
+
+FIELDS = ("shape_onset_ms", "shape_target_ms", "shape_offset_ms",
+          "placement_onset_ms", "placement_target_ms", "placement_offset_ms")
+
+
+def key_agreement(sent, got, tol_ms: int = 10) -> tuple[float, int, int]:
+    """(share of the sent speech keys decoded identically in order with every time within tol_ms,
+    keys matched, worst time error ms among the matched)."""
+    import difflib
+    a = [(k.shape, k.placement, k.kind) for k in sent.keys if k.kind != "rest"]
+    ks = [k for k in sent.keys if k.kind != "rest"]
+    kg = [k for k in got.keys if k.kind != "rest"]
+    b = [(k.shape, k.placement, k.kind) for k in kg]
+    sm = difflib.SequenceMatcher(a=a, b=b, autojunk=False)
+    good, worst = 0, 0
+    for bl in sm.get_matching_blocks():
+        for i in range(bl.size):
+            x, y = ks[bl.a + i], kg[bl.b + i]
+            err = max(abs(getattr(x, f) - getattr(y, f)) for f in FIELDS)
+            worst = max(worst, err)
+            good += err <= tol_ms
+    return good / max(1, len(a)), good, worst

@@ -573,6 +573,8 @@ def main(results_dir: pathlib.Path) -> None:
         _dump(results_dir, summary)
     if "corpus" in parts:
         corpus_part(results_dir, summary)
+    if "keys" in parts:
+        keys_part(results_dir, summary)
     print(f"audiomark bench done in {time.monotonic() - t0:.0f} s", flush=True)
 
 
@@ -659,4 +661,54 @@ def corpus_part(results_dir: pathlib.Path, summary: dict) -> None:
     (results_dir / "audiomark_corpus.md").write_text("\n".join(md))
     summary["corpus_capacity"] = rows_cap
     summary["corpus_loss"] = rows_loss
+    _dump(results_dir, summary)
+
+
+def keys_part(results_dir: pathlib.Path, summary: dict) -> None:
+    """Every corpus piece through the whole chain at the encoder's defaults (audio carrier alone):
+    `cuecast encode` of the piece and its subtitles, then AAC 128k and 96k, then the decoder; keys
+    decoded equal to the keys sent (shape, placement, kind, in order, every time within 10 ms) and the
+    cues the encoder could not deliver in time."""
+    import tempfile
+    from bench.audiomark_measure import key_agreement
+    from decoder.pipeline import DecodeOptions, decode
+    from encoder.pipeline import EncodeOptions, encode
+    pieces = _corpus(results_dir, float(os.environ.get("CUECAST_BENCH_CORPUS_SECONDS", "40")))
+    only = os.environ.get("CUECAST_BENCH_CORPUS_ONLY")
+    if only:
+        pieces = [p for p in pieces if p.name in only.split(",")]
+    attacks = {"aac-128k": A.codec("aac", "128k", "m4a"), "aac-96k": A.codec("aac", "96k", "m4a")}
+    rows = []
+    for pc in pieces:
+        with tempfile.TemporaryDirectory(prefix="cuecast-keys-") as td:
+            td = pathlib.Path(td)
+            src, subs, out = td / "prog.wav", td / "prog.srt", td / "marked.wav"
+            sf.write(src, pc.audio, SR, subtype="PCM_16")
+            subs.write_text(pc.srt(), encoding="utf-8")
+            rep, sent = encode(src, out, subs, EncodeOptions(key=KEY))
+            y, _ = sf.read(out, dtype="float64", always_2d=True)
+            row = {"piece": pc.name, "cues": rep["cues"], "speech_keys": rep["speech_keys"],
+                   "capacity_bps": rep["layers"]["audio"]["capacity_bps"],
+                   "k_bps": rep["layers"]["audio"]["K"]["bits_per_s"], "k_window_ms": rep["k_window_ms"],
+                   "cues_undelivered": len(rep["cues_undelivered"]),
+                   "full_scale_samples_in": int(np.sum(np.abs(pc.audio) >= 32767 / 32768)),
+                   "full_scale_samples_out": int(np.sum(np.abs(y) >= 32767 / 32768))}
+            for an, att in attacks.items():
+                z = att(y, SR, None)
+                zp = td / f"{an}.wav"
+                sf.write(zp, z, SR, subtype="PCM_16")
+                drep, got = decode(zp, None, DecodeOptions(key=KEY, carriers=("audio",), render=False))
+                share, n, worst = key_agreement(sent, got)
+                row[f"keys_{an}_pct"] = round(100 * share, 2)
+                row[f"worst_ms_{an}"] = worst
+            rows.append(row)
+            print("  keys " + " ".join(f"{k}={v}" for k, v in row.items()), flush=True)
+    write_csv(results_dir / "audiomark_keys.csv", rows)
+    (results_dir / "audiomark_keys.md").write_text(
+        "# The key layer through the whole chain, audio carrier alone (issue 19)\n\n"
+        "`encoder.pipeline.encode` at its defaults on each corpus piece and its subtitles, AAC 128k / 96k "
+        "(ffmpeg), `decoder.pipeline.decode`; keys: share of the speech keys sent decoded identically, in "
+        "order (shape, placement, kind), with every gesture time within 10 ms. "
+        "`CUECAST_BENCH_AUDIOMARK_PARTS=keys python -m bench audiomark`.\n\n" + md_table(rows, list(rows[0])) + "\n")
+    summary["keys"] = rows
     _dump(results_dir, summary)

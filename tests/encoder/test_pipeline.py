@@ -143,8 +143,8 @@ def test_a_5_1_track_is_marked_in_its_downmix_on_the_centre_and_front_pair_only(
     mix = carrier_mix(s)
     assert mix.gains[[3, 4, 5]].tolist() == [0, 0, 0] and (mix.gains[:3] > 0).all()
     m = AudioModem(48000)
-    starts, usable, _ = audio_capacity(carrier_blocks(_blocks(x), mix), 1, m)
-    frames = {s: g.integers(0, 256, 20).astype(np.uint8).tobytes() for s, u in zip(starts, usable) if u}
+    starts, nbytes, _ = audio_capacity(carrier_blocks(_blocks(x), mix), 1, m)
+    frames = {s: g.integers(0, 256, 20).astype(np.uint8).tobytes() for s, b in zip(starts, nbytes) if b >= 20}
     y = np.concatenate(list(marked_audio(_blocks(x), 6, m, frames, mix)))
     assert np.array_equal(y[:, 3:], x[:, 3:])                   # LFE and surrounds untouched
     as_read = y @ mix.weights                                   # a decoder reading the 5.1 file
