@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 from bench import stream_fuzz as F
 
+
 @pytest.fixture(scope="module", autouse=True)
 def warm():
     F.seeds()
@@ -23,13 +24,6 @@ def _handled(o: F.Outcome) -> None:
         assert o.peak_bytes < 200e6
 
 
-@settings(max_examples=40, deadline=None, database=None, suppress_health_check=list(HealthCheck))
-@given(st.data())
-def test_valid_crc_packets_with_extreme_fields_in_real_streams_are_refused_by_name(data):
-    sd, kind, b = F.hostile_case(data.draw, st)
-    _handled(F.run(sd, kind, b))
-
-
 @pytest.mark.parametrize("n", range(0, len(F.MUTATIONS) * 9, 1))
 def test_every_mutation_of_every_seed_stream_is_handled(n):
     sd, kind, b = F.mutated_case(n)
@@ -37,7 +31,7 @@ def test_every_mutation_of_every_seed_stream_is_handled(n):
     _handled(F.run(sd, kind, b, trace=n % 9 == 2))
 
 
-def test_the_hostile_packets_reach_the_decoders_bounds():
+def test_valid_crc_packets_with_extreme_fields_in_real_streams_are_refused_by_name():
     seen: collections.Counter = collections.Counter()
 
     @settings(max_examples=40, deadline=None, database=None, derandomize=True,
@@ -45,7 +39,9 @@ def test_the_hostile_packets_reach_the_decoders_bounds():
     @given(st.data())
     def one(data):
         sd, kind, b = F.hostile_case(data.draw, st)
-        seen.update(F.run(sd, kind, b).rejections)
+        o = F.run(sd, kind, b)
+        _handled(o)
+        seen.update(o.rejections)
     one()
     # past the CRC and the parser, to the bounds they are made to test
     bounds = set(seen) - {"K payload", "P payload", "MAC"}
