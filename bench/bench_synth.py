@@ -128,6 +128,7 @@ def corpus_tempo(dic, texts) -> int:
 
 #: (name, synthesize(smooth=...), Synthesizer options)
 MODES = (("smoothed", True, {}),
+         ("smoothed, no hold", True, {"hold": False}),
          ("smoothed, no limit", True, {"limit": False}),
          ("smoothed, no limit, no spread", True, {"limit": False, "spread": False}),
          ("raw", False, {}))
@@ -166,13 +167,15 @@ def held_out(models, dic, rec, texts, tempo: int = 100):
     from cuecast.commands.synth import score_for_text
     from codec.synth import Synthesizer, evaluate
     from codec.synth.kinematics import marker_kinematics
+    from codec.synth.synthesizer import TRAVEL_MARKERS
+    from decoder.render.seen import seen_shape_markers
     syns = {name: Synthesizer(models, dic, **opts) for name, _, opts in MODES}
     p_s, p_a = dic.meta["corpus_speed_p999_mm_s"], dic.meta["corpus_accel_p999_mm_s2"]
     rows = []
     agg = {name: {"shape": np.zeros((9, 9), int), "placement": np.zeros((6, 6), int), "rest": [0, 0],
                   "frames": 0, "above_speed": 0, "above_accel": 0,
                   "where_speed": {k: 0 for k in WHERE}, "where_accel": {k: 0 for k in WHERE},
-                  "limited_frames": 0, "cpu_s": 0.0, "speech_s": 0.0} for name, _, _ in MODES}
+                  "limited_frames": 0, "cpu_s": 0.0, "speech_s": 0.0, "seen": [0, 0]} for name, _, _ in MODES}
     for i, text in enumerate(texts):
         score = score_for_text(text, tempo=tempo)
         for name, smooth, _ in MODES:
@@ -184,7 +187,14 @@ def held_out(models, dic, rec, texts, tempo: int = 100):
             mk = tr.markers(models)
             intended, found, _, _ = evaluate.recognize_keys(tr, mk, rec)
             sp, ac = marker_kinematics(mk, 120)
+            tsp, tac = marker_kinematics(mk[:, TRAVEL_MARKERS], 120)
             g = agg[name]
+            # what the picture shows at each speech key's shape target (decoder.render.seen)
+            for k in tr.keys:
+                if k.kind != "rest":
+                    j = min(tr.n_frames - 1, int(round(k.shape_target_ms * 120 / 1000)))
+                    g["seen"][0] += 1
+                    g["seen"][1] += int(seen_shape_markers(mk[j]).shape == k.shape)
             g["frames"] += len(sp)
             g["above_speed"] += int((sp > p_s).sum())
             g["above_accel"] += int((ac > p_a).sum())
@@ -207,6 +217,7 @@ def held_out(models, dic, rec, texts, tempo: int = 100):
                          "shape_accuracy": sum(a[0] == b[0] for a, b in zip(intended, found)) / n,
                          "placement_accuracy": sum(a[1] == b[1] for a, b in zip(intended, found)) / n,
                          "max_speed_mm_s": float(sp.max()), "max_accel_mm_s2": float(ac.max()),
+                         "max_travel_speed_mm_s": float(tsp.max()), "max_travel_accel_mm_s2": float(tac.max()),
                          "replaced": len(tr.replacements), "dikeys": len(tr.dikeys),
                          "duration_s": tr.n_frames / 120})
     return rows, agg
@@ -306,7 +317,11 @@ def main(results_dir: pathlib.Path) -> None:
             cs, cp = g["shape"], g["placement"]
             spd = np.array([r["max_speed_mm_s"] for r in rr])
             acc = np.array([r["max_accel_mm_s2"] for r in rr])
+            tspd = np.array([r["max_travel_speed_mm_s"] for r in rr])
+            tacc = np.array([r["max_travel_accel_mm_s2"] for r in rr])
             res[f"{tname}_{name}"] = {
+                "shape_seen_accuracy": g["seen"][1] / g["seen"][0] if g["seen"][0] else None,
+                "sentences_travel_within_p999": float(np.mean((tspd <= p_s) & (tacc <= p_a))),
                 "tempo_percent": tp, "targets": int(cs.sum()),
                 "shape_accuracy": float(np.trace(cs) / cs.sum()), "placement_accuracy": float(np.trace(cp) / cp.sum()),
                 "rest_between_groups": g["rest"][1] / g["rest"][0] if g["rest"][0] else None,
@@ -356,17 +371,21 @@ def markdown(res: dict, texts, tempo: int) -> str:
              f"{y['corpus_accel_p999_mm_s2']:.0f} mm/s²** (the synthesis: the same differences of its 113 markers at "
              f"120 Hz). Stricter, the dictionary's own motion (the fitted, cleaned tracks through the models): "
              f"{y['units_speed_p999_mm_s']:.0f} mm/s, {y['units_accel_p999_mm_s2']:.0f} mm/s².", "",
-             "| tempo | synthesis | shape at targets | placement at targets | rest between groups | largest speed (mm/s) "
+             "| tempo | synthesis | shape at targets | shape seen (decoder.render.seen) | placement at targets "
+             "| rest between groups | largest speed (mm/s) "
              "| largest acceleration (mm/s²) | sentences within p99.9 speed | within p99.9 acceleration "
+             "| hand's travel and head within p99.9 (speed and acc.) "
              "| frames above p99.9 speed / acc. | within the units' p99.9 (speed / acc.) | ×RT (parameters) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for t in ("corpus", "tv"):
         for name, _, _ in MODES:
             r = res[f"{t}_{name}"]
             lines.append(f"| {'corpus' if t == 'corpus' else 'TV'} | {name} | {pct(r['shape_accuracy'])} | "
+                         f"{pct(r['shape_seen_accuracy'])} | "
                          f"{pct(r['placement_accuracy'])} | {pct(r['rest_between_groups'])} | {r['max_speed_mm_s']:.0f} | "
                          f"{r['max_accel_mm_s2']:.0f} | {r['sentences_speed_within_p999']:.0%} | "
-                         f"{r['sentences_accel_within_p999']:.0%} | {r['share_above_speed_p999']:.2%} / "
+                         f"{r['sentences_accel_within_p999']:.0%} | {r['sentences_travel_within_p999']:.0%} | "
+                         f"{r['share_above_speed_p999']:.2%} / "
                          f"{r['share_above_accel_p999']:.2%} | {r['sentences_speed_within_units_p999']:.0%} / "
                          f"{r['sentences_accel_within_units_p999']:.0%} | {r['params_x_realtime']:.0f} |")
     lines += ["", "Targets: ≥ 98 % shapes, ≥ 96 % placements, every sentence within the p99.9 speed and acceleration.", "",

@@ -217,6 +217,28 @@ class Dictionary:
                 for s, p, ts, tp in tk.keys if s == 0 and p == 0]
         return np.mean(rows, 0) if rows else np.zeros(N_PARAMS)
 
+    def shape_targets(self) -> dict[int, np.ndarray]:
+        """Per hand shape (0-8), the mean hand-shape parameters at its recorded shape targets:
+        the shape as the recorded cuer forms it, typically (``targets``: what a key's target holds)."""
+        if getattr(self, "_shape_t", None) is None:
+            acc: dict[int, list[np.ndarray]] = {}
+            for tk in self.takes:
+                if tk.has_hand:
+                    for s, p, ts, tp in tk.keys:
+                        acc.setdefault(int(s), []).append(sample_row(tk.params, ts)[SHAPE])
+            self._shape_t = {s: np.mean(v, 0) for s, v in sorted(acc.items())}
+        return self._shape_t
+
+    def phone_targets(self) -> dict[str, np.ndarray]:
+        """Per phoneme, the mean face parameters at the middles of its recordings (corpora 2 and 3)."""
+        if getattr(self, "_phone_t", None) is None:
+            acc: dict[str, list[np.ndarray]] = {}
+            for tk in self.takes:
+                for sym, a, b, _ in tk.phonemes:
+                    acc.setdefault(sym, []).append(sample_row(tk.params, (a + b) / 2)[FACE])
+            self._phone_t = {s: np.mean(v, 0) for s, v in sorted(acc.items())}
+        return self._phone_t
+
     def neutral_face(self) -> np.ndarray:
         """Mean face parameters in the recorded silences."""
         rows = [sample_row(self.takes[u.take].params, u.times_ms[0])[FACE] for u in self.diphones if u.first == SILENCE]

@@ -127,6 +127,12 @@ def report(tracks, models, rec, corpus_meta: dict | None = None) -> dict:
         "max_speed_mm_s": float(sp.max()) if len(sp) else 0.0,
         "max_accel_mm_s2": float(ac.max()) if len(ac) else 0.0,
     }
+    # the hand's travel and the head (the back of the hand and the face: what the kinematic limit holds to
+    # the corpus), apart from the fingers' own motion (the hand shape, held fully formed at its targets)
+    from .synthesizer import TRAVEL_MARKERS
+    tsp, tac = marker_kinematics(m[:, TRAVEL_MARKERS], tracks.fps)
+    out["max_travel_speed_mm_s"] = float(tsp.max()) if len(tsp) else 0.0
+    out["max_travel_accel_mm_s2"] = float(tac.max()) if len(tac) else 0.0
     if corpus_meta:
         for k in ("corpus_speed_p999_mm_s", "corpus_accel_p999_mm_s2"):
             if k in corpus_meta:

@@ -90,9 +90,20 @@ class Report:
 
 
 def limit(params: np.ndarray, rate: int, generate, speed_max: float, accel_max: float,
-          margin: float = MARGIN, max_level: int = MAX_LEVEL, report: Report | None = None) -> np.ndarray:
-    """The tracks with the least smoothing (in levels) that keeps the markers within the limits."""
+          margin: float = MARGIN, max_level: int = MAX_LEVEL, report: Report | None = None,
+          cols=None, watch=None) -> np.ndarray:
+    """The tracks with the least smoothing (in levels) that keeps the markers within the limits.
+
+    cols: the columns that may be smoothed (default all); the others are kept as they are.
+    watch: the markers whose speed and acceleration are held to the limits (default all).
+    The synthesizer smooths the hand's travel and the head (cols), judged on the markers they
+    carry (the back of the hand, the face): the fingers' own motion is the hand shape's, which
+    it never smooths (where the tempo does not allow both, the shape wins)."""
     p0 = np.asarray(params, float)
+    keep = None
+    if cols is not None:
+        keep = np.ones(p0.shape[1], bool)
+        keep[np.asarray(cols)] = False
     n = len(p0)
     rep = report if report is not None else Report()
     if n < 3:
@@ -105,11 +116,14 @@ def limit(params: np.ndarray, rate: int, generate, speed_max: float, accel_max: 
     def level(k: int) -> np.ndarray:
         if k not in levels:
             levels[k] = gaussian(p0, k * LEVEL_MS / step)
+            if keep is not None:
+                levels[k][:, keep] = p0[:, keep]
         return levels[k]
 
     lev = np.zeros(n)
     out = p0
-    m = np.asarray(generate(out), float)
+    watched = slice(None) if watch is None else np.asarray(watch)
+    m = np.asarray(generate(out), float)[:, watched]
     sp2, ac2 = np.empty(n), np.empty(n)
 
     def update(idx):
@@ -154,7 +168,7 @@ def limit(params: np.ndarray, rate: int, generate, speed_max: float, accel_max: 
         changed = np.nonzero(np.any(nxt != out, 1))[0]
         out = nxt
         if len(changed):
-            m[changed] = generate(out[changed])
+            m[changed] = np.asarray(generate(out[changed]), float)[:, watched]
             near = np.unique(np.clip(np.concatenate([changed - 1, changed, changed + 1]), 1, n - 2))
             update(near)
     sp, ac = np.sqrt(sp2), np.sqrt(ac2)

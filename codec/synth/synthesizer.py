@@ -31,13 +31,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import chart
-from ..cuer import N_PARAMS, PARAM_SLICES, RATE_HZ
+from ..cuer import N_PARAMS, PARAM_SLICES, RATE_HZ, handskel
 from ..errors import InputError
 from ..score import KeyGesture, Score
 from . import dictionary as D
 from .select import Selector
 from .limit import Report, limit as kinematic_limit
 from .smooth import anticipatory, jumps, path_progress, ramp
+from . import targets as T
 from .warp import anchors, monotone_map, resample_grid, spread_map, spread_weight
 
 #: the hand leaves rest this long before the first key's onset, and rests this long after the end
@@ -48,6 +49,9 @@ JOIN_FADE_MS = 40.0
 SHAPE_COLS = np.r_[5:17]
 MOTION_COLS = np.r_[0:5, 17:22]
 FACE_COLS = np.r_[22:29]
+#: the markers the hand's travel and the head carry (the back of the hand, the face): what the kinematic
+#: limit watches when it smooths only them
+TRAVEL_MARKERS = np.r_[np.asarray(handskel.BACK), 50:113]
 
 
 @dataclass
@@ -106,7 +110,7 @@ class Synthesizer:
     """Settings in the constructor, data to the method (see the module doc)."""
 
     def __init__(self, models=None, dictionary: D.Dictionary | None = None, ramp: str = "path",
-                 onset_weight: float = 0.0, spread: bool = True, limit: bool = True):
+                 onset_weight: float = 0.0, spread: bool = True, limit: bool = True, hold: bool = True):
         if dictionary is None:
             dictionary = D.load()
         D.check_models(dictionary, models)
@@ -117,6 +121,7 @@ class Synthesizer:
         self.onset_weight = float(onset_weight)
         self.spread = bool(spread)
         self.limit = bool(limit)
+        self.hold = bool(hold)
         self.last_limit: Report | None = None
 
     def synthesize(self, score: Score, fps: int = 120, smooth: bool = True, end_ms: int | None = None) -> Tracks:
@@ -130,8 +135,9 @@ class Synthesizer:
         n = int(end_ms) * int(fps) // 1000 + 1
         t = np.arange(n, dtype=float) * (1000.0 / fps)
         limits = self._limits() if smooth else None
-        if limits is not None and fps != RATE_HZ:
-            # the kinematic limit is applied at the analysis rate; other rates read that motion
+        if (limits is not None or (smooth and self.hold)) and fps != RATE_HZ:
+            # the kinematic limit and the held targets are made at the analysis rate; other rates read
+            # that motion (so every frame rate shows the same)
             ref = self.synthesize(score, RATE_HZ, smooth, end_ms)
             params = resample_grid(ref.params, t, 1000.0 / RATE_HZ)
             return Tracks(int(fps), params, ref.keys, ref.dikeys, ref.diphones, ref.dikey_spans)
@@ -161,6 +167,8 @@ class Synthesizer:
                     r = self._realization(choices[i].wanted[0], which)
                     targets.append(None if r is None else resample_grid(self.d.takes[r[0]].params[:, cols], np.array([r[1]]))[0])
                 params[:, cols] = self._concatenate(segs, cols, t, smooth, targets, spread=self.spread)
+            if smooth and self.hold:
+                params[:, SHAPE_COLS] = self._hold_shapes(params[:, SHAPE_COLS], t, keys)
         else:                       # no keys: the hand and head hold the rest position
             params[:, np.r_[0:22]] = self.d.placement_rest_row()[np.r_[0:22]]
         # face: diphones between phoneme middles
@@ -177,16 +185,48 @@ class Synthesizer:
                 segs.append((u.take, u.times_ms, (a[2], (a[3] + b[1]) / 2, b[2]), c.used[0] == c.wanted[0],
                              c.used[1] == c.wanted[1]))
             params[:, FACE_COLS] = self._concatenate(segs, FACE_COLS, t, smooth)
+            if smooth and self.hold:
+                params[:, FACE_COLS] = self._hold_lips(params[:, FACE_COLS], t, ph)
             dp_log = [(f"{c.wanted[0]}{c.wanted[1]}", f"{c.used[0]}{c.used[1]}") for c in choices]
         else:
             params[:, FACE_COLS] = self.d.neutral_face()
         if limits is not None:
             from ..cuer.fitting import single_thread
             rep = Report()
+            # the hand's travel and the head give way, never the hand shape or the lips: where the tempo
+            # does not allow both the placement and the shape, the shape wins (the lips cannot give it)
+            cols, watch = (MOTION_COLS, TRAVEL_MARKERS) if self.hold else (None, None)
             with single_thread():
-                params = kinematic_limit(params, RATE_HZ, self.models.generate, limits[0], limits[1], report=rep)
+                params = kinematic_limit(params, RATE_HZ, self.models.generate, limits[0], limits[1], report=rep,
+                                         cols=cols, watch=watch)
             self.last_limit = rep
         return Tracks(int(fps), params, keys, dk_log, dp_log, spans)
+
+    def _hold_shapes(self, x: np.ndarray, t: np.ndarray, keys) -> np.ndarray:
+        """Every key's shape fully formed (the recordings' mean) and held at its shape target."""
+        st = self.d.shape_targets()
+        ks = [k for k in keys if k.shape in st]
+        c = [float(k.shape_target_ms) for k in ks]
+        return T.hold(x, t, c, T.half_widths(c, T.SHAPE_HOLD_MS), [st[k.shape] for k in ks])
+
+    def _hold_lips(self, x: np.ndarray, t: np.ndarray, ph) -> np.ndarray:
+        """The lips shut on [p b m] over the middle of the consonant, rounded at the middle of [u o y]
+        (the recordings' mean face at those phonemes' middles)."""
+        pt = self.d.phone_targets()
+        c, want, tg = [], [], []
+        for sym, a, b, _ in ph:
+            if sym in T.LIP_SHUT and sym in pt:
+                w = min(T.LIP_HOLD_MS, T.LIP_SHARE * (b - a))
+            elif sym in T.LIP_ROUND and sym in pt:
+                w = min(T.LIP_HOLD_MS, T.ROUND_SHARE * (b - a))
+            else:
+                continue
+            c.append((a + b) / 2.0)
+            want.append(w)
+            tg.append(pt[sym])
+        if not c:
+            return x
+        return T.hold(x, t, c, T.half_widths(c, want), tg)
 
     def _limits(self) -> tuple[float, float] | None:
         """(speed, acceleration) the markers must stay within, or None (no models, no corpus figures,

@@ -41,12 +41,27 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-limit", action="store_true",
                    help="no kinematic limit (by default the hand undershoots where the score would make the "
                         "markers faster than the corpus cuer's 99.9th percentile)")
+    p.add_argument("--no-hold", action="store_true",
+                   help="no held targets (by default each key's shape is fully formed and held at its target, "
+                        "the lips shut on [p b m] and rounded on [u o y]; codec/synth/targets.py)")
     p.add_argument("--dictionary", metavar="FILE", help="unit dictionary (default: the shipped one)")
     b = p.add_argument_group("cuecast synth build")
     b.add_argument("--sentences", type=int, default=None, help="corpus 3 sentences to build from (default: all 238)")
     b.add_argument("--key", metavar="FILE", help="random key of the reference cuer's corpora (default: the public test key)")
     b.add_argument("--out", metavar="FILE", help="where to write the dictionary (default: the package's)")
     add_json(p)
+
+
+def seen_report(tracks, models) -> dict:
+    """What the picture shows at each key's shape target (``decoder.render.seen``: the digits out as a viewer
+    sees the hand drawn), beside the markers' recognizer."""
+    from decoder.render.seen import seen_shape_markers
+    keys = [k for k in tracks.keys if k.kind != "rest"]
+    idx = [min(tracks.n_frames - 1, (k.shape_target_ms * tracks.fps + 500) // 1000) for k in keys]
+    m = models.generate(tracks.params[idx]) if idx else []
+    got = [seen_shape_markers(x).shape for x in m]
+    return {"keys_seen": got,
+            "shape_seen_accuracy": sum(g == k.shape for g, k in zip(got, keys)) / max(1, len(keys))}
 
 
 def score_for_text(text: str, timing: str = DEFAULT_TIMING, start_ms: int = 600, tempo: int = 100):
@@ -149,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"{args.score or 'TEXT'}: the score has no keys to synthesize")
     models = cmodels.load()
     dic = D.load(args.dictionary)
-    syn = Synthesizer(models, dic, limit=not args.no_limit)
+    syn = Synthesizer(models, dic, limit=not args.no_limit, hold=not args.no_hold)
     need_eval = args.json or args.png
     with Progress(None, "synthesizing"):
         tracks = syn.synthesize(score, args.fps, smooth=not args.raw)
@@ -168,6 +183,7 @@ def run(args: argparse.Namespace) -> int:
         with Progress(None, "training the recognizer on corpus 3 targets"):
             rec = evaluate.recognizer()
         res.update(evaluate.report(ev, models, rec, dic.meta))
+        res.update(seen_report(ev, models))
         if syn.last_limit is not None and not args.raw:
             lim = syn.last_limit
             res["kinematic_limit"] = {"frames_smoothed": lim.frames_smoothed, "max_level": lim.max_level,

@@ -45,6 +45,9 @@ class HandFrame:
     n_hand: int            # how many come first and are outlined (fingers, thumb)
     palm: np.ndarray       # (4,4) float32: palm template -> renderer frame
     palm_normal: np.ndarray  # (3,3) float32: inverse-transpose for normals
+    #: the joints as drawn (renderer frame, mm): "wrist", "<finger>_<mcp|pip|dip|tip>", "thumb_<cmc|mcp|ip|tip>"
+    #: (tips at the end of the drawn finger, the thumb where it is drawn: tucked or not)
+    drawn: dict = None
 
 
 def _row(p0, p1, r0, r1, up, mat):
@@ -139,6 +142,7 @@ def hand_frame(points) -> HandFrame:
     yv /= np.linalg.norm(yv)
     z = np.cross(x, yv)            # out of the back of the hand (the codec's hand frame is right-handed)
     rows, inner = [], []
+    drawn = {"wrist": wrist}
     for f in FINGERS:
         r = _R[f]
         j = [g(f"{f}_{k}") for k in ("cmc", "mcp", "pip", "dip", "tip")]
@@ -149,6 +153,8 @@ def hand_frame(points) -> HandFrame:
         L = np.linalg.norm(d)
         end = j[3] + d * max(0.2, (L - 0.75 * r[3]) / max(L, 1e-6))
         rows.append(_row(j[3], end, r[2], r[3], z, MAT_NAIL))
+        drawn.update({f"{f}_mcp": j[1], f"{f}_pip": j[2], f"{f}_dip": j[3],
+                      f"{f}_tip": end + r[3] * d / max(L, 1e-6)})
     # the knuckles: the metacarpal heads stand out of the back of the hand as the finger bends down
     # (a fist); with the nails, what tells the back of a right hand from the palm of a left
     for f in FINGERS:
@@ -165,6 +171,7 @@ def hand_frame(points) -> HandFrame:
         pb = g(f"{fb}_mcp") + 0.22 * (g(f"{fb}_pip") - g(f"{fb}_mcp"))
         inner.append(_row(pa - 2.0 * z, pb - 2.0 * z, 6.5, 6.5, z, MAT_SKIN))
     t, tuck = _tuck_thumb([g(f"thumb_{k}") for k in ("cmc", "mcp", "ip", "tip")], g, wrist, x, yv, z)
+    drawn.update({f"thumb_{k}": q for k, q in zip(("cmc", "mcp", "ip", "tip"), t)})
     # the thumb is turned about its own axis against the fingers: its nail faces away from the palm,
     # between the back of the hand and the radial side
     ax = t[3] - t[1]
@@ -206,7 +213,7 @@ def hand_frame(points) -> HandFrame:
     m[:3, 2] = z * 24.0
     m[:3, 3] = wrist + yv * centre_y - 2.0 * z - 6.0 * x
     nm = np.linalg.inv(m[:3, :3]).T
-    return HandFrame(caps, n_hand, m.astype(np.float32), nm.astype(np.float32))
+    return HandFrame(caps, n_hand, m.astype(np.float32), nm.astype(np.float32), drawn)
 
 
 # --------------------------------------------------------------------------

@@ -39,9 +39,12 @@ def test_json_reports_the_recognized_keys_and_kinematics(tmp_path, capsys, monke
     assert len(r["keys_recognized"]) == len(r["keys_intended"])
     assert 0 <= r["shape_accuracy"] <= 1 and r["max_speed_mm_s"] > 0
     assert png.stat().st_size > 10000
-    # the shipped dictionary's yardstick, and the synthesis kept within it
+    # the shipped dictionary's yardstick, and the hand's travel and the head kept within it (the fingers'
+    # own motion, the shapes held fully formed at their targets, is not smoothed: the shape wins)
     assert r["kinematic_limit"]["within"]
-    assert r["max_speed_mm_s"] <= r["corpus_speed_p999_mm_s"] and r["max_accel_mm_s2"] <= r["corpus_accel_p999_mm_s2"]
+    assert r["max_travel_speed_mm_s"] <= r["corpus_speed_p999_mm_s"]
+    assert r["max_travel_accel_mm_s2"] <= r["corpus_accel_p999_mm_s2"]
+    assert r["shape_seen_accuracy"] == 1.0 and len(r["keys_seen"]) == len(r["keys_intended"]) - 2
 
 
 def test_a_missing_score_is_one_clear_line(tmp_path, capsys):

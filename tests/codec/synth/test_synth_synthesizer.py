@@ -100,3 +100,69 @@ def test_two_processes_with_different_blas_threads_give_the_same_bytes(small_dic
         out.append(r.stdout.split())
     assert out[0] == out[1] and len(out[0]) == 3
     assert int(out[0][2]) > 0
+
+
+def _tv_score():
+    """Two sentences at the duration model's tempo (TV tempo), as `cuecast synth TEXT` makes them."""
+    from cuecast.commands.synth import score_for_text
+    return score_for_text("Il fait très froid ce matin dans le nord du pays. Mon père aime beaucoup la musique.")
+
+
+def test_at_tv_tempo_every_key_holds_its_shape_fully_formed_at_its_target():
+    """The shape at each key's shape target is the recordings' typical shape of that key (their mean), held for
+    at least one 25 fps picture; without the holds the corpus cuer's under-formed realizations and the
+    kinematic limit left thumbs half out and indexes half folded (issue 21)."""
+    from codec.cuer import models
+    m = models.load()
+    sc = _tv_score()
+    syn = Synthesizer(m)
+    tr = syn.synthesize(sc, fps=120)
+    st = syn.d.shape_targets()
+    sd = syn.d.param_sd[5:17]
+    from codec.synth import targets as T
+    ks = key_sequence(sc)
+    c = np.array([k.shape_target_ms for k in ks], float)
+    h = T.half_widths(c, T.SHAPE_HOLD_MS)
+    t = tr.times_ms
+    assert np.median(h) >= 30.0
+    for k, ci, hi in zip(ks, c, h):
+        inside = np.abs(t - ci) <= hi - 1.0
+        assert inside.any()
+        err = np.abs(tr.params[inside, 5:17] - st[k.shape]) / sd
+        assert err.max() < 1e-6, (k.shape, k.placement, k.shape_target_ms)
+    off = Synthesizer(m, hold=False).synthesize(sc, fps=120)
+    err = [np.sqrt(np.mean(((off.params[int(round(k.shape_target_ms * 0.12)), 5:17] - st[k.shape]) / sd) ** 2))
+           for k in key_sequence(sc)]
+    assert np.median(err) > 0.3
+
+
+def test_the_kinematic_limit_slows_the_hands_travel_never_its_shape_or_the_lips():
+    from codec.cuer import models
+    m = models.load()
+    sc = _tv_score()
+    syn = Synthesizer(m)
+    tr = syn.synthesize(sc, fps=120)
+    free = Synthesizer(m, limit=False).synthesize(sc, fps=120)
+    assert syn.last_limit.within
+    assert np.array_equal(tr.params[:, 5:17], free.params[:, 5:17])
+    assert np.array_equal(tr.params[:, 22:29], free.params[:, 22:29])
+
+
+def test_the_lips_shut_on_p_b_m_and_round_on_u_o_y():
+    from codec import chart
+    from codec.cuer import faceskel, models
+    m = models.load()
+    sc = _tv_score()
+    tr = Synthesizer(m).synthesize(sc, fps=25)
+    mk = tr.markers(m)
+    up, lo = 50 + faceskel.MARKERS.index("inner_up_c"), 50 + faceskel.MARKERS.index("inner_lo_c")
+    cr, cl = 50 + faceskel.MARKERS.index("lip_corner_r"), 50 + faceskel.MARKERS.index("lip_corner_l")
+    gap = mk[:, up, 2] - mk[:, lo, 2]
+    width = np.linalg.norm(mk[:, cr] - mk[:, cl], axis=1)
+    at = lambda p: int(round((p.start_ms + p.end_ms) / 2 * 25 / 1000))
+    bil = [gap[at(p)] for p in sc.phonemes if chart.normalize(p.symbol) in ("p", "b", "m")]
+    close = [gap[at(p)] for p in sc.phonemes if chart.normalize(p.symbol) in ("i", "y", "u")]
+    rounded = [width[at(p)] for p in sc.phonemes if chart.normalize(p.symbol) in ("u", "o", "y")]
+    spread = [width[at(p)] for p in sc.phonemes if chart.normalize(p.symbol) in ("i", "e", "a")]
+    assert len(bil) >= 3 and max(bil) < 3.0 < min(close)
+    assert max(rounded) < min(spread)
