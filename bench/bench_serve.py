@@ -3,6 +3,7 @@ default 3600), memory, latency, frames drawn/dropped and key windows sampled fro
 
     python -m bench serve          # CUECAST_BENCH_SERVE_SECONDS=300 for a short run
     python -m bench serve --starved       # short of CPU instead (bench/serve_starved.py)
+    python -m bench serve --cpu           # the passthrough path's CPU, part by part (bench/serve_cpu.py)
     python -m bench.bench_serve compare   # the kept hours and the last run, resident memory on one plot
 
 The daemon reads the programme as a file input with --loop (ffmpeg -re -stream_loop -1, remuxed to MPEG-TS):
@@ -153,6 +154,9 @@ def main(results_dir: Path) -> None:
     if "--starved" in sys.argv[1:] or "starved" in sys.argv[1:]:
         from bench import serve_starved
         return serve_starved.main(results_dir)
+    if "--cpu" in sys.argv[1:] or "cpu" in sys.argv[1:]:
+        from bench import serve_cpu
+        return serve_cpu.main(results_dir)
     seconds = float(os.environ.get("CUECAST_BENCH_SERVE_SECONDS", "3600"))
     every = float(os.environ.get("CUECAST_BENCH_SERVE_EVERY", "10"))
     work = results_dir / "serve_work"
@@ -371,7 +375,7 @@ def compare(results_dir: Path) -> Path | None:
 if __name__ == "__main__":
     if sys.argv[1:] == ["compare"]:
         print(compare(Path(__file__).resolve().parent / "results"))
-    elif sys.argv[1:] == ["starved"]:
+    elif sys.argv[1:] in (["starved"], ["cpu"]):
         main(Path(__file__).resolve().parent / "results")
     else:
         print(__doc__)

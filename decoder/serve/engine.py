@@ -41,6 +41,7 @@ from codec import rng
 from codec.errors import CuecastError
 
 from . import config as C
+from .cpu import CpuBudget
 from .cues import CueTrack
 from .ladder import Ladder, LatencyWindow
 from .lanes import Lanes, Marker
@@ -122,6 +123,7 @@ class Engine(PicturePath):
         self.lanes = Lanes()
         self.ladder = Ladder(cfg.max_latency_ms - cfg.delay_ms)
         self.latency = LatencyWindow()
+        self.cpu = CpuBudget()              # what the box allows, what cueing costs (the ladder's retries)
         self.sizes = None                   # the writer's spec (None: the next session makes outputs anew)
         self.out_max: int | None = None     # the largest output tick handed to the lanes
         self.reorder = 0                    # the input's largest pts - dts (ticks)
@@ -342,6 +344,7 @@ class Engine(PicturePath):
             rate = v.average_rate or v.guessed_rate or Fraction(25)
             spec = VideoSpec(cc.name, cc.width, cc.height, Fraction(rate))
         self.video_spec = spec
+        self.cpu.fps = float(spec.rate) if spec is not None else 25.0
         self.ladder.can_pass = spec is not None and spec.codec == "h264"
         self.ladder.set_slack(self.cfg.max_latency_ms - self.cfg.delay_ms)
         self.reorder = 0
@@ -429,7 +432,8 @@ class Engine(PicturePath):
     def _gop_for(self, pkt, due: float):
         """At a key frame, the Ladder's choice for the GOP it starts: a CuedGop, or None (passed through)."""
         if pkt.is_keyframe:
-            mode = self.ladder.gop_mode(self._caught_up())
+            short = self.cpu.short(draw_every=2) if self.ladder.passthrough else None
+            mode = self.ladder.gop_mode(self._caught_up(), short)
             self.gop = self.lanes.cued_gop(due) if mode == "cued" or not self.ladder.can_pass else None
             self._take_ladder_changes()
         return self.gop
@@ -493,13 +497,7 @@ class Engine(PicturePath):
     def _audio(self, fr, local: int, e: Epoch) -> None:
         """A decoded audio frame to the audio carrier's detector (never blocks the demuxer: a block
         the detector has no room for is dropped and counted)."""
-        x = fr.to_ndarray()
-        if x.dtype != np.float32:
-            x = x.astype(np.float32) / (32768.0 if x.dtype == np.int16 else 1.0)
-        if fr.format.is_planar:
-            x = x.T
-        else:
-            x = x.reshape(-1, len(fr.layout.channels))
+        x = audio_block(fr)
         if e.audio_t0 is None:
             e.audio_t0 = local
             e.sample_rate = fr.sample_rate
@@ -632,6 +630,7 @@ class Engine(PicturePath):
                     self.m.heap_free.set(held)
                     self.m.heap_used.set(used)
                 memory.trim()
+            self.cpu.sample()
             late = self._backlog_late_ms()
             if late is not None and late > 0:      # the worker behind on a cued GOP: the ladder sees it
                 self.ladder.late(late)
@@ -669,6 +668,31 @@ class Engine(PicturePath):
             if self._output_busy() and now - self._lost_at < DRAIN_WAIT_S:
                 return                              # the watch asks again in 0.25 s
             self._set_state("no input", f"nothing received for {self.cfg.loss_ms} ms")
+
+
+def audio_block(fr) -> np.ndarray:
+    """A decoded audio frame as the detector reads it: float32 samples x channels; a track of more
+    than two channels as the one-channel mix its carrier lives in (``codec.probe.carrier_mix``: the
+    stereo downmix's mean, as the encoder marked it), not the plain mean of its channels."""
+    x = fr.to_ndarray()
+    if x.dtype != np.float32:
+        x = x.astype(np.float32) / (32768.0 if x.dtype == np.int16 else 2.0 ** 31 if x.dtype == np.int32 else 1.0)
+    names = tuple(c.name for c in fr.layout.channels)
+    x = x.T if fr.format.is_planar else x.reshape(-1, len(names))
+    if len(names) > 2:
+        mix = _mix_of(names)
+        x = (x @ mix.weights).astype(np.float32)[:, None]
+    return x
+
+
+_MIXES: dict = {}
+
+
+def _mix_of(names: tuple[str, ...]):
+    if names not in _MIXES:
+        from codec.probe import StreamInfo, carrier_mix
+        _MIXES[names] = carrier_mix(StreamInfo(0, "audio", 0, None, channels=len(names), channel_names=names))
+    return _MIXES[names]
 
 
 def tr_lock(tr: CueTrack):

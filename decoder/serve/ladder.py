@@ -82,6 +82,7 @@ class Ladder:
         self.changes: collections.deque = collections.deque(maxlen=256)   # (t, step): take_changes()
         self.retrying = False           # cued again after passthrough, not yet for SUCCESS_S
         self.last_reuse = 0.0           # when a picture last reused an older cuer drawing
+        self.tried_at = clock()         # the last try at cueing (the start, or a retry)
 
     def set_slack(self, slack_ms: float) -> None:
         """The budget's slack after the delay changed (a reload)."""
@@ -143,9 +144,11 @@ class Ladder:
         self.last_reuse = self.clock()
 
     # --- decisions ---------------------------------------------------------------------------
-    def gop_mode(self, caught_up: bool = True) -> str:
+    def gop_mode(self, caught_up: bool = True, short: str | None = None) -> str:
         """At each key frame of the input: "cued" or "pass" for the GOP it starts. ``caught_up``: the
-        video worker is not behind the input (a retry waits for it)."""
+        video worker and the output are not behind the input (a retry waits for them). ``short``: why
+        the box cannot afford cueing now (``cpu.CpuBudget.short``): the retry waits for that to
+        change, or for RETRY_MAX_S since the last try (the estimate may err low)."""
         now = self.clock()
         with self._lock:
             if self.pending_pass:
@@ -153,7 +156,12 @@ class Ladder:
                 self.retry_at = now + self.backoff
                 self.changed = now
                 self.changes.append((now, "passthrough"))
+            elif self.passthrough and now >= self.retry_at and caught_up and short is not None \
+                    and now - self.tried_at < RETRY_MAX_S:
+                self.reason = (f"the programme passed through uncued; not cueing again yet: {short} "
+                               f"(tried within {RETRY_MAX_S:.0f} s of the last try regardless)")
             elif self.passthrough and now >= self.retry_at and caught_up:
+                self.tried_at = now
                 self.passthrough = False
                 self.cued_since = self.changed = self._calm_since = now
                 self._late.clear()

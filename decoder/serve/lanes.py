@@ -96,6 +96,17 @@ class Lanes:
                 n += len(x.items) + (0 if x.closed else 1) if isinstance(x, CuedGop) else 1
             return n
 
+    def overdue(self) -> float:
+        """How long (s) the earliest item waiting in either lane is past its due time (0: none is): the
+        output is behind when this grows (a cued GOP's pictures still to be decoded or encoded)."""
+        now = self.clock()
+        with self.cv:
+            dues = [self._a[0][0]] if self._a and not isinstance(self._a[0][1], Marker) else []
+            if self._v and not isinstance(self._v[0][1], Marker):
+                due, x = self._v[0]
+                dues.append(x.items[0][0] if isinstance(x, CuedGop) and x.items else due)
+        return max(0.0, now - min(dues)) if dues else 0.0
+
     def _video_head(self):
         """(due, item) of the video lane's next ready item, "wait" (a cued GOP still decoding), or None."""
         while self._v:

@@ -2,9 +2,11 @@
 
     [video]  the input's video packets, in order: decoded (``av`` decoder of the session's codec),
              the video carrier read from each picture's top band (``VideoModem.detect_frame``); a cued
-             GOP's pictures go to its ``CuedGop`` in the output's video lane. A passed-through GOP is
-             decoded for the carrier only while the worker keeps up (else up to its next key frame:
-             counted as ``cuecast_carrier_pictures_skipped``); its packets go out as they came.
+             GOP's pictures go to its ``CuedGop`` in the output's video lane. Of a passed-through GOP
+             only the key frame is decoded, for the carrier's clock (its packet counter), the other
+             pictures are not (counted as ``cuecast_carrier_pictures_skipped``): decoding them all for
+             the carrier was most of the CPU passthrough cost (0.09 of a core at 720p25, 0.28 at
+             1080i25, ``python -m bench serve --cpu``); its packets go out as they came.
     [draw]   the newest cued picture's programme time -> ``CueTrack.cuer_at`` -> models -> renderer,
              for one picture in ``Ladder.draw_every()``
     [output] ``Lanes.take``: each item once due; sound and passed-through pictures copied, cued pictures
@@ -111,12 +113,13 @@ class PicturePath:
         return (time.monotonic() - head[3]) * 1000 - self.cfg.delay_ms
 
     def _caught_up(self) -> bool:
-        """Is the video worker within CARRIER_LAG_S of the input (so that cueing may be tried again)?"""
+        """Are the video worker and the output within CARRIER_LAG_S of the input (so that cueing may be
+        tried again)? A retry while the output still drains a failed try's pictures adds to its lag."""
         w = self._worker
         with self._vcv:
             waiting = self._vwork[0][3] if self._vwork and self._vwork[0][0] == "pkt" else None
         behind = time.monotonic() - waiting if waiting is not None else (w.lag if w and self._busy else 0.0)
-        return behind < CARRIER_LAG_S
+        return behind < CARRIER_LAG_S and self.lanes.overdue() < CARRIER_LAG_S
 
     def _output_busy(self) -> bool:
         """Is anything of the input still to be written (decoded, or waiting in the lanes)?"""
@@ -137,9 +140,11 @@ class PicturePath:
                 with self._vcv:
                     self._busy = 0
 
-    def _carrier(self, fr, local: int, e, vmodem):
+    def _carrier(self, fr, local: int, e, vmodem, anchor_only: bool = False):
         """The video carrier in this picture's top band, to the epoch's CueTrack; the modem (made anew
-        when the picture's size changes, False when this size carries none)."""
+        when the picture's size changes, False when this size carries none). ``anchor_only``: a key
+        frame decoded alone (passthrough): its packet gives the clock; its bytes, cut from the
+        pictures around it, would only be damage to the stream splitter."""
         from codec.videomark.modem import VideoModem
         rate = self.video_spec.rate if self.video_spec else 25
         num, den = rate.numerator, rate.denominator
@@ -150,16 +155,15 @@ class PicturePath:
                 vmodem = False
         if not vmodem:
             return vmodem
-        y = fr.to_ndarray(format="gray")
-        p = vmodem.detect_frame(y[:vmodem.band_lines + 2])
+        p = vmodem.detect_frame(luma_band(fr, vmodem.band_lines + 2))
         if p is not None:
             from codec.videomark.params import embed_lines
             from .engine import tr_lock
             self.band = (embed_lines(fr.height), time.monotonic())
             self.m.carrier_frames.labels("video").inc()
             tr = e.track
-            with tr_lock(tr):
-                tr.video_payload(local, p.counter, p.payload, (num, den))
+            with tr_lock(tr):                    # a key frame alone: its counter (the clock), not its bytes
+                tr.video_payload(local, p.counter, b"" if anchor_only else p.payload, (num, den))
             self._windows(e)
             if tr.rebased:                       # the programme's own time jumped: the demuxer starts an epoch
                 e.rebase_asked = True
@@ -200,11 +204,12 @@ class PicturePath:
             if params is None:
                 self.drawn.append((n, local, None))
                 continue
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.thread_time()
             with single_thread():
                 mk = self._models.generate(params[None])[0]
             img = r.render_markers(mk)
             self.m.render_s.set(time.perf_counter() - t)
+            self.cpu.cost("draw", time.thread_time() - c)
             self.m.cuer_from.labels(source).inc()
             self.cuer_source = source
             self.drawn.append((n, local, img))
@@ -228,8 +233,11 @@ class PicturePath:
                     self.programme.copy(pkt, "a", pts, dts)
             elif item[0] == "copy":
                 self._write_copy(item)
+                self.cpu.passing()
             elif item[0] == "pic":
+                c = time.thread_time()
                 self._write_picture(item)
+                self.cpu.cost("write", time.thread_time() - c)
             elif item[0] == "clear":
                 self._fade_out()
 
@@ -372,8 +380,9 @@ class _Worker:
         self.dec = None
         self.meta: dict = {}                # a packet's own pts -> (pts ticks, arrival, epoch, gop), while in the decoder
         self.open: list = []                # cued GOPs not yet closed, oldest first
-        self.skipping = False
         self.vmodem = None
+        self.skipping = False               # searching, behind: no picture decoded until the next key frame
+        self.mode = None                    # passed through: "all" pictures decoded, or "key" frames alone
         self.lag = 0.0                      # how far behind its packets' arrival the worker is (s)
 
     def take(self, item) -> None:
@@ -386,6 +395,7 @@ class _Worker:
                 self.dec.extradata = item[2]
             self.dec.thread_type = "SLICE"
             self.vmodem = None
+            self.skipping, self.mode = False, None
             return
         if kind == "end":
             self._flush()
@@ -399,27 +409,41 @@ class _Worker:
             if gop is not None:
                 gop.close()
             return
+        mode = None
         if gop is None:
-            if not self._carrier_only(pkt, arrival):
+            mode = self._carrier_only(pkt, arrival, e)
+            if mode is None:
                 return
-        elif not self.open or self.open[-1] is not gop:
-            self.open.append(gop)
-        self._decode(pkt, pts, arrival, e, gop)
+        else:
+            self.mode = None
+            if not self.open or self.open[-1] is not gop:
+                self.open.append(gop)
+        c = time.thread_time()
+        self._decode(pkt, pts, arrival, e, gop, alone=mode == "key")
+        if gop is not None:                       # a cued picture's decoding, carrier and conversion
+            self.eng.cpu.cost("decode", time.thread_time() - c)
 
-    def _carrier_only(self, pkt, arrival: float) -> bool:
-        """A passed-through packet: decode it for the carrier? Not when the worker is behind (then
-        not until the next key frame, from which a decoder can start)."""
+    def _carrier_only(self, pkt, arrival: float, e) -> str | None:
+        """A passed-through packet: how to decode it for the carrier. Until the epoch's first K window,
+        every picture ("all": the carrier's copies of the K packets cue a joining box sooner), while the
+        worker keeps within CARRIER_LAG_S of the input (else from the next key frame); then only key
+        frames, each alone ("key": the clock). None: not decoded (counted)."""
+        behind = time.monotonic() - arrival > CARRIER_LAG_S
         if pkt.is_keyframe:
             if self.open:                         # the cued GOPs before: all their pictures out first
                 self._flush()
             self.skipping = False
-        if self.skipping or time.monotonic() - arrival > CARRIER_LAG_S:
-            self.skipping = True
+        searching = e.track.last_window_ms is None
+        if behind or self.skipping or not (searching or pkt.is_keyframe):
+            self.skipping = self.skipping or (behind and searching)
             self.eng.m.carrier_skipped.inc()
-            return False
-        return True
+            return None
+        if not searching and self.mode == "all":     # from decoding every picture to key frames alone
+            self._flush()
+        self.mode = "all" if searching else "key"
+        return self.mode
 
-    def _decode(self, pkt, pts: int, arrival: float, e, gop) -> None:
+    def _decode(self, pkt, pts: int, arrival: float, e, gop, alone: bool = False) -> None:
         import av
         self.meta[pkt.pts] = (pts, arrival, e, gop)
         if len(self.meta) > META_KEPT:
@@ -427,6 +451,9 @@ class _Worker:
                 del self.meta[k]
         try:
             frames = self.dec.decode(pkt)
+            if alone:                             # a key frame alone: out now, the decoder ready for the next
+                frames += self.dec.decode(None)
+                self.dec.flush_buffers()
         except av.FFmpegError:
             if gop is not None:
                 self.eng.m.undecodable.inc()
@@ -450,6 +477,7 @@ class _Worker:
             g.close()
         self.open = []
         self.meta.clear()
+        self.mode = None
 
     def _picture(self, fr) -> None:
         eng = self.eng
@@ -470,7 +498,7 @@ class _Worker:
         if gop is not None and eng.ladder.giving_up and time.monotonic() > due:
             eng.m.carrier_skipped.inc()           # passthrough decided: the late GOP's pictures, quickly
         else:
-            self.vmodem = eng._carrier(fr, local, e, self.vmodem)
+            self.vmodem = eng._carrier(fr, local, e, self.vmodem, anchor_only=gop is None and self.mode == "key")
         if gop is None:
             return
         rgb = fr.to_ndarray(format="rgb24")
@@ -482,6 +510,23 @@ class _Worker:
         gop.add(("pic", rgb, e.out(pts), local, arrival, e, fps, eng.reorder), due)
         if arrival >= eng.opened:                 # the probe's backlog is the demuxer's start, not a lag
             eng.ladder.late((time.monotonic() - due) * 1000)
+
+
+#: 8-bit planar YUV formats whose first plane is the luma (limited range: 16-235)
+_YUV8 = ("yuv420p", "yuv422p", "yuv444p")
+#: limited-range luma -> full-range grey, as swscale does it for ``to_ndarray(format="gray")``
+#: (identical on every picture of the starvation soak's 720p and 1080i inputs)
+_FULL = np.clip(np.round((np.arange(256) - 16) * 255 / 219), 0, 255).astype(np.uint8)
+
+
+def luma_band(fr, lines: int) -> np.ndarray:
+    """The top ``lines`` lines of a decoded picture as full-range grey (what the video carrier is read
+    in), from the luma plane itself rather than the whole picture converted (1.6 ms at 1080, the band
+    8 us). Other pixel formats or ranges: converted as before."""
+    if fr.format.name not in _YUV8 or getattr(fr, "color_range", 0) not in (0, 1):
+        return fr.to_ndarray(format="gray")[:lines]
+    pl = fr.planes[0]
+    return _FULL[np.frombuffer(pl, np.uint8).reshape(-1, pl.line_size)[:min(lines, fr.height), :fr.width]]
 
 
 def _fade(img: np.ndarray, alpha: float) -> np.ndarray:

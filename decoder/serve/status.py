@@ -58,7 +58,8 @@ class Metrics:
         self.degradation_changes = Counter("cuecast_degradation_changes", "steps taken on the ladder, by the "
                                            "step taken (cuer_rate, passthrough, retry, full)", ["to"], registry=r)
         self.carrier_skipped = Counter("cuecast_carrier_pictures_skipped", "passed-through pictures not read for "
-                                       "the video carrier (the box was behind)", registry=r)
+                                       "the video carrier (in passthrough only its key frames are, for the "
+                                       "clock; none when the box is behind)", registry=r)
         self.audio_blocks_dropped = Counter("cuecast_carrier_audio_blocks_dropped", "decoded audio blocks the "
                                             "audio carrier's detector had no room for", registry=r)
         self.rendered = Counter("cuecast_overlay_frames_rendered", "frames that got a freshly drawn cuer",
@@ -96,6 +97,10 @@ class Metrics:
         self.heap_used = Gauge("cuecast_malloc_in_use_bytes", "bytes the C allocator has handed out and not "
                                "got back, measured before its last trim (glibc only)", registry=r)
         self.up = Gauge("cuecast_uptime_seconds", "seconds since start", registry=r)
+        self.cpu = Gauge("cuecast_cpu_seconds", "CPU time (user+sys) the daemon has used since start", registry=r)
+        self.thread_cpu = Gauge("cuecast_thread_cpu_seconds", "CPU time (user+sys) of each of the daemon's "
+                                "threads (Linux); other: the codecs' own threads, HTTP requests, threads "
+                                "that ended", ["thread"], registry=r)
         self.t0 = time.monotonic()
         self.on_scrape = None               # the engine's: the input's counters, the recent latencies
         for x in ("socket", "queue"):
@@ -110,7 +115,35 @@ class Metrics:
             self.on_scrape()
         self.up.set(time.monotonic() - self.t0)
         self.rss.set(rss_bytes())
+        self._cpu()
         return generate_latest(self.registry)
+
+    def _cpu(self) -> None:
+        """The process's CPU time, and each named thread's (from /proc: Linux only, else left unset)."""
+        total = _cpu_of("/proc/self/stat")
+        if total is None:
+            return
+        self.cpu.set(total)
+        named = 0.0
+        for t in threading.enumerate():
+            if t.native_id is None or t.name.startswith("Thread-"):
+                continue                             # a request's thread: in "other"
+            c = _cpu_of(f"/proc/self/task/{t.native_id}/stat")
+            if c is not None:
+                self.thread_cpu.labels(t.name).set(c)
+                named += c
+        self.thread_cpu.labels("other").set(max(0.0, total - named))
+
+
+def _cpu_of(path: str) -> float | None:
+    """utime + stime (s) of a /proc stat file (a process, or one of its threads)."""
+    try:
+        with open(path) as f:
+            x = f.read().rsplit(")", 1)[1].split()
+        import os
+        return (int(x[11]) + int(x[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return None
 
 
 def rss_bytes() -> int:

@@ -170,3 +170,20 @@ def test_mac_groups_that_fail_are_counted_in_the_metrics_apart_from_losses():
     assert f'cuecast_mac_groups_total{{layer="K",outcome="failed"}} 1.0' in text
     assert f'cuecast_mac_groups_total{{layer="K",outcome="verified"}} {groups - 1}.0' in text
     assert 'outcome="lost"} 1.0' not in text
+
+
+def test_a_5_1_frame_is_read_in_the_carriers_downmix_not_the_plain_mean_of_its_channels():
+    import av
+    from codec.probe import DOWNMIX
+    from decoder.serve.engine import audio_block
+    g = np.random.default_rng(3)
+    x = g.uniform(-0.3, 0.3, (6, 1152)).astype(np.float32)      # FL FR FC LFE BL BR
+    x[3] = 0.9                                                   # the LFE: loud, and not in the mix
+    y = audio_block(av.AudioFrame.from_ndarray(x, format="fltp", layout="5.1"))
+    w = np.array([DOWNMIX[c] for c in ("FL", "FR", "FC")] + [0.0] + [DOWNMIX[c] for c in ("BL", "BR")])
+    assert y.shape == (1152, 1) and y.dtype == np.float32
+    assert np.allclose(y[:, 0], (w / w.sum()) @ x, atol=1e-6)
+    assert not np.allclose(y[:, 0], x.mean(0), atol=1e-2)
+    s = (x[:2].T * 32767).astype(np.int16)                       # stereo, interleaved: as it was
+    z = audio_block(av.AudioFrame.from_ndarray(s.reshape(1, -1), format="s16", layout="stereo"))
+    assert z.shape == (1152, 2) and np.allclose(z, s / 32768.0)
