@@ -43,7 +43,7 @@ samples: $(STAMP)
 	$(PY) -m cuecast.cli samples
 
 lint: $(STAMP)
-	$(PY) -m compileall -q codec encoder decoder cuecast bench tests
+	$(PY) -m ruff check codec encoder decoder cuecast bench lab tests
 
 clean:
 	rm -rf $(VENV) build dist *.egg-info out bench/results

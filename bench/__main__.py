@@ -30,7 +30,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"== {name}", flush=True)
         try:
             importlib.import_module(f"bench.{name}").main(results)
-        except Exception as e:  # one benchmark failing does not stop the others
+        except Exception:  # one benchmark failing does not stop the others
             import traceback
             traceback.print_exc()
             failed.append(name)

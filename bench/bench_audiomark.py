@@ -285,7 +285,7 @@ def false_packets(material, params: Params, hours: float) -> dict:
     m = AudioModem(SR, KEY, params)
     t0 = time.process_time()
     n_sig = dur = false = 0
-    for name, x in _unmarked_stream(material, hours):
+    for _name, x in _unmarked_stream(material, hours):
         found = m.detect(x)
         false += len(found)
         n_sig += 1

@@ -113,7 +113,7 @@ def fig3(res, path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.6))
-    for a, key, title, n in ((ax[0], "hand_variance_explained", "hand shape (naH = 12)", 12),
+    for a, key, title, _n in ((ax[0], "hand_variance_explained", "hand shape (naH = 12)", 12),
                              (ax[1], "face_variance_explained", "face articulation (naF = 7)", 7)):
         v = np.array(res[key]) * 100
         a.plot(np.arange(1, len(v) + 1), v, "o-")

@@ -114,7 +114,6 @@ def mark_scene(work: pathlib.Path, kind: str, fps: int, payloads) -> dict:
     programme (the marking encode); returns paths, packets sent, flicker figures, modem CPU time."""
     n = SECONDS * fps
     modem = PC.PictureModem(W, H, fps, 1, KEY)
-    rep = modem.repeat
     paths = {k: work / f"{kind}{fps}_{k}.mkv" for k in ("orig", "marked")}
     paths["programme"] = work / f"{kind}{fps}_programme.mp4"
     outs = {"orig": _pipe_out(paths["orig"], fps, ["-c:v", "ffv1"]),

@@ -208,7 +208,7 @@ def legibility_fine(results: pathlib.Path, placement: int = 4) -> dict | None:
         for c, v in table.items():
             f.write(f"| {c} | " + " | ".join(str(v[s]) for s in range(1, 9)) +
                     f" | {sum(v.values())}/{8 * n} |\n")
-        f.write(f"| **all** | " + " | ".join(str(sum(table[c][s] for c in table)) for s in range(1, 9)) +
+        f.write("| **all** | " + " | ".join(str(sum(table[c][s] for c in table)) for s in range(1, 9)) +
                 f" | **{total}/{len(items)}** |\n")
     res = {"placement": placement, "offsets": FINE_OFFSETS, "right": table, "total": total, "views": len(items)}
     json.dump(res, open(results / f"{stem}.json", "w"), indent=1)
@@ -262,7 +262,6 @@ def _report(rows, results: pathlib.Path, conditions) -> dict:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    n = len(rows)
     by_cond = {}
     for c, *_ in conditions:
         rr = [r for r in rows if r["condition"] == c]

@@ -263,7 +263,7 @@ def audio_slots(duration_ms: int) -> tuple[list, dict]:
         info[name] = {"usable": int(sum(c.usable)), "slots": len(c.usable), "mean_bps": round(c.mean_bps, 1)}
     slots, t0 = [], 0
     while t0 < duration_ms + 60000:
-        for name, c in profs:
+        for _name, c in profs:
             for s, u in zip(c.slot_starts, c.usable):
                 if u:
                     a = t0 + s * 1000 // c.sample_rate

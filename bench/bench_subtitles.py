@@ -158,7 +158,7 @@ def programme_cues(n: int = 40, seed: int = 1):
     pool = LINES + [s.rstrip(".") + " ce matin." for s in LINES] + [s for s in SENTENCES if "€" not in s]
     out, t, who = [], 1000, 0
     short = [x for x in pool if len(x) <= 32]           # a CEA-608 row holds 32 characters, teletext's 34
-    for k in range(n):
+    for _k in range(n):
         rows = [(SPEAKERS[who], rng.choice(short))]
         if rng.random() < 0.35:
             who = 1 - who
@@ -238,7 +238,6 @@ def read_ttconv(path: str, fmt: str):
 
 def round_trip(doc, work: pathlib.Path) -> list[str]:
     """ttconv's model written as IMSC by ttconv, read back by cuecast."""
-    import xml.etree.ElementTree as et
     from ttconv.imsc import writer
     p = work / "roundtrip.ttml"
     try:

@@ -216,7 +216,8 @@ def _plot_band(results, work, marked, hardest):
     paths = [("source", src), ("marked", mk)] + ([("after 2 Mbit/s twice", hardest)] if hardest else [])
     fig, axes = plt.subplots(len(paths), 1, figsize=(10, 1.3 * len(paths)))
     for ax, (label, p) in zip(np.atleast_1d(axes), paths):
-        for i, (y, _u, _v) in enumerate(read_frames(p, top_lines=48)):
+        for i, (y_i, _u, _v) in enumerate(read_frames(p, top_lines=48)):
+            y = y_i                                 # frame 30 (or the last before it)
             if i == 30:
                 break
         ax.imshow(y[:48, :480], cmap="gray", vmin=0, vmax=255, aspect="auto", interpolation="nearest")

@@ -296,7 +296,7 @@ def read_programme(name: str, run: dict, py: str, folder: pathlib.Path, window: 
         for o in offs:
             times[f"k{t.key}s{o:+d}"] = t.shape_ms + o * step
             times[f"k{t.key}p{o:+d}"] = t.placement_ms + o * step
-    for j, (sym, ms) in enumerate(lips):
+    for j, (_sym, ms) in enumerate(lips):
         times[f"l{j}"] = ms
     sub = folder / f"{name}-{run['bitrate']}"
     if sub.exists():
@@ -335,7 +335,7 @@ def _auc(neg: list[float], pos: list[float]) -> float | None:
 
 
 def lip_figures(readings: list[Reading]) -> dict:
-    closed_below, n_bil, aucs, round_auc = 0, 0, [], []
+    closed_below, n_bil, round_auc = 0, 0, []
     allc, allb = [], []
     for r in readings:
         cl = [x["gap"] for x in r.lips if x["symbol"] in CLOSE_VOWELS]

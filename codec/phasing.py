@@ -175,7 +175,7 @@ def phase(keys: Sequence[Key], phonemes: Sequence[PhonemeTime], timing: str = DE
             prev = g[a]
 
     out: list[KeyGesture] = []
-    for j, (k, a1, end, first, g) in enumerate(rows):
+    for j, (k, _a1, _end, first, g) in enumerate(rows):
         out.append(KeyGesture(k.shape, k.placement, k.kind, list(k.phonemes), k.word, first,
                               phonemes[first].group if phonemes else k.group,
                               g["shape"][0], g["shape"][1], g["shape"][2],

@@ -23,7 +23,6 @@ a capture without hand or without face markers is refused naming the file.
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, field, replace
 
 import numpy as np

@@ -237,7 +237,7 @@ def analyze_subtitles(path: str, lexicon: "Lexicon | str | None" = None, *,
     cues, warnings = read_subtitles(path, encoding=encoding, max_bytes=max_bytes, fps=fps)
     cleans = [clean_cue_text(c.text) for c in cues]
     pending: list[list[_Pending]] = []
-    for cue, cl in zip(cues, cleans):
+    for cl in cleans:
         pc: list[_Pending] = []
         for turn in cl.turns:
             pc.extend(_prepare(turn))

@@ -387,7 +387,7 @@ class Normalizer:
             big = {"M": "million", "Md": "milliard", "Mds": "milliard"}[scale]
             if cents:
                 num = decimal(str(n), cents)
-                return f"{num} {big}s de {plur}" if not plur[0] in "aeiouéè" else f"{num} {big}s d'{plur}"
+                return f"{num} {big}s de {plur}" if plur[0] not in "aeiouéè" else f"{num} {big}s d'{plur}"
             big = big if n == 1 else big + "s"
             de = "d'" if plur[0] in "aeiouéè" else "de "
             return f"{cardinal(n)} {big} {de}{plur}"

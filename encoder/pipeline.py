@@ -191,7 +191,7 @@ def audio_capacity(blocks: Iterator[np.ndarray], channels: int, modem,
             break
         prof = modem.capacity(seg)
         first = a // L
-        for j, (s, nb) in enumerate(zip(prof.slot_starts, prof.slot_bytes)):
+        for j, (_s, nb) in enumerate(zip(prof.slot_starts, prof.slot_bytes)):
             g = first + j
             if c * CHUNK_SLOTS <= g < (c + 1) * CHUNK_SLOTS:
                 starts.append(g * L)

@@ -306,7 +306,7 @@ def _read_stl(data: bytes, name: str, warnings: list[str], fps=None) -> list[Par
 def _stl_wheres(good: list[bytes]) -> list[tuple[str, int, str | None]]:
     """Where each subtitle the ttconv reader makes comes from: extension blocks (EBN < 0xFE) join the next."""
     out = []
-    for k, blk in enumerate(good):
+    for _k, blk in enumerate(good):
         sn, ebn, tci = struct.unpack("<H", blk[1:3])[0], blk[3], _tc(blk[5:9])
         if ebn == 0xFF:
             out.append((f"subtitle {sn} ({_tc_str(tci)})", sn, None))

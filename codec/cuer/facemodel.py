@@ -90,7 +90,7 @@ class FaceModel:
         return self.generate(x[:, :N_MOTION], x[:, N_MOTION:])
 
     def _gen_and_jac(self, x, eps: float = 1e-4):
-        pm, pa = x[:, :N_MOTION], x[:, N_MOTION:]
+        pm = x[:, :N_MOTION]
         pred = self._gen_flat(x)
         J = []
         for k in range(N_MOTION):

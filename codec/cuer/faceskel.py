@@ -156,7 +156,6 @@ def articulate(articulation) -> np.ndarray:
     for iu, il in pairs:
         zu, zl = p[..., iu, 2], p[..., il, 2]
         gap = zu - zl
-        mid = (zu + zl) / 2
         k = 1.0 if iu != _IDX["lip_up_c"] else 0.35
         shut = k * c[..., 0]
         target_gap = np.where(iu == _IDX["lip_up_c"], 13.0, 1.0)

@@ -104,7 +104,6 @@ def extension_matrix() -> np.ndarray:
 
 def _digit_columns():
     """Extended-angle columns of each digit (wrist, thumb, four fingers)."""
-    E = extension_matrix()
     cols = {"wrist": [0, 1], "thumb": [2, 3, 4, 5, 6, 31, 32]}
     for k, f in enumerate(FINGERS):
         base = 7 + 4 * k
@@ -308,7 +307,6 @@ def train(train_markers, motion_markers=None, n_motion: int = N_MOTION, n_shape:
     (the paper: corpus 3); default the same frames.
     """
     m = np.asarray(train_markers, float)
-    complete = np.isfinite(m).all((-1, -2))
     back_ok = np.isfinite(m[:, list(handskel.BACK)]).all((-1, -2))
     ref0 = procrustes_mean(m[back_ok][:: max(1, back_ok.sum() // 3000)][:, list(handskel.BACK)])
     rh, oh = hand_frame(ref0)

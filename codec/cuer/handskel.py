@@ -238,7 +238,7 @@ def forward(angles, wrist_pose=None):
         lift = 1.2 * (1 - u) * np.abs(tp) + 0.6 * u * td * td
         mk[name] = _seg(*frames[seg], u * L, y, z, slide, lift)
 
-    for name, seg, u, loc in _BACK:
+    for name, seg, _u, loc in _BACK:
         if seg == "palm":
             mk[name] = np.broadcast_to(np.array(loc), lead + (3,))
 

@@ -65,30 +65,15 @@ class Models:
         np.savez_compressed(path, meta=np.array(json.dumps(meta)), **{k: np.asarray(v, np.float64) for k, v in arrays.items()})
 
 
-_CACHE: dict[str, Models] = {}
-
-
 def load(path=None) -> Models:
     """The trained models (the shipped ones by default)."""
+    from ..modelfile import load_npz
     p = pathlib.Path(path) if path is not None else default_dir() / MODEL_NAME
-    key = str(p)
-    if key in _CACHE:
-        return _CACHE[key]
-    if not p.is_file():
-        raise ModelError(f"{p}: no trained cuer models; run `make models` (or `cuecast models train`)")
-    try:
-        z = np.load(p, allow_pickle=False)
-        meta = json.loads(str(z["meta"]))
-        if meta.get("format") != FORMAT or int(meta.get("version", 0)) != VERSION:
-            raise ModelError(f"{p}: models of format {meta.get('format')} v{meta.get('version')}, "
-                             f"this cuecast reads {FORMAT} v{VERSION}; run `make models` again")
-        hand = HandModel({k[5:]: z[k] for k in z.files if k.startswith("hand_")})
-        face = FaceModel({k[5:]: z[k] for k in z.files if k.startswith("face_")})
-    except (OSError, KeyError, ValueError) as e:
-        raise ModelError(f"{p}: unreadable model file ({e}); run `make models` again") from None
-    m = Models(hand, face, meta)
-    _CACHE[key] = m
-    return m
+
+    def build(z, meta) -> Models:
+        return Models(HandModel({k[5:]: z[k] for k in z.files if k.startswith("hand_")}),
+                      FaceModel({k[5:]: z[k] for k in z.files if k.startswith("face_")}), meta)
+    return load_npz(p, FORMAT, VERSION, "trained cuer models", "`make models` (or `cuecast models train`)", build)
 
 
 def train_from_recordings(hand_recs, face_recs, motion_recs, log=None, meta=None) -> Models:

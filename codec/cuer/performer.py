@@ -279,7 +279,6 @@ def perform(groups: list[list[str]], rng: np.random.Generator, rate: int = RATE_
     mid = (kseg > 0) & (kseg < nk)
     ss[mid] = s[:, 0] if s.ndim > 1 else s
     pos[:, 0] += np.where(mid, np.sin(np.pi * ss) * 0.25 * dist, 0.0)
-    rv_k = matrix_to_rotvec(palm_R)
     # interpolate rotations relative to the previous key (no wrap-around)
     rot = np.empty((n, 3, 3))
     Rk = palm_R

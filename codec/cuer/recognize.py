@@ -247,7 +247,7 @@ def train(recordings, models=None, pooling: float = POOLING) -> Recognizer:
         f = shape_features(both[len(idx):])
         for j, (_, s, p, _) in enumerate(tg):
             xp.append(tips[j, 0 if s in (1, 6) else 1]), yp.append(p)
-        for j, (_, s, p, _) in enumerate(ts):
+        for j, (_, s, _p, _) in enumerate(ts):
             xs.append(f[j]), ys.append(s)
     from ..errors import ModelError
     if not xs:
@@ -325,7 +325,7 @@ def analyze(recognizer: Recognizer, recordings, analysis: Analysis | None = None
         rate = r.rate_hz
         tg = target_frames(r)
         # Table I at the targets (each articulator at its own target)
-        for (i, s, p, k), (i_s, _, _, _) in zip(tg, target_frames(r, "shape")):
+        for (i, s, p, _k), (i_s, _, _, _) in zip(tg, target_frames(r, "shape")):
             an.shape_confusion[int(ps[i_s].argmax()), s] += 1
             an.placement_confusion[int(pp[i].argmax()), p] += 1
             an.tips.append((p, tips[i, 0 if s in (1, 6) else 1]))
@@ -335,7 +335,7 @@ def analyze(recognizer: Recognizer, recordings, analysis: Analysis | None = None
             an.placement_dikeys[p0, p1] += 1
         # Fig. 6: share of the hand-face approach covered by the head
         _, (rh, th) = recognizer.head.to_head(m, m[:, :1])
-        for (i0, s0, p0, _), (i1, s1, p1, _) in zip(tg, tg[1:]):
+        for (i0, _s0, p0, _), (i1, s1, p1, _) in zip(tg, tg[1:]):
             if p1 == 0 or p0 == p1 or i1 - i0 < 3:
                 continue
             mu = recognizer.placement.means[p1]

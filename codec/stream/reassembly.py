@@ -434,7 +434,7 @@ class Reassembler:
             cand.append((s, t, w))
         step = KEEPALIVE_MS // packet.TICK_MS
         keep = longest_chain(cand, lambda a, b: 0 <= b[1] - a[1] <= (b[0] - a[0]) * step)
-        for i, c in enumerate(cand):
+        for i, _c in enumerate(cand):
             if i not in keep:
                 self._refuse(packet.T_K, StreamError("K time off the stream's clock", field="K time"), True)
         by_seq = {cand[i][0]: cand[i][2] for i in keep}
@@ -511,7 +511,7 @@ class Reassembler:
         mx = player.MAX_WINDOW_FRAMES
         keep = longest_chain(cand, lambda a, b: b[0] - a[0] - 1 <= b[1] - a[2] <= (b[0] - a[0] - 1) * mx)
         parts = []
-        for i, (s, first, last, y) in enumerate(cand):
+        for i, (s, first, _last, y) in enumerate(cand):
             if i in keep:
                 parts.append((first, y))
             else:

@@ -161,7 +161,7 @@ class Dictionary:
         for tk in takes:
             if not tk.has_hand:
                 continue
-            for s, p, ts, tp in tk.keys:
+            for _s, p, _ts, tp in tk.keys:
                 acc.setdefault(p, []).append(sample_row(tk.params, tp)[PARAM_SLICES["pmH"]])
         self.placement_mean = {p: np.mean(v, 0) for p, v in sorted(acc.items())}
 
@@ -224,7 +224,7 @@ class Dictionary:
             acc: dict[int, list[np.ndarray]] = {}
             for tk in self.takes:
                 if tk.has_hand:
-                    for s, p, ts, tp in tk.keys:
+                    for s, _p, ts, _tp in tk.keys:
                         acc.setdefault(int(s), []).append(sample_row(tk.params, ts)[SHAPE])
             self._shape_t = {s: np.mean(v, 0) for s, v in sorted(acc.items())}
         return self._shape_t
@@ -293,22 +293,12 @@ class Dictionary:
         tmp.replace(path)
 
 
-_CACHE: dict[str, Dictionary] = {}
-
-
 def load(path=None) -> Dictionary:
     """The unit dictionary (the shipped one by default)."""
+    from ..modelfile import load_npz
     p = pathlib.Path(path) if path is not None else default_path()
-    if str(p) in _CACHE:
-        return _CACHE[str(p)]
-    if not p.is_file():
-        raise ModelError(f"{p}: no synthesis dictionary; run `cuecast synth build` (or `make models`)")
-    try:
-        z = np.load(p, allow_pickle=False)
-        meta = json.loads(str(z["meta"]))
-        if meta.get("format") != FORMAT or int(meta.get("version", 0)) != VERSION:
-            raise ModelError(f"{p}: dictionary of format {meta.get('format')} v{meta.get('version')}, this cuecast "
-                             f"reads {FORMAT} v{VERSION}; run `cuecast synth build` again")
+
+    def build(z, meta) -> Dictionary:
         if int(meta["step_ms"]) != STEP_MS:
             raise ModelError(f"{p}: dictionary sampled every {meta['step_ms']} ms, expected {STEP_MS}; rebuild it")
         allp = z["q"].astype(np.float64) * z["scale"] + z["offset"]
@@ -320,11 +310,8 @@ def load(path=None) -> Dictionary:
             pt = [(sym[int(r[1])], int(r[2]), int(r[3]), int(r[4])) for r in phon[phon[:, 0] == ti]]
             takes.append(Take(meta["names"][ti], allp[start:start + n], bool(meta["has_hand"][ti]), kt, pt))
             start += n
-    except (OSError, KeyError, ValueError, IndexError) as e:
-        raise ModelError(f"{p}: unreadable synthesis dictionary ({e}); run `cuecast synth build` again") from None
-    d = Dictionary(takes, meta)
-    _CACHE[str(p)] = d
-    return d
+        return Dictionary(takes, meta)
+    return load_npz(p, FORMAT, VERSION, "synthesis dictionary", "`cuecast synth build` (or `make models`)", build)
 
 
 # --- cutting units -------------------------------------------------------
@@ -379,7 +366,7 @@ def phone_centres(phonemes, end_ms: float) -> list[tuple[str, float, float, floa
     (wherever the times leave a gap) and after; an edge silence's middle is SILENCE_HALF_MS from speech."""
     out = []
     prev_end = 0.0
-    for j, (s, a, b, g) in enumerate(phonemes):
+    for j, (s, a, b, _g) in enumerate(phonemes):
         if j == 0:
             out.append((SILENCE, 0.0, max(0.0, a - SILENCE_HALF_MS), float(a)))
         elif a > prev_end:

@@ -242,11 +242,11 @@ class Synthesizer:
         """(take, ms) of a recorded target of `key`: the start of the first dikey leaving it, else the
         end of the first one reaching it; None if the dictionary never has it."""
         key = tuple(key)
-        for (a, b), idx in sorted(self.d.by_keys.items()):
+        for (a, _b), idx in sorted(self.d.by_keys.items()):
             if a == key:
                 u = self.d.dikeys[idx[0]]
                 return u.take, (u.shape_ms if which == "shape" else u.place_ms)[0]
-        for (a, b), idx in sorted(self.d.by_keys.items()):
+        for (_a, b), idx in sorted(self.d.by_keys.items()):
             if b == key:
                 u = self.d.dikeys[idx[0]]
                 return u.take, (u.shape_ms if which == "shape" else u.place_ms)[2]

@@ -82,7 +82,8 @@ def write_video(path, width: int, height: int, fps_num: int, fps_den: int, secon
     p = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         for y, u, v in frames(width, height, n, fps_num / fps_den, seed):
-            p.stdin.write(y.tobytes()); p.stdin.write(u.tobytes()); p.stdin.write(v.tobytes())
+            for plane in (y, u, v):
+                p.stdin.write(plane.tobytes())
         p.stdin.close()
     except BrokenPipeError:
         pass

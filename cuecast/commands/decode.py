@@ -21,12 +21,13 @@ from cuecast.cliutil import StageBar, add_json, check_output, print_json
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from decoder.mux import CORNERS
+    from decoder.render.gl import BACKENDS
     p.add_argument("programme", metavar="PROGRAMME", help="a programme marked by `cuecast encode`")
     p.add_argument("-o", "--output", metavar="OUT.mp4",
                    help="the cued programme to write (omit with --score/--c3d/--json to only decode the stream)")
-    p.add_argument("--corner", default="bottom-right",
-                   choices=("bottom-right", "bottom-left", "top-right", "top-left"),
-                   help="where the cuer goes (default bottom-right)")
+    p.add_argument("--corner", default=CORNERS[0], choices=CORNERS,
+                   help=f"where the cuer goes (default {CORNERS[0]})")
     p.add_argument("--size", default="30%", help="the cuer's height as a share of the picture (default 30%%)")
     p.add_argument("--score", metavar="score.json", help="also write the decoded gestural score")
     p.add_argument("--c3d", metavar="cuer.c3d", help="also write the cuer's markers (C3D, one frame per sample)")
@@ -36,7 +37,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "a MAC: `cuecast stream pack --key`); the others are refused, and counted apart from losses")
     p.add_argument("--carriers", default="audio,video", metavar="LIST",
                    help="carriers to read (default audio,video: whatever is there)")
-    p.add_argument("--backend", choices=("auto", "gl", "cpu"), default=None,
+    p.add_argument("--backend", choices=BACKENDS, default=None,
                    help="draw with OpenGL (EGL) or on the CPU (default auto)")
     p.add_argument("--keep-band", action="store_true",
                    help="leave the video carrier's band (the dashes in the top lines) in the picture; by "
@@ -55,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     parse_size(args.size)                       # a bad --size fails before any work
     from codec.videomark.params import CARRIER_NAMES
     carriers = tuple(dict.fromkeys(CARRIER_NAMES.get(c.strip(), c.strip()) for c in args.carriers.split(",") if c.strip()))
-    if not carriers or any(c not in ("audio", "video") for c in carriers):
+    if not carriers or any(c not in CARRIER_NAMES.values() for c in carriers):
         raise InputError(f"--carriers {args.carriers}: audio, band (or video) or audio,band")
     for path, what in ((args.output, "cued programme"), (args.score, "score"), (args.c3d, "C3D")):
         check_output(path, what)

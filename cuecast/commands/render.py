@@ -33,6 +33,8 @@ def _size(s: str) -> tuple[int, int]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from decoder.render.gl import BACKENDS
+    from decoder.render.renderer import AA_METHODS
     what = p.add_mutually_exclusive_group(required=True)
     what.add_argument("--score", metavar="score.json|TEXT",
                       help="a gestural score (cuecast score -o) or French text to cue")
@@ -45,9 +47,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--size", type=_size, default=(360, 360), metavar="WxH",
                    help="picture size (default 360x360; for the sheets, the size of each cell, default 240x240)")
     p.add_argument("--fps", type=int, default=25, help="frames per second (default 25)")
-    p.add_argument("--aa", choices=("fxaa", "msaa", "none"), default="fxaa",
+    p.add_argument("--aa", choices=AA_METHODS, default="fxaa",
                    help="anti-aliasing: FXAA pass (default, fast on a CPU), 4x multisampling, or none")
-    p.add_argument("--backend", choices=("auto", "gl", "cpu"), default=None,
+    p.add_argument("--backend", choices=BACKENDS, default=None,
                    help="draw with OpenGL (EGL), on the CPU (no OpenGL needed; flat-shaded, slower), or "
                         "auto: OpenGL when it works (default; also CUECAST_RENDER_BACKEND)")
     add_json(p)

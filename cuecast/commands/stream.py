@@ -143,7 +143,7 @@ def _unpack(a) -> int:
                  f"unverifiable" if a.key else "")
               + (f"; {rep['mac_rejected']} packets refused for want of a valid MAC (not lost: there, and "
                  f"not the broadcaster's)" if rep["mac_rejected"] else "")
-              + (f"; refused: " + ", ".join(f"{k} {v}" for k, v in rep["rejections"].items() if k != "MAC")
+              + ("; refused: " + ", ".join(f"{k} {v}" for k, v in rep["rejections"].items() if k != "MAC")
                  if any(k != "MAC" for k in rep["rejections"]) else ""))
         if not a.output:
             print("(give -o score.json to keep the score, or --json to print it)")

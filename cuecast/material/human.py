@@ -144,13 +144,16 @@ class Recorded(Source):
 
     def __init__(self, name: str, licence: str, held_out: bool):
         self.name, self.licence, self.held_out = name, licence, held_out
+        self._recs: dict[str, Recording] | None = None
 
-    @lru_cache(maxsize=1)
     def _labelled(self) -> dict[str, Recording]:
-        recs = {r.text: r for r in recordings(self.name) if (self.name, r.file) in labels()}
-        if not recs:
-            raise RecordingsMissing(f"no labelled recording of {self.name} is installed")
-        return recs
+        # per instance (an lru_cache on the method held one entry for all instances, and kept them alive)
+        if self._recs is None:
+            recs = {r.text: r for r in recordings(self.name) if (self.name, r.file) in labels()}
+            if not recs:
+                raise RecordingsMissing(f"no labelled recording of {self.name} is installed")
+            self._recs = recs
+        return self._recs
 
     def voices(self) -> list[str]:
         return [self.name]

@@ -493,7 +493,7 @@ def encode_programme(out: Path, frames: Iterator[np.ndarray], size: tuple[int, i
         err = tempfile.TemporaryFile()
         proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=err, stdout=subprocess.DEVNULL)
         try:
-            for k, f in enumerate(frames):
+            for _k, f in enumerate(frames):
                 proc.stdin.write(memoryview(np.ascontiguousarray(f)).cast("B"))
                 if progress is not None:
                     progress(1)

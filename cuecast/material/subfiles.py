@@ -178,7 +178,7 @@ def _clock(ms: int) -> str:
 
 def _spans(cue: SubCue, defects: set[str], damage: bool) -> str:
     parts = []
-    for k, (colour, text) in enumerate(cue.rows):
+    for _k, (colour, text) in enumerate(cue.rows):
         style = "unknowncolour" if damage and "unknown-colour" in defects else colour
         parts.append(f'<span style="{style}">{escape(text)}</span>')
     return "<br/>".join(parts)

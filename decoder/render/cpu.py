@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .face import EYES, FaceRig
+from .base import RendererBase
+from .face import EYES
 from .hand import MAT_BROW, MAT_SHIRT, hand_frame
 from .meshes import capsule_template, palm_template
 from .scene import Camera, Lights, material
@@ -46,20 +47,14 @@ def _shade(base, n, p, eye, li: Lights, spec, shin):
     return (np.clip(c, 0, 1) ** (1 / 2.2) * 255 + 0.5).astype(np.uint8)
 
 
-class CpuRenderer:
+class CpuRenderer(RendererBase):
     """Settings here, poses to ``render``; no OpenGL needed."""
 
     def __init__(self, size=(360, 360), camera: Camera | None = None, lights: Lights | None = None,
                  supersample: int = 2):
-        self.width, self.height = int(size[0]), int(size[1])
-        if self.width < 16 or self.height < 16:
-            raise ValueError(f"render size {self.width}x{self.height} is too small (16x16 at least)")
-        self.camera = camera or Camera()
-        self.lights = lights or Lights()
+        super().__init__(size, camera, lights)
         self.ss = int(supersample)
-        self.rig = FaceRig.shared()
         self.aa = "ssaa%d" % (self.ss * self.ss) if self.ss > 1 else "none"
-        self._skeleton = None
         self._cap, self._cap_tri = capsule_template(10, 2)
         self._palm = palm_template(18, 12)
         self._mat = {k: material(k) for k in ("skin", "hand", "lips", "mouth", "sclera", "iris", "brow", "hair",
@@ -101,13 +96,7 @@ class CpuRenderer:
     def render(self, face_markers=None, hand_points=None, camera: Camera | None = None,
                lights: Lights | None = None, blink: float = 0.0) -> np.ndarray:
         from PIL import Image, ImageDraw
-        from .face import neutral_markers
-        cam = camera or self.camera
-        li = lights or self.lights
-        fm = neutral_markers() if face_markers is None else np.asarray(face_markers, float)
-        if fm.shape != (63, 3) or not np.all(np.isfinite(fm)):
-            raise ValueError(f"face markers must be a finite (63, 3) array, got {fm.shape}")
-        ff = self.rig(fm)
+        cam, li, ff = self._face_frame(face_markers, camera, lights)
         r = self.rig
         pose = ff.pose.astype(float)
         R, t = pose[:3, :3], pose[:3, 3]
@@ -191,10 +180,6 @@ class CpuRenderer:
             img = img.reduce(self.ss)
         from .renderer import _unpremultiply
         return _unpremultiply(np.asarray(img).copy())
-
-    def render_markers(self, markers, camera=None, lights=None, blink: float = 0.0):
-        from .renderer import Renderer
-        return Renderer.render_markers(self, markers, camera, lights, blink)
 
     def info(self) -> dict:
         return {"size": [self.width, self.height], "aa": self.aa, "renderer": "cpu (numpy + Pillow)"}

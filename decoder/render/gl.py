@@ -19,6 +19,8 @@ log = logging.getLogger(__name__)
 
 #: OpenGL core version the shaders are written for
 GL_VERSION = 330
+#: what ``--backend`` and ``CUECAST_RENDER_BACKEND`` take: OpenGL where it works, else the CPU; or either
+BACKENDS = ("auto", "gl", "cpu")
 
 
 class GLUnavailable(RuntimeError):
@@ -28,7 +30,7 @@ class GLUnavailable(RuntimeError):
 def requested_backend() -> str:
     """"gl", "cpu" or "auto", from ``CUECAST_RENDER_BACKEND``."""
     v = os.environ.get("CUECAST_RENDER_BACKEND", "auto").strip().lower()
-    return v if v in ("gl", "cpu", "auto") else "auto"
+    return v if v in BACKENDS else "auto"
 
 
 def create_context():

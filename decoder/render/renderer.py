@@ -22,7 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .face import EYES, FaceRig
+from .base import RendererBase
+from .face import EYES
 from .gl import GLUnavailable, collect, shared_context
 from .hand import MAT_BROW, hand_frame
 from .meshes import capsule_template, palm_template
@@ -249,18 +250,12 @@ def _mvp(view, proj):
     return (proj @ view).astype(np.float32)
 
 
-class Renderer:
+class Renderer(RendererBase):
     """Draws the cuer. Settings (size, samples, camera, lights) here; poses to ``render``."""
 
     def __init__(self, size: tuple[int, int] = (360, 360), aa: str = "fxaa", samples: int = 4,
                  camera: Camera | None = None, lights: Lights | None = None):
-        self.width, self.height = int(size[0]), int(size[1])
-        if self.width < 16 or self.height < 16:
-            raise ValueError(f"render size {self.width}x{self.height} is too small (16x16 at least)")
-        self.camera = camera or Camera()
-        self.lights = lights or Lights()
-        self.rig = FaceRig.shared()
-        self._skeleton = None
+        super().__init__(size, camera, lights)
         from .scene import MATERIALS
         self._mat = {n: (tuple(float(c) for c in material(n)[0]), material(n)[1], material(n)[2]) for n in MATERIALS}
         self._palette = np.array([material("hand")[0], material("shirt")[0], material("hand")[0],
@@ -354,13 +349,7 @@ class Renderer:
         """One frame: (63,3) face markers, hand joint centres (or None: no hand). -> (H,W,4) uint8.
 
         blink: 0 (eyes open) to 1 (shut); the markers carry no eyelids, so the caller's clock does."""
-        from .face import neutral_markers
-        cam = camera or self.camera
-        li = lights or self.lights
-        fm = neutral_markers() if face_markers is None else np.asarray(face_markers, float)
-        if fm.shape != (63, 3) or not np.all(np.isfinite(fm)):
-            raise ValueError(f"face markers must be a finite (63, 3) array, got {fm.shape}")
-        ff = self.rig(fm)
+        cam, li, ff = self._face_frame(face_markers, camera, lights)
         view, proj, eye = cam.matrices(self.width, self.height)
         vp = _mvp(view, proj)
         ctx = self.ctx
@@ -482,24 +471,6 @@ class Renderer:
         raw = src.read(components=4, alignment=1)
         img = np.frombuffer(raw, np.uint8).reshape(self.height, self.width, 4)[::-1]
         return _unpremultiply(img)
-
-    def render_markers(self, markers, camera: Camera | None = None, lights: Lights | None = None,
-                       blink: float = 0.0) -> np.ndarray:
-        """One frame from the models' 113 markers (50 hand then 63 face, ``Models.generate``).
-
-        The hand's joint centres are fitted to its 50 markers (``hand.MarkerSkeleton``);
-        a hand whose markers are not all finite is not drawn. blink: as for ``render``."""
-        m = np.asarray(markers, float)
-        if m.shape != (113, 3):
-            raise ValueError(f"markers must be (113, 3): 50 hand then 63 face, got {m.shape}")
-        hand = m[:50]
-        pts = None
-        if np.all(np.isfinite(hand)):
-            if self._skeleton is None:
-                from .hand import MarkerSkeleton
-                self._skeleton = MarkerSkeleton()
-            pts = self._skeleton(hand)
-        return self.render(m[50:], pts, camera=camera, lights=lights, blink=blink)
 
     def _brow_caps(self, brows):
         rows = []

@@ -175,7 +175,8 @@ def check(cfg: ServeConfig) -> None:
         raise InputError("max_latency_ms at most 10000, loss_ms and idle_ms at least 200")
     if not 32 <= cfg.overlay_size <= 1080:
         raise InputError(f"overlay_size {cfg.overlay_size}: between 32 and 1080 pixels")
-    if cfg.backend not in ("", "auto", "gl", "cpu"):
+    from decoder.render.gl import BACKENDS
+    if cfg.backend not in ("", *BACKENDS):
         raise InputError(f"backend {cfg.backend!r}: gl, cpu or auto")
     if cfg.log_level not in ("debug", "info", "warning", "error"):
         raise InputError(f"log_level {cfg.log_level!r}: debug, info, warning or error")

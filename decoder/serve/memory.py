@@ -33,7 +33,7 @@ def _glibc():
     if _LIBC is False:
         try:
             libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-            libc.gnu_get_libc_version               # glibc only: mallopt(-8) means something else elsewhere
+            _ = libc.gnu_get_libc_version           # glibc only: mallopt(-8) means something else elsewhere
             libc.mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
             libc.mallopt.restype = ctypes.c_int
             libc.malloc_trim.argtypes = [ctypes.c_size_t]

@@ -51,7 +51,7 @@ def test_kokoro_durations_cover_its_audio():
 
 def test_human_onsets_name_real_phonemes_of_their_transcription():
     lab = human.labels()
-    for (src, f), on in lab.items():
+    for (src, _f), on in lab.items():
         assert src in human.sources()
         assert all(ms >= 0 for _, ms in on.values())
         assert list(on) == sorted(on) and [ms for _, ms in on.values()] == sorted(ms for _, ms in on.values())

@@ -12,10 +12,10 @@ from encoder import acoustic
 DATA = pathlib.Path(__file__).parent / "data"
 
 
-def _posteriors(segments, T, n_cls=len(acoustic.CLASSES), hit=-0.05, miss=-6.0):
+def _posteriors(segments, T, n_cls=None, hit=-0.05, miss=-6.0):
     """Log posteriors that say class c over frames [a, b) and non-speech elsewhere."""
     sil = acoustic.CLASSES.index(acoustic.SIL)
-    lp = np.full((T, n_cls), miss, np.float32)
+    lp = np.full((T, len(acoustic.CLASSES) if n_cls is None else n_cls), miss, np.float32)
     lp[:, sil] = hit
     for c, a, b in segments:
         k = acoustic.CLASSES.index(c)

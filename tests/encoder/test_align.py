@@ -42,7 +42,7 @@ def test_onsets_over_music_are_within_the_targets(music):
 
 def test_phonemes_stay_inside_the_speech_span_and_in_order(music):
     P, prog = music
-    for c, al in align_all(P, prog):
+    for _c, al in align_all(P, prog):
         a, b = al.speech
         assert all(a <= p.start_ms <= p.end_ms <= b for p in al.phonemes)
         assert all(p.start_ms <= q.start_ms for p, q in zip(al.phonemes, al.phonemes[1:]))

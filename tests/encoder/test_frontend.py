@@ -169,7 +169,7 @@ def film(n, seed=12):
              "grand petit bon nouveau vieux beau Paris Marseille Dupont Martin week-end shopping").split()
     extras = ["à 21h30", "le 1er mai", "le XXe siècle", "3,5 %", "12 €", "M. Dupont", "1 500", "etc."]
     cues, t = [], 1000
-    for i in range(n):
+    for _i in range(n):
         k = rng.randint(3, 12)
         text = " ".join(rng.choice(words) for _ in range(k))
         if rng.random() < 0.3:

@@ -209,7 +209,7 @@ def test_other_broadcast_codecs_are_written_back_as_they_came(tmp_path, ext, cod
     src = tmp_path / f"prog.{ext}"
     sync_programme(src, duration_ms=4000, audio_codec=codec, audio_bitrate=bitrate, subtitles_track=False)
     out = tmp_path / f"marked.{ext}"
-    report = write_programme(src, out, audio=read_audio(src).samples * 0.5)
+    write_programme(src, out, audio=read_audio(src).samples * 0.5)
     i, o = probe(src, scan=True).audio[0], probe(out, scan=True).audio[0]
     assert (o.codec, o.sample_rate, o.channels, o.layout) == (i.codec, i.sample_rate, i.channels, i.layout)
     if bitrate:

@@ -24,7 +24,7 @@ def test_phoneme_intervals_are_ordered_inside_the_signal_and_carry_energy():
     s = speech.synthesize("Les enfants jouent dans le jardin.", voice="fr+f2", rate=190)
     n = len(s.samples)
     prev_end = 0
-    for sym, a, b in s.phonemes:
+    for _sym, a, b in s.phonemes:
         assert 0 <= a <= b <= n
         assert a >= prev_end - 1
         prev_end = b
@@ -56,7 +56,7 @@ def test_other_sample_rates_scale_the_positions():
     # espeak's timing differs by a few ms between renditions (library state)
     assert abs(len(a.samples) - 3 * len(b.samples)) <= 480
     assert [p[0] for p in a.phonemes] == [p[0] for p in b.phonemes]
-    for (sa, xa, _), (sb, xb, _) in zip(a.phonemes, b.phonemes):
+    for (_sa, xa, _), (_sb, xb, _) in zip(a.phonemes, b.phonemes):
         assert abs(xa - 3 * xb) <= 480
 
 

@@ -45,7 +45,7 @@ def make_take(keys, rng, phonemes=(), jitter_ms=20.0, name="t"):
     p += rng.normal(0, 0.05, p.shape)
     ph = []
     tt = 300
-    for j, sym in enumerate(phonemes):
+    for _j, sym in enumerate(phonemes):
         d = int(rng.integers(80, 160))
         ph.append((sym, tt, tt + d, 0))
         p[(t >= tt) & (t < tt + d), 22] += 1.0 if sym in ("p", "b", "m") else -0.5

@@ -17,7 +17,7 @@ def test_speed_and_acceleration_of_a_marker_in_uniform_acceleration():
 def test_the_corpus_yardstick_pools_frames_and_skips_frames_with_nothing_seen():
     rng = np.random.default_rng(0)
     ck = CorpusKinematics(120)
-    for k in range(3):
+    for _k in range(3):
         m = np.cumsum(rng.normal(0, 1.0, (400, 4, 3)), 0)
         m[100:150] = np.nan                        # a gap: nothing seen on those frames
         ck.add(m)

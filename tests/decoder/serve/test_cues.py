@@ -175,7 +175,7 @@ def test_the_cuer_is_drawn_from_the_p_layer_and_from_k_where_p_was_lost(human):
         tr.audio_payload(o.end_ms - 2000, o.data if rng.random() > 0.1 else rng.bytes(7) + o.data)
     assert tr.p_windows and tr.p_undecodable == 0
     sources: dict = {}
-    on_p, off_p, d_p, d_k = [], [], [], []
+    on_p, d_p, d_k = [], [], []
     for t_ms in range(200, sc.duration_ms - 200, 40):
         x, src = tr.cuer_at(t_ms)
         if x is None:

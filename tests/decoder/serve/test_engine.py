@@ -167,7 +167,7 @@ def test_mac_groups_that_fail_are_counted_in_the_metrics_apart_from_losses():
     eng._windows(e)
     text = eng.m.text().decode()
     groups = sum(o.pkt.ptype == 2 and o.pkt.payload[0] >> 3 & 7 == 0 for o in outs)
-    assert f'cuecast_mac_groups_total{{layer="K",outcome="failed"}} 1.0' in text
+    assert 'cuecast_mac_groups_total{layer="K",outcome="failed"} 1.0' in text
     assert f'cuecast_mac_groups_total{{layer="K",outcome="verified"}} {groups - 1}.0' in text
     assert 'outcome="lost"} 1.0' not in text
 
