@@ -685,7 +685,8 @@ def keys_part(results_dir: pathlib.Path, summary: dict) -> None:
             src, subs, out = td / "prog.wav", td / "prog.srt", td / "marked.wav"
             sf.write(src, pc.audio, SR, subtype="PCM_16")
             subs.write_text(pc.srt(), encoding="utf-8")
-            rep, sent = encode(src, out, subs, EncodeOptions(key=KEY))
+            report, sent = encode(src, out, subs, EncodeOptions(key=KEY))
+            rep = report.to_json()
             y, _ = sf.read(out, dtype="float64", always_2d=True)
             row = {"piece": pc.name, "cues": rep["cues"], "speech_keys": rep["speech_keys"],
                    "capacity_bps": rep["layers"]["audio"]["capacity_bps"],

@@ -38,7 +38,7 @@ import numpy as np
 
 from codec.errors import InputError, MediaError
 from codec.media import ffmpeg_exe
-from codec.probe import (Audio, Feeder, MediaInfo, VideoSettings, as_blocks, atomic_output, audio_blocks,
+from codec.probe import (Audio, Feeder, MediaInfo, StreamInfo, VideoSettings, as_blocks, atomic_output, audio_blocks,
                          copy_args, disposition_flags, ffmpeg_failure, has_faststart, is_mp4_chapter_track,
                          output_format, probe, read_audio, same_file, video_args, video_frames, wait_feeders)
 
@@ -137,7 +137,6 @@ def composite(src: str | os.PathLike, out: str | os.PathLike, frames: Iterable[n
     rate = v.frame_rate
     if not rate:
         raise MediaError(f"{src}: its video track has no frame rate ffmpeg can tell; cannot composite onto it")
-    vst = video_settings or DEFAULT_VIDEO
     fmt = output_format(out, info)
     shape = (place.height, place.width, 4)
 
@@ -145,6 +144,19 @@ def composite(src: str | os.PathLike, out: str | os.PathLike, frames: Iterable[n
         if f.shape != shape or f.dtype != np.uint8:
             raise ValueError(f"overlay frames must be uint8 {shape}, got {f.dtype} {f.shape}")
 
+    graph = _overlay_graph(src, v, place, blank_top)
+    inputs = ["-i", str(src), "-f", "rawvideo", "-pix_fmt", "rgba", "-s", f"{place.width}x{place.height}",
+              "-framerate", f"{rate.numerator}/{rate.denominator}", "-i", "pipe:0"]
+    report = CompositeReport(output=str(out), placement=place.to_json(), programme_frames=v.frames)
+    maps = ["-filter_complex", graph, *_composite_maps(src, info, v, video_settings or DEFAULT_VIDEO, fmt, report)]
+    report.frames = _run_composite(out, [*inputs, *maps, *_global_args(src, fmt)], fmt,
+                                   as_blocks(frames, "u1", check), progress, timeout)
+    report.seconds = round(time.monotonic() - t0, 3)
+    return report
+
+
+def _overlay_graph(src: Path, v: StreamInfo, place: Placement, blank_top: int) -> str:
+    """The filter graph: the piped overlay (on the picture's clock) over the picture, its band hidden."""
     shift = ""
     if v.start_exact:
         t = v.start_exact
@@ -158,12 +170,14 @@ def composite(src: str | os.PathLike, out: str | os.PathLike, frames: Iterable[n
         graph = (f"{base}split[pic][edge];[edge]crop=iw:2:0:{blank_top},scale=iw:{blank_top}:flags=neighbor[band];"
                  f"[pic][band]overlay=x=0:y=0:eof_action=pass:format=auto[clean];")
         base = "[clean]"
-    graph += (f"[1:v]{shift}format=rgba[ov];"
-              f"{base}[ov]overlay=x={place.x}:y={place.y}:eof_action=pass:repeatlast=0:format=auto[cued]")
-    inputs = ["-i", str(src), "-f", "rawvideo", "-pix_fmt", "rgba", "-s", f"{place.width}x{place.height}",
-              "-framerate", f"{rate.numerator}/{rate.denominator}", "-i", "pipe:0"]
-    maps: list[str] = ["-filter_complex", graph]
-    report = CompositeReport(output=str(out), placement=place.to_json(), programme_frames=v.frames)
+    return graph + (f"[1:v]{shift}format=rgba[ov];"
+                    f"{base}[ov]overlay=x={place.x}:y={place.y}:eof_action=pass:repeatlast=0:format=auto[cued]")
+
+
+def _composite_maps(src: Path, info: MediaInfo, v: StreamInfo, vst: VideoSettings, fmt: str,
+                    report: CompositeReport) -> list[str]:
+    """-map arguments: the cued picture re-encoded, every other stream copied (listed in the report)."""
+    maps: list[str] = []
     o = 0
     for s in info.streams:
         if is_mp4_chapter_track(info, s):
@@ -178,19 +192,26 @@ def composite(src: str | os.PathLike, out: str | os.PathLike, frames: Iterable[n
         report.streams.append({"output_index": o, "input_index": s.index, "kind": s.kind, "codec": s.codec,
                                "action": action})
         o += 1
+    return maps
+
+
+def _global_args(src: Path, fmt: str) -> list[str]:
     globals_ = ["-copyts", "-map_metadata", "0", "-map_chapters", "0", "-copy_unknown",
                 "-max_muxing_queue_size", "4096"]
     if fmt == "mpegts":
         globals_ += ["-muxdelay", "0", "-muxpreload", "0"]
     if fmt in ("mp4", "mov") and has_faststart(src):
         globals_ += ["-movflags", "+faststart"]
+    return globals_
 
+
+def _run_composite(out: Path, args: list[str], fmt: str, blocks, progress, timeout) -> int:
+    """ffmpeg on ``args`` into OUT atomically, the overlay's frames fed on its stdin: the frames it took."""
     with atomic_output(out) as part:
-        cmd = [ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y", *inputs, *maps, *globals_,
-               "-f", fmt, str(part)]
+        cmd = [ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y", *args, "-f", fmt, str(part)]
         err = tempfile.TemporaryFile()
         proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=err)
-        feeder = Feeder(proc.stdin, as_blocks(frames, "u1", check), "u1", count_rows=False)
+        feeder = Feeder(proc.stdin, blocks, "u1", count_rows=False)
         try:
             feeder.start()
             wait_feeders(proc, [feeder], progress, timeout, out)
@@ -209,6 +230,4 @@ def composite(src: str | os.PathLike, out: str | os.PathLike, frames: Iterable[n
             raise
         finally:
             err.close()
-    report.frames = feeder.count
-    report.seconds = round(time.monotonic() - t0, 3)
-    return report
+    return feeder.count

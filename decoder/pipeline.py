@@ -1,6 +1,6 @@
 """The decoder's main job: a marked programme in, the programme with its virtual cuer out.
 
-    decode(src, out, options=DecodeOptions()) -> (report dict, decoded Score)
+    decode(src, out, options=DecodeOptions()) -> (DecodeReport, decoded Score)
 
 input:  a programme marked by ``cuecast encode`` (possibly transcoded, cut or
         rescaled since), the key it was marked with;
@@ -33,7 +33,7 @@ from __future__ import annotations
 import logging
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
@@ -194,35 +194,68 @@ def gaps(score: Score, end_ms: int, min_ms: int = GAP_MS) -> list[list[int]]:
     return out
 
 
+@dataclass(frozen=True)
+class LayerReport:
+    """One layer of the stream, as reassembled: windows and packets good, repaired, lost, refused."""
+    windows: int
+    good: int
+    repaired: int
+    repaired_late: int
+    lost: int
+    damaged: int
+    duplicates: int
+    undecodable: int
+    out_of_bounds: int
+    mac_rejected: int
+    mac_groups: dict[str, int]
+    rejections: dict[str, int]
+
+    @classmethod
+    def of(cls, r: Reassembler, layer: int) -> LayerReport:
+        wins = r.windows(layer)
+        if layer == packet.T_K:
+            r.k_windows()                      # fills lost, undecodable, out_of_bounds, repaired_late
+        rep = r.report
+        refused = r.mac_rejected(layer)
+        return cls(len(wins), rep.good, rep.repaired, rep.repaired_late,
+                   sum(p is None and s not in refused for s, p in wins), rep.damaged, rep.duplicates,
+                   rep.undecodable, rep.out_of_bounds, len(refused),
+                   {"ok": rep.mac_ok, "failed": rep.mac_failed, "unverified": rep.mac_unverified},
+                   dict(sorted(rep.rejections.items())))
+
+    def to_json(self) -> dict:
+        return {"windows": self.windows, "good": self.good, "repaired": self.repaired,
+                "repaired_late": self.repaired_late, "lost": self.lost, "damaged": self.damaged,
+                "duplicates": self.duplicates, "undecodable": self.undecodable, "out_of_bounds": self.out_of_bounds,
+                "mac_rejected": self.mac_rejected, "mac_groups": dict(self.mac_groups),
+                "rejections": dict(self.rejections)}
+
+
 def _layer_report(r: Reassembler, layer: int) -> dict:
-    wins = r.windows(layer)
-    if layer == packet.T_K:
-        r.k_windows()                      # fills lost, undecodable, out_of_bounds, repaired_late
-    rep = r.report
-    refused = r.mac_rejected(layer)
-    return {"windows": len(wins), "good": rep.good, "repaired": rep.repaired,
-            "repaired_late": rep.repaired_late, "lost": sum(p is None and s not in refused for s, p in wins),
-            "damaged": rep.damaged, "duplicates": rep.duplicates, "undecodable": rep.undecodable,
-            "out_of_bounds": rep.out_of_bounds, "mac_rejected": len(refused),
-            "mac_groups": {"ok": rep.mac_ok, "failed": rep.mac_failed, "unverified": rep.mac_unverified},
-            "rejections": dict(sorted(rep.rejections.items()))}
+    return LayerReport.of(r, layer).to_json()
 
 
-def decode(src: str | os.PathLike, out: str | os.PathLike | None, options: DecodeOptions = DecodeOptions(),
-           score_out: str | os.PathLike | None = None, c3d_out: str | os.PathLike | None = None,
-           progress: Callable[[str, float, float | None], None] | None = None) -> tuple[dict, Score]:
-    """Extract, reassemble, reconstruct the cuer and composite it onto SRC into OUT."""
+def _has_picture(info) -> bool:
+    return bool([s for s in info.video if "attached_pic" not in s.disposition])
+
+
+@dataclass(frozen=True)
+class Marked:
+    """Stage 1 (probe): the marked programme, as far as it goes."""
+    info: object                 # codec.probe.MediaInfo
+    duration_ms: int             # up to where a recording cut short ends
+    video: object | None         # the picture the cuer is drawn on (None: no OUT)
+    options: DecodeOptions       # with the audio track resolved
+    warnings: list[str]
+
+
+def probe_marked(src: Path, out: Path | None, options: DecodeOptions) -> Marked:
     from codec.probe import probe
-    src = Path(src)
-    say = progress or (lambda *a: None)
-    t0 = time.monotonic()
-    times: dict[str, float] = {}
     # a recording cut short is decoded as far as it goes (said in the report), not refused
     info = probe(src, scan=True, truncated_ok=True)
     if options.audio_stream is None:
-        from dataclasses import replace as _replace
         from codec.probe import cued_audio_track
-        options = _replace(options, audio_stream=cued_audio_track(info)[0] if info.audio else 0)
+        options = replace(options, audio_stream=cued_audio_track(info)[0] if info.audio else 0)
     dur_ms = info.duration_ms or 0
     warnings = []
     if info.truncated:
@@ -230,24 +263,36 @@ def decode(src: str | os.PathLike, out: str | os.PathLike | None, options: Decod
         dur_ms = min(dur_ms, max(ends, default=dur_ms)) if dur_ms else max(ends, default=0)
         warnings.append(f"{info.truncated.split('; fetch')[0]}; decoded up to there")
         log.warning("%s", warnings[-1])
+    v = None
     if out is not None:
-        out = Path(out)
         if src.resolve() == out.resolve():
             raise MediaError(f"{out}: is the input itself; write the cued programme to another file")
-        if not [s for s in info.video if "attached_pic" not in s.disposition]:
+        if not _has_picture(info):
             raise MediaError(f"{src}: has no picture to draw the cuer on; read its cue stream alone with "
                              f"--score FILE or --json (no -o)")
         v = info.video_stream(options.video_stream)
-    received = []
+    return Marked(info, dur_ms, v, options, warnings)
+
+
+@dataclass(frozen=True)
+class Carriers:
+    """Stage 2: what each carrier held, and the carriers skipped (and why)."""
+    received: list[Received]
+    skipped: dict[str, str]
+
+    def to_json(self) -> dict:
+        return {**{r.carrier: r.to_json() for r in self.received},
+                **{c: {"skipped": why} for c, why in self.skipped.items()}}
+
+
+def read_carriers(src: Path, m: Marked, say) -> Carriers:
+    info, options, total_s = m.info, m.options, m.duration_ms / 1000
+    received, skipped = [], {}
     if info.audio and "audio" in options.carriers:
-        received.append(read_audio_carrier(src, info, options, lambda k, s: say("audio carrier", s, dur_ms / 1000)))
-        times["audio_carrier"] = received[-1].seconds
-    skipped = {}
-    if [s for s in info.video if "attached_pic" not in s.disposition] and "video" in options.carriers:
+        received.append(read_audio_carrier(src, info, options, lambda k, s: say("audio carrier", s, total_s)))
+    if _has_picture(info) and "video" in options.carriers:
         try:
-            received.append(read_video_carrier(src, info, options,
-                                               lambda k, s: say("video carrier", s, dur_ms / 1000)))
-            times["video_carrier"] = received[-1].seconds
+            received.append(read_video_carrier(src, info, options, lambda k, s: say("video carrier", s, total_s)))
         except WatermarkError as e:            # a picture the carrier cannot be in (too small): skip it
             log.info("video carrier skipped: %s", e)
             skipped["video"] = str(e)
@@ -257,8 +302,21 @@ def decode(src: str | os.PathLike, out: str | os.PathLike | None, options: Decod
         what = " and ".join(r.carrier for r in received)
         raise WatermarkError(f"{src}: no cuecast stream in its {what} track(s): the programme is not marked, or "
                              f"it was marked with another key (give it with --key FILE)")
-    t = time.monotonic()
-    layers = reassemble(received, options.key, options.require_mac, dur_ms or None)
+    return Carriers(received, skipped)
+
+
+@dataclass(frozen=True)
+class Stream:
+    """Stage 3: the carriers' packets reassembled into layers, and the K layer's score."""
+    k: Reassembler
+    p: Reassembler
+    score: Score
+    seen: list[str]              # the layers seen ("K", "P")
+
+
+def reassemble_stream(src: Path, m: Marked, carriers: Carriers) -> Stream:
+    options, dur_ms = m.options, m.duration_ms
+    layers = reassemble(carriers.received, options.key, options.require_mac, dur_ms or None)
     rk, rp = layers[packet.T_K], layers[packet.T_P]
     score = rk.score()
     if not score.keys and not rk.windows(packet.T_K):
@@ -271,18 +329,27 @@ def decode(src: str | os.PathLike, out: str | os.PathLike | None, options: Decod
     for name, r, L in (("key", rk, packet.T_K), ("parameter", rp, packet.T_P)):
         if options.require_mac and r.mac_rejected(L):
             n = len(r.mac_rejected(L))
-            warnings.append(f"{src}: {n} of the {name} layer's {r.held(L)} packets refused for want of a valid "
-                            f"MAC (not lost: they are there, and not this key's broadcaster's"
-                            + (", or the programme was marked without --mac)" if n == r.held(L) else ")"))
-            log.warning("%s", warnings[-1])
-    times["reassemble"] = time.monotonic() - t
+            m.warnings.append(f"{src}: {n} of the {name} layer's {r.held(L)} packets refused for want of a valid "
+                              f"MAC (not lost: they are there, and not this key's broadcaster's"
+                              + (", or the programme was marked without --mac)" if n == r.held(L) else ")"))
+            log.warning("%s", m.warnings[-1])
+    return Stream(rk, rp, score, seen)
 
-    # the cuer's parameters: the P layer, or the synthesizer on the K layer
-    t = time.monotonic()
+
+@dataclass(frozen=True)
+class Cuer:
+    """Stage 4: the cuer's parameter track -- the P layer, or the synthesizer on the K layer."""
+    models: object               # codec.cuer.models.Models
+    fps: int
+    params: np.ndarray           # (frames, 29)
+    source: str                  # "P layer" or "resynthesized from the K layer"
+
+
+def cuer_parameters(stream: Stream, dur_ms: int) -> Cuer:
     from codec.cuer import models as cmodels
     models = cmodels.load()
+    rp, score = stream.p, stream.score
     ptrack = rp.p_track(end_ms=dur_ms or None) if rp.held(packet.T_P) else None
-    source = "P layer"
     if ptrack is not None and ptrack.windows:
         fps, params = ptrack.fps, ptrack.params
         # frames of lost windows before the first: from the K layer's synthesis
@@ -290,69 +357,138 @@ def decode(src: str | os.PathLike, out: str | os.PathLike | None, options: Decod
             syn = cuer_track(score, fps, len(params), models=models)
             bad = np.isnan(params)
             params[bad] = syn[bad]
-    else:
-        fps = 25
-        params = cuer_track(score, fps, models=models)
-        source = "resynthesized from the K layer"
-    times["parameters"] = time.monotonic() - t
+        return Cuer(models, fps, params, "P layer")
+    return Cuer(models, 25, cuer_track(score, 25, models=models), "resynthesized from the K layer")
 
-    report = {
-        "input": str(src), "output": str(out) if out is not None else None, "duration_ms": dur_ms,
-        "carriers": {**{r.carrier: r.to_json() for r in received},
-                     **{c: {"skipped": why} for c, why in skipped.items()}},
-        "layers_seen": seen, "cuer_from": source, "warnings": warnings,
-        "K": _layer_report(rk, packet.T_K), "P": _layer_report(rp, packet.T_P) if "P" in seen else None,
-        "phonemes": len(score.phonemes), "keys": len(score.keys),
-        "speech_keys": sum(k.kind != "rest" for k in score.keys),
-        "lost_windows_ms": list(rk.report.lost_windows_ms),
-        "gaps_ms": gaps(score, dur_ms),
-    }
+
+@dataclass(frozen=True)
+class Overlay:
+    """Stage 5: the cuer drawn and composited into OUT."""
+    placement: object            # decoder.mux.Placement
+    frames: int
+    band_hidden_lines: int
+    render_s: float
+    render_fps: float | None
+    backend: str | None
+
+    def to_json(self) -> dict:
+        return {"placement": self.placement.to_json(), "frames": self.frames,
+                "band_hidden_lines": self.band_hidden_lines, "render_s": round(self.render_s, 3),
+                "render_fps": self.render_fps, "backend": self.backend}
+
+
+def draw_cuer(src: Path, out: Path, m: Marked, carriers: Carriers, cuer: Cuer, say) -> Overlay:
+    from decoder import mux as dmux
+    from decoder.render.renderer import make_renderer
+    options, v, info, dur_ms = m.options, m.video, m.info, m.duration_ms
+    place = dmux.placement(v.width, v.height, options.corner, options.size)
+    # the renderer is made where it draws: composite pulls the frames from its feeder thread,
+    # and an OpenGL context belongs to the thread that made it
+    made: list = []
+
+    def renderer():
+        if not made:
+            made.append(make_renderer((place.width, place.height), aa=options.aa, backend=options.backend))
+        return made[0]
+    rate = v.frame_rate
+    if not rate:
+        raise MediaError(f"{src}: its video track has no frame rate ffmpeg can tell; cannot draw onto it")
+    a_start = info.audio_stream(options.audio_stream).start_ms if info.audio else 0
+    offset = (v.start_ms or 0) - (a_start or 0)
+    n = v.frames or int(dur_ms * rate.numerator // (1000 * rate.denominator))
+    stats = {"frames": 0, "render_s": 0.0}
+    frames = _overlay(cuer.models, renderer, cuer.params, cuer.fps, n, rate, offset, stats,
+                      lambda k: say("drawing", k * rate.denominator / rate.numerator, dur_ms / 1000))
+    # the video carrier's band is of no use to the viewer: hidden where the picture carries one
+    marked = any(r.carrier == "video" and r.packets for r in carriers.received)
+    blank = 0
+    if marked and not options.keep_band:
+        from codec.videomark.params import embed_lines
+        blank = embed_lines(v.height)
+    crep = dmux.composite(src, out, frames, place, video_stream=options.video_stream,
+                          video_settings=options.video_settings, info=info, blank_top=blank)
+    return Overlay(place, crep.frames, blank, stats["render_s"],
+                   round(stats["frames"] / stats["render_s"], 1) if stats["render_s"] else None,
+                   type(made[0]).__name__ if made else None)
+
+
+@dataclass(frozen=True)
+class DecodeReport:
+    """What ``decode`` did, stage by stage; ``to_json()`` is ``cuecast decode --json``."""
+    input: str
+    output: str | None
+    duration_ms: int
+    carriers: Carriers
+    layers_seen: list[str]
+    cuer_from: str
+    warnings: list[str]
+    K: LayerReport
+    P: LayerReport | None
+    phonemes: int
+    keys: int
+    speech_keys: int
+    lost_windows_ms: list[int]
+    gaps_ms: list[list[int]]
+    c3d: str | None
+    overlay: Overlay | None
+    seconds: dict[str, float]
+
+    @property
+    def x_realtime(self) -> float | None:
+        total = self.seconds["total"]
+        return round(self.duration_ms / 1000 / total, 2) if total > 0 else None
+
+    def to_json(self) -> dict:
+        rep = {"input": self.input, "output": self.output, "duration_ms": self.duration_ms,
+               "carriers": self.carriers.to_json(), "layers_seen": self.layers_seen, "cuer_from": self.cuer_from,
+               "warnings": self.warnings, "K": self.K.to_json(), "P": self.P.to_json() if self.P else None,
+               "phonemes": self.phonemes, "keys": self.keys, "speech_keys": self.speech_keys,
+               "lost_windows_ms": self.lost_windows_ms, "gaps_ms": self.gaps_ms}
+        if self.c3d is not None:
+            rep["c3d"] = self.c3d
+        if self.overlay is not None:
+            rep["overlay"] = self.overlay.to_json()
+        rep["seconds"] = {k: round(v, 3) for k, v in self.seconds.items()}
+        rep["x_realtime"] = self.x_realtime
+        return rep
+
+
+def decode(src: str | os.PathLike, out: str | os.PathLike | None, options: DecodeOptions = DecodeOptions(),
+           score_out: str | os.PathLike | None = None, c3d_out: str | os.PathLike | None = None,
+           progress: Callable[[str, float, float | None], None] | None = None) -> tuple[DecodeReport, Score]:
+    """Extract, reassemble, reconstruct the cuer and composite it onto SRC into OUT."""
+    src, out = Path(src), Path(out) if out is not None else None
+    say = progress or (lambda *a: None)
+    t0 = time.monotonic()
+    times: dict[str, float] = {}
+    m = probe_marked(src, out, options)
+    carriers = read_carriers(src, m, say)
+    times.update((f"{r.carrier}_carrier", r.seconds) for r in carriers.received)
+    t = time.monotonic()
+    stream = reassemble_stream(src, m, carriers)
+    times["reassemble"] = time.monotonic() - t
+    t = time.monotonic()
+    cuer = cuer_parameters(stream, m.duration_ms)
+    times["parameters"] = time.monotonic() - t
+    score = stream.score
     if score_out is not None:
         score.save(score_out)
     if c3d_out is not None:
         from codec.cuer import c3d_io
         from codec.cuer.corpus import MARKERS
-        c3d_io.write(c3d_out, models.generate(params), MARKERS, rate_hz=fps)
-        report["c3d"] = str(c3d_out)
-
-    if out is not None and options.render:
+        c3d_io.write(c3d_out, cuer.models.generate(cuer.params), MARKERS, rate_hz=cuer.fps)
+    overlay = None
+    if out is not None and m.options.render:
         t = time.monotonic()
-        from decoder import mux as dmux
-        from decoder.render.renderer import make_renderer
-        place = dmux.placement(v.width, v.height, options.corner, options.size)
-        # the renderer is made where it draws: composite pulls the frames from its feeder thread,
-        # and an OpenGL context belongs to the thread that made it
-        made: list = []
-
-        def renderer():
-            if not made:
-                made.append(make_renderer((place.width, place.height), aa=options.aa, backend=options.backend))
-            return made[0]
-        rate = v.frame_rate
-        if not rate:
-            raise MediaError(f"{src}: its video track has no frame rate ffmpeg can tell; cannot draw onto it")
-        a_start = info.audio_stream(options.audio_stream).start_ms if info.audio else 0
-        offset = (v.start_ms or 0) - (a_start or 0)
-        n = v.frames or int(dur_ms * rate.numerator // (1000 * rate.denominator))
-        stats = {"frames": 0, "render_s": 0.0}
-        frames = _overlay(models, renderer, params, fps, n, rate, offset, stats,
-                          lambda k: say("drawing", k * rate.denominator / rate.numerator, dur_ms / 1000))
-        # the video carrier's band is of no use to the viewer: hidden where the picture carries one
-        marked = any(r.carrier == "video" and r.packets for r in received)
-        blank = 0
-        if marked and not options.keep_band:
-            from codec.videomark.params import embed_lines
-            blank = embed_lines(v.height)
-        crep = dmux.composite(src, out, frames, place, video_stream=options.video_stream,
-                              video_settings=options.video_settings, info=info, blank_top=blank)
+        overlay = draw_cuer(src, out, m, carriers, cuer, say)
         times["render_and_write"] = time.monotonic() - t
-        report["overlay"] = {"placement": place.to_json(), "frames": crep.frames, "band_hidden_lines": blank,
-                             "render_s": round(stats["render_s"], 3),
-                             "render_fps": round(stats["frames"] / stats["render_s"], 1) if stats["render_s"] else None,
-                             "backend": type(made[0]).__name__ if made else None}
     times["total"] = time.monotonic() - t0
-    report["seconds"] = {k: round(v, 3) for k, v in times.items()}
-    report["x_realtime"] = round(dur_ms / 1000 / times["total"], 2) if times["total"] > 0 else None
+    report = DecodeReport(
+        str(src), str(out) if out is not None else None, m.duration_ms, carriers, stream.seen, cuer.source,
+        m.warnings, LayerReport.of(stream.k, packet.T_K),
+        LayerReport.of(stream.p, packet.T_P) if "P" in stream.seen else None, len(score.phonemes),
+        len(score.keys), sum(k.kind != "rest" for k in score.keys), list(stream.k.report.lost_windows_ms),
+        gaps(score, m.duration_ms), str(c3d_out) if c3d_out is not None else None, overlay, times)
     return report, score
 
 

@@ -90,6 +90,165 @@ def video_floor(s: StreamInfo, vst: VideoSettings, min_bit_rate: int | None, src
     return replace(vst, bit_rate=int(min_bit_rate)), int(min_bit_rate), br
 
 
+@dataclass
+class _Inputs:
+    """ffmpeg's inputs: the programme, and a pipe for each marked stream with the feeder that fills it."""
+    args: list[str]
+    vst: VideoSettings
+    feeders: list[Feeder] = field(default_factory=list)      # the video pipe's (the audio's comes with stdin)
+    pass_fds: list[int] = field(default_factory=list)
+    child_fds: list[int] = field(default_factory=list)       # ends ffmpeg reads: closed here once it runs
+    stdin_blocks: object = None                              # the marked audio's blocks, for ffmpeg's stdin
+    a_src: StreamInfo | None = None
+    a_in: int = 0
+    split: dict[int, int] = field(default_factory=dict)      # a mono track's stream index -> its column
+    v_src: StreamInfo | None = None
+    v_in: int = 0
+    v_rate: int | None = None
+    v_raised: int | None = None
+
+    def close(self) -> None:
+        """Nothing started yet: close the pipes made."""
+        for f in self.feeders:
+            f.f.close()
+        for fd in self.child_fds:
+            os.close(fd)
+
+
+def _audio_input(inp: _Inputs, info: MediaInfo, audio, audio_stream: int, audio_split) -> None:
+    if audio_split:
+        inp.split = {info.audio_stream(t).index: j for j, t in enumerate(audio_split)}
+    a_src = info.audio_stream(audio_split[0] if audio_split else audio_stream)
+    ch = len(audio_split) if audio_split else a_src.channels
+
+    def check_audio(b, ch=ch):
+        if b.ndim != 2 or b.shape[1] != ch:
+            raise ValueError(f"marked audio must be (n, {ch}) samples, got {b.shape}")
+
+    inp.args += ["-f", "f32le", "-ar", str(a_src.sample_rate), "-ac", str(ch)]
+    if a_src.layout and not inp.split:
+        inp.args += ["-ch_layout", a_src.layout]
+    inp.args += ["-i", "pipe:0"]
+    inp.stdin_blocks = as_blocks(audio, "<f4", check_audio)
+    inp.a_src, inp.a_in = a_src, inp.args.count("-i") - 1
+
+
+def _video_input(inp: _Inputs, src: Path, info: MediaInfo, video, video_stream: int, video_pix_fmt: str,
+                 video_min_bit_rate: int | None) -> None:
+    v_src = info.video_stream(video_stream)
+    if video_pix_fmt not in PIX_FMTS or video_pix_fmt == "gray":
+        raise ValueError("video_pix_fmt must be yuv420p, rgb24 or rgba (a grey picture would lose the colour)")
+    shape = PIX_FMTS[video_pix_fmt](v_src.height, v_src.width)
+
+    def check_video(f, shape=shape):
+        if f.shape != shape or f.dtype != np.uint8:
+            raise ValueError(f"marked frames must be uint8 {shape}, got {f.dtype} {f.shape}")
+
+    inp.vst, inp.v_rate, inp.v_raised = video_floor(v_src, inp.vst, video_min_bit_rate, src)
+    rate = v_src.frame_rate
+    if not rate:
+        raise MediaError(f"{src}: its video track has no frame rate ffmpeg can tell; cannot re-encode it")
+    r, w = os.pipe()
+    inp.pass_fds.append(r)
+    inp.child_fds.append(r)
+    inp.args += ["-f", "rawvideo", "-pix_fmt", video_pix_fmt, "-s", f"{v_src.width}x{v_src.height}",
+                 "-framerate", f"{rate.numerator}/{rate.denominator}", "-i", f"pipe:{r}"]
+    inp.feeders.append(Feeder(os.fdopen(w, "wb", buffering=1 << 20), as_blocks(video, "u1", check_video),
+                              "u1", count_rows=False))
+    inp.v_src, inp.v_in = v_src, inp.args.count("-i") - 1
+
+
+def _stream_maps(src: Path, info: MediaInfo, inp: _Inputs, ast: AudioSettings, fmt: str, report: MuxReport
+                 ) -> tuple[list[str], list[str]]:
+    """(-map arguments, filter graph) putting every stream of SRC in OUT: the marked ones from their pipes,
+    re-encoded; the others copied. Each is listed in ``report.streams``."""
+    maps: list[str] = []
+    o = 0
+    graph = []
+    split, a_src, v_src, vst = inp.split, inp.a_src, inp.v_src, inp.vst
+    if split:                              # the piped columns, one mono stream each, each in its place
+        graph.append(f"[{inp.a_in}:a]asplit={len(split)}" + "".join(f"[s{j}]" for j in range(len(split))))
+    for s in info.streams:
+        if is_mp4_chapter_track(info, s):
+            continue
+        keep = [f"-map_metadata:s:{o}", f"0:s:{s.index}", f"-disposition:{o}", disposition_flags(s)]
+        if s.index in split:
+            j = split[s.index]
+            place = place_filter(s, o, "asetpts")
+            graph.append(f"[s{j}]pan=mono|c0=c{j}" + (f",{place[1]}" if place else "") + f"[m{j}]")
+            maps += ["-map", f"[m{j}]", *audio_args(s, ast, o, src), *keep]
+            action = "re-encoded (marked audio, one channel of the mark)"
+        elif a_src is not None and s.index == a_src.index and not split:
+            maps += ["-map", f"{inp.a_in}:a:0", *audio_args(s, ast, o, src), *place_filter(s, o, "asetpts"), *keep]
+            action = "re-encoded (marked audio)"
+        elif v_src is not None and s.index == v_src.index:
+            maps += ["-map", f"{inp.v_in}:v:0", *video_args(s, vst, o, src), *_video_filter(s, o), *keep]
+            if vst.frame_rate:
+                maps += [f"-r:{o}", f"{vst.frame_rate.numerator}/{vst.frame_rate.denominator}"]
+            action = "re-encoded (marked video)"
+        else:
+            how, action = copy_args(s, o, fmt)
+            maps += ["-map", f"0:{s.index}", *how, f"-map_metadata:s:{o}", f"0:s:{s.index}"]
+        report.streams.append({"output_index": o, "input_index": s.index, "kind": s.kind,
+                               "codec": s.codec, "action": action})
+        o += 1
+    return maps, graph
+
+
+def _global_args(src: Path, fmt: str, graph: list[str]) -> list[str]:
+    # -copyts: the copied streams keep their timestamps exactly; the piped streams are placed
+    # at their original stream's start (a setpts filter), so sync holds to the sample
+    globals_ = ["-copyts", "-map_metadata", "0", "-map_chapters", "0", "-copy_unknown", "-max_muxing_queue_size", "4096"]
+    if graph:
+        globals_ += ["-filter_complex", ";".join(graph)]
+    if fmt == "mpegts":
+        # the input's timestamps already hold the transport stream's mux delay: add none again
+        globals_ += ["-muxdelay", "0", "-muxpreload", "0"]
+    if fmt in ("mp4", "mov"):
+        globals_ += ["-movflags", "+faststart"] if has_faststart(src) else []
+    return globals_
+
+
+def _run_ffmpeg(out: Path, inp: _Inputs, args: list[str], fmt: str, progress, timeout) -> list[Feeder]:
+    """ffmpeg run on ``args`` into OUT atomically, the pipes fed; the feeders (the audio's first) once done."""
+    feeders = list(inp.feeders)
+    with atomic_output(out) as part:
+        cmd = [ffmpeg_exe(), "-hide_banner", "-nostdin", "-loglevel", "error", "-y", *args, "-f", fmt, str(part)]
+        if inp.stdin_blocks is None:
+            cmd.remove("-nostdin")
+        err = tempfile.TemporaryFile()
+        proc = subprocess.Popen(cmd, stdin=subprocess.PIPE if inp.stdin_blocks is not None else subprocess.DEVNULL,
+                                stderr=err, stdout=subprocess.DEVNULL, pass_fds=inp.pass_fds)
+        for fd in inp.child_fds:
+            os.close(fd)
+        if inp.stdin_blocks is not None:
+            feeders.insert(0, Feeder(proc.stdin, inp.stdin_blocks, "<f4", count_rows=True))
+        try:
+            for f in feeders:
+                f.start()
+            wait_feeders(proc, feeders, progress, timeout, out)
+            for f in feeders:
+                if f.error is not None:
+                    raise f.error
+            if proc.returncode != 0:
+                err.seek(0)
+                raise MediaError(f"{out}: writing the programme failed: ffmpeg: "
+                                 f"{ffmpeg_failure(err.read().decode('utf-8', 'replace'), out, proc.returncode)}")
+            for f in feeders:
+                if f.broken:
+                    raise MediaError(f"{out}: ffmpeg stopped reading the marked streams early")
+        except BaseException:
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait()
+            for f in feeders:
+                f.join(timeout=5)
+            raise
+        finally:
+            err.close()
+    return feeders
+
+
 def write_programme(src: str | os.PathLike, out: str | os.PathLike, *,
                     audio=None, audio_stream: int = 0, audio_settings: AudioSettings | None = None,
                     video=None, video_stream: int = 0, video_pix_fmt: str = "yuv420p",
@@ -117,147 +276,22 @@ def write_programme(src: str | os.PathLike, out: str | os.PathLike, *,
     if audio is None and video is None:
         raise ValueError("write_programme needs marked audio, marked video, or both")
     fmt = output_format(out, info)
-    ast = audio_settings or AudioSettings()
-    vst = video_settings or VideoSettings()
-
-    inputs: list[str] = ["-i", str(src)]
-    feeders: list[Feeder] = []
-    pass_fds: list[int] = []
-    child_fds: list[int] = []
-    stdin_blocks = None
-    a_src = v_src = None
-    n_input = 1
-    split = {}
-    if audio is not None and audio_split:
-        split = {info.audio_stream(t).index: j for j, t in enumerate(audio_split)}
+    inp = _Inputs(["-i", str(src)], video_settings or VideoSettings())
     if audio is not None:
-        a_src = info.audio_stream(audio_split[0] if audio_split else audio_stream)
-        ch = len(audio_split) if audio_split else a_src.channels
-
-        def check_audio(b, ch=ch):
-            if b.ndim != 2 or b.shape[1] != ch:
-                raise ValueError(f"marked audio must be (n, {ch}) samples, got {b.shape}")
-
-        inputs += ["-f", "f32le", "-ar", str(a_src.sample_rate), "-ac", str(ch)]
-        if a_src.layout and not split:
-            inputs += ["-ch_layout", a_src.layout]
-        inputs += ["-i", "pipe:0"]
-        stdin_blocks = as_blocks(audio, "<f4", check_audio)
-        a_in = n_input
-        n_input += 1
+        _audio_input(inp, info, audio, audio_stream, audio_split)
     if video is not None:
-        v_src = info.video_stream(video_stream)
-        if video_pix_fmt not in PIX_FMTS or video_pix_fmt == "gray":
-            raise ValueError("video_pix_fmt must be yuv420p, rgb24 or rgba (a grey picture would lose the colour)")
-        shape = PIX_FMTS[video_pix_fmt](v_src.height, v_src.width)
-
-        def check_video(f, shape=shape):
-            if f.shape != shape or f.dtype != np.uint8:
-                raise ValueError(f"marked frames must be uint8 {shape}, got {f.dtype} {f.shape}")
-
-        vst, v_rate, v_raised = video_floor(v_src, vst, video_min_bit_rate, src)
-        rate = v_src.frame_rate
-        if not rate:
-            raise MediaError(f"{src}: its video track has no frame rate ffmpeg can tell; cannot re-encode it")
-        r, w = os.pipe()
-        pass_fds.append(r)
-        child_fds.append(r)
-        inputs += ["-f", "rawvideo", "-pix_fmt", video_pix_fmt, "-s", f"{v_src.width}x{v_src.height}",
-                   "-framerate", f"{rate.numerator}/{rate.denominator}", "-i", f"pipe:{r}"]
-        feeders.append(Feeder(os.fdopen(w, "wb", buffering=1 << 20), as_blocks(video, "u1", check_video),
-                               "u1", count_rows=False))
-        v_in = n_input
-        n_input += 1
-
+        _video_input(inp, src, info, video, video_stream, video_pix_fmt, video_min_bit_rate)
     try:
-        maps: list[str] = []
         report = MuxReport(output=str(out), format=fmt)
-        if v_src is not None:
-            report.video_bit_rate, report.video_bit_rate_raised_from = v_rate, v_raised
-        o = 0
-        graph = []
-        if split:                              # the piped columns, one mono stream each, each in its place
-            graph.append(f"[{a_in}:a]asplit={len(split)}" + "".join(f"[s{j}]" for j in range(len(split))))
-        for s in info.streams:
-            if is_mp4_chapter_track(info, s):
-                continue
-            if s.index in split:
-                j = split[s.index]
-                place = place_filter(s, o, "asetpts")
-                graph.append(f"[s{j}]pan=mono|c0=c{j}" + (f",{place[1]}" if place else "") + f"[m{j}]")
-                maps += ["-map", f"[m{j}]", *audio_args(s, ast, o, src),
-                         f"-map_metadata:s:{o}", f"0:s:{s.index}", f"-disposition:{o}", disposition_flags(s)]
-                action = "re-encoded (marked audio, one channel of the mark)"
-            elif a_src is not None and s.index == a_src.index and not split:
-                maps += ["-map", f"{a_in}:a:0", *audio_args(s, ast, o, src), *place_filter(s, o, "asetpts"),
-                         f"-map_metadata:s:{o}", f"0:s:{s.index}", f"-disposition:{o}", disposition_flags(s)]
-                action = "re-encoded (marked audio)"
-            elif v_src is not None and s.index == v_src.index:
-                maps += ["-map", f"{v_in}:v:0", *video_args(s, vst, o, src), *_video_filter(s, o),
-                         f"-map_metadata:s:{o}", f"0:s:{s.index}", f"-disposition:{o}", disposition_flags(s)]
-                if vst.frame_rate:
-                    maps += [f"-r:{o}", f"{vst.frame_rate.numerator}/{vst.frame_rate.denominator}"]
-                action = "re-encoded (marked video)"
-            else:
-                how, action = copy_args(s, o, fmt)
-                maps += ["-map", f"0:{s.index}", *how, f"-map_metadata:s:{o}", f"0:s:{s.index}"]
-            report.streams.append({"output_index": o, "input_index": s.index, "kind": s.kind,
-                                   "codec": s.codec, "action": action})
-            o += 1
-        # -copyts: the copied streams keep their timestamps exactly; the piped streams are placed
-        # at their original stream's start (a setpts filter), so sync holds to the sample
-        globals_ = ["-copyts", "-map_metadata", "0", "-map_chapters", "0", "-copy_unknown", "-max_muxing_queue_size", "4096"]
-        if graph:
-            globals_ += ["-filter_complex", ";".join(graph)]
-        if fmt == "mpegts":
-            # the input's timestamps already hold the transport stream's mux delay: add none again
-            globals_ += ["-muxdelay", "0", "-muxpreload", "0"]
-        if fmt in ("mp4", "mov"):
-            globals_ += ["-movflags", "+faststart"] if has_faststart(src) else []
+        if inp.v_src is not None:
+            report.video_bit_rate, report.video_bit_rate_raised_from = inp.v_rate, inp.v_raised
+        maps, graph = _stream_maps(src, info, inp, audio_settings or AudioSettings(), fmt, report)
+        globals_ = _global_args(src, fmt, graph)
     except BaseException:
-        for f in feeders:                         # nothing started yet: close the pipes we made
-            f.f.close()
-        for fd in child_fds:
-            os.close(fd)
+        inp.close()
         raise
-
-    part_ctx = atomic_output(out)
-    with part_ctx as part:
-        cmd = [ffmpeg_exe(), "-hide_banner", "-nostdin", "-loglevel", "error", "-y",
-               *inputs, *maps, *globals_, "-f", fmt, str(part)]
-        if stdin_blocks is None:
-            cmd.remove("-nostdin")
-        err = tempfile.TemporaryFile()
-        proc = subprocess.Popen(cmd, stdin=subprocess.PIPE if stdin_blocks is not None else subprocess.DEVNULL,
-                                stderr=err, stdout=subprocess.DEVNULL, pass_fds=pass_fds)
-        for fd in child_fds:
-            os.close(fd)
-        if stdin_blocks is not None:
-            feeders.insert(0, Feeder(proc.stdin, stdin_blocks, "<f4", count_rows=True))
-        try:
-            for f in feeders:
-                f.start()
-            wait_feeders(proc, feeders, progress, timeout, out)
-            for f in feeders:
-                if f.error is not None:
-                    raise f.error
-            if proc.returncode != 0:
-                err.seek(0)
-                raise MediaError(f"{out}: writing the programme failed: ffmpeg: "
-                                 f"{ffmpeg_failure(err.read().decode('utf-8', 'replace'), out, proc.returncode)}")
-            for f in feeders:
-                if f.broken:
-                    raise MediaError(f"{out}: ffmpeg stopped reading the marked streams early")
-        except BaseException:
-            if proc.poll() is None:
-                proc.kill()
-            proc.wait()
-            for f in feeders:
-                f.join(timeout=5)
-            raise
-        finally:
-            err.close()
-    if stdin_blocks is not None:
+    feeders = _run_ffmpeg(out, inp, [*inp.args, *maps, *globals_], fmt, progress, timeout)
+    if inp.stdin_blocks is not None:
         report.audio_samples = feeders[0].count
     if video is not None:
         report.video_frames = feeders[-1].count

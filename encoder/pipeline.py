@@ -1,6 +1,6 @@
 """The encoder's main job: a programme and its subtitles in, the marked programme out.
 
-    encode(src, out, subs=None, options=EncodeOptions()) -> (report dict, the score sent)
+    encode(src, out, subs=None, options=EncodeOptions()) -> (EncodeReport, the score sent)
 
 input:  a programme (anything ffmpeg reads, with an audio track), its
         subtitles (an SRT/WebVTT file, or None: the programme's own subtitle
@@ -526,48 +526,30 @@ def _subtitle_language(src: Path, subs, info, options: EncodeOptions) -> str | N
     return language(data)
 
 
-def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLike | None = None,
-           options: EncodeOptions = EncodeOptions(),
-           progress: Callable[[str, float, float | None], None] | None = None) -> tuple[dict, Score]:
-    """Mark SRC with the cues of SUBS (or of its subtitle track) into OUT; returns (report, score sent).
+# --- the job's stages, each with its typed report ----------------------------------------------
 
-    ``progress(stage, done, total)`` is called as the stages advance (seconds of programme).
-    """
-    from codec.audiomark import AudioModem
+@dataclass(frozen=True)
+class Programme:
+    """Stage 1 (probe): what the programme holds and what of it the job uses."""
+    info: object                 # codec.probe.MediaInfo
+    audio: object                # the audio track marked (codec.probe.StreamInfo)
+    video: object | None         # the picture, with the video carrier
+    audio_choice: str            # why that audio track
+    duration_ms: int             # programme time, from the audio's first sample
+    options: EncodeOptions       # with the audio track resolved
+
+
+def probe_programme(src: Path, out: Path, subs, options: EncodeOptions) -> Programme:
+    """The programme probed and checked for the carriers asked, before any work."""
     from codec.probe import cued_audio_track
-    from encoder import mux
     from encoder.mux import probe
-
-    options.check()
-    src, out = Path(src), Path(out)
-    times: dict[str, float] = {}
-    t0 = time.monotonic()
-    say = progress or (lambda *a: None)
-
-    # probe
     info = probe(src, scan=True)
     audio_choice = "given (--audio-track)"
     if options.audio_stream is None:
         n, audio_choice = cued_audio_track(info, _subtitle_language(src, subs, info, options))
         options = replace(options, audio_stream=n)
     a_info = info.audio_stream(options.audio_stream)
-    use_video = "video" in options.carriers
-    v_info = None
-    if use_video:
-        if not [s for s in info.video if "attached_pic" not in s.disposition]:
-            raise MediaError(f"{src}: has no video track for the video carrier; mark the sound alone "
-                             f"with --carriers audio")
-        v_info = info.video_stream(options.video_stream)
-        if (v_info.width or 0) % 2 or (v_info.height or 0) % 2:
-            raise MediaError(f"{src}: its picture is {v_info.width}x{v_info.height}; the video carrier needs an "
-                             f"even width and height — mark the sound alone with --carriers audio (the picture "
-                             f"is then copied untouched), or scale the picture to an even size first")
-        from codec.videomark import VideoModem
-        rate = v_info.frame_rate or Fraction(25)
-        try:                                     # a picture the carrier cannot be in: said before any work
-            VideoModem(v_info.width, v_info.height, rate.numerator, rate.denominator, options.key)
-        except WatermarkError as e:
-            raise MediaError(f"{src}: {e}; mark the sound alone with --carriers audio") from None
+    v_info = _video_for_carrier(src, info, options) if "video" in options.carriers else None
     if src.resolve() == out.resolve():
         raise MediaError(f"{out}: is the input itself; cuecast never modifies its input — write to another file")
     if not a_info.sample_rate or a_info.sample_rate < 32000:
@@ -577,56 +559,148 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
     # (an hour in, off air), so the scan's end is taken from the track's own start
     a_len = a_info.end_ms - (a_info.start_ms or 0) if a_info.end_ms is not None else 0
     dur_ms = max(info.duration_ms or 0, a_info.duration_ms or 0, a_len)
-    times["probe"] = time.monotonic() - t0
+    return Programme(info, a_info, v_info, audio_choice, dur_ms, options)
 
-    # subtitles and score
-    t = time.monotonic()
-    score, n_aligned, warnings, subs_name, sub_offset = _subtitle_score(src, subs, info, options, say,
-                                                                        optional=bool(options.capture),
-                                                                        dur_ms=dur_ms)
+
+def _video_for_carrier(src: Path, info, options: EncodeOptions):
+    """The picture the video carrier goes in, refused (saying to mark the sound alone) when it cannot."""
+    if not [s for s in info.video if "attached_pic" not in s.disposition]:
+        raise MediaError(f"{src}: has no video track for the video carrier; mark the sound alone "
+                         f"with --carriers audio")
+    v_info = info.video_stream(options.video_stream)
+    if (v_info.width or 0) % 2 or (v_info.height or 0) % 2:
+        raise MediaError(f"{src}: its picture is {v_info.width}x{v_info.height}; the video carrier needs an "
+                         f"even width and height — mark the sound alone with --carriers audio (the picture "
+                         f"is then copied untouched), or scale the picture to an even size first")
+    from codec.videomark import VideoModem
+    rate = v_info.frame_rate or Fraction(25)
+    try:                                     # a picture the carrier cannot be in: said before any work
+        VideoModem(v_info.width, v_info.height, rate.numerator, rate.denominator, options.key)
+    except WatermarkError as e:
+        raise MediaError(f"{src}: {e}; mark the sound alone with --carriers audio") from None
+    return v_info
+
+
+@dataclass(frozen=True)
+class Subtitles:
+    """Stage 2 (score): the subtitles timed on the programme's sound."""
+    score: Score | None          # None: no subtitles, and a capture gives the keys
+    cues_aligned: int            # cues aligned on the audio
+    warnings: list[str]
+    name: str | None             # the subtitles as the user knows them
+    offset_ms: int               # their clock onto the programme's
+
+
+def score_subtitles(src: Path, subs, prog: Programme, say) -> Subtitles:
+    options = prog.options
+    score, n_aligned, warnings, name, offset = _subtitle_score(src, subs, prog.info, options, say,
+                                                               optional=bool(options.capture),
+                                                               dur_ms=prog.duration_ms)
     if score is not None:
-        score = replace(score, duration_ms=max(score.duration_ms, dur_ms))
-    times["score"] = time.monotonic() - t
+        score = replace(score, duration_ms=max(score.duration_ms, prog.duration_ms))
+    return Subtitles(score, n_aligned, warnings, name, offset)
 
-    cfg = options.stream
-    # P track (video carrier): the synthesized cuer, or the captured interpreter (and then the keys from it)
-    track, p_fps, pcfg, capture_report = None, 25, None, None
-    if use_video:
-        t = time.monotonic()
+
+@dataclass(frozen=True)
+class Parameters:
+    """Stage 3 (video carrier only): the P layer -- the synthesized cuer, or the captured interpreter."""
+    score: Score                 # the subtitles' score, with a capture's keys merged in
+    fps: int                     # the P layer's frame rate
+    outs: list | None            # its packets in transmission order (None: no video carrier)
+    capture: dict | None         # the capture's report
+    stage: str | None            # "capture" or "synthesize": the stage's name in the report's seconds
+
+
+def cuer_parameters(prog: Programme, subs: Subtitles, cfg: StreamConfig) -> Parameters:
+    options, score = prog.options, subs.score
+    track, p_fps, pcfg, capture_report, stage = None, 25, None, None, None
+    if prog.video is not None:
         from codec.cuer import models as cmodels
-        p_fps = p_rate_for(v_info.frame_rate.numerator, v_info.frame_rate.denominator) \
-            if v_info.frame_rate else 25
+        rate = prog.video.frame_rate
+        p_fps = p_rate_for(rate.numerator, rate.denominator) if rate else 25
         if options.capture:
-            score, track, pcfg, capture_report = _capture_score(options, score, p_fps, dur_ms, warnings)
-            times["capture"] = time.monotonic() - t
+            score, track, pcfg, capture_report = _capture_score(options, score, p_fps, prog.duration_ms,
+                                                                subs.warnings)
+            stage = "capture"
         else:
             from codec.synth import Synthesizer
             track = Synthesizer(cmodels.load()).synthesize(score, fps=p_fps, end_ms=max(score.duration_ms, 1)).params
-            times["synthesize"] = time.monotonic() - t
+            stage = "synthesize"
     try:
         _, p_outs = build_streams(None, track, cfg, p_fps, pcfg)    # the K layer waits for the audio's capacity
     except StreamError as e:
-        raise _named(e, score, subs_name) from None
+        raise _named(e, score, subs.name) from None
+    return Parameters(score, p_fps, p_outs, capture_report, stage)
 
-    # audio capacity
-    t = time.monotonic()
-    modem = AudioModem(a_info.sample_rate, options.key)
-    ch = a_info.channels
+
+@dataclass(frozen=True)
+class LayerStats:
+    """One layer's packets on one carrier."""
+    packets: int
+    bytes: int                   # of the packets sent
+    bits_per_s: float
+    late: int                    # sent, after the look-ahead deadline
+    after_window_time: int       # sent, after their window's own time
+    never_sent: int
+
+    @classmethod
+    def of(cls, placed: Sequence[SlotPlaced], layer: int, total_s: float) -> LayerStats:
+        mine = [p for p in placed if p.out.layer == layer]
+        sent = [p for p in mine if p.arrival_ms is not None]
+        n = sum(len(p.out.data) for p in sent)
+        return cls(len(mine), n, round(8 * n / max(total_s, 1e-3), 1), sum(p.late for p in sent),
+                   sum(p.undelivered for p in sent), len(mine) - len(sent))
+
+    def to_json(self) -> dict:
+        return {"packets": self.packets, "bytes": self.bytes, "bits_per_s": self.bits_per_s, "late": self.late,
+                "after_window_time": self.after_window_time, "never_sent": self.never_sent}
+
+
+@dataclass(frozen=True)
+class AudioCarrier:
+    """Stage 4: the audio's capacity slot by slot, the K layer fitted to it and placed in its slots."""
+    modem: object                # codec.audiomark.AudioModem
+    tracks: list[int]            # the tracks marked (several: one mono track per channel)
+    names: list[str]             # their channels
+    mix: object | None           # codec.probe.carrier_mix_of: the mix the mark is made in (None: as they are)
+    channels: int
+    slot_bytes: list[int]        # bytes each slot carries (0: none)
+    slots: list[Slot]            # the usable slots
+    config: StreamConfig         # the K layer's settings, as fitted to the slots
+    k_outs: list                 # the K layer's packets in transmission order
+    placed: list[SlotPlaced]     # and where they went
+    data_frames: dict[int, bytes]     # {slot start sample: K bytes}
+    frames: dict[int, bytes]     # every slot's frame: those, and beacons (b"") in the others
+    duration_ms: int
+
+    def to_json(self) -> dict:
+        total_s = self.duration_ms / 1000
+        return {"sample_rate": self.modem.sample_rate, "slots": len(self.slot_bytes), "usable_slots": len(self.slots),
+                "capacity_bps": round(8 * sum(self.slot_bytes) / max(total_s, 1e-3), 1),
+                "frames_sent": len(self.data_frames), "beacons": len(self.frames) - len(self.data_frames),
+                "K": LayerStats.of(self.placed, packet.T_K, total_s).to_json()}
+
+
+def audio_carrier(src: Path, prog: Programme, score: Score, subs_name: str | None, cfg: StreamConfig,
+                  say) -> AudioCarrier:
+    from codec.audiomark import AudioModem
+    from codec.probe import carrier_mix_of, carrier_tracks, track_blocks
+    options, a_info, info = prog.options, prog.audio, prog.info
+    sr = a_info.sample_rate
+    modem = AudioModem(sr, options.key)
     done = [0]
 
     def cap_progress(n):
         done[0] += n
-        say("capacity", done[0] / a_info.sample_rate, dur_ms / 1000)
+        say("capacity", done[0] / sr, prog.duration_ms / 1000)
 
-    from codec.probe import carrier_mix_of, carrier_tracks, track_blocks
     # 5.1, 7.1: the mark in the downmix, on the centre and front pair; one mono track per channel: the
     # front pair's and centre's tracks read as one track of three channels
     tracks, names = carrier_tracks(info, options.audio_stream)
-    ch = len(names) if len(tracks) > 1 else ch
+    ch = len(names) if len(tracks) > 1 else a_info.channels
     cmix = carrier_mix_of(info, tracks, names)
-    starts, nbytes, n_samples = audio_capacity(
+    starts, nbytes, _ = audio_capacity(
         carrier_blocks(track_blocks(src, tracks, info), cmix), 1 if cmix is not None else ch, modem, cap_progress)
-    sr = a_info.sample_rate
     fl = int(round(modem.params.frame_samples * sr / modem.params.sample_rate))
     a_slots_idx = [i for i, b in enumerate(nbytes) if b]
     a_slots = [Slot(starts[i] * 1000 // sr, (starts[i] + fl) * 1000 // sr, nbytes[i]) for i in a_slots_idx]
@@ -635,7 +709,7 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
             cfg_k, k_outs, a_placed, a_frames, _ = fit_k_to_audio(score, cfg, a_slots)
         else:
             cfg_k = cfg
-            k_outs, _ = build_streams(score, None, cfg, p_fps)
+            k_outs, _ = build_streams(score, None, cfg, 25)
             a_frames, a_placed = place_slots(k_outs, a_slots)
     except StreamError as e:
         raise _named(e, score, subs_name) from None
@@ -643,112 +717,259 @@ def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLi
     # lets a receiver tuning in lock within a slot or two even where nothing is sent
     data_frames = {starts[i]: f for i, f in zip(a_slots_idx, a_frames) if f}
     audio_frames = {s: data_frames.get(s, b"") for s in starts}
-    times["capacity"] = time.monotonic() - t
+    return AudioCarrier(modem, tracks, names, cmix, ch, nbytes, a_slots, cfg_k, k_outs, a_placed, data_frames,
+                        audio_frames, prog.duration_ms)
 
-    # video slots
-    v_placed: list[SlotPlaced] = []
-    v_payloads: list[bytes] = []
-    repeat = 1
-    vmodem = None
-    if use_video:
-        from codec.videomark import VideoModem
-        from codec.videomark.io import default_repeat
-        rate = v_info.frame_rate
-        repeat = default_repeat(rate.numerator, rate.denominator)
-        n_frames = v_info.frames or int(dur_ms * rate.numerator // (1000 * rate.denominator))
-        vmodem = VideoModem(v_info.width, v_info.height, rate.numerator, rate.denominator, options.key)
-        cap = vmodem.capacity_bytes_per_frame
-        n_pk = -(-n_frames // repeat)
-        fms = lambda f: f * 1000 * rate.denominator // rate.numerator
-        v_slots = [Slot(fms(k * repeat), fms((k + 1) * repeat), cap) for k in range(n_pk)]
-        v_outs = merge_by_deadline(k_outs, p_outs or [])
-        # the picture's spare bytes carry a second copy of each K packet, before its window's time:
-        # a decoder that tunes in (or lost the first copy) is cueing sooner
-        v_payloads, v_placed = place_slots(v_outs, v_slots, repeat_lead_ms=0)
 
-    # write
-    t = time.monotonic()
-    a_blocks = marked_audio(track_blocks(src, tracks, info), ch, modem, audio_frames, cmix)
-    video = None
-    if use_video:
-        h = v_info.height
+@dataclass(frozen=True)
+class VideoCarrier:
+    """Stage 5: the picture's packets (P, and K again in the spare bytes), one every ``repeat`` frames."""
+    modem: object                # codec.videomark.VideoModem
+    frames: int | None           # the picture's frames, as probed
+    repeat: int                  # frames per packet (2 above 30 fps)
+    payloads: list[bytes]        # packet k's bytes, in frames k*repeat .. (k+1)*repeat-1
+    placed: list[SlotPlaced]
+    duration_ms: int
 
-        def frames():
-            # one frame every 1/fps: the marked picture goes back through a raw pipe at that rate, so a
-            # variable-rate picture (a gap, dropped frames) would otherwise run ahead of its sound
-            for i, f in enumerate(mux.video_frames(src, options.video_stream, "yuv420p", info=info,
-                                                   constant_rate=True)):
-                k = i // repeat
-                payload = v_payloads[k] if k < len(v_payloads) else b""
-                g = f.copy()
-                g[:h] = vmodem.embed_frame(f[:h], payload, counter=k & 0xFFFF)
-                yield g
-        video = frames()
+    @property
+    def capacity_bps(self) -> int:
+        """The payload bit rate the picture carries: a frame's bytes, at one packet per ``repeat``
+        frames (``cuecast mark embed-video``'s own figure)."""
+        return self.modem.bitrate_bps // self.repeat
 
-    total_s = dur_ms / 1000
+    def to_json(self) -> dict:
+        total_s = self.duration_ms / 1000
+        return {"frames": self.frames, "repeat": self.repeat, "capacity_bps": self.capacity_bps,
+                "K": LayerStats.of(self.placed, packet.T_K, total_s).to_json(),
+                "P": LayerStats.of(self.placed, packet.T_P, total_s).to_json()}
+
+
+def video_carrier(prog: Programme, k_outs: list, p_outs: list | None) -> VideoCarrier:
+    from codec.videomark import VideoModem
+    from codec.videomark.io import default_repeat
+    v_info = prog.video
+    rate = v_info.frame_rate
+    repeat = default_repeat(rate.numerator, rate.denominator)
+    n_frames = v_info.frames or int(prog.duration_ms * rate.numerator // (1000 * rate.denominator))
+    vmodem = VideoModem(v_info.width, v_info.height, rate.numerator, rate.denominator, prog.options.key)
+    cap = vmodem.capacity_bytes_per_frame
+    n_pk = -(-n_frames // repeat)
+    fms = lambda f: f * 1000 * rate.denominator // rate.numerator
+    v_slots = [Slot(fms(k * repeat), fms((k + 1) * repeat), cap) for k in range(n_pk)]
+    v_outs = merge_by_deadline(k_outs, p_outs or [])
+    # the picture's spare bytes carry a second copy of each K packet, before its window's time:
+    # a decoder that tunes in (or lost the first copy) is cueing sooner
+    v_payloads, v_placed = place_slots(v_outs, v_slots, repeat_lead_ms=0)
+    return VideoCarrier(vmodem, v_info.frames, repeat, v_payloads, v_placed, prog.duration_ms)
+
+
+def _marked_pictures(src: Path, prog: Programme, video: VideoCarrier) -> Iterator[np.ndarray]:
+    """The programme's frames with the video carrier's packets embedded."""
+    from encoder import mux
+    h = prog.video.height
+    # one frame every 1/fps: the marked picture goes back through a raw pipe at that rate, so a
+    # variable-rate picture (a gap, dropped frames) would otherwise run ahead of its sound
+    for i, f in enumerate(mux.video_frames(src, prog.options.video_stream, "yuv420p", info=prog.info,
+                                           constant_rate=True)):
+        k = i // video.repeat
+        payload = video.payloads[k] if k < len(video.payloads) else b""
+        g = f.copy()
+        g[:h] = video.modem.embed_frame(f[:h], payload, counter=k & 0xFFFF)
+        yield g
+
+
+def write_marked(src: Path, out: Path, prog: Programme, audio: AudioCarrier, video: VideoCarrier | None, say):
+    """Stage 6: the marked sound and pictures written into OUT (``encoder.mux.write_programme``)."""
+    from codec.probe import track_blocks
+    from encoder import mux
+    options, info = prog.options, prog.info
+    a_blocks = marked_audio(track_blocks(src, audio.tracks, info), audio.channels, audio.modem, audio.frames,
+                            audio.mix)
+    sr, total_s = prog.audio.sample_rate, prog.duration_ms / 1000
 
     def mux_progress(kind, n):
         if kind == "audio":
             say("writing", n / sr, total_s)
 
     floor = None
-    if use_video:
+    if video is not None:
         from codec.videomark.params import min_bit_rate
-        floor = min_bit_rate(v_info.width, v_info.height, v_info.frame_rate.numerator, v_info.frame_rate.denominator)
-    rep = mux.write_programme(src, out, audio=a_blocks, audio_stream=options.audio_stream,
-                              audio_split=tuple(tracks) if len(tracks) > 1 else None,
-                              audio_settings=options.audio_settings, video=video,
-                              video_stream=options.video_stream, video_settings=options.video_settings,
-                              video_min_bit_rate=floor, info=info, progress=mux_progress)
-    times["mark_and_write"] = time.monotonic() - t
-    times["total"] = time.monotonic() - t0
+        v = prog.video
+        floor = min_bit_rate(v.width, v.height, v.frame_rate.numerator, v.frame_rate.denominator)
+    return mux.write_programme(src, out, audio=a_blocks, audio_stream=options.audio_stream,
+                               audio_split=tuple(audio.tracks) if len(audio.tracks) > 1 else None,
+                               audio_settings=options.audio_settings,
+                               video=_marked_pictures(src, prog, video) if video is not None else None,
+                               video_stream=options.video_stream, video_settings=options.video_settings,
+                               video_min_bit_rate=floor, info=info, progress=mux_progress)
 
-    # report
+
+@dataclass(frozen=True)
+class CueDetail:
+    index: int
+    start_ms: int
+    end_ms: int
+    text: str
+
+    def to_json(self) -> dict:
+        return {"index": self.index, "start_ms": self.start_ms, "end_ms": self.end_ms, "text": self.text}
+
+
+@dataclass(frozen=True)
+class Delivery:
+    """Stage 7: which K windows, and so which cues, reach the receiver in time."""
+    windows: int                 # K windows
+    undelivered_ms: list[int]    # windows arriving after their first gesture starts (or never)
+    late_ms: list[int]           # windows arriving after the look-ahead deadline
+    cues_undelivered: list[int]
+    cues_undelivered_detail: list[CueDetail]
+    cues_late: list[int]
+    undelivered_in_programme: bool    # an undelivered window starts before the programme's end
+
+
+def judge_delivery(score: Score, cfg_k: StreamConfig, placed: list[SlotPlaced], dur_ms: int) -> Delivery:
     spans = _k_windows(score, cfg_k)
-    bad_spans, late_spans = judge(spans, _arrivals(a_placed + v_placed), cfg_k.lookahead_ms)
-    def layer_stats(placed: list[SlotPlaced], layer: int) -> dict:
-        mine = [p for p in placed if p.out.layer == layer]
-        return {"packets": len(mine), "bytes": sum(len(p.out.data) for p in mine if p.arrival_ms is not None),
-                "bits_per_s": round(8 * sum(len(p.out.data) for p in mine if p.arrival_ms is not None)
-                                    / max(total_s, 1e-3), 1),
-                "late": sum(p.late and p.arrival_ms is not None for p in mine),
-                "after_window_time": sum(p.undelivered and p.arrival_ms is not None for p in mine),
-                "never_sent": sum(p.arrival_ms is None for p in mine)}
+    bad_spans, late_spans = judge(spans, _arrivals(placed), cfg_k.lookahead_ms)
+    bad = _cues_of(score, bad_spans)
+    return Delivery(len(spans), [a for a, _ in bad_spans], [a for a, _ in late_spans], bad,
+                    [CueDetail(**d) for d in _cue_details(score, bad)], _cues_of(score, late_spans),
+                    any(a < dur_ms for a, _ in bad_spans))
 
-    carriers = {"audio": {"sample_rate": sr, "slots": len(nbytes), "usable_slots": len(a_slots),
-                          "capacity_bps": round(8 * sum(nbytes) / max(total_s, 1e-3), 1),
-                          "frames_sent": len(data_frames), "beacons": len(audio_frames) - len(data_frames),
-                          "K": layer_stats(a_placed, packet.T_K)}}
-    if use_video:
-        carriers["video"] = {"frames": v_info.frames, "repeat": repeat,
-                             "capacity_bps": vmodem.bitrate_bps if hasattr(vmodem, "bitrate_bps") else None,
-                             "K": layer_stats(v_placed, packet.T_K), "P": layer_stats(v_placed, packet.T_P)}
-    report = {
-        "input": str(src), "output": str(out), "subtitles": subs_name, "duration_ms": dur_ms,
-        "audio_track": {"index": options.audio_stream, "language": a_info.language, "layout": a_info.layout,
-                        "chosen": audio_choice,
-                        "marked_channels": [c for c, g in zip(names, cmix.gains) if g > 0]
-                        if cmix is not None else list(names),
-                        **({"marked_tracks": tracks} if len(tracks) > 1 else {})},
-        "carriers": list(options.carriers), "timing": options.timing,
-        "cues": len(score.cues), "cues_aligned_on_audio": n_aligned, "subtitle_offset_ms": sub_offset,
-        "phonemes": len(score.phonemes), "keys": len(score.keys),
-        "speech_keys": sum(k.kind != "rest" for k in score.keys),
-        "k_windows": len(spans), "k_window_ms": cfg_k.window_ms, "k_fec": [cfg_k.fec_k, cfg_k.fec_m],
-        "p_fps": p_fps if use_video else None,
-        "layers": carriers,
-        "cues_undelivered": _cues_of(score, bad_spans),
-        "cues_undelivered_detail": _cue_details(score, _cues_of(score, bad_spans)),
-        "cues_late": _cues_of(score, late_spans),
-        "windows_undelivered_ms": [a for a, _ in bad_spans],
-        "windows_late_ms": [a for a, _ in late_spans],
-        "mux": rep.to_json(),
-        "warnings": warnings,
-        **({"capture": capture_report} if capture_report is not None else {}),
-        "seconds": {k: round(v, 3) for k, v in times.items()},
-        "x_realtime": round(total_s / times["total"], 2) if times["total"] > 0 else None,
-    }
-    if any(a < dur_ms for a, _ in bad_spans) and not use_video:
-        report["advice"] = ("the audio carrier could not deliver every K window in time; "
-                            "add the video carrier (--carriers audio,video), which carries K again")
+
+@dataclass(frozen=True)
+class AudioTrackReport:
+    index: int
+    language: str | None
+    layout: str | None
+    chosen: str                  # why this track
+    marked_channels: list[str]
+    marked_tracks: list[int] | None     # one mono track per channel: the tracks marked
+
+    @classmethod
+    def of(cls, prog: Programme, audio: AudioCarrier) -> AudioTrackReport:
+        a, names = prog.audio, audio.names
+        marked = [c for c, g in zip(names, audio.mix.gains) if g > 0] if audio.mix is not None else list(names)
+        return cls(prog.options.audio_stream, a.language, a.layout, prog.audio_choice, marked,
+                   audio.tracks if len(audio.tracks) > 1 else None)
+
+    def to_json(self) -> dict:
+        return {"index": self.index, "language": self.language, "layout": self.layout, "chosen": self.chosen,
+                "marked_channels": self.marked_channels,
+                **({"marked_tracks": self.marked_tracks} if self.marked_tracks is not None else {})}
+
+
+#: what the report advises when the audio alone leaves cues undelivered
+ADVICE_VIDEO = ("the audio carrier could not deliver every K window in time; "
+                "add the video carrier (--carriers audio,video), which carries K again")
+
+
+@dataclass(frozen=True)
+class EncodeReport:
+    """What ``encode`` did, stage by stage; ``to_json()`` is ``cuecast encode --json``."""
+    input: str
+    output: str
+    subtitles: str | None
+    duration_ms: int
+    audio_track: AudioTrackReport
+    carriers: tuple[str, ...]
+    timing: str
+    cues: int
+    cues_aligned_on_audio: int
+    subtitle_offset_ms: int
+    phonemes: int
+    keys: int
+    speech_keys: int
+    k_window_ms: int
+    k_fec: tuple[int, int]
+    p_fps: int | None
+    audio: AudioCarrier
+    video: VideoCarrier | None
+    delivery: Delivery
+    mux: object                  # encoder.mux.MuxReport
+    warnings: list[str]
+    capture: dict | None
+    seconds: dict[str, float]
+
+    @property
+    def x_realtime(self) -> float | None:
+        total = self.seconds["total"]
+        return round(self.duration_ms / 1000 / total, 2) if total > 0 else None
+
+    @property
+    def advice(self) -> str | None:
+        return ADVICE_VIDEO if self.delivery.undelivered_in_programme and self.video is None else None
+
+    def to_json(self) -> dict:
+        d = self.delivery
+        layers = {"audio": self.audio.to_json(), **({"video": self.video.to_json()} if self.video else {})}
+        rep = {
+            "input": self.input, "output": self.output, "subtitles": self.subtitles, "duration_ms": self.duration_ms,
+            "audio_track": self.audio_track.to_json(), "carriers": list(self.carriers), "timing": self.timing,
+            "cues": self.cues, "cues_aligned_on_audio": self.cues_aligned_on_audio,
+            "subtitle_offset_ms": self.subtitle_offset_ms, "phonemes": self.phonemes, "keys": self.keys,
+            "speech_keys": self.speech_keys, "k_windows": d.windows, "k_window_ms": self.k_window_ms,
+            "k_fec": list(self.k_fec), "p_fps": self.p_fps, "layers": layers,
+            "cues_undelivered": d.cues_undelivered,
+            "cues_undelivered_detail": [c.to_json() for c in d.cues_undelivered_detail],
+            "cues_late": d.cues_late, "windows_undelivered_ms": d.undelivered_ms, "windows_late_ms": d.late_ms,
+            "mux": self.mux.to_json(), "warnings": self.warnings,
+            **({"capture": self.capture} if self.capture is not None else {}),
+            "seconds": {k: round(v, 3) for k, v in self.seconds.items()}, "x_realtime": self.x_realtime,
+        }
+        if self.advice is not None:
+            rep["advice"] = self.advice
+        return rep
+
+
+class _Clock:
+    """Seconds per stage, in the order they ran."""
+
+    def __init__(self):
+        self.t0 = self.t = time.monotonic()
+        self.seconds: dict[str, float] = {}
+
+    def lap(self, stage: str | None) -> None:
+        now = time.monotonic()
+        if stage:
+            self.seconds[stage] = now - self.t
+        self.t = now
+
+    def total(self) -> dict[str, float]:
+        self.seconds["total"] = time.monotonic() - self.t0
+        return self.seconds
+
+
+def encode(src: str | os.PathLike, out: str | os.PathLike, subs: str | os.PathLike | None = None,
+           options: EncodeOptions = EncodeOptions(),
+           progress: Callable[[str, float, float | None], None] | None = None) -> tuple[EncodeReport, Score]:
+    """Mark SRC with the cues of SUBS (or of its subtitle track) into OUT; returns (report, score sent).
+
+    ``progress(stage, done, total)`` is called as the stages advance (seconds of programme).
+    """
+    options.check()
+    src, out = Path(src), Path(out)
+    say = progress or (lambda *a: None)
+    clock = _Clock()
+    prog = probe_programme(src, out, subs, options)
+    clock.lap("probe")
+    subtitles = score_subtitles(src, subs, prog, say)
+    clock.lap("score")
+    cfg = prog.options.stream
+    params = cuer_parameters(prog, subtitles, cfg)
+    clock.lap(params.stage)
+    score = params.score
+    audio = audio_carrier(src, prog, score, subtitles.name, cfg, say)
+    clock.lap("capacity")
+    video = video_carrier(prog, audio.k_outs, params.outs) if prog.video is not None else None
+    clock.lap(None)
+    written = write_marked(src, out, prog, audio, video, say)
+    clock.lap("mark_and_write")
+    delivery = judge_delivery(score, audio.config, audio.placed + (video.placed if video else []), prog.duration_ms)
+    opts, cfg_k = prog.options, audio.config
+    report = EncodeReport(
+        str(src), str(out), subtitles.name, prog.duration_ms, AudioTrackReport.of(prog, audio), opts.carriers,
+        opts.timing, len(score.cues), subtitles.cues_aligned, subtitles.offset_ms, len(score.phonemes),
+        len(score.keys), sum(k.kind != "rest" for k in score.keys), cfg_k.window_ms, (cfg_k.fec_k, cfg_k.fec_m),
+        params.fps if video is not None else None, audio, video, delivery, written, subtitles.warnings,
+        params.capture, clock.total())
     return report, score

@@ -406,14 +406,22 @@ def check_span(win: KWindow) -> None:
 
 
 def _code(c, win: KWindow, diff: int | None) -> None:
-    """The K payload, written (c = _Enc) or read (c = _Dec) by the same code."""
+    """The K payload, written (c = _Enc) or read (c = _Dec) by the same code: phonemes, the next
+    window's first key, events, keys (an edit of the predicted keys), gesture times."""
     enc = isinstance(c, _Enc)
     T = tick(win.t_ms)
-    timing = win.timing
-    if timing not in TIMING_CODES:
-        raise StreamError(f"timing {timing!r} cannot be carried (use one of {', '.join(TIMING_CODES)})")
+    if win.timing not in TIMING_CODES:
+        raise StreamError(f"timing {win.timing!r} cannot be carried (use one of {', '.join(TIMING_CODES)})")
+    phon, prev_end = _code_phonemes(c, win, enc, T)
+    nxt = _code_next_key(c, win, enc, phon, prev_end)
+    _code_events(c, win, enc, T)
+    keys, actual = _code_keys(c, win, enc, phon, nxt)
+    _code_times(c, win, enc, T, diff, phon, nxt, keys, actual)
 
-    # 2. phonemes
+
+def _code_phonemes(c, win: KWindow, enc: bool, T: int) -> tuple[list[PhonemeTime], int | None]:
+    """2. The phonemes (a trigram model of symbols, breath-group marks, pauses, durations by tempo):
+    (the phonemes as the decoder reads them, the last one's end in ticks)."""
     src = win.phonemes if enc else None
     out: list[PhonemeTime] = []
     ctx = CTX_START
@@ -467,9 +475,13 @@ def _code(c, win: KWindow, diff: int | None) -> None:
     if enc and len(out) != len(src):
         raise StreamError("internal: phoneme count mismatch")
     win.phonemes = out if not enc else win.phonemes
-    phon = out  # the decoder's view, shared by both sides from here on
+    return out, prev_end   # the decoder's view, shared by both sides from here on
 
-    # 2b. the next window's first key
+
+
+def _code_next_key(c, win: KWindow, enc: bool, phon: list[PhonemeTime], prev_end: int | None):
+    """2b. The next window's first key (kind, start ms, duration ms), or None."""
+    timing = win.timing
     nxt = None
     if phon:
         nk = win.next_key if enc else None
@@ -482,8 +494,11 @@ def _code(c, win: KWindow, diff: int | None) -> None:
             nxt = (kind, a1 * TICK_MS, d * TICK_MS)
     if not enc:
         win.next_key = nxt
+    return nxt
 
-    # 3. events
+
+def _code_events(c, win: KWindow, enc: bool, T: int) -> None:
+    """3. The events (music, laughter...)."""
     evs = win.events if enc else []
     n_ev = 0
     dec_events: list[Event] = []
@@ -505,7 +520,12 @@ def _code(c, win: KWindow, diff: int | None) -> None:
     if not enc:
         win.events = dec_events
 
-    # 4. keys: an edit of the predicted keys
+
+
+def _code_keys(c, win: KWindow, enc: bool, phon: list[PhonemeTime], nxt):
+    """4. The keys, as an edit of those predicted from the phonemes: (keys, the window's own keys when
+    writing)."""
+    timing = win.timing
     pred = predicted_keys(phon, timing, nxt) if phon else []
     actual = win.keys if enc else None
     ops: list[tuple[str, int]] = []
@@ -545,8 +565,14 @@ def _code(c, win: KWindow, diff: int | None) -> None:
             oi += 1
         if len(keys) > MAX_KEYS:
             raise StreamError(f"K packet at {win.t_ms} ms: more than {MAX_KEYS} keys")
+    return keys, actual
 
-    # 5. gesture times
+
+def _code_times(c, win: KWindow, enc: bool, T: int, diff: int | None, phon: list[PhonemeTime], nxt,
+                keys: list[KeyGesture], actual) -> None:
+    """5. The keys' gesture times, as residuals from the phasing model's predictions (optionally
+    differenced from key to key: ``diff``)."""
+    timing = win.timing
     dflag = c.bit("t_diff", 0, diff if enc else None)
     preds = _phase_predictions(keys, phon, timing, nxt)
     last_r = [0] * 6
@@ -665,11 +691,27 @@ def split_score(score, window_ms: int = DEFAULT_WINDOW_MS) -> list[KWindow]:
     events that start in it; long stretches without speech get event-only or
     empty windows (at least every ``KEEPALIVE_MS``, up to the score's ``duration_ms``).
     """
-    from ..score import Score  # noqa: F401  (type only)
     phs = score.phonemes
+    win_start = _phoneme_windows(phs, _key_cuts(phs), window_ms)
+    wins = [KWindow(tick(phs[a].start_ms) * TICK_MS, score.timing) for a in win_start]
+    _next_keys(wins, phs, win_start)
+    kw = _key_windows(score.keys, phs, win_start)
+    if not wins and score.keys:
+        wins.append(KWindow(min(tick(k.shape_onset_ms) for k in score.keys) * TICK_MS, score.timing))
+    _fill_windows(wins, phs, win_start, score.keys, kw)
+    extra = _place_events(wins, score.events, window_ms, score.timing)
+    allw = sorted(wins + extra, key=lambda x: x.t_ms)
+    lim = MAX_SPAN_TICKS * TICK_MS
+    for x in allw:                    # an event longer than the span a window can carry: cut at its end
+        x.events = [e if e.end_ms - x.t_ms <= lim else Event(e.kind, e.start_ms, x.t_ms + lim, e.text)
+                    for e in x.events]
+    return _with_keepalives(allw, score.duration_ms, score.timing)
+
+
+def _key_cuts(phs: Sequence[PhonemeTime]) -> list[int]:
+    """The phoneme indices where a predicted key starts (never across a breath group)."""
     n = len(phs)
-    # predicted key segments: phoneme index ranges, never across a group
-    cuts: list[int] = []  # phoneme indices where a predicted key starts
+    cuts: list[int] = []
     i = 0
     while i < n:
         j = i
@@ -681,8 +723,13 @@ def split_score(score, window_ms: int = DEFAULT_WINDOW_MS) -> list[KWindow]:
             cuts.append(pos)
             pos += len(k.phonemes)
         i = j
-    # windows of phonemes
-    win_start: list[int] = []   # first phoneme index of each phoneme window
+    return cuts
+
+
+def _phoneme_windows(phs: Sequence[PhonemeTime], cuts: list[int], window_ms: int) -> list[int]:
+    """The first phoneme index of each window: a new one at a key start once ``window_ms`` is full (half
+    of it at a breath group's start), or before it holds too many phonemes."""
+    win_start: list[int] = []
     t0 = None
     for c in cuts:
         t = phs[c].start_ms
@@ -691,26 +738,33 @@ def split_score(score, window_ms: int = DEFAULT_WINDOW_MS) -> list[KWindow]:
                 or c - win_start[-1] >= MAX_PHONEMES - MAX_KEY_PHONEMES:
             win_start.append(c)
             t0 = t
+    return win_start
+
+
+def _window_of_phoneme(n: int, win_start: list[int]) -> list[int]:
     wp = [0] * n
     for w, a in enumerate(win_start):
         b = win_start[w + 1] if w + 1 < len(win_start) else n
         for q in range(a, b):
             wp[q] = w
-    nw = len(win_start)
-    wins = [KWindow(tick(phs[a].start_ms) * TICK_MS, score.timing) for a in win_start]
-    for w in range(nw - 1):
+    return wp
+
+
+def _next_keys(wins: list[KWindow], phs: Sequence[PhonemeTime], win_start: list[int]) -> None:
+    """Each window's hint of the next window's first key, when it follows closely."""
+    for w in range(len(win_start) - 1):
         a = win_start[w + 1]
         k0 = keys_for_group([Word("", tuple(chart.normalize(p.symbol) for p in phs[a:a + 2]))])[0]
         b = a + len(k0.phonemes) - 1
         if phs[a].start_ms - phs[a - 1].end_ms < phasing.REST_MIN_GAP_MS * 4:
             wins[w].next_key = (k0.kind, phs[a].start_ms, phs[b].end_ms - phs[a].start_ms)
-    # keys: with their first phoneme's window; others with the key before (or after, at the start)
-    kw: list[int] = []
-    for k in score.keys:
-        if 0 <= k.first_phoneme < n:
-            kw.append(wp[k.first_phoneme])
-        else:
-            kw.append(-1)
+
+
+def _key_windows(keys, phs: Sequence[PhonemeTime], win_start: list[int]) -> list[int]:
+    """Each key's window: its first phoneme's; others with the key before (or after, at the start)."""
+    n = len(phs)
+    wp = _window_of_phoneme(n, win_start)
+    kw = [wp[k.first_phoneme] if 0 <= k.first_phoneme < n else -1 for k in keys]
     last = -1
     for q in range(len(kw)):
         if kw[q] < 0:
@@ -718,17 +772,19 @@ def split_score(score, window_ms: int = DEFAULT_WINDOW_MS) -> list[KWindow]:
         last = max(last, kw[q])
         kw[q] = last
     first_known = next((w for w in kw if w >= 0), 0)
-    kw = [w if w >= 0 else first_known for w in kw]
-    if nw == 0 and score.keys:
-        wins.append(KWindow(min(tick(k.shape_onset_ms) for k in score.keys) * TICK_MS, score.timing))
-        nw = 1
-    # window-relative phonemes and groups
+    return [w if w >= 0 else first_known for w in kw]
+
+
+def _fill_windows(wins: list[KWindow], phs: Sequence[PhonemeTime], win_start: list[int], keys,
+                  kw: list[int]) -> None:
+    """The windows' phonemes and keys, with groups and phoneme indices relative to the window."""
+    nw, n = len(wins), len(phs)
     g_in = [0] * nw
     for w, a in enumerate(win_start):
         g_in[w] = phs[a - 1].group if a > 0 else -1
         b = win_start[w + 1] if w + 1 < nw else n
         wins[w].phonemes = [PhonemeTime(p.symbol, p.start_ms, p.end_ms, p.group - g_in[w]) for p in phs[a:b]]
-    for k, w in zip(score.keys, kw):
+    for k, w in zip(keys, kw):
         base = win_start[w] if w < len(win_start) else 0
         gi = g_in[w] if w < len(g_in) else -1
         rel = KeyGesture(**{**k.__dict__})
@@ -736,9 +792,14 @@ def split_score(score, window_ms: int = DEFAULT_WINDOW_MS) -> list[KWindow]:
         rel.first_phoneme = k.first_phoneme - base if k.first_phoneme >= 0 else -1
         rel.group = k.group - gi
         wins[w].keys.append(rel)
-    # events: with the window they start in, or their own window when far from speech
+
+
+def _place_events(wins: list[KWindow], events, window_ms: int, timing: str) -> list[KWindow]:
+    """Events go with the window they start in, or in windows of their own when far from speech
+    (returned)."""
+    nw = len(wins)
     extra: list[KWindow] = []
-    for ev in sorted(score.events, key=lambda e: (e.start_ms, e.end_ms)):
+    for ev in sorted(events, key=lambda e: (e.start_ms, e.end_ms)):
         host = None
         for w in range(nw - 1, -1, -1):
             if wins[w].t_ms <= ev.start_ms:
@@ -751,24 +812,23 @@ def split_score(score, window_ms: int = DEFAULT_WINDOW_MS) -> list[KWindow]:
             continue
         ex = next((x for x in extra if 0 <= ev.start_ms - x.t_ms < window_ms), None)
         if ex is None:
-            ex = KWindow(tick(ev.start_ms) * TICK_MS, score.timing)
+            ex = KWindow(tick(ev.start_ms) * TICK_MS, timing)
             extra.append(ex)
         ex.events.append(ev)
-    allw = sorted(wins + extra, key=lambda x: x.t_ms)
-    lim = MAX_SPAN_TICKS * TICK_MS
-    for x in allw:                    # an event longer than the span a window can carry: cut at its end
-        x.events = [e if e.end_ms - x.t_ms <= lim else Event(e.kind, e.start_ms, x.t_ms + lim, e.text)
-                    for e in x.events]
-    # keepalives in long silences
+    return extra
+
+
+def _with_keepalives(allw: list[KWindow], duration_ms: int, timing: str) -> list[KWindow]:
+    """Empty windows in long silences, and through the programme's end: a decoder takes the programme to
+    end within KEEPALIVE_MS of the last K window (a P layer running on after the last speech stays on its
+    clock)."""
     out: list[KWindow] = []
     for x in allw:
         while out and x.t_ms - out[-1].t_ms > KEEPALIVE_MS:
-            out.append(KWindow(out[-1].t_ms + KEEPALIVE_MS, score.timing))
+            out.append(KWindow(out[-1].t_ms + KEEPALIVE_MS, timing))
         out.append(x)
-    # and through the programme's end: a decoder takes the programme to end within KEEPALIVE_MS of
-    # the last K window (a P layer running on after the last speech stays on its clock)
-    while out and score.duration_ms - out[-1].t_ms > KEEPALIVE_MS:
-        out.append(KWindow(out[-1].t_ms + KEEPALIVE_MS, score.timing))
+    while out and duration_ms - out[-1].t_ms > KEEPALIVE_MS:
+        out.append(KWindow(out[-1].t_ms + KEEPALIVE_MS, timing))
     return out
 
 

@@ -247,6 +247,53 @@ class SlotPlaced:
         return self.arrival_ms is None or self.arrival_ms > self.out.window_ms
 
 
+class _SlotSpace:
+    """The carrier's slots as one byte space: its bytes, which are used, and the slot of each position."""
+
+    def __init__(self, slots):
+        import numpy as np
+        self.cum = [0]
+        for sl in slots:
+            self.cum.append(self.cum[-1] + int(sl.capacity))
+        self.total = self.cum[-1]
+        self.ends = [int(sl.end_ms) for sl in slots]
+        self.used = np.zeros(self.total, bool)
+        self.buf = bytearray(self.total)
+
+    def room_by(self, t: int) -> int:
+        """Bytes in the slots that end by ``t``."""
+        import bisect
+        return self.cum[bisect.bisect_right(self.ends, t)]
+
+    def slot_of(self, position: int) -> int:
+        import bisect
+        return bisect.bisect_right(self.cum, position) - 1
+
+    def put(self, out: Out, st: int) -> SlotPlaced:
+        end = st + len(out.data)
+        self.buf[st:end] = out.data
+        self.used[st:end] = True
+        j0, j1 = self.slot_of(st), self.slot_of(end - 1)
+        return SlotPlaced(out, st, self.ends[j1], j0, j1)
+
+    def free_runs(self) -> list[list[int]]:
+        """[start, end) of the runs of unused positions, in order."""
+        import numpy as np
+        free = np.flatnonzero(~self.used)
+        if not len(free):
+            return []
+        cuts = np.flatnonzero(np.diff(free) > 1)
+        a = np.concatenate([[free[0]], free[cuts + 1]])
+        b = np.concatenate([free[cuts] + 1, [free[-1] + 1]])
+        return [[int(x), int(y)] for x, y in zip(a, b)]
+
+    def frames(self) -> list[bytes]:
+        """The used bytes of each slot, in order."""
+        import numpy as np
+        return [bytes(np.frombuffer(bytes(self.buf[a:b]), np.uint8)[self.used[a:b]])
+                for a, b in zip(self.cum, self.cum[1:])]
+
+
 def place_slots(outs: Sequence[Out], slots, repeat_lead_ms: int | None = None,
                 gap_slots: int = 1) -> tuple[list[bytes], list[SlotPlaced]]:
     """Packets (transmission order) into slots (``start_ms``, ``end_ms``, ``capacity`` bytes each)
@@ -262,81 +309,61 @@ def place_slots(outs: Sequence[Out], slots, repeat_lead_ms: int | None = None,
     order: copies sit between packets, and a receiver concatenating the payloads reads them as
     packets like any other (a copy is the same bytes; the reassembler keeps the first).
     """
-    import bisect
-    import numpy as np
-    cum = [0]
-    for sl in slots:
-        cum.append(cum[-1] + int(sl.capacity))
-    total = cum[-1]
-    ends = [int(sl.end_ms) for sl in slots]
+    space = _SlotSpace(slots)
+    placed = _place_once(outs, space)
+    if repeat_lead_ms is not None and space.total:
+        extra = _place_copies(placed, space, repeat_lead_ms, gap_slots, len(slots))
+        placed = sorted(placed + extra, key=lambda q: (q.pos is None, q.pos if q.pos is not None else 0))
+    return space.frames(), placed
+
+
+def _place_once(outs: Sequence[Out], space: _SlotSpace) -> list[SlotPlaced]:
+    """Each packet once: backward to the latest end its deadline and the next packet allow, then forward."""
     lens = [len(o.data) for o in outs]
-
-    def room_by(t: int) -> int:
-        return cum[bisect.bisect_right(ends, t)]
-
-    def slot_of(position: int) -> int:
-        return bisect.bisect_right(cum, position) - 1
-
     n = len(outs)
     e = [0] * n
-    nxt = total
+    nxt = space.total
     for i in range(n - 1, -1, -1):
-        e[i] = min(room_by(outs[i].deadline_ms), nxt)
+        e[i] = min(space.room_by(outs[i].deadline_ms), nxt)
         nxt = e[i] - lens[i]
-    used = np.zeros(total, bool)
-    buf = bytearray(total)
     placed: list[SlotPlaced] = []
     pos = 0
     for i, o in enumerate(outs):
         st = max(e[i] - lens[i], pos)
-        if st + lens[i] > total:
+        if st + lens[i] > space.total:
             placed.append(SlotPlaced(o, None, None))
             continue
-        buf[st:st + lens[i]] = o.data
-        used[st:st + lens[i]] = True
+        placed.append(space.put(o, st))
         pos = st + lens[i]
-        j0, j1 = slot_of(st), slot_of(pos - 1)
-        placed.append(SlotPlaced(o, st, ends[j1], j0, j1))
-    if repeat_lead_ms is not None and total:
-        # free runs as (start, end) of unused positions, kept sorted; copies for the latest windows first
-        free = np.flatnonzero(~used)
-        runs: list[list[int]] = []
-        if len(free):
-            cuts = np.flatnonzero(np.diff(free) > 1)
-            a = np.concatenate([[free[0]], free[cuts + 1]])
-            b = np.concatenate([free[cuts] + 1, [free[-1] + 1]])
-            runs = [[int(x), int(y)] for x, y in zip(a, b)]
-        firsts = [p for p in placed if p.pos is not None and p.out.pkt.ptype == packet.T_K and not p.out.repeat]
-        extra: list[SlotPlaced] = []
-        for p in sorted(firsts, key=lambda q: -q.out.window_ms):
-            ln = len(p.out.data)
-            limit = room_by(p.out.window_ms - repeat_lead_ms)
-            lo = cum[min(len(slots), p.last_slot + 1 + gap_slots)]
-            for r in range(len(runs) - 1, -1, -1):
-                a, b = runs[r]
-                if a >= limit:
-                    continue
-                end = min(b, limit)
-                if end - max(a, lo) < ln:
-                    if b <= lo:
-                        break
-                    continue
-                st = end - ln
-                buf[st:end] = p.out.data
-                used[st:end] = True
-                left, right = [a, st], [end, b]
-                runs[r:r + 1] = [x for x in (left, right) if x[1] > x[0]]
-                cp = Out(p.out.pkt, p.out.data, p.out.layer, p.out.window_ms,
-                         p.out.window_ms - repeat_lead_ms, -1, repeat=True)
-                j0, j1 = slot_of(st), slot_of(end - 1)
-                extra.append(SlotPlaced(cp, st, ends[j1], j0, j1))
-                break
-        placed = sorted(placed + extra, key=lambda q: (q.pos is None, q.pos if q.pos is not None else 0))
-    frames = []
-    for j in range(len(slots)):
-        a, b = cum[j], cum[j + 1]
-        frames.append(bytes(np.frombuffer(bytes(buf[a:b]), np.uint8)[used[a:b]]))
-    return frames, placed
+    return placed
+
+
+def _place_copies(placed: list[SlotPlaced], space: _SlotSpace, repeat_lead_ms: int, gap_slots: int,
+                  n_slots: int) -> list[SlotPlaced]:
+    """Second copies of the K data packets in the spare bytes, the latest windows first."""
+    runs = space.free_runs()
+    firsts = [p for p in placed if p.pos is not None and p.out.pkt.ptype == packet.T_K and not p.out.repeat]
+    extra: list[SlotPlaced] = []
+    for p in sorted(firsts, key=lambda q: -q.out.window_ms):
+        ln = len(p.out.data)
+        limit = space.room_by(p.out.window_ms - repeat_lead_ms)
+        lo = space.cum[min(n_slots, p.last_slot + 1 + gap_slots)]
+        for r in range(len(runs) - 1, -1, -1):
+            a, b = runs[r]
+            if a >= limit:
+                continue
+            end = min(b, limit)
+            if end - max(a, lo) < ln:
+                if b <= lo:
+                    break
+                continue
+            st = end - ln
+            runs[r:r + 1] = [x for x in ([a, st], [end, b]) if x[1] > x[0]]
+            cp = Out(p.out.pkt, p.out.data, p.out.layer, p.out.window_ms,
+                     p.out.window_ms - repeat_lead_ms, -1, repeat=True)
+            extra.append(space.put(cp, st))
+            break
+    return extra
 
 
 def to_bytes(outs: Sequence[Out]) -> bytes:

@@ -68,20 +68,20 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     if args.json:
-        print_json(report)
+        print_json(report.to_json())
         return 0
-    k = report["K"]
-    src = report["cuer_from"]                    # "P layer" or "resynthesized from the K layer"
-    print(f"{args.output or args.programme}: layers {'+'.join(report['layers_seen'])}, cuer "
-          f"{'from the ' + src if src == 'P layer' else src}; {report['speech_keys']} keys; "
+    k = report.K.to_json()
+    src = report.cuer_from                    # "P layer" or "resynthesized from the K layer"
+    print(f"{args.output or args.programme}: layers {'+'.join(report.layers_seen)}, cuer "
+          f"{'from the ' + src if src == 'P layer' else src}; {report.speech_keys} keys; "
           f"key layer: {k['good']} packets good, "
           f"{k['repaired']} repaired, {k['lost']} lost"
           + (f", {k['mac_rejected']} refused for want of a valid MAC" if k["mac_rejected"] else "")
           + (f", {k['out_of_bounds'] + k['undecodable']} refused by the decoder's bounds "
              f"({', '.join(f'{n} {v}' for n, v in k['rejections'].items() if n != 'MAC')})"
              if k["out_of_bounds"] + k["undecodable"] else "")
-          + (f"; {len(report['gaps_ms'])} stretch(es) of 2 s or more with no cues" if report["gaps_ms"] else "")
-          + f"; {report['seconds']['total']:.1f} s")
+          + (f"; {len(report.gaps_ms)} stretch(es) of 2 s or more with no cues" if report.gaps_ms else "")
+          + f"; {report.seconds['total']:.1f} s")
     return 0
 
 

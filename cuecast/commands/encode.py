@@ -136,23 +136,24 @@ def run(args: argparse.Namespace) -> int:
             score.save(args.score)
         except OSError as e:
             raise InputError(f"{args.score}: cannot write the score ({e.strerror})") from None
-    bad = report["cues_undelivered_detail"]
+    js = report.to_json()
+    bad = js["cues_undelivered_detail"]
     status = UNDELIVERED if bad and not args.allow_undelivered else 0
     if args.json:
-        print_json(report)
+        print_json(js)
         if status:
-            print(_undelivered_message(out, bad, report), file=sys.stderr)
+            print(_undelivered_message(out, bad, js), file=sys.stderr)
         return status
-    for w in report["warnings"]:
+    for w in report.warnings:
         print(f"warning: {w}", file=sys.stderr)
-    a = report["layers"]["audio"]
-    print(f"{out}: {report['cues']} cues, {report['speech_keys']} keys; audio carrier "
+    a, v = report.audio.to_json(), report.video.to_json() if report.video is not None else None
+    print(f"{out}: {report.cues} cues, {report.speech_keys} keys; audio carrier "
           f"{a['K']['bits_per_s']:.0f} of {a['capacity_bps']:.0f} bit/s (key layer)"
-          + (f"; video carrier {report['layers']['video']['P']['bits_per_s']:.0f} bit/s (parameters) "
-             f"+ {report['layers']['video']['K']['bits_per_s']:.0f} (keys)" if "video" in report["layers"] else "")
-          + f"; {report['seconds']['total']:.1f} s ({report['x_realtime']}x real time)")
+          + (f"; video carrier {v['P']['bits_per_s']:.0f} bit/s (parameters) "
+             f"+ {v['K']['bits_per_s']:.0f} (keys)" if v is not None else "")
+          + f"; {report.seconds['total']:.1f} s ({report.x_realtime}x real time)")
     if bad:
-        print(_undelivered_message(out, bad, report, allowed=args.allow_undelivered), file=sys.stderr)
+        print(_undelivered_message(out, bad, js, allowed=args.allow_undelivered), file=sys.stderr)
     return status
 
 

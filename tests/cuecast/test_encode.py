@@ -105,3 +105,26 @@ def test_encode_json_keeps_cues_undelivered_and_allow_undelivered_exits_0(tmp_pa
     assert main(["-q", "encode", str(src), "--subs", str(subs), "-o", str(tmp_path / "o2.wav"), "--vad", "energy",
                  "--allow-undelivered"]) == 0
     assert "warning: 2 of 2 cues cannot be delivered" in capsys.readouterr().err
+
+
+def test_the_video_carrier_s_capacity_at_50_fps_is_mark_embed_video_s_one_packet_per_two_frames(tmp_path, capsys):
+    # at 50 fps the video carrier sends one packet per 2 frames: encode said 12800 bit/s, embed-video 6400
+    src = tmp_path / "p50.mkv"
+    subprocess.run([ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y", "-f", "lavfi", "-i",
+                    "testsrc=size=320x180:rate=50:duration=3", "-f", "lavfi", "-i",
+                    "anoisesrc=color=pink:amplitude=0.2:duration=3:sample_rate=48000", "-c:v", "libx264",
+                    "-preset", "ultrafast", "-ac", "2", "-c:a", "aac", "-b:a", "128k", "-shortest", str(src)],
+                   check=True)
+    subs = tmp_path / "s.srt"
+    subs.write_text("1\n00:00:01,000 --> 00:00:02,500\nBonjour à tous.\n", encoding="utf-8")
+    capsys.readouterr()
+    assert main(["-q", "encode", str(src), "--subs", str(subs), "-o", str(tmp_path / "out.mkv"), "--vad", "energy",
+                 "--carriers", "audio,video", "--video-preset", "ultrafast", "--allow-undelivered", "--json"]) == 0
+    video = json.loads(capsys.readouterr().out)["layers"]["video"]
+    pay = tmp_path / "p.bin"
+    pay.write_bytes(bytes(range(40)))
+    assert main(["-q", "mark", "embed-video", str(src), str(tmp_path / "emb.mp4"), "--payload", str(pay),
+                 "--once", "--preset", "ultrafast", "--json"]) == 0
+    embed = json.loads(capsys.readouterr().out)
+    assert video["repeat"] == embed["repeat"] == 2
+    assert video["capacity_bps"] == embed["bitrate_bps"] == 32 * 8 * 50 // 2

@@ -127,8 +127,8 @@ def test_decode_reads_a_stream_marked_by_the_codec_alone_and_draws_the_cuer(stre
     out = tmp_path / "cued.mp4"
     rep, got = decode(src, out, DecodeOptions(carriers=("audio",)), score_out=tmp_path / "s.json")
     assert _key_tuples(got) == _key_tuples(sc) and _max_time_error(got, sc) <= 5
-    assert rep["layers_seen"] == ["K"] and rep["cuer_from"].startswith("resynthesized")
-    assert rep["K"]["lost"] == 0
+    assert rep.layers_seen == ["K"] and rep.cuer_from.startswith("resynthesized")
+    assert rep.K.lost == 0
     assert Score.load(tmp_path / "s.json").keys == got.keys
     from codec.probe import probe, video_frames
     info = probe(out)
@@ -190,8 +190,8 @@ def test_a_recording_cut_short_is_decoded_as_far_as_it_goes_and_says_so(stream, 
     cut = tmp_path / "cut.mp4"
     cut.write_bytes(whole.read_bytes()[: whole.stat().st_size * 3 // 4])
     rep, got = decode(cut, tmp_path / "cued.mp4", DecodeOptions(carriers=("audio",)))
-    assert rep["warnings"] and "truncated" in rep["warnings"][0] and "decoded up to there" in rep["warnings"][0]
-    assert rep["duration_ms"] < dur * 1000 - 1500
+    assert rep.warnings and "truncated" in rep.warnings[0] and "decoded up to there" in rep.warnings[0]
+    assert rep.duration_ms < dur * 1000 - 1500
     assert got.keys and (tmp_path / "cued.mp4").exists()
 
 

@@ -253,11 +253,11 @@ def test_encode_reports_skipped_cues_and_cues_after_the_programme_ends(tmp_path,
     real = timing.score_analysis
     monkeypatch.setattr(timing, "score_analysis", lambda a, *x, **k: timed.append(len(a.cues)) or real(a, *x, **k))
     report, score = pipeline.encode(src, tmp_path / "out.mp4", subs, EncodeOptions(vad="energy"))
-    w = report["warnings"]
+    w = report.warnings
     assert any("cue 2" in x and "illisible" in x for x in w), w          # the file's own defects are told
     assert any("after the end of the programme" in x and "cue 3" in x and "demain" in x for x in w), w
     # and what the warning says is so: cue 3 is not timed, not in the score, not on air
-    assert timed == [1] and [c.index for c in score.cues] == [1] and report["cues"] == 1
+    assert timed == [1] and [c.index for c in score.cues] == [1] and report.cues == 1
     assert all(p.start_ms < 5000 for p in score.phonemes)
 
 
@@ -268,7 +268,7 @@ def test_encode_names_the_programme_s_own_subtitle_track_in_its_warnings(tmp_pat
     with_track = tmp_path / "with-track.mkv"
     _ffmpeg("-i", str(src), "-i", str(srt), "-map", "0", "-map", "1", "-c", "copy", str(with_track))
     report, _ = pipeline.encode(with_track, tmp_path / "out.mkv", None, EncodeOptions(vad="energy"))
-    assert report["warnings"] and all(str(with_track) in x and "track.srt" not in x for x in report["warnings"])
+    assert report.warnings and all(str(with_track) in x and "track.srt" not in x for x in report.warnings)
 
 
 def test_encode_refuses_subtitles_that_all_start_after_the_programme(tmp_path):
@@ -331,12 +331,12 @@ def test_encode_warns_when_the_tracks_used_are_english_and_french_ones_are_there
             "-metadata:s:a:1", "language=fra", "-metadata:s:s:0", "language=eng", "-metadata:s:s:1",
             "language=fre", str(src))
     report, _ = pipeline.encode(src, tmp_path / "out.mkv", None, EncodeOptions(vad="energy"))
-    w = report["warnings"]
+    w = report.warnings
     assert any("audio track 0 is tagged 'eng'" in x and "--audio-track 1" in x for x in w), w
     assert any("subtitle track 0 is tagged 'eng'" in x and "--subtitle-track 1" in x for x in w), w
     report, _ = pipeline.encode(src, tmp_path / "out2.mkv", None,
                                 EncodeOptions(vad="energy", audio_stream=1, subtitle_stream=1))
-    assert not any("tagged" in x for x in report["warnings"])
+    assert not any("tagged" in x for x in report.warnings)
 
 
 def test_a_transport_stream_whose_clock_starts_an_hour_in_is_as_long_as_its_sound(tmp_path):
@@ -346,8 +346,8 @@ def test_a_transport_stream_whose_clock_starts_an_hour_in_is_as_long_as_its_soun
     subs = tmp_path / "s.srt"
     subs.write_text(SRT, encoding="utf-8")
     report, score = pipeline.encode(src, tmp_path / "out.ts", subs, EncodeOptions(vad="energy"))
-    assert 3900 <= report["duration_ms"] <= 4200 and score.duration_ms <= 4200     # not one hour and 4 s
-    assert report["layers"]["audio"]["capacity_bps"] > 100
+    assert 3900 <= report.duration_ms <= 4200 and score.duration_ms <= 4200     # not one hour and 4 s
+    assert report.to_json()["layers"]["audio"]["capacity_bps"] > 100
 
 
 def test_subtitle_times_count_from_the_file_s_start_when_the_sound_starts_late(tmp_path):
@@ -357,9 +357,9 @@ def test_subtitle_times_count_from_the_file_s_start_when_the_sound_starts_late(t
     subs = tmp_path / "s.srt"
     subs.write_text("1\n00:00:03,000 --> 00:00:05,000\nBonjour à tous, il fait beau.\n", encoding="utf-8")
     report, score = pipeline.encode(src, tmp_path / "out.mp4", subs, EncodeOptions(vad="energy"))
-    assert 1950 <= report["subtitle_offset_ms"] <= 2050
+    assert 1950 <= report.subtitle_offset_ms <= 2050
     # on the programme's clock (the sound's first sample) the cue is 2 s earlier than in the file
-    assert score.cues[0].start_ms == 3000 - report["subtitle_offset_ms"]
+    assert score.cues[0].start_ms == 3000 - report.subtitle_offset_ms
 
 
 @pytest.mark.slow
@@ -377,8 +377,8 @@ def test_a_flat_slate_keeps_its_video_carrier_whatever_its_own_bit_rate(tmp_path
     from encoder.mux import VideoSettings
     report, _ = pipeline.encode(src, out, subs, EncodeOptions(carriers=("audio", "video"), vad="energy",
                                                               video_settings=VideoSettings(preset="ultrafast")))
-    assert report["mux"]["video_bit_rate"] == min_bit_rate(640, 360, 25)
-    assert report["mux"]["video_bit_rate_raised_from"] < 20_000
+    assert report.mux.to_json()["video_bit_rate"] == min_bit_rate(640, 360, 25)
+    assert report.mux.to_json()["video_bit_rate_raised_from"] < 20_000
     found = [p for _i, p in scan_file(out, rng.DEFAULT_KEY) if p is not None]
     assert len(found) == 100
 
