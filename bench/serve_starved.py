@@ -251,6 +251,8 @@ def run_one(name: str, ts: Path, work: Path, busy: int, core: int, cores: float 
             while not (rec.last and time.time() - rec.last > 1.5):
                 timeline.append(_moment(_health(http), w0))
                 time.sleep(0.25)
+                if time.time() - end_in > 120:       # the output stopped (or never started): said in the row
+                    break
             ends.append((end_in, rec.last))
             if k == 0:
                 time.sleep(max(0.0, end_in + 5.0 - time.time()))     # the cut: 5 s without input
@@ -290,7 +292,7 @@ def run_one(name: str, ts: Path, work: Path, busy: int, core: int, cores: float 
                        else f"taskset: {busy} busy loops on core {core}"),
         "quota_throttled_periods": f"{throttle['nr_throttled']}/{throttle['nr_periods']}" if throttle else None,
         "machine_load1": round(os.getloadavg()[0], 1),
-        "output_end_after_input_end_s": [round(b - a, 2) for a, b in ends],
+        "output_end_after_input_end_s": [round(b - a, 2) if b else None for a, b in ends],
         "pictures_in": int(g("cuecast_frames_in_total")), "pictures_written": int(g("cuecast_frames_out_total")),
         "pictures_in_output_received": _pictures(bytes(rec.data), work / f"out_{ts.stem}.ts"),
         "pictures_sent": 2 * _pictures(ts.read_bytes(), work / f"copy_{ts.stem}.ts"),

@@ -54,6 +54,12 @@ log = logging.getLogger("cuecast.serve")
 #: a jump of the input's PTS backwards by more than this, or forwards by more than JUMP_FWD_MS: a new time base
 JUMP_BACK_MS = 500
 JUMP_FWD_MS = 3000
+#: the session's demuxer: its streams probed until each has its parameters, at most 0.5 s of input
+#: (probesize 1 MB: at 64 KB an 8 Mbit/s 1080i25 input's MP2 sound had no sample rate yet and the
+#: output's header was refused, EINVAL: no programme out at all). Bytes read by the probe: the loopback
+#: test's 320x240 98 KB (as at 64 KB), 720p25 3.2 Mbit/s 295 KB, 1080i25 8 Mbit/s 426 KB. Not
+#: ``fpsprobesize`` 0 (131 KB at 1080i): the first 8 AAC frames of the loopback test were then lost
+DEMUX_OPTIONS = {"probesize": "1000000", "analyzeduration": "500000"}
 #: no K window in this long of marked-looking input: "no mark" (unmarked programme or another key)
 NO_MARK_MS = 6000
 #: the free pages the C allocator holds are given back this often (``memory.trim``): a stall's
@@ -304,8 +310,7 @@ class Engine(PicturePath):
         """Demux ``f`` until it ends; False when it was not a stream at all."""
         import av
         try:
-            c = av.open(f, format="mpegts", options={"probesize": "65536", "analyzeduration": "500000"},
-                        timeout=None)
+            c = av.open(f, format="mpegts", options=dict(DEMUX_OPTIONS), timeout=None)
         except Exception as e:
             self.m.restarts.labels("unreadable").inc()
             log.info("input not readable as MPEG-TS (%s); waiting for a stream", e)

@@ -184,7 +184,7 @@ class ProgrammeWriter:
                 self.sink.flush()
         except Exception as e:                      # a full disk, a removed folder: that output stops
             self.broken = str(e)
-            log.error("output %s stopped: %s", self.kind, e)
+            log.error("output %s stopped: %s", self.kind, e, exc_info=True)
 
     def close(self) -> None:
         try:

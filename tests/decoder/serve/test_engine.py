@@ -187,3 +187,27 @@ def test_a_5_1_frame_is_read_in_the_carriers_downmix_not_the_plain_mean_of_its_c
     s = (x[:2].T * 32767).astype(np.int16)                       # stereo, interleaved: as it was
     z = audio_block(av.AudioFrame.from_ndarray(s.reshape(1, -1), format="s16", layout="stereo"))
     assert z.shape == (1152, 2) and np.allclose(z, s / 32768.0)
+
+
+def test_a_high_bitrate_sessions_sound_is_probed_whole_so_that_the_output_can_be_opened(tmp_path):
+    """At 8 Mbit/s (1080i25 broadcast) the first 64 KB held no MP2 frame: the demuxer's audio stream had
+    no sample rate and the output's header was refused (no programme out). The session's options probe
+    until every stream has its parameters."""
+    import io
+    import subprocess
+    import av
+    from codec.media import ffmpeg_exe
+    from decoder.serve.engine import DEMUX_OPTIONS
+    ts = tmp_path / "hi.ts"
+    subprocess.run([ffmpeg_exe(), "-v", "error", "-f", "lavfi", "-i", "nullsrc=s=640x360:r=25,geq=random(1)*255:128:128",
+                    "-f", "lavfi", "-i", "sine=f=440:sample_rate=48000", "-t", "2", "-c:v", "libx264", "-preset",
+                    "ultrafast", "-b:v", "8000k", "-minrate", "8000k", "-maxrate", "8000k", "-bufsize", "8000k",
+                    "-g", "25", "-c:a", "mp2", "-b:a", "192k", "-f", "mpegts", str(ts)], check=True)
+    data = ts.read_bytes()
+
+    def sound(options):
+        with av.open(io.BytesIO(data), format="mpegts", options=options) as c:
+            a = c.streams.audio[0].codec_context
+            return a.name, a.sample_rate
+    assert sound({"probesize": "65536", "analyzeduration": "500000"})[1] == 0      # the test's input bites
+    assert sound(dict(DEMUX_OPTIONS)) == ("mp2", 48000)
