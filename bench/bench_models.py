@@ -24,7 +24,7 @@ DOCS = pathlib.Path(__file__).resolve().parent.parent / "docs"
 def sentence_coverage() -> dict:
     """Coverage of corpus 3: phonemes, diphones, and shape/placement successions (the paper's Table III)."""
     from codec import chart
-    from codec.cuer import corpus
+    from lab.cuer import corpus
     from codec.keys import Word, keys_for_group
     S = corpus.sentences()
     ph = set()
@@ -51,7 +51,7 @@ def sentence_coverage() -> dict:
 def transcription_check(limit: int = 238) -> dict:
     """The shipped phonemes against the encoder's text front end run again now (drift check)."""
     import re
-    from codec.cuer import corpus
+    from lab.cuer import corpus
     try:
         from encoder.phonetize import Phonetizer
     except Exception as e:   # the front end is the encoder's; report, do not fail the benchmark
@@ -77,7 +77,8 @@ def contact_sheet(path) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from codec.cuer import faceskel, handskel, performer
+    from codec.cuer import faceskel, handskel
+    from lab.cuer import performer
     face = faceskel.forward(faceskel.NEUTRAL)
     fig, axes = plt.subplots(9, 6, figsize=(12, 17))
     names = ["rest", "side", "mouth", "chin", "cheek", "throat"]
@@ -152,15 +153,16 @@ def fig5(res, path) -> None:
 
 
 def main(results_dir: pathlib.Path) -> None:
-    from codec.cuer import corpus, models, onnx_export
+    from codec.cuer import models
+    from lab.cuer import corpus, models as lab_models, onnx_export
     out = pathlib.Path(results_dir) / "models"
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
     try:
         M = models.load()
     except Exception:
-        M = models.train_reference()
-    res = models.evaluate(M, corpus.corpus3(range(68, 238)), stride=10)
+        M = lab_models.train_reference()
+    res = lab_models.evaluate(M, corpus.corpus3(range(68, 238)), stride=10)
     sample = corpus.corpus3_sentence(68).markers[::15]
     with tempfile.TemporaryDirectory() as td:
         onnx_export.export(M, pathlib.Path(td) / "m.onnx")

@@ -55,12 +55,13 @@ def kinematic_halfway(r) -> list[tuple[str, float, float]]:
     """(kind, palm, tip): for each placement gesture Table II counts, when the palm and the reference
     finger tip pass half-way between the two targets, minus the onset the cuer was given (ms)."""
     from codec.cuer import recognize
+    from lab.cuer import recognize as lab_recognize
     head = r.truth["head"].astype(float)
     world = r.truth["markers"].astype(float)
     local = lambda p: np.einsum("tji,tj->ti", head[:, :3, :3], p - head[:, :3, 3])
     palm = local(r.truth["palm"].astype(float)[:, :3, 3])
     tips = {1: local(world[:, recognize._H["index_tip"]]), 0: local(world[:, recognize._H["middle_tip"]])}
-    tg = recognize.target_frames(r)
+    tg = lab_recognize.target_frames(r)
     out = []
     for j, (i, s, p, k) in enumerate(tg):
         if k.kind not in ("CV", "C", "V") or k.first_phoneme < 0 or j == 0 or j + 1 >= len(tg):
@@ -90,7 +91,8 @@ def given_table(rows) -> str:
 
 def main(results_dir: pathlib.Path) -> None:
     from codec import rng
-    from codec.cuer import corpus, models, recognize, report
+    from codec.cuer import models
+    from lab.cuer import corpus, recognize, report
     out = pathlib.Path(results_dir) / "recognition"
     t0 = time.monotonic()
     M = models.load()

@@ -54,7 +54,8 @@ CONDITIONS = (
 def _speed_child(out_path: str) -> None:
     """Runs in a fresh process pinned to one CPU (the GL driver reads LP_NUM_THREADS at load)."""
     os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[-1]})
-    from codec.cuer import models, performer
+    from codec.cuer import models
+    from lab.cuer import performer
     from decoder.render.hand import MarkerSkeleton
     from decoder.render.renderer import Renderer
     rng = np.random.default_rng(5)

@@ -22,7 +22,9 @@ import numpy as np
 
 from bench.tables import cell, md_table, write_csv
 from codec import chart
-from codec.stream import corpus, fuzz, klayer, packet, reassembly, scheduler
+from codec.score import syllables_per_second
+from codec.stream import klayer, packet, reassembly, scheduler
+from lab.stream import corpus, fuzz
 from cuecast.material.programmes import srt_time
 
 QUICK = bool(os.environ.get("CUECAST_BENCH_QUICK"))
@@ -63,7 +65,7 @@ def real_pipeline_score(srt: pathlib.Path):
     try:
         from encoder import timing
     except Exception as e:  # the encoder is another package; the stream does not need it
-        log(f"encoder.timing unavailable ({e}); using codec.stream.corpus timing")
+        log(f"encoder.timing unavailable ({e}); using lab.stream.corpus timing")
         return None
     return timing.score_subtitles(str(srt))[0]
 
@@ -90,7 +92,7 @@ def k_round_trip(score, window_ms: int = klayer.DEFAULT_WINDOW_MS) -> dict:
     bits = 8 * sum(len(p) for p in pls)
     return {"seconds": round(dur, 1), "phonemes": len(score.phonemes), "keys": len(score.keys),
             "windows": len(wins), "k_bits_per_s": bits / dur, "bits_per_syllable": bits / max(1, n_syl),
-            "syllables_per_s": corpus.syllables_per_second(score),
+            "syllables_per_s": syllables_per_second(score),
             "exact_phonemes": exact_ph, "exact_keys": exact_k, "max_time_error_ms": terr,
             "encode_x_realtime": dur / max(1e-9, t1 - t0), "decode_x_realtime": dur / max(1e-9, t2 - t1)}
 
@@ -106,7 +108,7 @@ def k_chunks(score, chunk_ms: int = 60000) -> list[tuple[float, float]]:
             continue
         bits = sum(b for t, b in sizes if a <= t < a + chunk_ms)
         sub = type(score)(phonemes=ph)
-        out.append((corpus.syllables_per_second(sub), bits * 1000 / chunk_ms))
+        out.append((syllables_per_second(sub), bits * 1000 / chunk_ms))
     return out
 
 
@@ -493,7 +495,7 @@ def live_section(results_dir: pathlib.Path, plt=None) -> tuple[list[str], dict]:
             modem += " (with uncommitted changes)"
     except Exception:
         pass
-    res = {"modem_commit": modem, "programme_s": round(dur, 1), "syllables_per_s": round(corpus.syllables_per_second(sc), 2),
+    res = {"modem_commit": modem, "programme_s": round(dur, 1), "syllables_per_s": round(syllables_per_second(sc), 2),
            "audio_capacity": a_info, "lock_model": {"eps_ms": LOCK_EPS_MS, "miss": LOCK_MISS},
            "lock_measured": lock_meas, "lock_quantiles": lock_q, "rows": rows, "seconds": round(time.monotonic() - t0, 1)}
     write_csv(results_dir / "stream_live.csv", rows)

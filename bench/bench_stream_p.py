@@ -1,9 +1,9 @@
 """P layer benchmark: rate-distortion of the parameter layer on synthesized and human-like motion,
 with recognizer accuracy down to where recognition breaks, and coding speed.
 
-Tracks (none of them used to train the P tables, ``codec.stream.pmeasure``):
+Tracks (none of them used to train the P tables, ``lab.stream.pmeasure``):
 - synthesized: the encoder's own scoring (``encoder.timing``) of generated French subtitles
-  (test split of ``codec.stream.corpus``), synthesized by ``codec.synth`` at 120 Hz;
+  (test split of ``lab.stream.corpus``), synthesized by ``codec.synth`` at 120 Hz;
 - human-like: the reference cuer's corpus-3 recordings 200 and up (markers with noise,
   occlusions and mislabelled frames) fitted by the models (``models.fit``), 120 Hz.
 
@@ -28,7 +28,8 @@ import types
 import numpy as np
 
 from bench.tables import cell, md_table, write_csv
-from codec.stream import corpus, player
+from codec.stream import player
+from lab.stream import corpus
 from cuecast.material.programmes import srt_time
 
 QUICK = bool(os.environ.get("CUECAST_BENCH_QUICK"))
@@ -71,10 +72,10 @@ def synthesized(models):
             score = timing.score_subtitles(str(srt))[0]
         how = "encoder.timing on generated subtitles"
     except Exception as e:  # the encoder is another package; fall back on codec's own timing
-        log(f"encoder.timing unavailable ({type(e).__name__}: {e}); codec.stream.corpus timing")
+        log(f"encoder.timing unavailable ({type(e).__name__}: {e}); lab.stream.corpus timing")
     if score is None:
         score = corpus.french_score(SYN_SECONDS + 10, seed=61, split="test")
-        how = "codec.stream.corpus noisy timing"
+        how = "lab.stream.corpus noisy timing"
     lim = SYN_SECONDS * 1000
     score = type(score)(timing=score.timing, duration_ms=lim, phonemes=[p for p in score.phonemes if p.end_ms < lim],
                         keys=[k for k in score.keys if max(k.shape_offset_ms, k.placement_offset_ms) < lim])
@@ -84,7 +85,7 @@ def synthesized(models):
 
 def human(models):
     """(params, [(first frame, keys)]) of fitted corpus-3 recordings."""
-    from codec.cuer import corpus as ccorpus
+    from lab.cuer import corpus as ccorpus
     parts, keys, a = [], [], 0
     for i in HUMAN_SENTENCES:
         r = ccorpus.corpus3_sentence(i)
@@ -96,9 +97,8 @@ def human(models):
 
 def accuracy(models, rec, params, keysets) -> tuple[float, float]:
     """Shape and placement recognized at the key targets (%), over the recordings of a track."""
-    from codec.stream import pmeasure
-    from codec.synth import evaluate as sev
-    mk = pmeasure.markers(models, params)
+    from lab.synth import evaluate as sev
+    mk = player.markers(models, params)
     bounds = [a for a, _ in keysets[1:]] + [len(params)]
     ok_s = ok_p = n = 0
     for (a, ks), b in zip(keysets, bounds):
@@ -158,15 +158,14 @@ def main(results_dir: pathlib.Path) -> None:
     import matplotlib.pyplot as plt
 
     from codec.cuer import models as cmodels
-    from codec.stream import pmeasure
-    from codec.synth import evaluate as sev
+    from lab.synth import evaluate as sev
 
     results_dir = pathlib.Path(results_dir)
     results_dir.mkdir(parents=True, exist_ok=True)
     m = cmodels.load()
 
     def dist_frames(ref, dec):
-        return np.linalg.norm(pmeasure.markers(m, ref) - pmeasure.markers(m, dec), axis=2).mean(axis=1)
+        return np.linalg.norm(player.markers(m, ref) - player.markers(m, dec), axis=2).mean(axis=1)
 
     t0 = time.monotonic()
     sx, skeys, how = synthesized(m)

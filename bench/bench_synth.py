@@ -4,7 +4,7 @@ Writes under results_dir/synth/: synth.json, synth.md, per_sentence.csv,
 fig10_bonjour.png (also copied to docs/), and table3.md (the
 dictionary's dikey counts, the paper's Table III).
 
-- Held-out sentences: `codec.stream.corpus.sentences(N, seed, "test")` (not
+- Held-out sentences: `lab.stream.corpus.sentences(N, seed, "test")` (not
   in corpus 3, checked), TEXT -> score as `cuecast synth TEXT` does it
   (front end, duration model, Table II phasing), synthesized at 120 Hz; the
   recognizer of `codec.cuer.recognize`, trained on the labelled targets of
@@ -49,8 +49,8 @@ def _collapse(seq):
 def real_transits(rec, sentences=range(24, 96)) -> tuple[dict, list]:
     """What the real cuer is read passing between two successive placements: corpus 3 recordings
     (not the recognizer's training sentences), read as gestures between the labelled targets."""
-    from codec.cuer import corpus
-    from codec.synth import evaluate
+    from lab.cuer import corpus
+    from lab.synth import evaluate
     readings, examples = [], []
     for i, r in zip(sentences, corpus.corpus3(sentences)):
         pp = rec.probabilities(r.markers, stride=1)[1].argmax(1)
@@ -70,7 +70,8 @@ def fig10(results: pathlib.Path, models, dic, rec) -> dict:
     by frame, and the sequence of gestures that makes (evaluate.reading: a class found for less
     than MIN_GESTURE_MS is a transit), over the whole word, against the intended keys."""
     from cuecast.commands.synth import plot_chronograph, score_for_text
-    from codec.synth import Synthesizer, evaluate
+    from codec.synth import Synthesizer
+    from lab.synth import evaluate
     score = score_for_text("Bonjour !")
     d = dic.without([((0, 0), (4, 2))])
     syn = Synthesizer(models, d)
@@ -165,7 +166,8 @@ def _where(tracks, frames) -> dict:
 
 def held_out(models, dic, rec, texts, tempo: int = 100):
     from cuecast.commands.synth import score_for_text
-    from codec.synth import Synthesizer, evaluate
+    from codec.synth import Synthesizer
+    from lab.synth import evaluate
     from codec.synth.kinematics import marker_kinematics
     from codec.synth.synthesizer import TRAVEL_MARKERS
     from decoder.render.seen import seen_shape_markers
@@ -226,7 +228,7 @@ def held_out(models, dic, rec, texts, tempo: int = 100):
 def corpus_sentence_maxima(models, dic, n: int = 60) -> dict:
     """Per-sentence largest marker speed and acceleration of corpus 3: as recorded (the yardstick's
     own sentences), and as the models reproduce the dictionary's fitted tracks (the units)."""
-    from codec.cuer import corpus
+    from lab.cuer import corpus
     from codec.synth.dictionary import STEP_MS
     from codec.synth.kinematics import marker_kinematics
     from codec.synth.warp import resample_grid
@@ -253,7 +255,7 @@ SPEED_S = 100
 
 def speed(models, dic, seconds: float = SPEED_S) -> dict:
     from codec.cuer.fitting import single_thread
-    from codec.stream import corpus as scorpus
+    from lab.stream import corpus as scorpus
     from codec.synth import Synthesizer
     score = scorpus.french_score(seconds, seed=3)
     syn = Synthesizer(models, dic)
@@ -274,7 +276,8 @@ def speed(models, dic, seconds: float = SPEED_S) -> dict:
 
 def main(results_dir: pathlib.Path) -> None:
     from codec.cuer import models as cmodels
-    from codec.synth import dictionary as D, evaluate
+    from codec.synth import dictionary as D
+    from lab.synth import evaluate
     out = results_dir / "synth"
     out.mkdir(parents=True, exist_ok=True)
     models = cmodels.load()
@@ -285,8 +288,8 @@ def main(results_dir: pathlib.Path) -> None:
           f"{evaluate.RECOGNIZER_SENTENCES[-1]} ({time.monotonic() - t0:.0f} s)", flush=True)
     f10 = fig10(out, models, dic, rec)
     print("fig10", json.dumps(f10), flush=True)
-    from codec.cuer import corpus
-    from codec.stream import corpus as scorpus
+    from lab.cuer import corpus
+    from lab.stream import corpus as scorpus
     c3 = {x.text.strip().lower() for x in corpus.sentences()}
     one = [x for x in scorpus.sentences(N_SENTENCES, SEED, "test") if x.strip().lower() not in c3]
     # two sentences per text: the sentence pause lets the hand go back to rest between them
@@ -358,7 +361,7 @@ def markdown(res: dict, texts, tempo: int) -> str:
     pct = lambda v: "—" if v is None else f"{v:.1%}"
     y = res["yardstick"]
     lines = ["# Synthesizer (paper §V)", "",
-             f"Held-out texts: {len(texts)}, each two sentences of `codec.stream.corpus.sentences({N_SENTENCES}, {SEED}, 'test')` "
+             f"Held-out texts: {len(texts)}, each two sentences of `lab.stream.corpus.sentences({N_SENTENCES}, {SEED}, 'test')` "
              f"(none in corpus 3), TEXT -> score as `cuecast synth TEXT --tempo T` (duration model, Table II); "
              f"dictionary from {res['dictionary']['sentences']} sentences of corpus 3 "
              f"({res['dictionary']['dikeys']} dikeys, {res['dictionary']['key_pairs']} key pairs, "
@@ -411,7 +414,7 @@ def markdown(res: dict, texts, tempo: int) -> str:
                   + f" mm/s²; sentences within their own pooled p99.9: {c['sentences_speed_within_p999']:.0%} "
                     f"(speed), {c['sentences_accel_within_p999']:.0%} (acceleration)."]
     sp = res["speed"]
-    lines += ["", f"Speed (one core, CPU time, `codec.stream.corpus.french_score({SPEED_S}, seed=3)`, "
+    lines += ["", f"Speed (one core, CPU time, `lab.stream.corpus.french_score({SPEED_S}, seed=3)`, "
               f"{sp['120fps']['speech_s']:.0f} s of speech, the selection's caches warmed by one synthesis):", "",
               "| fps | parameters ×RT | parameters + markers ×RT |", "|---|---|---|"]
     for k, v in sp.items():

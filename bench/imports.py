@@ -5,13 +5,15 @@ modules of the first import the second (at the top or inside a function: a lazy
 import is an edge too), then each import that breaks a rule; exit status 1 if any.
 
 The rules (docs/models.md and the README say why):
-- ``encoder`` and ``decoder`` never import each other;
-- ``codec`` (what goes on air, both sides) imports nothing of cuecast above it;
+- ``codec`` (what goes on air and what both sides compute identically) imports
+  nothing of cuecast above it;
+- ``encoder`` and ``decoder`` import ``codec`` only, never each other nor the lab;
 - a package's ``__main__.py`` may start the CLI (``python -m encoder`` is
   ``cuecast`` with the encoder's commands);
 - ``lab`` (the simulated reference cuer, corpora, training, analysis, fuzzers,
-  plots, test material) is imported only by ``bench``, ``tests`` and the CLI's
-  laboratory commands (``LAB_COMMANDS``); products never import it.
+  plots) and the test material kept in ``cuecast/material`` (``LAB_SIDE``: counted
+  as the lab) are imported only by ``bench``, ``tests`` and the CLI's laboratory
+  commands (``LAB_COMMANDS``); products never import them.
 """
 
 from __future__ import annotations
@@ -26,20 +28,25 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("codec", "media", "encoder", "decoder", "cuecast", "lab", "bench", "tests")
+PACKAGES = ("codec", "encoder", "decoder", "cuecast", "lab", "bench", "tests")
 #: what each package may import of the others (besides itself)
 ALLOWED = {
     "codec": set(),
-    "media": {"codec"},
-    "encoder": {"codec", "media"},
-    "decoder": {"codec", "media"},
-    "lab": {"codec", "media", "encoder", "decoder", "cuecast"},     # cuecast.material: test material
-    "cuecast": {"codec", "media", "encoder", "decoder"},
+    "encoder": {"codec"},
+    "decoder": {"codec"},
+    "lab": {"codec", "encoder", "decoder"},     # it trains and measures what the products run
+    "cuecast": {"codec", "encoder", "decoder"},
     "bench": set(PACKAGES) - {"tests"},
     "tests": set(PACKAGES),
 }
-#: the CLI's laboratory commands: they drive the lab and may import it
-LAB_COMMANDS = ("cuecast/commands/models.py", "cuecast/commands/analyze.py", "cuecast/commands/samples.py")
+#: the CLI's laboratory commands: they drive the lab and may import it (``synth``: its ``build``
+#: fits the reference cuer's corpora, its ``--json``/``--png`` read a synthesis with the lab's
+#: recognizer; ``cuecast.demo`` builds the sample programme from the test material)
+LAB_COMMANDS = ("cuecast/commands/models.py", "cuecast/commands/analyze.py", "cuecast/commands/samples.py",
+                "cuecast/commands/synth.py", "cuecast/demo.py")
+#: modules kept in another package's tree that are the lab's: the test material (generated
+#: programmes, voices, music, captures) lives in ``cuecast/material`` (dotted: ``cuecast.material``)
+LAB_SIDE = ("cuecast/material/",)
 
 
 @dataclass(frozen=True)
@@ -52,8 +59,18 @@ class Edge:
 
 
 def _package_of(path: Path, root: Path) -> str | None:
-    top = path.relative_to(root).parts[0]
+    rel = path.relative_to(root).as_posix()
+    if rel.startswith(LAB_SIDE):
+        return "lab"
+    top = rel.split("/")[0]
     return top if top in PACKAGES else None
+
+
+def _target_of(name: str) -> str:
+    """The package a dotted import name belongs to (``cuecast.material.x`` is the lab's)."""
+    if any(name == p.rstrip("/").replace("/", ".") or name.startswith(p.replace("/", ".")) for p in LAB_SIDE):
+        return "lab"
+    return name.split(".")[0]
 
 
 def _absolute(node: ast.ImportFrom, path: Path, root: Path) -> str:
@@ -89,7 +106,7 @@ def edges(root: Path = ROOT) -> list[Edge]:
             else:
                 continue
             for name in names:
-                target = name.split(".")[0]
+                target = _target_of(name)
                 if target in PACKAGES and target != source:
                     out.append(Edge(path.relative_to(root).as_posix(), node.lineno, name, source, target))
     return out

@@ -66,7 +66,7 @@ SPREAD = ("i", "e", "a")
 
 @dataclass(frozen=True)
 class Set:
-    """A set of programmes: voices, texts (``codec.stream.corpus.sentences`` split and seed), seeds."""
+    """A set of programmes: voices, texts (``lab.stream.corpus.sentences`` split and seed), seeds."""
     name: str
     voices: tuple[str, ...]
     split: str
@@ -98,7 +98,7 @@ class Material:
 
 def _speech(seed: int, s: Set) -> tuple[np.ndarray, list]:
     """A speech track at TV tempo and its utterances (timed.Utterance), sentences of the set's texts."""
-    from codec.stream import corpus
+    from lab.stream import corpus
     from cuecast.material.timed import Utterance
     from encoder import speech
     rng = np.random.default_rng(seed)

@@ -23,7 +23,7 @@ with tracemalloc on the cases asked for) and any exception that is not a
 ``CuecastError``: an internal error, the bug this hunts. A track or score
 longer than the programme plus ``END_MARGIN_MS`` is one too.
 
-Used by ``tests/codec/stream/test_fuzz.py`` (a short run) and
+Used by ``tests/lab/stream/test_fuzz.py`` (a short run) and
 ``bench/bench_fuzz.py`` (20,000 cases).
 """
 
@@ -40,7 +40,7 @@ from functools import lru_cache
 import numpy as np
 
 from codec.errors import CuecastError, StreamError
-from codec.stream import fuzz as packet_fuzz
+from lab.stream import fuzz as packet_fuzz
 from codec.stream import klayer, packet, player, reassembly, scheduler
 
 MUTATIONS = ("bit flips", "truncation", "duplicated packets", "reordered packets", "dropped packets",
@@ -67,7 +67,7 @@ def _track(score, fps: int, seed: int) -> np.ndarray:
 @lru_cache(maxsize=1)
 def seeds() -> tuple[Seed, ...]:
     """Nine real streams of six-second programmes (generated French, the test split)."""
-    from codec.stream import corpus
+    from lab.stream import corpus
     S = scheduler.StreamConfig
     specs = [("K", S(fec_m=0), None, False), ("K FEC 8+2", S(), None, False),
              ("K+P 120 Hz", S(), (120, 96), False), ("K+P 25 Hz FEC 4+1", S(fec_k=4, fec_m=1), (25, 12), False),

@@ -169,3 +169,15 @@ def _build(cls, d: dict[str, Any]):
             setattr(obj, f.name, int(v))
     del unknown
     return obj
+
+
+def syllables_per_second(score: Score) -> float:
+    """Syllables (vowels) per second of speech (phoneme time, pauses inside breath groups included)."""
+    n = sum(1 for p in score.phonemes if chart.is_vowel(p.symbol))
+    speech = 0
+    by_group: dict[int, list[PhonemeTime]] = {}
+    for p in score.phonemes:
+        by_group.setdefault(p.group, []).append(p)
+    for ps in by_group.values():
+        speech += ps[-1].end_ms - ps[0].start_ms
+    return 1000.0 * n / speech if speech else 0.0

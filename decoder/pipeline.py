@@ -475,7 +475,7 @@ def decode(src: str | os.PathLike, out: str | os.PathLike | None, options: Decod
         score.save(score_out)
     if c3d_out is not None:
         from codec.cuer import c3d_io
-        from codec.cuer.corpus import MARKERS
+        from codec.cuer.markers import MARKERS
         c3d_io.write(c3d_out, cuer.models.generate(cuer.params), MARKERS, rate_hz=cuer.fps)
     overlay = None
     if out is not None and m.options.render:

@@ -69,16 +69,17 @@ def _cuecast_label(label: str, names: dict[str, str]) -> str | None:
 
 def read_capture(path, name_map=None, start_ms: int = 0) -> Capture:
     """Read a cuer's C3D capture into cuecast's 113 markers (see the module's doc)."""
-    from codec.cuer import c3d_io, corpus
+    from codec.cuer import c3d_io
+    from codec.cuer.markers import FACE, HAND, MARKERS
     markers, labels, rate = c3d_io.read(path, name_map)
-    names = {m.split(":", 1)[1]: m for m in corpus.MARKERS}
+    names = {m.split(":", 1)[1]: m for m in MARKERS}
     mapped = [_cuecast_label(lab, names) for lab in labels]
     unknown = [lab for lab, m in zip(labels, mapped) if m is None]
-    sel = c3d_io.select(markers, [m or f"?{i}" for i, m in enumerate(mapped)], corpus.MARKERS)
+    sel = c3d_io.select(markers, [m or f"?{i}" for i, m in enumerate(mapped)], MARKERS)
     seen = np.isfinite(sel).all(-1).any(0)
-    missing = [m for m, s in zip(corpus.MARKERS, seen) if not s]
-    if not seen[corpus.HAND].any() or not seen[corpus.FACE].any():
-        part = "hand" if not seen[corpus.HAND].any() else "face"
+    missing = [m for m, s in zip(MARKERS, seen) if not s]
+    if not seen[HAND].any() or not seen[FACE].any():
+        part = "hand" if not seen[HAND].any() else "face"
         raise InputError(f"{path}: no {part} marker of the cuer is named as cuecast knows them "
                          f"({len(unknown)} labels unknown, e.g. {', '.join(unknown[:4])}); name them "
                          f"hand:<marker>/face:<marker> or give --capture-names with a name map")

@@ -114,7 +114,7 @@ def read_recording(path, name_map=None):
     """A Recording back from <name>.c3d (+ truth and labels beside it when present)."""
     import json
     from ..score import KeyGesture, PhonemeTime
-    from .corpus import Recording
+    from .markers import Recording
     path = pathlib.Path(path)
     m, labels, rate = read(path, name_map)
     truth, keys, phon = {}, [], []

@@ -68,3 +68,24 @@ def realize(shapes, rng: np.random.Generator, sd: float = VARIATION_SD) -> np.nd
     # the wrist wanders more than the fingers
     out[:, :2] += rng.normal(0.0, 0.08, (n, 2))
     return handskel.clip(out)
+
+
+#: palm orientation at each placement, in the head frame: (finger direction, back-of-hand direction)
+_ORIENT = {
+    0: ((0.45, 0.25, -0.85), (0.85, -0.2, 0.45)),
+    1: ((0.05, 0.25, 0.97), (1.0, 0.05, -0.05)),
+    2: ((0.0, 0.72, 0.7), (1.0, 0.0, 0.0)),
+    3: ((0.0, 0.82, 0.55), (1.0, 0.0, 0.1)),
+    4: ((0.0, 0.5, 0.86), (1.0, 0.1, 0.0)),
+    5: ((0.0, 0.93, 0.35), (1.0, 0.0, 0.15)),
+}
+
+
+def orientation(placement: int) -> np.ndarray:
+    """Palm frame at a placement (columns: fingers, thumb side, back of the hand), head frame: the
+    reference cuer's (``lab.cuer.performer``), which the decoder's preview holds the hand as."""
+    fx, bz = (np.array(v, float) for v in _ORIENT[placement])
+    fx /= np.linalg.norm(fx)
+    bz = bz - (bz @ fx) * fx
+    bz /= np.linalg.norm(bz)
+    return np.stack([fx, np.cross(bz, fx), bz], -1)

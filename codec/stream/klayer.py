@@ -125,7 +125,7 @@ def _read(name: str) -> list[list[str]]:
 
 @lru_cache(maxsize=1)
 def tables() -> Tables:
-    """The trained tables shipped in codec/data (see ``codec.stream.train_tables``)."""
+    """The trained tables shipped in codec/data (see ``lab.stream.train_tables``)."""
     try:
         names = [*PHONEMES, "NEWGROUP", "START"]
         tri = {(r[0], r[1]): [int(x) for x in r[2:]] for r in _read("stream_k_trigram.tsv")}
@@ -140,7 +140,7 @@ def tables() -> Tables:
     except (OSError, KeyError, IndexError, ValueError) as e:
         from ..errors import ModelError
         raise ModelError(f"codec/data/stream_k_*.tsv: the K-layer tables are missing or corrupt ({e}); "
-                         f"reinstall cuecast or run `python -m codec.stream.train_tables`") from None
+                         f"reinstall cuecast or run `python -m lab.stream.train_tables`") from None
 
 
 def default_tables(mean16: Sequence[int] | None = None) -> Tables:

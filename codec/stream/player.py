@@ -15,7 +15,7 @@ Coding, per window (``docs/stream.md`` has every bit):
    axes of the whitened parameters), so that one unit of any component moves
    the markers by 1 mm RMS and the components come in decreasing variance
    (``codec/data/stream_p_transform.tsv``, one table per model version;
-   ``python -m codec.stream.pmeasure --train`` builds it);
+   ``python -m lab.stream.pmeasure --train`` builds it);
 2. time: the orthonormal DCT-II of each component over the window's frames;
 3. quantization: one uniform step for every coefficient (``STEP_NUM[quality]
    / 256`` mm; the squared marker error is the squared coefficient error, so
@@ -564,6 +564,30 @@ def rate_bps(payloads: Sequence[bytes], n_frames: int, fps: int, overhead_bytes:
     return 8.0 * sum(len(p) + overhead_bytes for p in payloads) * fps / max(1, n_frames)
 
 
+_SL = {name: slice(sum(n for _, n in GROUPS[:i]), sum(n for _, n in GROUPS[:i + 1]))
+       for i, (name, _) in enumerate(GROUPS)}
+
+
+def markers(models, x: np.ndarray) -> np.ndarray:
+    """(frames, 29) parameters -> (frames, 113, 3) markers (mm) through the cuer models."""
+    x = np.asarray(x, float)
+    if hasattr(models, "generate"):
+        return np.asarray(models.generate(x), float).reshape(len(x), -1, 3)
+    h = np.asarray(models.hand.generate(x[:, _SL["hand_motion"]], x[:, _SL["hand_shape"]]), float)
+    f = np.asarray(models.face.generate(x[:, _SL["head"]], x[:, _SL["face"]]), float)
+    return np.concatenate([h.reshape(len(x), -1, 3), f.reshape(len(x), -1, 3)], axis=1)
+
+
+def marker_error_fn(models) -> Callable[[np.ndarray, np.ndarray], float]:
+    """The P layer's distortion: mean Euclidean distance (mm) between the markers two parameter
+    tracks give through the models, over frames and markers (hand and face together)."""
+    def err(ref: np.ndarray, dec: np.ndarray) -> float:
+        ok = ~np.isnan(dec).any(axis=1)
+        a, b = markers(models, ref[ok]), markers(models, dec[ok])
+        return float(np.linalg.norm(a - b, axis=2).mean())
+    return err
+
+
 def parameter_error(ref: np.ndarray, dec: np.ndarray) -> float:
     """Mean absolute parameter error (the default measure while no cuer model is given)."""
     return float(np.nanmean(np.abs(np.asarray(ref) - np.asarray(dec))))
@@ -573,7 +597,6 @@ def default_distortion() -> tuple[Callable[[np.ndarray, np.ndarray], float], str
     """Mean marker error (mm) through the shipped cuer models, else the parameter error."""
     try:
         from ..cuer import models
-        from .pmeasure import marker_error_fn
         return marker_error_fn(models.load()), "mm"
     except Exception:  # no trained models installed
         return parameter_error, "parameter units"

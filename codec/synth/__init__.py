@@ -4,7 +4,7 @@ input:  a gestural score (``codec.score.Score``: keys with shape/placement
         onset and target times, phonemes with times), the trained models
         (``codec.cuer.models``) and the unit dictionary
         (``codec/data/synth/units.npz``, built from corpora 2 and 3 by
-        ``cuecast synth build``);
+        ``cuecast synth build``: ``lab.synth.build``);
 output: ``Tracks``: 29 parameters per frame (``codec.cuer.PARAM_SLICES``
         order: pmH 5, paH 12, pmF 5, paF 7) at any frame rate, and the 113
         markers through the models.
@@ -21,7 +21,7 @@ parameter path), so that the same score, models and dictionary give the same
 bytes everywhere.
 """
 
-from .dictionary import Dictionary, build, load
+from .dictionary import Dictionary, load
 from .synthesizer import Synthesizer, Tracks
 
-__all__ = ["Dictionary", "Synthesizer", "Tracks", "build", "load"]
+__all__ = ["Dictionary", "Synthesizer", "Tracks", "load"]

@@ -38,7 +38,8 @@ def _args(p):
 
 def _run(args) -> int:
     from codec import rng
-    from codec.cuer import corpus, models, recognize, report
+    from codec.cuer import models
+    from lab.cuer import corpus, recognize, report
     m = models.load(args.models)
     key = rng.load_key(args.key)
     if args.stride < 1:
@@ -51,7 +52,8 @@ def _run(args) -> int:
         if path.is_file():
             from codec.cuer import c3d_io
             r = c3d_io.read_recording(path, args.name_map)
-            r.markers = c3d_io.select(r.markers, r.labels, corpus.MARKERS)
+            from codec.cuer.markers import MARKERS
+            r.markers = c3d_io.select(r.markers, r.labels, MARKERS)
             recs = [r]
         else:
             recs = _recordings(path, args.name_map)

@@ -159,12 +159,12 @@ def run(args: argparse.Namespace) -> int:
 
 def _undelivered_message(out, bad: list[dict], report: dict, allowed: bool = False) -> str:
     """Every undelivered cue, by number and time, and what to do."""
-    from cuecast.material.programmes import srt_time
+    from encoder.subtitles import fmt_ms
     lines = [f"{'warning' if allowed else 'error'}: {len(bad)} of {report['cues']} cues cannot be delivered "
              f"before they start; {out} would go to air with them uncued:"]
     for c in bad:
         text = c["text"].replace("\n", " / ")
-        lines.append(f"  cue {c['index']}  {srt_time(c['start_ms'])} --> {srt_time(c['end_ms'])}  "
+        lines.append(f"  cue {c['index']}  {fmt_ms(c['start_ms'])} --> {fmt_ms(c['end_ms'])}  "
                      f"{text[:60]}")
     if "advice" in report:
         lines.append(f"  ({report['advice']})")

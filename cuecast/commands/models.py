@@ -32,13 +32,13 @@ def _recordings(directory, name_map):
     files = sorted(d.rglob("*.c3d"))
     if not files:
         raise InputError(f"{d}: no .c3d files in it")
-    from codec.cuer import corpus
+    from codec.cuer.markers import MARKERS
     out = []
     with Progress(len(files), "reading C3D") as pr:
         for f in files:
             r = c3d_io.read_recording(f, name_map)
-            r.markers = c3d_io.select(r.markers, r.labels, corpus.MARKERS)
-            r.labels = corpus.MARKERS
+            r.markers = c3d_io.select(r.markers, r.labels, MARKERS)
+            r.labels = MARKERS
             if r.rate_hz != 120:
                 raise InputError(f"{f}: recorded at {r.rate_hz} Hz; the models expect 120 Hz, resample it first")
             out.append(r)
@@ -58,27 +58,29 @@ def _train_args(p: argparse.ArgumentParser) -> None:
 
 def _train(args) -> int:
     from codec import rng
-    from codec.cuer import models, onnx_export
+    from codec.cuer import models
+    from lab.cuer import models as lab_models, onnx_export
     key = rng.load_key(args.key)
     out = pathlib.Path(args.out) if args.out else models.default_dir()
     out.mkdir(parents=True, exist_ok=True)
     if args.c3d:
         recs = _recordings(args.c3d, args.name_map)
-        m = models.train_from_recordings(recs, recs, recs, meta={"source": f"C3D recordings in {args.c3d}",
-                                                                "files": [r.name for r in recs]})
+        m = lab_models.train_from_recordings(recs, recs, recs, meta={"source": f"C3D recordings in {args.c3d}",
+                                                                    "files": [r.name for r in recs]})
     else:
         with Progress(args.sentences, "corpus 3 (training sentences)") as pr:
-            m = models.train_reference(key, args.sentences, progress=pr.update)
+            m = lab_models.train_reference(key, args.sentences, progress=pr.update)
     m.save(out / models.MODEL_NAME)
     onnx_export.export(m, out / models.ONNX_NAME)
     from codec.cuer import recognize               # the recognizer of `encode --capture`, on the same cuer
     from codec.errors import ModelError
+    from lab.cuer import recognize as lab_recognize
     try:
         if args.c3d:
-            rec = recognize.train(recs, m)         # needs the keys given (<name>.truth.npz beside each file)
+            rec = lab_recognize.train(recs, m)         # needs the keys given (<name>.truth.npz beside each file)
         else:
             with Progress(68, "recognizer (corpus 3)") as pr:
-                rec = recognize.train_reference(m, key, progress=pr.update)
+                rec = lab_recognize.train_reference(m, key, progress=pr.update)
         recognize.save(rec, out / recognize.RECOGNIZER_NAME)
     except ModelError as e:
         print(f"warning: no recognizer trained ({e}); `encode --capture` keeps the shipped one")
@@ -106,8 +108,9 @@ def _eval_args(p: argparse.ArgumentParser) -> None:
 
 def _evaluate(args) -> int:
     from codec import rng
-    from codec.cuer import corpus, models, onnx_export
     import numpy as np
+    from codec.cuer import models
+    from lab.cuer import corpus, models as lab_models, onnx_export
     key = rng.load_key(args.key)
     m = models.load(args.models)
     if args.c3d:
@@ -122,7 +125,7 @@ def _evaluate(args) -> int:
     if args.stride < 1:
         raise InputError("--stride must be at least 1")
     with Progress(n, "evaluating") as pr:
-        res = models.evaluate(m, it, stride=args.stride, key=key, progress=pr.update)
+        res = lab_models.evaluate(m, it, stride=args.stride, key=key, progress=pr.update)
     # ONNX against numpy on parameters fitted to real frames and on random ones
     g = rng.generator(key, "models-evaluate-onnx")
     sample = corpus.corpus3_sentence(args.first if not args.c3d else 0, key).markers[::15]
@@ -153,7 +156,8 @@ def _corpus_args(p):
 
 def _corpus(args) -> int:
     from codec import rng
-    from codec.cuer import c3d_io, corpus
+    from codec.cuer import c3d_io
+    from lab.cuer import corpus
     key = rng.load_key(args.key)
     which = {w.strip() for w in args.which.split(",")}
     try:

@@ -204,27 +204,21 @@ def _stats_args(p):
 
 
 def _stats(a) -> int:
-    from codec.stream import corpus, klayer, player
+    from codec.score import syllables_per_second
+    from codec.stream import klayer, player
     score = Score.load(a.score)
     wins = klayer.split_score(score)
     bits = sum(8 * len(klayer.encode(w)) for w in wins)
     dur = max(1, score.duration_ms) / 1000
-    res = {"k_bits_per_s": bits / dur, "syllables_per_s": corpus.syllables_per_second(score),
+    res = {"k_bits_per_s": bits / dur, "syllables_per_s": syllables_per_second(score),
            "p_bits_per_s": None, "p_mae_mm": None}
     if a.track:
         x, fps = _load_track(a.track)
         res["p_track"] = a.track
     else:
         fps = 120
-        try:  # the synthesizer's track for this score (what the P layer carries)
-            from codec.cuer import models
-            from codec.synth import Synthesizer
-            with Progress(None, "synthesizing"):
-                x = Synthesizer(models.load()).synthesize(score, fps=fps).params
-            res["p_track"] = "codec.synth at 120 fps"
-        except Exception as e:  # no trained models or dictionary installed
-            x = corpus.synthetic_track(score, fps, seed=0)
-            res["p_track"] = f"synthetic stand-in (codec.synth unavailable: {type(e).__name__})"
+        x = _synthesize(score)          # the synthesizer's track for this score (what the P layer carries)
+        res["p_track"] = "codec.synth at 120 fps"
     dist, unit = player.default_distortion()
     cfg = player.PConfig(fps=fps, window_frames=max(8, 96 * fps // 120), quality=a.quality,
                          model_version=1 if unit == "mm" else 0)

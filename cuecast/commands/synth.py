@@ -113,8 +113,9 @@ def plot_chronograph(path, panels, title: str = "", span_ms=None) -> None:
 
 def _build(args) -> int:
     from codec import rng
-    from codec.cuer import corpus
     from codec.synth import dictionary as D
+    from lab.cuer import corpus
+    from lab.synth import build
     key = rng.load_key(args.key)
     n = len(corpus.sentences()) if args.sentences is None else args.sentences
     if not 1 <= n <= len(corpus.sentences()):
@@ -123,7 +124,7 @@ def _build(args) -> int:
     if not out.parent.is_dir():
         raise InputError(f"{out}: the folder {out.parent} does not exist")
     with Progress(n, "fitting corpus 3") as pr:
-        d = D.build_reference(key, range(n), progress=pr.update, out=out)
+        d = build.build_reference(key, range(n), progress=pr.update, out=out)
     counts = d.dikey_counts()
     res = {"dictionary": str(out), "sentences": n, "takes": len(d.takes), "dikeys": len(d.dikeys),
            "key_pairs": len(d.by_keys), "diphones": len(d.diphones), "phoneme_pairs": len(d.by_phones),
@@ -172,14 +173,15 @@ def run(args: argparse.Namespace) -> int:
     res = {"frames": tracks.n_frames, "fps": tracks.fps, "duration_ms": int(tracks.times_ms[-1]),
            "keys": sum(k.kind != "rest" for k in tracks.keys), "dikeys_replaced": [list(r) for r in tracks.replacements]}
     if args.output:
-        from codec.cuer import c3d_io, corpus
+        from codec.cuer import c3d_io
+        from codec.cuer.markers import MARKERS
         try:
-            c3d_io.write(args.output, tracks.markers(models).astype("float32"), corpus.MARKERS, tracks.fps)
+            c3d_io.write(args.output, tracks.markers(models).astype("float32"), MARKERS, tracks.fps)
         except OSError as e:
             raise InputError(f"{args.output}: cannot write the C3D file ({e.strerror})") from None
         res["output"] = args.output
     if need_eval:
-        from codec.synth import evaluate
+        from lab.synth import evaluate
         with Progress(None, "training the recognizer on corpus 3 targets"):
             rec = evaluate.recognizer()
         res.update(evaluate.report(ev, models, rec, dic.meta))

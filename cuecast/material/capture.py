@@ -2,9 +2,9 @@
 
     reference_capture(score, "interpreter.c3d", rate_hz=100, dropped=DROPPED)
 
-The reference cuer (``codec.cuer.performer``) cues the programme's phonemes at their times (the
+The reference cuer (``lab.cuer.performer``) cues the programme's phonemes at their times (the
 score the encoder aligned on the sound), with its own timing variability; the capture is recorded
-as a Vicon would (``codec.cuer.corpus.record``: noise, occlusion by the hand and fingers, tracking
+as a Vicon would (``lab.cuer.corpus.record``: noise, occlusion by the hand and fingers, tracking
 gaps, neighbouring markers swapping labels for a few frames) at the capture's own rate, some markers
 are never captured at all (``dropped``: fallen off, or outside every camera), and the labels are a
 capture suite's (``Interpreter:index_tip``). The given keys and the clean markers are kept beside it
@@ -38,7 +38,9 @@ def groups_of(score) -> tuple[list[list[str]], list]:
 def reference_capture(score, path: str | os.PathLike, rate_hz: int = 100, dropped=DROPPED, seed: int = 25,
                       subject: str = "Interpreter", swap_rate_per_s: float | None = None) -> Path:
     """Write the reference cuer's capture of cueing ``score`` (programme time 0 = its first frame)."""
-    from codec.cuer import c3d_io, corpus, performer
+    from codec.cuer import c3d_io
+    from codec.cuer.markers import MARKERS
+    from lab.cuer import corpus, performer
     rng = np.random.default_rng(seed)
     groups, ptimes = groups_of(score)
     perf = performer.perform(groups, rng, rate=rate_hz, ptimes=ptimes)
@@ -49,7 +51,7 @@ def reference_capture(score, path: str | os.PathLike, rate_hz: int = 100, droppe
         rec = corpus.record(perf, rng, name=Path(path).stem)
     finally:
         corpus.SWAP_RATE_PER_S = old
-    gone = [corpus.MARKERS.index(d) for d in dropped]
+    gone = [MARKERS.index(d) for d in dropped]
     rec.markers[:, gone] = np.nan
     labels = tuple(f"{subject}:{m.split(':', 1)[1]}" for m in rec.labels)
     path = Path(path)
@@ -60,7 +62,7 @@ def reference_capture(score, path: str | os.PathLike, rate_hz: int = 100, droppe
 def sentence_score(indices, seed: int = 3, gap_ms: int = 600):
     """A score of corpus-3 sentences said one after the other (phoneme times from the reference cuer's
     own speech timing), for a capture without a programme's sound."""
-    from codec.cuer import corpus, performer
+    from lab.cuer import corpus, performer
     from codec.score import PhonemeTime, Score
     rng = np.random.default_rng(seed)
     out, t0, g0 = [], 0, 0

@@ -40,11 +40,10 @@ TOUCH_MM = np.array([6.0, 0.0, 0.0])
 def orientation(placement: int) -> np.ndarray:
     """Palm frame at a placement (columns: fingers, thumb side, back of the hand), head frame.
 
-    The reference performer's (``codec.cuer.performer._orient``), so that the
+    The reference performer's (``codec.cuer.shapes.orientation``), so that the
     preview holds the hand as the corpora and the models do.
     """
-    from codec.cuer.performer import _orient
-    return _orient(int(placement))
+    return shapes.orientation(int(placement))
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ class Piece:
 
 
 def sentences() -> list[str]:
-    from codec.cuer.corpus import sentences as c3
+    from lab.cuer.corpus import sentences as c3
     return [s.text for s in c3()]
 
 

@@ -30,3 +30,13 @@ def test_lab_is_for_bench_tests_and_the_lab_commands(tmp_path):
                             "cuecast/commands/decode.py": "from lab import cuer\n"})
     bad = imports.violations(imports.edges(root))
     assert sorted(e.module for e in bad) == ["cuecast/commands/decode.py", "decoder/a.py"]
+
+
+def test_the_test_material_in_cuecast_counts_as_the_lab(tmp_path):
+    root = _tree(tmp_path, {"encoder/a.py": "from cuecast.material import voices\n",
+                            "cuecast/commands/encode.py": "import cuecast.material.programmes\n",
+                            "cuecast/material/voices.py": "from lab.cuer import corpus\nimport encoder.vad\n",
+                            "cuecast/demo.py": "from cuecast.material import programmes\n",
+                            "lab/x.py": "from cuecast.material.voices import Source\n"})
+    bad = imports.violations(imports.edges(root))
+    assert sorted((e.module, e.target) for e in bad) == [("cuecast/commands/encode.py", "lab"), ("encoder/a.py", "lab")]

@@ -105,7 +105,7 @@ def _video_band(width, height, fps):
 def compute() -> dict[str, str]:
     """Every digest of GOLDEN, as this code computes it now."""
     from codec.cuer import models as M
-    from codec.cuer import onnx_export
+    from lab.cuer import onnx_export
     from codec.stream.reassembly import Reassembler
     from codec.videomark import VideoModem
     out = {"stream_k": digest(_stream())}
@@ -172,7 +172,7 @@ def test_the_video_carriers_packet_and_band_are_bit_exact():
 
 def test_the_shipped_models_onnx_and_numpy_forward_passes_are_bit_exact_and_agree():
     from codec.cuer import models as M
-    from codec.cuer import onnx_export
+    from lab.cuer import onnx_export
     pytest.importorskip("onnxruntime")
     m = _models()
     p = golden_params()

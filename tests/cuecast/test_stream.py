@@ -4,7 +4,7 @@ import sys
 
 import pytest
 
-from codec.stream import corpus
+from lab.stream import corpus
 
 
 def _run(*args):

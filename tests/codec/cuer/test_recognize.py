@@ -1,9 +1,8 @@
 import numpy as np
 
-from codec.cuer import corpus, models, recognize, report
+from codec.cuer import recognize
 from codec.cuer.geometry import minimum_jerk
-
-KEY = b"test-recognize-key"
+from lab.cuer.recognize import _extension
 
 
 def test_gaussians_give_posteriors_that_pick_the_right_class():
@@ -35,6 +34,13 @@ def test_pooled_covariances_put_the_boundary_half_way_between_a_broad_and_a_narr
     assert cross[0.0] > 0.6                            # per class: the broad class swallows the move
 
 
+def test_gaps_are_filled_along_the_trajectory():
+    m = np.zeros((10, 1, 3))
+    m[:, 0, 0] = np.arange(10.0)
+    m[3:6] = np.nan
+    np.testing.assert_allclose(recognize.fill_gaps(m)[:, 0, 0], np.arange(10.0))
+
+
 def test_the_onset_measured_on_a_noisy_move_is_its_half_way_instant():
     # a minimum-jerk move (120 Hz) from a broad class to a narrow one, its half-way instant at frame 60,
     # slower in its first half than in its second, with marker noise; the class models see only targets
@@ -46,59 +52,7 @@ def test_the_onset_measured_on_a_noisy_move_is_its_half_way_instant():
     onsets = {}
     for pooling in (0.0, 1.0):
         p = recognize.Gaussians.train(x, y, [0, 1], pooling=pooling).posterior(path)
-        ext = recognize._extension(p, 1, 110, 0, 121, 0, 0)
+        ext = _extension(p, 1, 110, 0, 121, 0, 0)   # where the gesture starts to dominate
         onsets[pooling] = ext[0] - 0.5
     assert abs(onsets[1.0] - 60) <= 2                  # within 17 ms
     assert onsets[0.0] - 60 >= 3                       # the per-class boundary is late
-
-
-def test_extension_against_the_neighbouring_keys_ignores_a_class_passed_on_the_way():
-    # key 2 (frames 0-9), then class 3 passed near (10-19), then key 5; key 5 overtakes key 2 at frame 14
-    n = 40
-    p = np.full((n, 6), 0.01)
-    p[:10, 2] = 0.9
-    p[10:20, 3] = 0.8
-    p[10:20, 2] = np.linspace(0.15, 0.02, 10)
-    p[10:20, 5] = np.linspace(0.02, 0.15, 10)
-    p[20:, 5] = 0.9
-    p /= p.sum(1, keepdims=True)
-    assert recognize._extension(p, 5, 30, 0, n) == (20, 40)
-    assert recognize._extension(p, 5, 30, 0, n, prev=2, nxt=1) == (15, 40)
-
-
-def test_gaps_are_filled_along_the_trajectory():
-    m = np.zeros((10, 1, 3))
-    m[:, 0, 0] = np.arange(10.0)
-    m[3:6] = np.nan
-    np.testing.assert_allclose(recognize.fill_gaps(m)[:, 0, 0], np.arange(10.0))
-
-
-def test_recognizers_trained_on_some_sentences_recognize_others(tmp_path):
-    M = models.load()
-    rec = recognize.train(corpus.corpus3(range(5), KEY), M)
-    assert rec.pooling == recognize.POOLING
-    test = list(corpus.corpus3(range(200, 202), KEY))
-    shared = {}
-    an = recognize.analyze(rec, test, models=M, stride=4, regularized=shared)
-    s = recognize.summary(an)
-    assert s["n_targets"] > 20
-    assert s["shape_accuracy"] > 0.85 and s["placement_accuracy"] > 0.85
-    assert s["head_share_mean"] is None or 0.0 < s["head_share_mean"] < 0.3
-    on = s["phasing_ms"]["CV"]["shape"]["onset"]
-    assert on is not None and on < 0            # the hand leads the sound
-    assert s["settings"] == {"pooling": 1.0, "competition": "neighbours", "stride": 4}
-    dv = s["phasing_deviation_ms"]["CV"]["position"]
-    assert set(dv) == {"onset", "offset", "target"}
-    assert s["phasing_cells"] >= 6 and s["phasing_max_deviation_ms"] >= abs(dv["onset"])
-    # the shared regularization is reused, and gives the same analysis
-    assert set(shared) == {r.name for r in test}
-    again = recognize.summary(recognize.analyze(rec, test, models=M, stride=4, regularized=shared))
-    assert again["phasing_ms"] == s["phasing_ms"] and again["placement_confusion"] == s["placement_confusion"]
-    files = report.write(an, s, tmp_path)
-    assert all(f.stat().st_size > 0 for f in files)
-
-
-def test_an_unknown_competition_is_refused():
-    import pytest
-    with pytest.raises(ValueError, match="competition"):
-        recognize.analyze(None, [], competition="nearest")

@@ -1,6 +1,6 @@
 import pytest
 
-from codec.stream import corpus
+from lab.stream import corpus
 
 
 @pytest.fixture(scope="session")

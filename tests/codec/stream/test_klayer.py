@@ -3,8 +3,8 @@ import pytest
 from codec import phasing
 from codec.errors import StreamError
 from codec.keys import keys_for_groups
-from codec.score import Event, KeyGesture, PhonemeTime, Score
-from codec.stream import corpus, klayer
+from codec.score import Event, KeyGesture, PhonemeTime, Score, syllables_per_second
+from codec.stream import klayer
 
 
 def _round_trip(score, window_ms=klayer.DEFAULT_WINDOW_MS):
@@ -51,7 +51,7 @@ def test_a_minute_of_french_round_trips_exactly_at_about_100_bit_per_s(french_sc
     out, payloads = _round_trip(french_score)
     _assert_same(french_score, out)
     rate = 8 * sum(len(p) for p in payloads) / (french_score.duration_ms / 1000)
-    syl = corpus.syllables_per_second(french_score)
+    syl = syllables_per_second(french_score)
     assert 4.0 <= syl <= 7.0
     assert rate <= 100, f"{rate:.1f} bit/s at {syl:.2f} syllables/s"
 

@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 
 from codec.errors import StreamError
-from codec.stream import corpus, player
+from codec.stream import player
+from lab.stream import corpus
 
 
 def _clip(score, ms):
@@ -21,7 +22,7 @@ def cuer():
     """The shipped models, a synthesized 10 s of French (test split) and a fitted corpus-3 recording."""
     models = pytest.importorskip("codec.cuer.models")
     synth = pytest.importorskip("codec.synth")
-    from codec.cuer import corpus as ccorpus
+    from lab.cuer import corpus as ccorpus
     try:
         m = models.load()
         x = synth.Synthesizer(m).synthesize(_clip(corpus.french_score(14, seed=21, split="test"), 10000),
@@ -151,20 +152,19 @@ def test_the_integer_decoder_matches_the_exact_inverse():
 
 def test_noise_white_in_the_components_moves_the_markers_by_its_size(cuer):
     m, x, _ = cuer
-    from codec.stream import pmeasure
     tf = player.transform(1)
     rng = np.random.default_rng(7)
     poses = x[::97]
     inv = np.linalg.inv(tf.fwd)
     dp = rng.normal(0, 0.02, (len(poses), player.N_PARAMS)) @ inv.T
-    d = pmeasure.markers(m, poses + dp) - pmeasure.markers(m, poses)
+    d = player.markers(m, poses + dp) - player.markers(m, poses)
     # the components' unit is the marker metric's (reweighted for the mean error): about 1 mm RMS
     assert np.sqrt((d ** 2).sum(axis=2).mean()) == pytest.approx(0.02 * np.sqrt(player.N_PARAMS), rel=0.35)
     assert np.linalg.norm(d, axis=2).mean() > 0.02 * np.sqrt(player.N_PARAMS) * 0.4
 
 
 def test_a_linear_model_trains_a_rotation_that_whitens_its_markers():
-    from codec.stream import pmeasure
+    from lab.stream import pmeasure
     rng = np.random.default_rng(8)
     M = rng.normal(0, 1, (30 * 3, player.N_PARAMS)) * rng.uniform(0.1, 10, player.N_PARAMS)
     M[:15 * 3] *= 8                       # half the markers move far more than the others
@@ -193,8 +193,7 @@ def test_a_linear_model_trains_a_rotation_that_whitens_its_markers():
 
 def test_the_default_operating_point_meets_the_target_on_both_kinds_of_track(cuer):
     m, x, h = cuer
-    from codec.stream import pmeasure
-    dist = pmeasure.marker_error_fn(m)
+    dist = player.marker_error_fn(m)
     for name, tr, src in (("synthesized", x, 0), ("fitted motion capture", h, 1)):
         rate, mm = player.measure(tr, player.PConfig(source=src), dist)
         assert rate <= 2000 and mm <= 1.0, (name, rate, mm)
@@ -204,8 +203,7 @@ def test_the_default_operating_point_meets_the_target_on_both_kinds_of_track(cue
 
 def test_the_rate_distortion_search_saves_bits_for_little_error(cuer):
     m, x, _ = cuer
-    from codec.stream import pmeasure
-    dist = pmeasure.marker_error_fn(m)
+    dist = player.marker_error_fn(m)
     r0, e0 = player.measure(x, player.PConfig(rdo_lambda=0, deadzone=0.5), dist)
     r1, e1 = player.measure(x, player.PConfig(), dist)
     assert r1 < 0.85 * r0 and e1 < 1.35 * e0, (r0, e0, r1, e1)

@@ -255,7 +255,7 @@ def test_mac_refusals_are_counted_apart_from_losses_over_both_layers(french_scor
 
 
 def test_a_live_decoder_counts_the_mac_groups_as_they_complete(french_score):
-    from codec.stream import fuzz
+    from lab.stream import fuzz
     key = b"0123456789abcdef-broadcaster"
     outs = scheduler.build(french_score, scheduler.StreamConfig(mac_key=key), 4000)
     ks = [i for i, o in enumerate(outs) if o.pkt.ptype == packet.T_K]

@@ -27,7 +27,7 @@ def test_text_to_c3d_at_a_video_frame_rate(tmp_path, capsys):
 
 
 def test_json_reports_the_recognized_keys_and_kinematics(tmp_path, capsys, monkeypatch):
-    from codec.synth import evaluate
+    from lab.synth import evaluate
     monkeypatch.setattr(evaluate, "RECOGNIZER_SENTENCES", (0, 1, 2))
     png = tmp_path / "c.png"
     assert main(["-q", "synth", "Bonjour !", "--json", "--png", str(png)]) == 0

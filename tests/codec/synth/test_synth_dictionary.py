@@ -51,20 +51,6 @@ def test_a_missing_or_foreign_file_is_a_model_error_that_says_how_to_rebuild(tmp
         D.load(tmp_path / "bad.npz")
 
 
-def test_a_take_is_fitted_from_the_recorded_markers_as_a_lab_would():
-    from codec.cuer import corpus, models
-    m = models.load()
-    rec = corpus.corpus3_sentence(3)
-    rec.markers = rec.markers[:360]        # the first 3 s
-    tk = D.fit_take(m, rec)
-    assert tk.params.shape == (120, 29) and tk.has_hand
-    gen = m.generate(tk.params)
-    obs = rec.markers[::D.STRIDE].astype(float)
-    err = np.linalg.norm(gen - obs, axis=-1)
-    assert np.nanmedian(err[:, :50]) < 3.0 and np.nanmedian(err[:, 50:]) < 2.0
-    assert [k[:2] for k in tk.keys] == [(k.shape, k.placement) for k in rec.keys]
-
-
 def test_the_shipped_dictionary_covers_every_succession_of_shapes_and_placements():
     d = D.load()
     c = d.dikey_counts()
@@ -72,21 +58,3 @@ def test_the_shipped_dictionary_covers_every_succession_of_shapes_and_placements
     assert (c["placement"][1:, 1:] > 0).mean() > 0.9 and (c["placement"][1:, 0] > 0).all()
     assert (c["shape"][1:, 1:] > 0).mean() > 0.9 and (c["shape"][1:, 0] > 0).sum() >= 7
     assert len(d.by_phones) > 300
-
-
-def test_a_build_takes_its_join_yardstick_from_the_markers_as_recorded():
-    from codec.cuer import corpus, models
-    from codec.synth.kinematics import CorpusKinematics
-    recs = [corpus.corpus3_sentence(i) for i in (5, 9)]
-    d = D.build(models.load(), recs)
-    ck = CorpusKinematics(120)
-    for r in recs:
-        ck.add(r.markers)
-    want = ck.figures()
-    assert d.meta["corpus_speed_p999_mm_s"] == want["corpus_speed_p999_mm_s"]
-    assert d.meta["corpus_accel_p999_mm_s2"] == want["corpus_accel_p999_mm_s2"]
-    assert d.meta["corpus_sentences"] == 2 and "recorded" in d.meta["corpus_kinematics"]
-    # the fitted, cleaned tracks through the models move slower than the recorded markers
-    assert 0 < d.meta["units_speed_p999_mm_s"] < d.meta["corpus_speed_p999_mm_s"]
-    assert 0 < d.meta["units_accel_p999_mm_s2"] < d.meta["corpus_accel_p999_mm_s2"]
-    assert len(d.dikeys) > 10

@@ -152,7 +152,8 @@ def test_ready_only_once_the_input_listens_a_datagram_sent_then_is_received(monk
 
 
 def test_mac_groups_that_fail_are_counted_in_the_metrics_apart_from_losses():
-    from codec.stream import corpus, fuzz, scheduler
+    from codec.stream import scheduler
+    from lab.stream import corpus, fuzz
     from decoder.serve.cues import CueTrack
     eng = Engine(C.ServeConfig(input="udp://127.0.0.1:9", output="none", http=""))
     outs = scheduler.build(corpus.french_score(20, seed=4), scheduler.StreamConfig(mac_key=eng.key), 4000)

@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import PARAM_SLICES
-from .handmodel import ROT_SCALE as HAND_ROT, _PI, _PJ
-from .facemodel import ROT_SCALE as FACE_ROT
+from codec.cuer import PARAM_SLICES
+from codec.cuer.facemodel import ROT_SCALE as FACE_ROT
+from codec.cuer.handmodel import ROT_SCALE as HAND_ROT, _PI, _PJ
 
 OPSET = 17
 

@@ -3,16 +3,16 @@
 ``one(data)`` parses a packet and decodes its payload (K window, P window,
 parity or MAC fields); it must return or raise StreamError -- any other
 exception, a hang or an allocation beyond ``MAX_ALLOC`` is a bug. Used by
-tests/codec/stream/test_fuzz.py (short) and bench/bench_stream.py (10^6 inputs).
+tests/lab/stream/test_fuzz.py (short) and bench/bench_stream.py (10^6 inputs).
 """
 
 from __future__ import annotations
 
 from functools import lru_cache
 
-from .. import fec
-from ..errors import StreamError
-from . import klayer, packet, player
+from codec import fec
+from codec.errors import StreamError
+from codec.stream import klayer, packet, player
 
 #: allocation bound per input, checked by the bench with tracemalloc
 MAX_ALLOC = 4 << 20
@@ -56,10 +56,10 @@ def refresh_crc(data: bytes) -> bytes:
 def seed_packets() -> tuple[bytes, ...]:
     """Real packets of every type to mutate (from a small generated score and track)."""
     import numpy as np
-    from ..keys import Word, keys_for_groups
-    from ..phasing import phase
-    from ..score import PhonemeTime, Score
-    from . import scheduler
+    from codec.keys import Word, keys_for_groups
+    from codec.phasing import phase
+    from codec.score import PhonemeTime, Score
+    from codec.stream import scheduler
     words = [[Word("bonjour", ("b", "ɔ̃", "ʒ", "u", "ʁ")), Word("les", ("l", "e", "z")),
               Word("amis", ("a", "m", "i"))], [Word("merci", ("m", "ɛ", "ʁ", "s", "i"))]]
     ph, t = [], 500

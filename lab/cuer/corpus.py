@@ -10,7 +10,7 @@ Corpus 1 (hand only): every transition between the rest fist and the eight
 shapes, twice, in free space (cameras all around: few occlusions).
 Corpus 2 (face only): isolated French vowels and VCV items with V in [a],
 [i], [u], the head free.
-Corpus 3 (hand and face): the 238 sentences of ``codec/data/corpus3_sentences.txt``
+Corpus 3 (hand and face): the 238 sentences of ``lab/data/corpus3_sentences.txt``
 cued by the reference cuer.
 
 What the recording does to the clean markers: Gaussian noise (0.3 mm per
@@ -23,41 +23,24 @@ automatic labelling is not error-free).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
 
 import numpy as np
 
-from .. import rng as crng
-from ..score import KeyGesture, PhonemeTime
-from . import RATE_HZ, faceskel, handskel, performer
+from codec import rng as crng
+from codec.cuer.markers import FACE, HAND, MARKERS, Recording
+
+from . import performer
 
 NOISE_SD_MM = 0.3
 GAP_RATE_PER_S = 0.06        # per marker
 SWAP_RATE_PER_S = 0.25       # per recording second
-MARKERS = tuple(f"hand:{n}" for n in handskel.MARKERS) + tuple(f"face:{n}" for n in faceskel.MARKERS)
-HAND = slice(0, 50)
-FACE = slice(50, 113)
 N_TRAIN_SENTENCES = 68
 
 VCV_CONSONANTS = ("p", "b", "m", "f", "v", "t", "d", "n", "s", "z", "ʃ", "ʒ", "k", "ɡ", "l", "ʁ", "ɲ", "j", "w", "ɥ")
 VOWELS = ("a", "i", "u", "y", "e", "ɛ", "o", "ɔ", "ø", "œ", "ə", "ɑ̃", "ɔ̃", "ɛ̃", "œ̃")
-
-
-@dataclass
-class Recording:
-    name: str
-    markers: np.ndarray                  # (T, N, 3) float32, NaN = not seen
-    labels: tuple[str, ...]
-    rate_hz: int = RATE_HZ
-    truth: dict = field(default_factory=dict)    # evaluation only
-    phonemes: list[PhonemeTime] = field(default_factory=list)
-    keys: list[KeyGesture] = field(default_factory=list)
-
-    @property
-    def n_frames(self) -> int:
-        return len(self.markers)
 
 
 @dataclass(frozen=True)
@@ -69,7 +52,7 @@ class Sentence:
 @lru_cache(maxsize=1)
 def sentences() -> tuple[Sentence, ...]:
     """The 238 sentences of corpus 3 with their phonemes (precomputed, one breath group per '|')."""
-    text = resources.files("codec").joinpath("data/corpus3_sentences.txt").read_text("utf-8")
+    text = resources.files("lab").joinpath("data/corpus3_sentences.txt").read_text("utf-8")
     out = []
     for line in text.splitlines():
         if not line.strip() or line.startswith("#"):

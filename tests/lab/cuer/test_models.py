@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from codec.cuer import N_PARAMS, corpus, models, onnx_export
+from codec.cuer import N_PARAMS, models
 from codec.errors import ModelError
+from lab.cuer import corpus, models as lab_models, onnx_export
 
 KEY = b"test-models-key"
 
@@ -14,7 +15,7 @@ def small():
     c1 = corpus.corpus1(KEY, repeats=1)
     c2 = corpus.corpus2(KEY)[::3]
     c3 = list(corpus.corpus3(range(4), KEY))
-    m = models.train_from_recordings(c1 + c3, c2 + c3, c3)
+    m = lab_models.train_from_recordings(c1 + c3, c2 + c3, c3)
     test = corpus.corpus3_sentence(150, KEY)
     return m, test
 
@@ -38,7 +39,7 @@ def test_hidden_markers_are_recovered_by_fitting_the_visible_ones(small):
     m, test = small
     o = test.markers[::8, :50].astype(float)
     t = test.truth["markers"][::8, :50].astype(float)
-    o2, hid = models.hide_share(o, 0.2, np.random.default_rng(0))
+    o2, hid = lab_models.hide_share(o, 0.2, np.random.default_rng(0))
     assert hid.any() and np.isnan(o2[hid]).all()
     e = np.linalg.norm(m.hand.reconstruct(o2) - t, axis=-1)[hid]
     # far better than putting the markers where the model's mean hand would have them

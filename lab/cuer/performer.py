@@ -26,33 +26,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import chart
-from ..keys import keys_for_group, Word
-from ..phasing import phase
-from ..score import DEFAULT_TIMING, KeyGesture, PhonemeTime
-from . import RATE_HZ, faceskel, handskel, shapes
-from .geometry import matrix_to_rotvec, minimum_jerk, pose, rotvec_to_matrix
+from codec import chart
+from codec.cuer import RATE_HZ, faceskel, handskel, shapes
+from codec.cuer.geometry import matrix_to_rotvec, minimum_jerk, pose, rotvec_to_matrix
+from codec.cuer.shapes import orientation as _orient
+from codec.keys import keys_for_group, Word
+from codec.phasing import phase
+from codec.score import DEFAULT_TIMING, KeyGesture, PhonemeTime
 
-#: palm orientation at each placement, in the head frame: (finger direction, back-of-hand direction)
-_ORIENT = {
-    0: ((0.45, 0.25, -0.85), (0.85, -0.2, 0.45)),
-    1: ((0.05, 0.25, 0.97), (1.0, 0.05, -0.05)),
-    2: ((0.0, 0.72, 0.7), (1.0, 0.0, 0.0)),
-    3: ((0.0, 0.82, 0.55), (1.0, 0.0, 0.1)),
-    4: ((0.0, 0.5, 0.86), (1.0, 0.1, 0.0)),
-    5: ((0.0, 0.93, 0.35), (1.0, 0.0, 0.15)),
-}
 HEAD_SHARE_MEAN = 0.077
 TIMING_SD_MS = 22          # the cuer's departure from Table II, per gesture
 PLACE_SD_MM = {0: 25.0, 1: 7.0, 2: 3.0, 3: 3.5, 4: 4.0, 5: 4.0}
-
-
-def _orient(placement: int) -> np.ndarray:
-    fx, bz = (np.array(v, float) for v in _ORIENT[placement])
-    fx /= np.linalg.norm(fx)
-    bz = bz - (bz @ fx) * fx
-    bz /= np.linalg.norm(bz)
-    return np.stack([fx, np.cross(bz, fx), bz], -1)
 
 
 @dataclass

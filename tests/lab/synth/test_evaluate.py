@@ -1,5 +1,5 @@
 
-from codec.synth import evaluate
+from lab.synth import evaluate
 
 
 def test_a_reading_drops_transits_shorter_than_a_gesture_and_merges_what_they_split():

@@ -1,16 +1,12 @@
-"""P-layer distortion through the cuer models (mean marker error in mm), and the P tables' training.
+"""The P tables' training, for the P-layer distortion through the cuer models (mean marker error
+in mm: ``codec.stream.player.marker_error_fn``).
 
-input: a loaded cuer model set (``codec.cuer.models.load()``: ``.hand.generate(pmH, paH)``
-and ``.face.generate(pmF, paF)`` -> markers in mm) and two parameter tracks
-(frames, 29); output: the mean Euclidean distance between the markers the two
-tracks give, over frames and markers (hand and face together).
-
-Training (``python -m codec.stream.pmeasure --train``): the rotation of a model
+Training (``python -m lab.stream.pmeasure --train``): the rotation of a model
 version (``stream_p_transform.tsv``) from the models' marker metric (weighted so
 that squared error follows the mean marker error, ``mae_metric``) and the
 principal axes of training tracks, then the coder's starting context
 probabilities (``stream_p_contexts.tsv``) from coding those tracks. Training
-tracks: the synthesizer on the "train" split of ``codec.stream.corpus``, and
+tracks: the synthesizer on the "train" split of ``lab.stream.corpus``, and
 corpus-3 sentences 100-129 of the reference cuer (markers with noise and
 occlusions) fitted by the models -- disjoint from what the benchmark measures
 (the "test" split, sentences 200 and up).
@@ -20,17 +16,11 @@ from __future__ import annotations
 
 import argparse
 import pathlib
-from typing import Callable, Iterable, Sequence
+from typing import Iterable, Sequence
 
 import numpy as np
 
-from .player import GROUPS
-
-_SL = {}
-_a = 0
-for _name, _n in GROUPS:
-    _SL[_name] = slice(_a, _a + _n)
-    _a += _n
+from codec.stream.player import markers
 
 N_MARKERS = 113
 TRAIN_SENTENCES = range(100, 130)
@@ -39,15 +29,6 @@ TRAIN_QUALITIES = (38, 42, 46, 50)
 #: context training passes: dead-zone rounding first, then the rate-distortion search on the last pass's rates
 TRAIN_LAMBDAS = (0.0, 0.3)
 MAE_ITERATIONS = 4
-
-
-def markers(models, x: np.ndarray) -> np.ndarray:
-    x = np.asarray(x, float)
-    if hasattr(models, "generate"):
-        return np.asarray(models.generate(x), float).reshape(len(x), -1, 3)
-    h = np.asarray(models.hand.generate(x[:, _SL["hand_motion"]], x[:, _SL["hand_shape"]]), float)
-    f = np.asarray(models.face.generate(x[:, _SL["head"]], x[:, _SL["face"]]), float)
-    return np.concatenate([h.reshape(len(x), -1, 3), f.reshape(len(x), -1, 3)], axis=1)
 
 
 def jacobians(models, poses: np.ndarray, rel_step: float = 1e-3) -> np.ndarray:
@@ -98,14 +79,6 @@ def mae_metric(Gm: np.ndarray, iterations: int = MAE_ITERATIONS) -> np.ndarray:
     return G
 
 
-def marker_error_fn(models) -> Callable[[np.ndarray, np.ndarray], float]:
-    def err(ref: np.ndarray, dec: np.ndarray) -> float:
-        ok = ~np.isnan(dec).any(axis=1)
-        a, b = markers(models, ref[ok]), markers(models, dec[ok])
-        return float(np.linalg.norm(a - b, axis=2).mean())
-    return err
-
-
 # --- training -----------------------------------------------------------------------------
 
 def train_transform(models, tracks: Sequence[np.ndarray], every: int = 12,
@@ -125,7 +98,7 @@ def train_transform(models, tracks: Sequence[np.ndarray], every: int = 12,
 
 
 def transform_rows(version: int, mu: np.ndarray, fwd: np.ndarray) -> list[str]:
-    from .player import N_PARAMS, integer_inverse
+    from codec.stream.player import N_PARAMS, integer_inverse
     inv_int, sh = integer_inverse(np.linalg.inv(fwd))
     rows = ["\t".join([str(version), "mu", "-"] + [repr(float(v)) for v in mu])]
     rows += ["\t".join([str(version), "fwd", str(c)] + [repr(float(v)) for v in fwd[c]]) for c in range(N_PARAMS)]
@@ -137,8 +110,8 @@ def transform_rows(version: int, mu: np.ndarray, fwd: np.ndarray) -> list[str]:
 def context_counts(tracks: Iterable[np.ndarray], cfgs, tf=None) -> np.ndarray:
     """(contexts, 2) counts of zeros and ones each context sees coding ``tracks`` with each config
     (and the rotation ``tf``, by default the configs' model version's)."""
-    from . import player
-    from .arith import Encoder
+    from codec.stream import player
+    from codec.stream.arith import Encoder
 
     class Counting(Encoder):
         def __init__(self, ids):
@@ -165,8 +138,8 @@ def context_counts(tracks: Iterable[np.ndarray], cfgs, tf=None) -> np.ndarray:
 
 
 def context_rows(counts: np.ndarray) -> list[str]:
-    from .arith import PROB_MAX, PROB_MIN, PROB_ONE
-    from .player import CTX_PER_BAND, N_BANDS, N_PARAMS
+    from codec.stream.arith import PROB_MAX, PROB_MIN, PROB_ONE
+    from codec.stream.player import CTX_PER_BAND, N_BANDS, N_PARAMS
     p = np.clip(np.floor(PROB_ONE * (counts[:, 1] + 0.5) / (counts.sum(axis=1) + 1.0) + 0.5), PROB_MIN, PROB_MAX)
     p = p.astype(int).reshape(N_PARAMS, N_BANDS + 1, CTX_PER_BAND)
     return ["\t".join([str(c), str(b)] + [str(v) for v in p[c, b]])
@@ -175,9 +148,9 @@ def context_rows(counts: np.ndarray) -> list[str]:
 
 def training_tracks(models, log=lambda *a: None) -> list[np.ndarray]:
     """The synthesizer on generated French of the train split, and fitted corpus-3 recordings."""
-    from ..cuer import corpus as ccorpus
-    from ..synth import Synthesizer
-    from . import corpus
+    from lab.cuer import corpus as ccorpus
+    from codec.synth import Synthesizer
+    from lab.stream import corpus
     syn = Synthesizer(models)
     out = []
     for s in TRAIN_SCORE_SEEDS:
@@ -190,8 +163,8 @@ def training_tracks(models, log=lambda *a: None) -> list[np.ndarray]:
 
 
 def main(argv=None) -> int:
-    from . import player
-    from ..cuer import models as cmodels
+    from codec.stream import player
+    from codec.cuer import models as cmodels
     ap = argparse.ArgumentParser(description="Train the P layer's tables for the shipped cuer models.")
     ap.add_argument("--train", action="store_true", help="build stream_p_transform.tsv and stream_p_contexts.tsv")
     ap.add_argument("--contexts-only", action="store_true", help="keep the rotation, retrain the contexts")
@@ -209,7 +182,7 @@ def main(argv=None) -> int:
         mu, fwd = train_transform(m, tracks)
         head = ["# P layer rotation per model version: mu (29 means), fwd (component c: 29 weights, encoder only),",
                 "# inv (parameter j: shift S_j, 29 integers = the inverse's row times 2^S_j). Built by",
-                "# python -m codec.stream.pmeasure --train (marker metric of codec/data/models/cuer.npz)."]
+                "# python -m lab.stream.pmeasure --train (marker metric of codec/data/models/cuer.npz)."]
         path.write_text("\n".join(head + transform_rows(a.version, mu, fwd)) + "\n", encoding="utf-8")
         inv_int, sh = player.integer_inverse(np.linalg.inv(fwd))
         tf = player.Transform(a.version, mu, fwd, inv_int, sh)
@@ -218,7 +191,7 @@ def main(argv=None) -> int:
     cpath = out / "stream_p_contexts.tsv"
     head = ["# P layer: starting P(1) (1/4096) of the coder's contexts: component, band (7 = the empty flag),",
             f"# then {player.CTX_PER_BAND} slots: sig after 0/1/more, last, gt1, gt2, sign, {player.N_MAG_CTX} magnitude prefix.",
-            "# Built by python -m codec.stream.pmeasure --train."]
+            "# Built by python -m lab.stream.pmeasure --train."]
     for lam in TRAIN_LAMBDAS:
         cfgs = [player.PConfig(quality=q, model_version=a.version, rdo_lambda=lam) for q in TRAIN_QUALITIES]
         counts = context_counts(tracks, cfgs, tf)

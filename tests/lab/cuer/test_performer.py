@@ -1,7 +1,8 @@
 import numpy as np
 
 from codec import chart
-from codec.cuer import faceskel, handskel, performer
+from codec.cuer import faceskel, handskel
+from lab.cuer import performer
 from codec.cuer.geometry import apply
 from codec.keys import keys_for_phonemes
 

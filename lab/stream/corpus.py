@@ -9,7 +9,7 @@ timing: 4-7 syllables a second, phoneme durations with log-normal spread and
 phrase-final lengthening, pauses, subtitle gaps with non-speech events, gesture
 times by ``codec.phasing``.
 
-Used by ``codec.stream.train_tables`` (run by hand; its output ships in
+Used by ``lab.stream.train_tables`` (run by hand; its output ships in
 ``codec/data``), by the tests and by ``bench/bench_stream.py``.
 """
 
@@ -22,9 +22,9 @@ from typing import Sequence
 
 import numpy as np
 
-from .. import chart, phasing
-from ..keys import Word, keys_for_groups
-from ..score import CueInfo, DEFAULT_TIMING, Event, PhonemeTime, Score
+from codec import chart, phasing
+from codec.keys import Word, keys_for_groups
+from codec.score import CueInfo, DEFAULT_TIMING, Event, PhonemeTime, Score
 
 _VOC = {
     "train": dict(
@@ -203,18 +203,6 @@ def french_score(seconds: float, seed: int = 0, split: str = "test", timing: str
         if gs:
             texts.append(gs)
     return synthetic_score(texts, seed, timing, **kw)
-
-
-def syllables_per_second(score: Score) -> float:
-    """Syllables (vowels) per second of speech (phoneme time, pauses inside breath groups included)."""
-    n = sum(1 for p in score.phonemes if chart.is_vowel(p.symbol))
-    speech = 0
-    by_group: dict[int, list[PhonemeTime]] = {}
-    for p in score.phonemes:
-        by_group.setdefault(p.group, []).append(p)
-    for ps in by_group.values():
-        speech += ps[-1].end_ms - ps[0].start_ms
-    return 1000.0 * n / speech if speech else 0.0
 
 
 def _min_jerk_track(times_ms: Sequence[int], targets: np.ndarray, move_ms: Sequence[int], n: int,

@@ -1,6 +1,6 @@
 import numpy as np
 
-from codec.cuer import recognize, report
+from lab.cuer import recognize, report
 
 
 def _analysis(shift_ms: float, seed: int) -> recognize.Analysis:

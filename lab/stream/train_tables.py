@@ -1,8 +1,8 @@
 """Train the K layer's tables on French and write them to codec/data (run by hand).
 
-    python -m codec.stream.train_tables [--hours 2]
+    python -m lab.stream.train_tables [--hours 2]
 
-input: generated French subtitles of the "train" split (``codec.stream.corpus``:
+input: generated French subtitles of the "train" split (``lab.stream.corpus``:
 vocabulary and templates disjoint from the "test" split every figure is
 measured on), phonetized with espeak-ng, and (two chunks in three) breath
 groups of words drawn by their frequency in film subtitles from Lexique 3.83
@@ -29,9 +29,10 @@ from collections import defaultdict
 
 import numpy as np
 
-from . import corpus, klayer
-from .arith import FreqTable, PROB_MAX, PROB_MIN
-from ..score import TIMINGS
+from codec.stream import klayer
+from lab.stream import corpus
+from codec.stream.arith import FreqTable, PROB_MAX, PROB_MIN
+from codec.score import TIMINGS
 
 
 def _corpus(hours: float, seed: int, lexique: str | None):

@@ -1,7 +1,7 @@
 import numpy as np
 
 from codec import chart
-from codec.cuer import corpus
+from lab.cuer import corpus
 from codec.keys import Word, keys_for_group
 
 

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..cuer import RATE_HZ
-from .kinematics import marker_kinematics
+from codec.cuer import RATE_HZ
+from codec.synth.kinematics import marker_kinematics
 
 #: corpus 3 sentences the default recognizer is trained on (their labelled targets)
 RECOGNIZER_SENTENCES = tuple(range(0, 24))
@@ -24,22 +24,22 @@ def recognizer(key: bytes | None = None, sentences=None, models=None):
     """The recognizer of codec.cuer.recognize: the shipped one if it has ``load()``, else trained
     on the labelled targets of corpus 3 recordings, the hand regularized by the models as the
     recognizer's own analysis does (kept for the process)."""
-    from ..cuer import recognize
+    from codec.cuer import recognize
     if hasattr(recognize, "load"):
         try:
             return recognize.load()
         except Exception:           # no shipped recognizer yet: train one below
             pass
-    from .. import rng as crng
-    from ..cuer import corpus
+    from codec import rng as crng
+    from lab.cuer import corpus, recognize as lab_recognize
     key = crng.DEFAULT_KEY if key is None else key
     sentences = RECOGNIZER_SENTENCES if sentences is None else sentences
     if models is None:
-        from ..cuer import models as cmodels
+        from codec.cuer import models as cmodels
         models = cmodels.load()
     ck = (key, tuple(sentences))
     if ck not in _RECOGNIZER:
-        _RECOGNIZER[ck] = recognize.train(corpus.corpus3(sentences, key), models)
+        _RECOGNIZER[ck] = lab_recognize.train(corpus.corpus3(sentences, key), models)
     return _RECOGNIZER[ck]
 
 
@@ -129,7 +129,7 @@ def report(tracks, models, rec, corpus_meta: dict | None = None) -> dict:
     }
     # the hand's travel and the head (the back of the hand and the face: what the kinematic limit holds to
     # the corpus), apart from the fingers' own motion (the hand shape, held fully formed at its targets)
-    from .synthesizer import TRAVEL_MARKERS
+    from codec.synth.synthesizer import TRAVEL_MARKERS
     tsp, tac = marker_kinematics(m[:, TRAVEL_MARKERS], tracks.fps)
     out["max_travel_speed_mm_s"] = float(tsp.max()) if len(tsp) else 0.0
     out["max_travel_accel_mm_s2"] = float(tac.max()) if len(tac) else 0.0
