@@ -155,6 +155,70 @@ def _seg(o, r, u_len, y, z, slide, lift):
     return o + np.einsum("...ij,...j->...i", r, loc)
 
 
+def _finger(a, f: str, lead: tuple, frames: dict, pts: dict, mk: dict) -> None:
+    """One finger's segment frames, joint centres and markers (with the back of the hand over its
+    metacarpal), into ``frames``, ``pts`` and ``mk``."""
+    cmc, mcp = np.array(_CMC[f]), np.array(_MCP[f])
+    d = mcp - cmc
+    r_mc = np.broadcast_to(rz(np.arctan2(d[1], d[0])) @ ry(np.arctan2(-d[2], np.hypot(d[0], d[1]))), lead + (3, 3))
+    frames[f"{f}_mc"] = (np.broadcast_to(cmc, lead + (3,)), r_mc)
+    pts[f"{f}_cmc"] = np.broadcast_to(cmc, lead + (3,))
+    pts[f"{f}_mcp"] = np.broadcast_to(mcp, lead + (3,))
+    fl, sp = _joint(a, f"{f}_mcp_flex"), _joint(a, f"{f}_mcp_spread")
+    pip, dip = _joint(a, f"{f}_pip"), _joint(a, f"{f}_dip")
+    r_pp = rz(_REST_SPREAD[f] + sp) @ ry(fl)
+    l1, l2, l3 = _LEN[f]
+    o_pp = pts[f"{f}_mcp"]
+    o_mp = o_pp + r_pp[..., :, 0] * l1
+    r_mp = r_pp @ ry(pip)
+    o_dp = o_mp + r_mp[..., :, 0] * l2
+    r_dp = r_mp @ ry(dip)
+    tip = o_dp + r_dp[..., :, 0] * l3
+    frames[f"{f}_pp"], frames[f"{f}_mp"], frames[f"{f}_dp"] = (o_pp, r_pp), (o_mp, r_mp), (o_dp, r_dp)
+    pts[f"{f}_pip"], pts[f"{f}_dip"], pts[f"{f}_tip"] = o_mp, o_dp, tip
+    prox = {f"{f}_pp": fl, f"{f}_mp": pip, f"{f}_dp": dip}
+    dist = {f"{f}_pp": pip, f"{f}_mp": dip, f"{f}_dp": 0.0 * dip}
+    # back of hand over this metacarpal: the knuckle skin is drawn distally by MCP flexion
+    for name, seg, u, loc in _BACK:
+        if seg == f"{f}_mc":
+            L = BONES[seg].length
+            mk[name] = _seg(*frames[seg], u * L, loc[1], loc[2], 2.2 * u * np.maximum(fl, 0) ** 1.5,
+                            1.2 * u * np.maximum(fl, 0))
+    for name, seg, u, y, z in (m for m in _FINGER_MARKERS if m[1].startswith(f + "_")):
+        L = BONES[seg].length
+        tp, td = prox[seg], dist[seg]
+        if z > 0:   # dorsal skin: pulled back over the proximal joint, forward by the distal one
+            slide = -3.2 * (1 - u) * tp - 0.9 * tp * tp * (1 - u) + 1.8 * u * td
+            lift = 1.6 * (1 - u) * np.abs(tp) + 0.8 * u * td * td
+        else:       # pad and sides: bulge as the joint closes
+            slide = 0.8 * tp
+            lift = -1.2 * np.abs(td) - 0.6 * tp * tp
+        mk[name] = _seg(*frames[seg], u * L, y, z, slide, lift)
+
+
+def _thumb(a, lead: tuple, frames: dict, pts: dict, mk: dict) -> None:
+    """The thumb's segment frames, joint centres and markers, into ``frames``, ``pts`` and ``mk``."""
+    cf, ca = _joint(a, "thumb_cmc_flex"), _joint(a, "thumb_cmc_abd")
+    mf, ma, ip = _joint(a, "thumb_mcp_flex"), _joint(a, "thumb_mcp_abd"), _joint(a, "thumb_ip")
+    o_mc = np.broadcast_to(_THUMB_CMC, lead + (3,))
+    r_mc = _THUMB_R0 @ rz(-ca) @ ry(cf)
+    o_pp = o_mc + r_mc[..., :, 0] * _THUMB_LEN[0]
+    r_pp = r_mc @ rz(ma) @ ry(mf)
+    o_dp = o_pp + r_pp[..., :, 0] * _THUMB_LEN[1]
+    r_dp = r_pp @ ry(ip)
+    tip = o_dp + r_dp[..., :, 0] * _THUMB_LEN[2]
+    frames["thumb_mc"], frames["thumb_pp"], frames["thumb_dp"] = (o_mc, r_mc), (o_pp, r_pp), (o_dp, r_dp)
+    pts["thumb_cmc"], pts["thumb_mcp"], pts["thumb_ip"], pts["thumb_tip"] = o_mc, o_pp, o_dp, tip
+    prox = {"thumb_mc": cf, "thumb_pp": mf, "thumb_dp": ip}
+    dist = {"thumb_mc": mf, "thumb_pp": ip, "thumb_dp": 0.0 * ip}
+    for name, seg, u, y, z in (m for m in _FINGER_MARKERS if m[1].startswith("thumb_")):
+        L = BONES[seg].length
+        tp, td = prox[seg], dist[seg]
+        slide = -2.5 * (1 - u) * tp + 1.5 * u * td
+        lift = 1.2 * (1 - u) * np.abs(tp) + 0.6 * u * td * td
+        mk[name] = _seg(*frames[seg], u * L, y, z, slide, lift)
+
+
 def forward(angles, wrist_pose=None):
     """Joint centres and markers of the hand.
 
@@ -180,63 +244,8 @@ def forward(angles, wrist_pose=None):
         mk[name] = _seg(zero, r_fa, loc[0], loc[1], loc[2], 3.0 * wf, 1.5 * np.abs(wf))
 
     for f in FINGERS:
-        cmc, mcp = np.array(_CMC[f]), np.array(_MCP[f])
-        d = mcp - cmc
-        r_mc = np.broadcast_to(rz(np.arctan2(d[1], d[0])) @ ry(np.arctan2(-d[2], np.hypot(d[0], d[1]))), lead + (3, 3))
-        frames[f"{f}_mc"] = (np.broadcast_to(cmc, lead + (3,)), r_mc)
-        pts[f"{f}_cmc"] = np.broadcast_to(cmc, lead + (3,))
-        pts[f"{f}_mcp"] = np.broadcast_to(mcp, lead + (3,))
-        fl, sp = _joint(a, f"{f}_mcp_flex"), _joint(a, f"{f}_mcp_spread")
-        pip, dip = _joint(a, f"{f}_pip"), _joint(a, f"{f}_dip")
-        r_pp = rz(_REST_SPREAD[f] + sp) @ ry(fl)
-        l1, l2, l3 = _LEN[f]
-        o_pp = pts[f"{f}_mcp"]
-        o_mp = o_pp + r_pp[..., :, 0] * l1
-        r_mp = r_pp @ ry(pip)
-        o_dp = o_mp + r_mp[..., :, 0] * l2
-        r_dp = r_mp @ ry(dip)
-        tip = o_dp + r_dp[..., :, 0] * l3
-        frames[f"{f}_pp"], frames[f"{f}_mp"], frames[f"{f}_dp"] = (o_pp, r_pp), (o_mp, r_mp), (o_dp, r_dp)
-        pts[f"{f}_pip"], pts[f"{f}_dip"], pts[f"{f}_tip"] = o_mp, o_dp, tip
-        prox = {f"{f}_pp": fl, f"{f}_mp": pip, f"{f}_dp": dip}
-        dist = {f"{f}_pp": pip, f"{f}_mp": dip, f"{f}_dp": 0.0 * dip}
-        # back of hand over this metacarpal: the knuckle skin is drawn distally by MCP flexion
-        for name, seg, u, loc in _BACK:
-            if seg == f"{f}_mc":
-                L = BONES[seg].length
-                mk[name] = _seg(*frames[seg], u * L, loc[1], loc[2], 2.2 * u * np.maximum(fl, 0) ** 1.5,
-                                1.2 * u * np.maximum(fl, 0))
-        for name, seg, u, y, z in (m for m in _FINGER_MARKERS if m[1].startswith(f + "_")):
-            L = BONES[seg].length
-            tp, td = prox[seg], dist[seg]
-            if z > 0:   # dorsal skin: pulled back over the proximal joint, forward by the distal one
-                slide = -3.2 * (1 - u) * tp - 0.9 * tp * tp * (1 - u) + 1.8 * u * td
-                lift = 1.6 * (1 - u) * np.abs(tp) + 0.8 * u * td * td
-            else:       # pad and sides: bulge as the joint closes
-                slide = 0.8 * tp
-                lift = -1.2 * np.abs(td) - 0.6 * tp * tp
-            mk[name] = _seg(*frames[seg], u * L, y, z, slide, lift)
-
-    # thumb
-    cf, ca = _joint(a, "thumb_cmc_flex"), _joint(a, "thumb_cmc_abd")
-    mf, ma, ip = _joint(a, "thumb_mcp_flex"), _joint(a, "thumb_mcp_abd"), _joint(a, "thumb_ip")
-    o_mc = np.broadcast_to(_THUMB_CMC, lead + (3,))
-    r_mc = _THUMB_R0 @ rz(-ca) @ ry(cf)
-    o_pp = o_mc + r_mc[..., :, 0] * _THUMB_LEN[0]
-    r_pp = r_mc @ rz(ma) @ ry(mf)
-    o_dp = o_pp + r_pp[..., :, 0] * _THUMB_LEN[1]
-    r_dp = r_pp @ ry(ip)
-    tip = o_dp + r_dp[..., :, 0] * _THUMB_LEN[2]
-    frames["thumb_mc"], frames["thumb_pp"], frames["thumb_dp"] = (o_mc, r_mc), (o_pp, r_pp), (o_dp, r_dp)
-    pts["thumb_cmc"], pts["thumb_mcp"], pts["thumb_ip"], pts["thumb_tip"] = o_mc, o_pp, o_dp, tip
-    prox = {"thumb_mc": cf, "thumb_pp": mf, "thumb_dp": ip}
-    dist = {"thumb_mc": mf, "thumb_pp": ip, "thumb_dp": 0.0 * ip}
-    for name, seg, u, y, z in (m for m in _FINGER_MARKERS if m[1].startswith("thumb_")):
-        L = BONES[seg].length
-        tp, td = prox[seg], dist[seg]
-        slide = -2.5 * (1 - u) * tp + 1.5 * u * td
-        lift = 1.2 * (1 - u) * np.abs(tp) + 0.6 * u * td * td
-        mk[name] = _seg(*frames[seg], u * L, y, z, slide, lift)
+        _finger(a, f, lead, frames, pts, mk)
+    _thumb(a, lead, frames, pts, mk)
 
     for name, seg, _u, loc in _BACK:
         if seg == "palm":

@@ -89,6 +89,39 @@ class Report:
         self.within = True
 
 
+def _raised(lev: np.ndarray, idx: np.ndarray, taper: int, max_level: int, step: float) -> np.ndarray | None:
+    """The smoothing levels one step up over each run of offending frames ``idx`` (closer than the
+    taper: one run), tapered at its ends; None when every run is at ``max_level`` already."""
+    n = len(lev)
+    cuts = np.nonzero(np.diff(idx) > taper)[0]
+    runs = zip(np.r_[idx[0], idx[cuts + 1]], np.r_[idx[cuts], idx[-1]])
+    new = lev.copy()
+    raised = False
+    for a, b in runs:
+        cur = float(lev[a:b + 1].max())
+        if cur >= max_level:
+            continue
+        want = min(float(max_level), math.floor(cur) + 1.0)
+        reach = int(math.ceil(3.0 * want * LEVEL_MS / step)) + 1
+        sl, w = _taper(n, int(a), int(b), reach, taper)
+        new[sl] = np.maximum(new[sl], want * w)
+        raised = True
+    return new if raised else None
+
+
+def _blend(lev: np.ndarray, level, max_level: int, p0: np.ndarray) -> np.ndarray:
+    """Each frame between the two whole smoothing levels around its own (``level(k)``: the tracks
+    smoothed at level k)."""
+    lo = np.floor(lev).astype(np.int64)
+    frac = (lev - lo)[:, None]
+    nxt = np.empty_like(p0)
+    for k in np.unique(lo).tolist():
+        sel = lo == k
+        a_, b_ = level(k), level(k + 1) if k < max_level else level(k)
+        nxt[sel] = (1.0 - frac[sel]) * a_[sel] + frac[sel] * b_[sel]
+    return nxt
+
+
 def limit(params: np.ndarray, rate: int, generate, speed_max: float, accel_max: float,
           margin: float = MARGIN, max_level: int = MAX_LEVEL, report: Report | None = None,
           cols=None, watch=None) -> np.ndarray:
@@ -140,31 +173,11 @@ def limit(params: np.ndarray, rate: int, generate, speed_max: float, accel_max: 
         if not np.any(bad):
             break
         rep.rounds = rnd + 1
-        idx = np.nonzero(bad)[0]
-        # runs of offending frames (closer than the taper: one run)
-        cuts = np.nonzero(np.diff(idx) > taper)[0]
-        runs = zip(np.r_[idx[0], idx[cuts + 1]], np.r_[idx[cuts], idx[-1]])
-        new = lev.copy()
-        raised = False
-        for a, b in runs:
-            cur = float(lev[a:b + 1].max())
-            if cur >= max_level:
-                continue
-            want = min(float(max_level), math.floor(cur) + 1.0)
-            reach = int(math.ceil(3.0 * want * LEVEL_MS / step)) + 1
-            sl, w = _taper(n, int(a), int(b), reach, taper)
-            new[sl] = np.maximum(new[sl], want * w)
-            raised = True
-        if not raised:
+        new = _raised(lev, np.nonzero(bad)[0], taper, max_level, step)
+        if new is None:
             break
         lev = new
-        lo = np.floor(lev).astype(np.int64)
-        frac = (lev - lo)[:, None]
-        nxt = np.empty_like(p0)
-        for k in np.unique(lo).tolist():
-            sel = lo == k
-            a_, b_ = level(k), level(k + 1) if k < max_level else level(k)
-            nxt[sel] = (1.0 - frac[sel]) * a_[sel] + frac[sel] * b_[sel]
+        nxt = _blend(lev, level, max_level, p0)
         changed = np.nonzero(np.any(nxt != out, 1))[0]
         out = nxt
         if len(changed):

@@ -95,8 +95,12 @@ class CpuRenderer(RendererBase):
 
     def render(self, face_markers=None, hand_points=None, camera: Camera | None = None,
                lights: Lights | None = None, blink: float = 0.0) -> np.ndarray:
-        from PIL import Image, ImageDraw
         cam, li, ff = self._face_frame(face_markers, camera, lights)
+        return self._raster(*self._scene(ff, hand_points), cam, li)
+
+    def _scene(self, ff, hand_points):
+        """The frame's triangles: (positions, triangles, vertex colours, (spec, shin) and (bias,
+        two-sided) per triangle), the body, the face, the brows, the hand and the arm."""
         r = self.rig
         pose = ff.pose.astype(float)
         R, t = pose[:3, :3], pose[:3, 3]
@@ -144,7 +148,11 @@ class CpuRenderer(RendererBase):
         col = np.concatenate(C)
         sp = np.concatenate(S)
         bias = np.concatenate(B)
-        # camera
+        return pos, tri, col, sp, bias
+
+    def _raster(self, pos, tri, col, sp, bias, cam: Camera, li: Lights) -> np.ndarray:
+        """The triangles seen by the camera, flat-shaded, painted far to near (supersampled)."""
+        from PIL import Image, ImageDraw
         W, H = self.width * self.ss, self.height * self.ss
         view, proj, eye = cam.matrices(self.width, self.height)
         ph = np.c_[pos, np.ones(len(pos))] @ (proj.astype(float) @ view.astype(float)).T
@@ -180,6 +188,7 @@ class CpuRenderer(RendererBase):
             img = img.reduce(self.ss)
         from .renderer import _unpremultiply
         return _unpremultiply(np.asarray(img).copy())
+
 
     def info(self) -> dict:
         return {"size": [self.width, self.height], "aa": self.aa, "renderer": "cpu (numpy + Pillow)"}

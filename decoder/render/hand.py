@@ -131,6 +131,47 @@ def _tuck_thumb(t, g, wrist, x, yv, z):
     return [world((1 - w) * a + w * b) for a, b in zip(lt, new)], w
 
 
+def _thumb(g, wrist, x, yv, z, rows: list, inner: list, drawn: dict) -> None:
+    """The thumb's capsules (tucked against the fingers when it folds in), its web spaces and the
+    thenar eminence, added to ``rows`` (outlined) and ``inner``; its joints as drawn to ``drawn``."""
+    t, tuck = _tuck_thumb([g(f"thumb_{k}") for k in ("cmc", "mcp", "ip", "tip")], g, wrist, x, yv, z)
+    drawn.update({f"thumb_{k}": q for k, q in zip(("cmc", "mcp", "ip", "tip"), t)})
+    # the thumb is turned about its own axis against the fingers: its nail faces away from the palm,
+    # between the back of the hand and the radial side
+    ax = t[3] - t[1]
+    ax /= np.linalg.norm(ax) + 1e-9
+    radial = yv - (yv @ ax) * ax
+    tz = 0.45 * z + 0.9 * radial / (np.linalg.norm(radial) + 1e-9)
+    tz -= (tz @ ax) * ax
+    tz /= np.linalg.norm(tz) + 1e-9
+    rows.append(_row(t[0], t[1], _R_THUMB[0], _R_THUMB[1], tz, MAT_SKIN))
+    rows.append(_row(t[1], t[2], _R_THUMB[1], _R_THUMB[2], tz, MAT_PHALANX))
+    d = t[3] - t[2]
+    L = np.linalg.norm(d)
+    rows.append(_row(t[2], t[2] + d * max(0.2, (L - 0.7 * _R_THUMB[3]) / max(L, 1e-6)),
+                     _R_THUMB[2], _R_THUMB[3], tz, MAT_NAIL))
+    # the first web space, between the thumb and the index: it makes the thumb read as a thumb
+    imcp, icmc = g("index_mcp"), g("index_cmc")
+    inner.append(_row(t[0] + 0.45 * (t[1] - t[0]), icmc + 0.45 * (imcp - icmc) - 3.0 * z, 13.0, 12.0, z, MAT_SKIN))
+    inner.append(_row(t[0] + 0.8 * (t[1] - t[0]), icmc + 0.8 * (imcp - icmc) - 3.0 * z, 10.0, 9.5, z, MAT_SKIN))
+    # the thenar eminence: from the palm's base to the thumb's metacarpal head
+    base = wrist + 14 * x + (14 + TUCK_OUT_MM * tuck) * yv - 8 * z
+    rows.append(_row(base, 0.6 * t[1] + 0.4 * t[0], 15.0, 12.0, z, MAT_SKIN))
+
+
+def _palm(g, wrist, x, yv, z) -> np.ndarray:
+    """The palm slab's 4x4 affine: template x toward the thumb, y from the wrist to the knuckles, z dorsal."""
+    width = float(np.linalg.norm(g("index_mcp") - g("little_mcp"))) + 19.0
+    length = float(np.linalg.norm(g("middle_mcp") - wrist)) + 2.0
+    centre_y = 0.5 * ((g("index_mcp") + g("little_mcp")) / 2 - wrist) @ yv
+    m = np.eye(4)
+    m[:3, 0] = -yv * width      # template x toward the little finger: keeps the frame right-handed
+    m[:3, 1] = x * length
+    m[:3, 2] = z * 24.0
+    m[:3, 3] = wrist + yv * centre_y - 2.0 * z - 6.0 * x
+    return m
+
+
 def hand_frame(points) -> HandFrame:
     p = to_render(np.asarray(points, float))
     g = lambda n: p[P[n]]
@@ -170,29 +211,7 @@ def hand_frame(points) -> HandFrame:
         pa = g(f"{fa}_mcp") + 0.22 * (g(f"{fa}_pip") - g(f"{fa}_mcp"))
         pb = g(f"{fb}_mcp") + 0.22 * (g(f"{fb}_pip") - g(f"{fb}_mcp"))
         inner.append(_row(pa - 2.0 * z, pb - 2.0 * z, 6.5, 6.5, z, MAT_SKIN))
-    t, tuck = _tuck_thumb([g(f"thumb_{k}") for k in ("cmc", "mcp", "ip", "tip")], g, wrist, x, yv, z)
-    drawn.update({f"thumb_{k}": q for k, q in zip(("cmc", "mcp", "ip", "tip"), t)})
-    # the thumb is turned about its own axis against the fingers: its nail faces away from the palm,
-    # between the back of the hand and the radial side
-    ax = t[3] - t[1]
-    ax /= np.linalg.norm(ax) + 1e-9
-    radial = yv - (yv @ ax) * ax
-    tz = 0.45 * z + 0.9 * radial / (np.linalg.norm(radial) + 1e-9)
-    tz -= (tz @ ax) * ax
-    tz /= np.linalg.norm(tz) + 1e-9
-    rows.append(_row(t[0], t[1], _R_THUMB[0], _R_THUMB[1], tz, MAT_SKIN))
-    rows.append(_row(t[1], t[2], _R_THUMB[1], _R_THUMB[2], tz, MAT_PHALANX))
-    d = t[3] - t[2]
-    L = np.linalg.norm(d)
-    rows.append(_row(t[2], t[2] + d * max(0.2, (L - 0.7 * _R_THUMB[3]) / max(L, 1e-6)),
-                     _R_THUMB[2], _R_THUMB[3], tz, MAT_NAIL))
-    # the first web space, between the thumb and the index: it makes the thumb read as a thumb
-    imcp, icmc = g("index_mcp"), g("index_cmc")
-    inner.append(_row(t[0] + 0.45 * (t[1] - t[0]), icmc + 0.45 * (imcp - icmc) - 3.0 * z, 13.0, 12.0, z, MAT_SKIN))
-    inner.append(_row(t[0] + 0.8 * (t[1] - t[0]), icmc + 0.8 * (imcp - icmc) - 3.0 * z, 10.0, 9.5, z, MAT_SKIN))
-    # the thenar eminence: from the palm's base to the thumb's metacarpal head
-    base = wrist + 14 * x + (14 + TUCK_OUT_MM * tuck) * yv - 8 * z
-    rows.append(_row(base, 0.6 * t[1] + 0.4 * t[0], 15.0, 12.0, z, MAT_SKIN))
+    _thumb(g, wrist, x, yv, z, rows, inner, drawn)
     n_hand = len(rows)              # outlined: the fingers, the thumb and its eminence
     rows += inner                   # the metacarpals' knuckles, mostly inside the palm
     # the arm: forearm (wrist -> elbow along the forearm's axis), sleeve, upper arm
@@ -203,15 +222,7 @@ def hand_frame(points) -> HandFrame:
     rows.append(_row(wrist + 0.45 * FOREARM_MM * fa, elbow, 34.0, 40.0, z, MAT_SHIRT))
     rows.append(_row(elbow, SHOULDER, 42.0, 52.0, z, MAT_SHIRT))
     caps = np.array(rows, np.float32)
-    # palm slab: template x toward the thumb, y from the wrist to the knuckles, z dorsal
-    width = float(np.linalg.norm(g("index_mcp") - g("little_mcp"))) + 19.0
-    length = float(np.linalg.norm(g("middle_mcp") - wrist)) + 2.0
-    centre_y = 0.5 * ((g("index_mcp") + g("little_mcp")) / 2 - wrist) @ yv
-    m = np.eye(4)
-    m[:3, 0] = -yv * width      # template x toward the little finger: keeps the frame right-handed
-    m[:3, 1] = x * length
-    m[:3, 2] = z * 24.0
-    m[:3, 3] = wrist + yv * centre_y - 2.0 * z - 6.0 * x
+    m = _palm(g, wrist, x, yv, z)
     nm = np.linalg.inv(m[:3, :3]).T
     return HandFrame(caps, n_hand, m.astype(np.float32), nm.astype(np.float32), drawn)
 

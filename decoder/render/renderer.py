@@ -350,6 +350,17 @@ class Renderer(RendererBase):
 
         blink: 0 (eyes open) to 1 (shut); the markers carry no eyelids, so the caller's clock does."""
         cam, li, ff = self._face_frame(face_markers, camera, lights)
+        self._begin(cam, li)
+        # front to back, so that the depth test spares the shading of hidden pixels
+        self._draw_hand(hand_frame(hand_points) if hand_points is not None else None, ff)
+        self._draw_face(ff, blink)
+        # 3. the neck and the shoulders
+        self._draw_dyn("neck", ff.neck, ff.neck_n, "skin", mode=self.big_mode)
+        self._draw_static("torso", np.eye(4, dtype=np.float32), "shirt", mode=self.big_mode)
+        return self._resolve()
+
+    def _begin(self, cam: Camera, li: Lights) -> None:
+        """The multisampled target cleared, the camera and the lights given to both programs."""
         view, proj, eye = cam.matrices(self.width, self.height)
         vp = _mvp(view, proj)
         ctx = self.ctx
@@ -369,39 +380,39 @@ class Renderer(RendererBase):
             prog["u_amb"].value = li.ambient
             if "u_inflate" in prog:
                 prog["u_inflate"].value = 0.0
+
+    def _draw_static(self, name, model, mat, mode=0, nmat=None, bias=0.0) -> None:
+        """A fixed mesh (``self._static``) placed by a 4x4 model matrix."""
         pm = self.p_mesh
-        ident = np.eye(4, dtype=np.float32)
-        pose = ff.pose
+        pm["u_gouraud"].value = 1 if mode == 6 else 0
+        pm["u_model"].write(model.T.astype(np.float32).tobytes())
+        nm = model[:3, :3] if nmat is None else nmat
+        pm["u_nmat"].write(np.ascontiguousarray(nm, np.float32).T.tobytes())
+        pm["u_bias"].value = bias
+        self._material(pm, mat, mode)
+        self._static[name].render()
 
-        def draw_static(name, model, mat, mode=0, nmat=None, bias=0.0):
-            pm["u_gouraud"].value = 1 if mode == 6 else 0
-            pm["u_model"].write(model.T.astype(np.float32).tobytes())
-            nm = model[:3, :3] if nmat is None else nmat
-            pm["u_nmat"].write(np.ascontiguousarray(nm, np.float32).T.tobytes())
-            pm["u_bias"].value = bias
-            self._material(pm, mat, mode)
-            self._static[name].render()
+    def _draw_dyn(self, name, pos, nrm, mat, mode=0, bias=0.0) -> None:
+        """A mesh whose vertices move each frame (``self._dyn``), given in the renderer's frame."""
+        pm = self.p_mesh
+        pm["u_gouraud"].value = 1 if mode == 6 else 0
+        vbo, vao = self._dyn[name]
+        vbo.write(np.hstack([pos, nrm]).astype(np.float32).tobytes())
+        pm["u_model"].write(np.eye(4, dtype=np.float32).tobytes())
+        pm["u_nmat"].write(np.eye(3, dtype=np.float32).tobytes())
+        pm["u_bias"].value = bias
+        self._material(pm, mat, mode)
+        vao.render()
 
-        def draw_dyn(name, pos, nrm, mat, mode=0, bias=0.0):
-            pm["u_gouraud"].value = 1 if mode == 6 else 0
-            vbo, vao = self._dyn[name]
-            vbo.write(np.hstack([pos, nrm]).astype(np.float32).tobytes())
-            pm["u_model"].write(ident.tobytes())
-            pm["u_nmat"].write(np.eye(3, dtype=np.float32).tobytes())
-            pm["u_bias"].value = bias
-            self._material(pm, mat, mode)
-            vao.render()
-
-        # front to back, so that the depth test spares the shading of hidden pixels
-        # 1. the hand and the arm (capsules), the brows with them
+    def _draw_hand(self, hf, ff) -> None:
+        """1. The hand and the arm (capsules, outlined), the brows with them (``hf`` None: no hand)."""
+        ctx, pm, pc = self.ctx, self.p_mesh, self.p_caps
         caps = [self._brow_caps(ff.brows)]
         n_hand = 0
-        if hand_points is not None:
-            hf = hand_frame(hand_points)
+        if hf is not None:
             caps.insert(0, hf.capsules)
             n_hand = hf.n_hand
         caps = np.concatenate(caps).astype(np.float32)
-        pc = self.p_caps
         pc["u_palette"].write(self._palette.tobytes())
         pc["u_nail"].value = self._mat["nail"][0]
         pc["u_nailedge"].value = self._mat["nail_edge"][0]
@@ -411,31 +422,34 @@ class Renderer(RendererBase):
         self._cap_inst.write(caps.tobytes())
         self._material(pc, "hand", 4)
         self._cap_vao.render(instances=len(caps))
-        if hand_points is not None:
-            draw_static("palm", hf.palm, "hand", nmat=hf.palm_normal)
+        if hf is not None:
+            self._draw_static("palm", hf.palm, "hand", nmat=hf.palm_normal)
             # a soft outline: the hull inflated, back faces only, flat colour, seen only at the silhouette
             ctx.cull_face = "front"
             pc["u_inflate"].value = self.outline_mm
             self._material(pc, "outline", 5)
             self._cap_vao.render(instances=n_hand)
             pm["u_inflate"].value = self.outline_mm / 24.0
-            draw_static("palm", hf.palm, "outline", mode=5, nmat=hf.palm_normal)
+            self._draw_static("palm", hf.palm, "outline", mode=5, nmat=hf.palm_normal)
             pm["u_inflate"].value = 0.0
             pc["u_inflate"].value = 0.0
             ctx.cull_face = "back"
-        # 2. the eyes, the mouth interior and the lips (just in front of the skin), the face
+
+    def _draw_face(self, ff, blink: float) -> None:
+        """2. The eyes, the mouth interior and the lips (just in front of the skin), the face."""
+        ctx, pm, pose = self.ctx, self.p_mesh, ff.pose
         pm["u_gaze"].value = (0.0, 0.0, 1.0)
         pm["u_iris"].value = self._mat["iris"][0]
         pm["u_skin"].value = self._mat["skin"][0]
         pm["u_hair"].value = self._mat["hair"][0]
         pm["u_lid"].value = float(np.clip(blink, 0.0, 1.0)) * 0.95
         for c in EYES:
-            draw_static("eye", pose @ _translate(*c), "sclera", mode=2)
+            self._draw_static("eye", pose @ _translate(*c), "sclera", mode=2)
         pm["u_teeth"].value = self._mat["teeth"][0]
         pm["u_tongue"].value = self._mat["tongue"][0]
         pm["u_mouthp"].value = (ff.teeth_upper_y, ff.teeth_lower_y, ff.opening, 0.0)
         ctx.disable(ctx.CULL_FACE)
-        draw_dyn("lips", ff.lips, ff.lips_n, "lips", bias=3.0)
+        self._draw_dyn("lips", ff.lips, ff.lips_n, "lips", bias=3.0)
         # the mouth fan is given in the head frame (the teeth are drawn from its coordinates)
         vbo, vao = self._dyn["mouth"]
         vbo.write(np.hstack([ff.mouth_local, np.tile((0, 0, 1), (len(ff.mouth_local), 1))]).astype(np.float32).tobytes())
@@ -447,15 +461,16 @@ class Renderer(RendererBase):
         vao.render()
         ctx.enable(ctx.CULL_FACE)
         pm["u_use_ref"].value = 1
-        draw_dyn("head", ff.skin, ff.skin_n, "skin", mode=1)
+        self._draw_dyn("head", ff.skin, ff.skin_n, "skin", mode=1)
         pm["u_use_ref"].value = 0
-        draw_static("cavity", pose, "mouth", mode=6)
-        draw_static("hair", pose, "hair", mode=self.big_mode)
+        self._draw_static("cavity", pose, "mouth", mode=6)
+        self._draw_static("hair", pose, "hair", mode=self.big_mode)
         for sx in (-1.0, 1.0):
-            draw_static("ear", pose @ _translate(sx * 72.0, 6.0, -8.0), "skin", mode=self.big_mode)
-        # 3. the neck and the shoulders
-        draw_dyn("neck", ff.neck, ff.neck_n, "skin", mode=self.big_mode)
-        draw_static("torso", ident, "shirt", mode=self.big_mode)
+            self._draw_static("ear", pose @ _translate(sx * 72.0, 6.0, -8.0), "skin", mode=self.big_mode)
+
+    def _resolve(self) -> np.ndarray:
+        """The picture: the anti-aliasing pass (or the multisampled target resolved), read back."""
+        ctx = self.ctx
         if self.aa == "fxaa":
             self.fbo.use()
             ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE)

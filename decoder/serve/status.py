@@ -20,8 +20,23 @@ from codec.errors import InputError
 
 class Metrics:
     def __init__(self):
-        from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram
+        from prometheus_client import CollectorRegistry
         r = self.registry = CollectorRegistry()
+        self._stream_series(r)
+        self._picture_series(r)
+        self._input_series(r)
+        self._process_series(r)
+        self.t0 = time.monotonic()
+        self.on_scrape = None               # the engine's: the input's counters, the recent latencies
+        for x in ("socket", "queue"):
+            self.in_dropped_dgrams.labels(x)
+        self.in_dropped_bytes.labels("queue")
+        for x in ("reuse", "cuer_rate", "passthrough"):
+            self.degraded.labels(x)
+
+    def _stream_series(self, r) -> None:
+        """The series of the cue stream: packets, MAC groups, carrier frames, sync."""
+        from prometheus_client import Counter, Gauge
         self.packets = Counter("cuecast_packets", "cue stream data packets by layer (K, P) and outcome "
                                "(good, repaired, lost)", ["layer", "outcome"], registry=r)
         self.mac_groups = Counter("cuecast_mac_groups", "cue stream packet groups whose MAC was checked with the "
@@ -33,6 +48,10 @@ class Metrics:
         self.damaged = Counter("cuecast_damaged_runs", "byte runs between packets that did not parse",
                                ["carrier"], registry=r)
         self.sync = Gauge("cuecast_sync", "1 in the state named by the label", ["state"], registry=r)
+
+    def _picture_series(self, r) -> None:
+        """The series of the pictures: latency, in and out, degraded, drawn, dropped."""
+        from prometheus_client import Counter, Gauge, Histogram
         self.latency = Gauge("cuecast_latency_seconds", "latency of the last picture written (its datagram's "
                              "arrival -> the output's write)", registry=r)
         self.latency_recent = Gauge("cuecast_latency_recent_seconds", "latency (arrival -> write) of the "
@@ -68,6 +87,10 @@ class Metrics:
                                "(the drawing could not keep up)", registry=r)
         self.late = Counter("cuecast_frames_late", "programme pictures dropped late: only for an input that "
                             "cannot be passed through (not H.264)", registry=r)
+
+    def _input_series(self, r) -> None:
+        """The series of the input and what it decodes to: restarts, bytes, datagrams, K and P windows, clocks."""
+        from prometheus_client import Counter, Gauge, Histogram
         self.restarts = Counter("cuecast_restarts", "input sessions restarted, by reason", ["reason"], registry=r)
         self.bytes_in = Gauge("cuecast_input_bytes", "bytes received on the input", registry=r)
         self.in_datagrams = Counter("cuecast_input_datagrams", "datagrams (or reads) received on the input",
@@ -90,6 +113,10 @@ class Metrics:
                                      registry=r)
         self.cuer_from = Counter("cuecast_cuer_drawn", "cuer pictures drawn, by where their parameters came "
                                  "from (P: the P layer; K: resynthesized from the K layer)", ["source"], registry=r)
+
+    def _process_series(self, r) -> None:
+        """The series of the process: drawing time, memory, uptime, CPU."""
+        from prometheus_client import Gauge
         self.render_s = Gauge("cuecast_render_seconds", "time to draw the last cuer frame", registry=r)
         self.rss = Gauge("cuecast_resident_bytes", "resident memory of the daemon", registry=r)
         self.heap_free = Gauge("cuecast_malloc_held_free_bytes", "bytes freed that the C allocator still "
@@ -101,13 +128,6 @@ class Metrics:
         self.thread_cpu = Gauge("cuecast_thread_cpu_seconds", "CPU time (user+sys) of each of the daemon's "
                                 "threads (Linux); other: the codecs' own threads, HTTP requests, threads "
                                 "that ended", ["thread"], registry=r)
-        self.t0 = time.monotonic()
-        self.on_scrape = None               # the engine's: the input's counters, the recent latencies
-        for x in ("socket", "queue"):
-            self.in_dropped_dgrams.labels(x)
-        self.in_dropped_bytes.labels("queue")
-        for x in ("reuse", "cuer_rate", "passthrough"):
-            self.degraded.labels(x)
 
     def text(self) -> bytes:
         from prometheus_client import generate_latest
