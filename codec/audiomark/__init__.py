@@ -8,6 +8,6 @@
 """
 
 from .modem import AudioModem, CapacityProfile, DetectedFrame
-from .params import Params
+from .params import FORMAT, TUNING, FrameFormat, MaskMode, Params
 
-__all__ = ["AudioModem", "CapacityProfile", "DetectedFrame", "Params"]
+__all__ = ["AudioModem", "CapacityProfile", "DetectedFrame", "FORMAT", "FrameFormat", "MaskMode", "Params", "TUNING"]

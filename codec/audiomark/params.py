@@ -1,7 +1,10 @@
 """The one set of parameters the embedder and the detector share.
 
-Everything here is part of the watermark format: change a value and marks made
-before can no longer be read. Time is in samples at ``sample_rate`` (the
+``FORMAT`` names the fields that are the watermark format: change one and marks made
+before can no longer be read (``strength_db`` and ``sync_strength_db`` with them: they set the
+lattice step and the dithers the receiver decodes against). The others (``TUNING``) are the
+embedder's and the receiver's own choices: where to mark, how hard to search, when a frame is
+taken; changing one changes how much gets through, never how a frame is read. Time is in samples at ``sample_rate`` (the
 modem's internal rate; programmes at other rates are resampled to it).
 
 Layout (at 48 kHz):
@@ -20,9 +23,33 @@ Layout (at 48 kHz):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from enum import IntEnum, StrEnum
 
 from .convcode import conv_code_size
+
+
+class MaskMode(StrEnum):
+    """How the embedder shapes the mark (``Params.mask_mode``; docs/audiomark.md)."""
+    TEMPORAL = "temporal"    # fixed re S, lowered only before and after much quieter frames (pre-echo)
+    TONAL = "tonal"          # also under the embedder's tonality-dependent threshold
+    MODEL2 = "model2"        # every coefficient capped by the quality meter's model-2 threshold
+
+
+class FrameFormat(IntEnum):
+    """``Params.frame_format``: 1, one mode of 28 bytes; 2, the modes of ``Params.modes`` per slot."""
+    ONE_MODE = 1
+    MODES = 2
+
+
+#: the fields that are the format: both sides must hold the same values
+FORMAT = ("sample_rate", "hop", "bin_lo", "n_bins", "sync_bins", "coefs_per_bit", "tilt", "frame_hops",
+          "analysis_bins", "strength_db", "sync_strength_db", "crc_bits", "len_bits", "frame_format", "modes")
+#: the embedder's and the receiver's settings: any values make and read the same format
+TUNING = ("mask_margin_db", "mask_mode", "tonal_sfm_db", "pre_rise_db", "silence_db", "min_active",
+          "usable_share", "quiet_db", "beacon_threshold", "sync_threshold", "pilot_hops", "coarse_step",
+          "mode_share", "hop_floor_db", "sparse_share", "speeds", "track_slots", "settle_passes", "settle_db",
+          "track_threshold")
 
 
 @dataclass(frozen=True)
@@ -50,7 +77,7 @@ class Params:
     # "temporal" (default, measured to meet the loss targets); "model2": every coefficient capped by
     # the meter's own model-2 threshold (psycho.MarkBudget, + mask_margin_db), each bit moved with
     # the least energy under the caps (the trade-off in docs/audiomark.md)
-    mask_mode: str = "temporal"
+    mask_mode: str = MaskMode.TEMPORAL
     tonal_sfm_db: float = -30.0   # local flatness taken as fully tonal (shaping model, "tonal" mode)
     pre_rise_db: float = 10.0
     # no mark where the host's local power per bin is below this (dB re the
@@ -150,7 +177,22 @@ class Params:
     def n_modes(self) -> int:
         return len(self.modes) if self.frame_format >= 2 else 1
 
+    def format(self) -> dict:
+        """The format's fields and values (``FORMAT``): two Params with the same read each other's marks."""
+        return {f: getattr(self, f) for f in FORMAT}
+
     def check(self) -> None:
+        try:
+            MaskMode(self.mask_mode)
+        except ValueError:
+            raise ValueError(f"mask_mode {self.mask_mode!r}: one of {', '.join(m.value for m in MaskMode)}") from None
+        try:
+            FrameFormat(self.frame_format)
+        except ValueError:
+            raise ValueError(f"frame_format {self.frame_format!r}: one of "
+                             f"{', '.join(str(int(f)) for f in FrameFormat)}") from None
+        if set(FORMAT) | set(TUNING) != {f.name for f in fields(self)} or set(FORMAT) & set(TUNING):
+            raise ValueError("internal: every Params field is either FORMAT or TUNING")
         if self.payload_bytes < 1 or self.payload_bytes > 255:
             raise ValueError(f"Params give {self.payload_bytes} payload bytes per frame; need 1..255")
         if self.coded_bits > self.raw_bits:
