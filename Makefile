@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: default setup demo test bench models samples lint clean browser
+.PHONY: default setup demo test test-fast check bench models samples lint clean browser
 
 default: test
 
@@ -21,6 +21,13 @@ demo: $(STAMP)
 
 test: $(STAMP) browser
 	$(PY) -m pytest tests
+
+# the developer's loop: the unit tests without those marked slow (a second or more each, or a
+# heavy fixture: programmes made and encoded, the daemon, training); under 90 s on 2 cores
+test-fast: $(STAMP)
+	$(PY) -m pytest tests -m "not slow"
+
+check: lint test-fast
 
 # headless Chromium for the review page's browser test (Debian's chromium + chromium-driver);
 # installed when missing and root, else the test skips saying so

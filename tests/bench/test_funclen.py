@@ -1,8 +1,10 @@
 """bench.funclen: no function of codec, encoder or decoder over 80 lines."""
 
+import pytest
 from bench import funclen
 
 
+@pytest.mark.slow
 def test_no_function_of_the_products_is_over_the_limit():
     bad = funclen.too_long(funclen.functions())
     assert not bad, "\n".join(f"{f.path}:{f.line}: {f.name} {f.lines} lines" for f in bad)

@@ -1,5 +1,6 @@
 """bench.imports: the import graph's rules, checked on the tree and on made-up trees."""
 
+import pytest
 from bench import imports
 
 
@@ -11,6 +12,7 @@ def _tree(tmp_path, files):
     return tmp_path
 
 
+@pytest.mark.slow
 def test_the_tree_keeps_the_rules():
     bad = imports.violations(imports.edges())
     assert not bad, "\n".join(f"{e.module}:{e.line}: {e.imported}" for e in bad)

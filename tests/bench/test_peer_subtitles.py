@@ -14,6 +14,7 @@ def test_the_peers_files_are_all_here():
     assert len([f for f in FILES if "webvtt" in f.parent.name]) == 38
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", FILES, ids=lambda p: f"{p.parent.name}/{p.name}")
 def test_nothing_the_peer_reads_is_lost_silently(path):
     got = P.read_by_front_end(path)

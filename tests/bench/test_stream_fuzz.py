@@ -24,6 +24,7 @@ def _handled(o: F.Outcome) -> None:
         assert o.peak_bytes < 200e6
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", range(0, len(F.MUTATIONS) * 9, 1))
 def test_every_mutation_of_every_seed_stream_is_handled(n):
     sd, kind, b = F.mutated_case(n)
@@ -31,6 +32,7 @@ def test_every_mutation_of_every_seed_stream_is_handled(n):
     _handled(F.run(sd, kind, b, trace=n % 9 == 2))
 
 
+@pytest.mark.slow
 def test_valid_crc_packets_with_extreme_fields_in_real_streams_are_refused_by_name():
     seen: collections.Counter = collections.Counter()
 
@@ -48,6 +50,7 @@ def test_valid_crc_packets_with_extreme_fields_in_real_streams_are_refused_by_na
     assert len(seen) >= 3 and any(f.startswith("K ") for f in bounds) and any(f.startswith("P ") for f in bounds), seen
 
 
+@pytest.mark.slow
 def test_an_exception_that_is_not_a_cuecast_error_is_reported_as_an_internal_error(monkeypatch):
     from codec.stream import reassembly
     sd = next(s for s in F.seeds() if "P" in s.name)

@@ -17,6 +17,7 @@ def programme(tmp_path_factory):
     return p, events
 
 
+@pytest.mark.slow
 def test_probe_describes_streams_chapters_and_metadata(programme):
     path, _ = programme
     info = probe(path)
@@ -53,6 +54,7 @@ def test_a_truncated_mp4_with_its_index_first_is_reported_as_truncated(programme
         probe(cut, scan=True)
 
 
+@pytest.mark.slow
 def test_an_mp4_cut_before_its_index_is_reported_with_the_file_name(tmp_path):
     p = tmp_path / "noindex.mp4"
     sync_programme(p.with_suffix(".mkv"), duration_ms=2000, subtitles_track=False, chapters=False)
@@ -253,6 +255,7 @@ def test_the_centre_track_of_a_master_with_one_mono_track_per_channel_is_chosen(
     assert mono_roles(probe(p).audio) == {"FL": 0, "FR": 1, "FC": 2}      # the tracks the mark goes into
 
 
+@pytest.mark.slow
 def test_the_audio_track_in_the_subtitles_language_is_chosen(tmp_path):
     from codec.probe import cued_audio_track, same_language
     from cuecast.material.programmes import sync_programme

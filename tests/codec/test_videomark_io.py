@@ -9,6 +9,8 @@ from codec.videomark import detect_file, embed_file, probe, reassemble, scan_fil
 from codec.videomark.io import default_repeat, read_frames
 from codec.videomark.synth import write_video
 
+pytestmark = pytest.mark.slow
+
 KEY = b"test-key-videomark-io"
 W, H = 960, 540
 

@@ -98,6 +98,7 @@ def test_unmarked_pictures_give_no_packet():
         assert m.detect_frame(y) is None
 
 
+@pytest.mark.slow
 def test_a_band_with_the_right_run_in_but_random_data_gives_no_packet():
     m = VideoModem(1920, 1080, 25, 1, KEY)
     g = np.random.default_rng(3)

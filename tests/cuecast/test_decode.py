@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import pytest
 import subprocess
 
 from codec.media import ffmpeg_exe
 from cuecast.cli import main
 
 
+@pytest.mark.slow
 def test_the_summary_says_the_cuer_was_resynthesized_from_the_key_layer(tmp_path, capsys):
     src = tmp_path / "prog.m4a"
     subprocess.run([ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y", "-f", "lavfi", "-i",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import json
 import subprocess
 
@@ -16,6 +17,7 @@ def _programme(path, seconds: int = 5):
     return path
 
 
+@pytest.mark.slow
 def test_encode_prints_every_subtitle_warning_and_the_cues_after_the_end(tmp_path, capsys):
     src = _programme(tmp_path / "prog.m4a")
     subs = tmp_path / "sous-titres.srt"
@@ -32,6 +34,7 @@ def test_encode_prints_every_subtitle_warning_and_the_cues_after_the_end(tmp_pat
     assert "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_encode_takes_the_subtitle_encoding_and_reports_warnings_in_its_json(tmp_path, capsys):
     src = _programme(tmp_path / "prog.m4a")
     subs = tmp_path / "s.srt"
@@ -79,6 +82,7 @@ def _undelivered_case(tmp_path):
     return src, subs
 
 
+@pytest.mark.slow
 def test_encode_exits_4_naming_every_undelivered_cue_and_its_time(tmp_path, capsys):
     from cuecast.commands.encode import UNDELIVERED
     src, subs = _undelivered_case(tmp_path)
@@ -91,6 +95,7 @@ def test_encode_exits_4_naming_every_undelivered_cue_and_its_time(tmp_path, caps
     assert out.exists()                                             # written, but said loudly
 
 
+@pytest.mark.slow
 def test_encode_json_keeps_cues_undelivered_and_allow_undelivered_exits_0(tmp_path, capsys):
     src, subs = _undelivered_case(tmp_path)
     capsys.readouterr()
@@ -107,6 +112,7 @@ def test_encode_json_keeps_cues_undelivered_and_allow_undelivered_exits_0(tmp_pa
     assert "warning: 2 of 2 cues cannot be delivered" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_the_video_carrier_s_capacity_at_50_fps_is_mark_embed_video_s_one_packet_per_two_frames(tmp_path, capsys):
     # at 50 fps the video carrier sends one packet per 2 frames: encode said 12800 bit/s, embed-video 6400
     src = tmp_path / "p50.mkv"

@@ -21,6 +21,8 @@ from codec.probe import probe
 from codec.score import Score
 from cuecast.cli import main
 
+pytestmark = pytest.mark.slow
+
 FIELDS = ("shape_onset_ms", "shape_target_ms", "shape_offset_ms",
           "placement_onset_ms", "placement_target_ms", "placement_offset_ms")
 

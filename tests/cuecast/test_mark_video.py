@@ -6,6 +6,7 @@ from cuecast.cli import main
 from codec.videomark.synth import write_video
 
 
+@pytest.mark.slow
 def test_embed_video_then_detect_video_round_trips_the_payload(tmp_path, capsys):
     src, out = tmp_path / "in.mp4", tmp_path / "out.mp4"
     write_video(src, 640, 360, 25, 1, 1.0, encoder_args=("-c:v", "libx264", "-preset", "ultrafast", "-b:v", "3M"))

@@ -10,6 +10,8 @@ from codec.probe import probe, read_audio
 from cuecast.cli import main
 from cuecast.material.programmes import PROGRAMMES, mix
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):

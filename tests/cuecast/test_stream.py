@@ -18,6 +18,7 @@ def score_file(tmp_path_factory):
     return p
 
 
+@pytest.mark.slow
 def test_pack_then_unpack_gives_the_score_back(score_file, tmp_path):
     cs = tmp_path / "score.cs"
     r = _run("stream", "pack", str(score_file), "-o", str(cs), "--json")
@@ -33,6 +34,7 @@ def test_pack_then_unpack_gives_the_score_back(score_file, tmp_path):
         [(k["shape"], k["placement"]) for k in src["keys"]]
 
 
+@pytest.mark.slow
 def test_stats_prints_the_four_figures(score_file):
     r = _run("stream", "stats", str(score_file), "--json")
     assert r.returncode == 0, r.stderr
@@ -41,6 +43,7 @@ def test_stats_prints_the_four_figures(score_file):
     assert 20 < d["k_bits_per_s"] < 150 and 3 < d["syllables_per_s"] < 8
 
 
+@pytest.mark.slow
 def test_a_bad_stream_file_is_an_error_without_traceback(tmp_path):
     r = _run("stream", "unpack", str(tmp_path / "missing.cs"))
     assert r.returncode == 2 and "Traceback" not in r.stderr and "missing.cs" in r.stderr
@@ -50,6 +53,7 @@ def test_a_bad_stream_file_is_an_error_without_traceback(tmp_path):
     assert r.returncode == 2 and "Traceback" not in r.stderr
 
 
+@pytest.mark.slow
 def test_the_p_layer_travels_with_the_k_layer(score_file, tmp_path):
     pytest.importorskip("codec.synth")
     cs = tmp_path / "both.cs"
@@ -66,6 +70,7 @@ def test_the_p_layer_travels_with_the_k_layer(score_file, tmp_path):
     assert z["params"].shape[1] == 29 and int(z["fps"]) == 120 and not np.isnan(z["params"]).any()
 
 
+@pytest.mark.slow
 def test_unpacking_a_file_without_one_packet_is_an_error_not_an_empty_score(tmp_path):
     junk = tmp_path / "junk.cs"
     junk.write_bytes(bytes(range(256)) * 3)
@@ -74,6 +79,7 @@ def test_unpacking_a_file_without_one_packet_is_an_error_not_an_empty_score(tmp_
     assert "Traceback" not in r.stderr and not r.stdout
 
 
+@pytest.mark.slow
 def test_writing_a_stream_or_a_score_onto_a_folder_is_one_line_and_leaves_no_part_file(score_file, tmp_path):
     (tmp_path / "d").mkdir()
     r = _run("stream", "pack", str(score_file), "-o", str(tmp_path / "d"))
@@ -85,6 +91,7 @@ def test_writing_a_stream_or_a_score_onto_a_folder_is_one_line_and_leaves_no_par
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d", "s.cs"]
 
 
+@pytest.mark.slow
 def test_a_hostile_p_packet_is_refused_by_name_not_an_internal_error(score_file, tmp_path):
     # the negp.cs: a K stream and one valid P packet at time 0 whose first-frame field is 200
     import numpy as np
@@ -103,6 +110,7 @@ def test_a_hostile_p_packet_is_refused_by_name_not_an_internal_error(score_file,
     assert json.loads(r.stdout)["report"]["rejections"] == {}     # no P track asked: nothing decoded
 
 
+@pytest.mark.slow
 def test_require_mac_with_another_key_says_the_packets_were_refused_not_lost(score_file, tmp_path):
     pytest.importorskip("codec.synth")
     (tmp_path / "ours.key").write_bytes(b"the broadcaster's own key, 32 b.")

@@ -11,6 +11,8 @@ from codec.probe import probe, video_frames
 from cuecast.material.programmes import sync_offsets, sync_programme
 from decoder.mux import composite, parse_size, placement
 
+pytestmark = pytest.mark.slow
+
 
 def packets(path):
     out = {}

@@ -117,6 +117,7 @@ def _marked_wav(stream, wav):
     return wav, dur
 
 
+@pytest.mark.slow
 def test_decode_reads_a_stream_marked_by_the_codec_alone_and_draws_the_cuer(stream, tmp_path):
     """Marked here with codec.audiomark directly (not the encoder), through AAC: the keys come back."""
     sc, _ = stream
@@ -139,6 +140,7 @@ def test_decode_reads_a_stream_marked_by_the_codec_alone_and_draws_the_cuer(stre
     assert np.abs(a[-30:, -25:] - b[-30:, -25:]).mean() > 10 > np.abs(a[:40, :60] - b[:40, :60]).mean()
 
 
+@pytest.mark.slow
 def test_decode_says_so_when_the_programme_is_not_marked(tmp_path):
     src = tmp_path / "plain.mp4"
     _write_wav(tmp_path / "n.wav", _noise(4))
@@ -149,6 +151,7 @@ def test_decode_says_so_when_the_programme_is_not_marked(tmp_path):
     assert not (tmp_path / "out.mp4").exists()
 
 
+@pytest.mark.slow
 def test_cuer_track_is_the_encoders_synthesis_cut_or_held_to_length_and_at_rest_without_keys():
     from codec.cuer import models
     from codec.synth import Synthesizer
@@ -181,6 +184,7 @@ def test_decode_of_sound_alone_says_how_to_read_its_stream_and_which_carrier_is_
     assert sorted(p.name for p in tmp_path.iterdir()) == ["sound.wav"]
 
 
+@pytest.mark.slow
 def test_a_recording_cut_short_is_decoded_as_far_as_it_goes_and_says_so(stream, tmp_path):
     wav, dur = _marked_wav(stream, tmp_path / "a.wav")
     whole = tmp_path / "whole.mp4"                      # index first: what a recorder cut short leaves
@@ -221,6 +225,7 @@ def test_no_decoded_window_passes_the_end_of_the_recording():
     assert cut.report.rejections == {"K time": n} and cut.report.lost == 0
 
 
+@pytest.mark.slow
 def test_a_master_with_one_mono_track_per_channel_is_read_in_the_mix_it_was_marked_in(tmp_path):
     """The front pair and centre tracks marked as one (encoder) are read as one (decoder), not the centre's
     track alone, whose own sound the mark was not shaped on."""

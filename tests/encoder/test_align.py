@@ -27,6 +27,7 @@ def align_all(P, prog):
     return out
 
 
+@pytest.mark.slow
 def test_onsets_over_music_are_within_the_targets(music):
     P, prog = music
     assert all(u.voice not in align.REFERENCE_VOICES for u in P.utterances)

@@ -25,6 +25,7 @@ def cap_file(tmp_path_factory):
     return reference_capture(score, d / "interpreter.c3d", rate_hz=100, swap_rate_per_s=0.5), score
 
 
+@pytest.mark.slow
 def test_a_vicon_style_capture_is_read_with_its_dropped_markers_named(cap_file):
     path, _ = cap_file
     _, labels, rate = c3d_io.read(path)
@@ -48,6 +49,7 @@ def test_a_capture_with_other_names_is_read_through_a_name_map(cap_file, tmp_pat
     assert sorted(cap.missing) == sorted(DROPPED)
 
 
+@pytest.mark.slow
 def test_the_models_fitted_to_the_capture_give_the_cuers_markers(cap_file):
     path, _ = cap_file
     cap = capture.read_capture(path)
@@ -60,6 +62,7 @@ def test_the_models_fitted_to_the_capture_give_the_cuers_markers(cap_file):
     assert 0 < fit.rejected_share < 0.02 and fit.outside_capture == 0
 
 
+@pytest.mark.slow
 def test_the_keys_are_recognized_from_the_capture_as_the_paper_recognizes_them(cap_file):
     path, _ = cap_file
     cap = capture.read_capture(path)

@@ -185,6 +185,7 @@ def film(n, seed=12):
     return cues
 
 
+@pytest.mark.slow
 def test_a_film_of_1500_cues_is_analysed_within_a_generous_bound(tmp_path):
     p = tmp_path / "film.srt"
     p.write_text(srt(film(1500)), encoding="utf-8")

@@ -13,6 +13,8 @@ from codec.probe import probe, read_audio, video_frames
 from cuecast.material.programmes import sync_offsets, sync_programme
 from encoder.mux import AudioSettings, extract_subtitles, write_programme
 
+pytestmark = pytest.mark.slow
+
 
 def packets(path):
     """Every packet of every stream: (pts, dts, duration, keyframe, bytes)."""

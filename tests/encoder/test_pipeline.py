@@ -88,6 +88,7 @@ def _blocks(x: np.ndarray, n: int = 30000):
         yield x[i:i + n]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sr", [48000, 44100])
 def test_marked_audio_chunk_by_chunk_is_the_whole_track_embedding(sr, monkeypatch):
     monkeypatch.setattr(pipeline, "CHUNK_SLOTS", 5)
@@ -110,6 +111,7 @@ def test_marked_audio_chunk_by_chunk_is_the_whole_track_embedding(sr, monkeypatc
     assert got == frames
 
 
+@pytest.mark.slow
 def test_free_slots_carry_beacons_a_receiver_locks_on(monkeypatch):
     monkeypatch.setattr(pipeline, "CHUNK_SLOTS", 5)
     x = _programme_audio(14, 48000)
@@ -127,6 +129,7 @@ def test_free_slots_carry_beacons_a_receiver_locks_on(monkeypatch):
     assert beacons >= free_usable and not beacons & set(data)     # and a beacon in every free slot
 
 
+@pytest.mark.slow
 def test_a_5_1_track_is_marked_in_its_downmix_on_the_centre_and_front_pair_only(monkeypatch):
     from dataclasses import replace
     from codec.probe import StreamInfo, carrier_mix
@@ -183,6 +186,7 @@ def test_encode_options_refuse_unknown_carriers():
         EncodeOptions(carriers=("video",)).check()
 
 
+@pytest.mark.slow
 def test_an_interrupted_encode_leaves_nothing_under_the_final_name_and_the_input_as_it_was(tmp_path, monkeypatch):
     src = tmp_path / "prog.mp4"
     _ffmpeg("-f", "lavfi", "-i", "testsrc=size=160x90:rate=25:duration=5", "-f", "lavfi", "-i",
@@ -243,6 +247,7 @@ def _noise_programme(path, seconds: int = 5, size: str = "160x90", video: bool =
     return path
 
 
+@pytest.mark.slow
 def test_encode_reports_skipped_cues_and_cues_after_the_programme_ends(tmp_path, monkeypatch):
     src = _noise_programme(tmp_path / "prog.mp4")
     subs = tmp_path / "s.srt"
@@ -261,6 +266,7 @@ def test_encode_reports_skipped_cues_and_cues_after_the_programme_ends(tmp_path,
     assert all(p.start_ms < 5000 for p in score.phonemes)
 
 
+@pytest.mark.slow
 def test_encode_names_the_programme_s_own_subtitle_track_in_its_warnings(tmp_path):
     src = _noise_programme(tmp_path / "prog.mkv")
     srt = tmp_path / "in.srt"
@@ -280,6 +286,7 @@ def test_encode_refuses_subtitles_that_all_start_after_the_programme(tmp_path):
     assert set(tmp_path.iterdir()) == {src, subs}
 
 
+@pytest.mark.slow
 def test_encode_reads_the_subtitles_in_the_encoding_given(tmp_path):
     src = _noise_programme(tmp_path / "prog.m4a", video=False)
     subs = tmp_path / "s.srt"
@@ -299,6 +306,7 @@ def test_the_video_carrier_refuses_an_odd_picture_or_none_and_says_to_mark_the_s
     assert set(tmp_path.iterdir()) == {src, subs}
 
 
+@pytest.mark.slow
 def test_a_picture_with_a_gap_is_marked_at_a_constant_rate_and_stays_in_sync(tmp_path):
     import av
     full = _noise_programme(tmp_path / "full.mkv", seconds=5, size="320x180")
@@ -321,6 +329,7 @@ def test_a_picture_with_a_gap_is_marked_at_a_constant_rate_and_stays_in_sync(tmp
     assert max(y - x for x, y in zip(b, b[1:])) == 40      # and no frame of the picture sent ahead of its time
 
 
+@pytest.mark.slow
 def test_encode_warns_when_the_tracks_used_are_english_and_french_ones_are_there(tmp_path):
     base = _noise_programme(tmp_path / "base.mkv")
     srt = tmp_path / "s.srt"
@@ -339,6 +348,7 @@ def test_encode_warns_when_the_tracks_used_are_english_and_french_ones_are_there
     assert not any("tagged" in x for x in report.warnings)
 
 
+@pytest.mark.slow
 def test_a_transport_stream_whose_clock_starts_an_hour_in_is_as_long_as_its_sound(tmp_path):
     base = _noise_programme(tmp_path / "base.ts", seconds=4)
     src = tmp_path / "off-air.ts"
@@ -350,6 +360,7 @@ def test_a_transport_stream_whose_clock_starts_an_hour_in_is_as_long_as_its_soun
     assert report.to_json()["layers"]["audio"]["capacity_bps"] > 100
 
 
+@pytest.mark.slow
 def test_subtitle_times_count_from_the_file_s_start_when_the_sound_starts_late(tmp_path):
     base = _noise_programme(tmp_path / "base.mp4", seconds=6)
     src = tmp_path / "late-sound.mp4"             # two seconds of picture before the sound starts

@@ -1,3 +1,4 @@
+import pytest
 import json
 
 import soundfile as sf
@@ -12,6 +13,7 @@ def _wav(tmp_path, name="in.wav", ms=4000, sr=48000):
     return p
 
 
+@pytest.mark.slow
 def test_embed_then_detect_round_trips_a_payload_file(tmp_path, capsys):
     src = _wav(tmp_path)
     payload = tmp_path / "payload.bin"
@@ -30,6 +32,7 @@ def test_embed_then_detect_round_trips_a_payload_file(tmp_path, capsys):
     assert all({"time_ms", "sync_score", "error_estimate"} <= set(f) for f in det["frames"])
 
 
+@pytest.mark.slow
 def test_random_bits_and_a_key_file(tmp_path, capsys):
     src = _wav(tmp_path)
     key = tmp_path / "k.key"
@@ -46,6 +49,7 @@ def test_random_bits_and_a_key_file(tmp_path, capsys):
     assert "no watermark frame found" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_capacity_reports_a_profile(tmp_path, capsys):
     src = _wav(tmp_path, ms=3000)
     assert main(["mark", "capacity", str(src), "--json"]) == 0

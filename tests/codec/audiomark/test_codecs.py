@@ -1,5 +1,6 @@
 """One codec pass through ffmpeg (the full broadcast chain is in bench/bench_audiomark.py)."""
 
+import pytest
 import numpy as np
 import soundfile as sf
 
@@ -8,6 +9,7 @@ from codec.media import run_ffmpeg
 from cuecast.material.music import music
 
 
+@pytest.mark.slow
 def test_frames_survive_aac_at_128_kbit_s(tmp_path):
     x = music(5000, 48000, "rock", seed=11)
     m = AudioModem(48000, b"codec test key")

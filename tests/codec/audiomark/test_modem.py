@@ -35,6 +35,7 @@ def _payloads(found):
     return [f.payload for f in found]
 
 
+@pytest.mark.slow
 def test_frames_come_back_intact_with_their_times_and_confidence(marked):
     m, frames, y = marked
     found = m.detect(y)
@@ -43,6 +44,7 @@ def test_frames_come_back_intact_with_their_times_and_confidence(marked):
     assert all(f.sync_score > 0.6 and f.error_estimate < 0.03 for f in found)
 
 
+@pytest.mark.slow
 def test_a_wrong_key_finds_nothing(marked):
     _, _, y = marked
     assert AudioModem(48000, KEY_B).detect(y) == []
@@ -89,6 +91,7 @@ def test_white_noise_at_30_db_snr_costs_at_most_one_frame(marked):
     assert set(got) <= set(frames) and len(got) >= len(frames) - 1
 
 
+@pytest.mark.slow
 def test_a_44_1_khz_programme_is_marked_and_read_and_survives_resampling_to_48_khz(host):
     x = resample_poly(host, 147, 160, axis=0)
     m = AudioModem(44100, KEY_A)
@@ -137,6 +140,7 @@ def test_too_much_payload_and_bad_slots_are_refused_with_a_reason(host):
         m.embed_frames(host, [(0, b"a" * (m.params.payload_bytes + 1))])
 
 
+@pytest.mark.slow
 def test_scheduled_frames_land_in_their_slots_and_the_other_slots_hold_beacons(host):
     m = AudioModem(48000, KEY_A)
     fs = m.params.frame_samples
@@ -191,6 +195,7 @@ def test_a_bit_is_moved_with_the_least_energy_its_caps_allow():
     assert np.all(np.sign((x * u).sum(axis=1)[~ok]) == np.sign(d[~ok]))
 
 
+@pytest.mark.slow
 def test_with_no_margin_the_mark_is_masked_by_construction(host):
     from codec.audiomark.psycho import nmr
     m = AudioModem(48000, KEY_A, Params(mask_mode="model2", mask_margin_db=0.0, strength_db=-27.0,

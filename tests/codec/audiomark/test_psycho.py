@@ -1,3 +1,4 @@
+import pytest
 import numpy as np
 
 from codec.audiomark.psycho import ShapingModel, bark, nmr, segmental_snr
@@ -60,6 +61,7 @@ def test_model_2_takes_a_steady_tone_for_tonal_and_white_noise_for_noise():
     assert ratio["tone"] < -17 and -8 < ratio["noise"] < -5
 
 
+@pytest.mark.slow
 def test_a_mark_that_fills_the_budget_is_masked_and_ten_db_more_is_not():
     from codec.audiomark import mdct
     from codec.audiomark.psycho import MarkBudget

@@ -30,6 +30,7 @@ def _speech_bps(piece, cap) -> float:
     return float(per[secs].mean())
 
 
+@pytest.mark.slow
 def test_a_dry_solo_voice_carries_over_100_bit_s_during_speech_through_aac_96k(voice, tmp_path):
     m = AudioModem(SR, KEY)
     cap = m.capacity(voice.audio)
@@ -46,6 +47,7 @@ def test_a_dry_solo_voice_carries_over_100_bit_s_during_speech_through_aac_96k(v
     assert got == {f for _, f in frames}
 
 
+@pytest.mark.slow
 def test_format_1_marks_are_still_read(voice):
     old = AudioModem(SR, KEY, Params(frame_format=1, speeds=(1.0,)))
     cap = old.capacity(voice.audio)

@@ -117,6 +117,7 @@ def test_long_silences_get_keepalive_windows():
     _assert_same(sc, out)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("timing", ["gibert2005", "attina"])
 def test_decoded_times_are_within_minus_4_and_plus_5_ms_of_the_encoders(french_score, timing):
     """docs/stream.md's bound, measured: every residue of a time on the 10 ms grid, both ends reached."""

@@ -33,12 +33,14 @@ def cuer():
     return m, x, h
 
 
+@pytest.mark.slow
 def test_finer_quantizers_cost_more_and_err_less(track):
     r1, e1 = player.measure(track, player.PConfig(fps=50, window_frames=40, quality=50, model_version=0))
     r2, e2 = player.measure(track, player.PConfig(fps=50, window_frames=40, quality=34, model_version=0))
     assert r2 > r1 and e2 < e1
 
 
+@pytest.mark.slow
 def test_plain_rounding_keeps_each_window_within_half_a_step_rms():
     rng = np.random.default_rng(4)
     t = np.arange(300) / 50
@@ -54,6 +56,7 @@ def test_plain_rounding_keeps_each_window_within_half_a_step_rms():
     assert all(len(p) <= 255 for _, p in enc)
 
 
+@pytest.mark.slow
 def test_windows_too_large_for_a_packet_are_split(track):
     x = track[:150] + np.random.default_rng(1).normal(0, 0.3, (150, player.N_PARAMS))
     enc = player.encode_track(x, player.PConfig(fps=50, quality=24, window_frames=100, model_version=0))
@@ -64,6 +67,7 @@ def test_windows_too_large_for_a_packet_are_split(track):
     assert np.abs(x - y).mean() < 0.01
 
 
+@pytest.mark.slow
 def test_a_lost_window_holds_the_last_frame(track):
     enc = player.encode_track(track[:300], player.PConfig(fps=50, window_frames=40, model_version=0))
     enc[3] = (enc[3][0], None)
@@ -83,6 +87,7 @@ def test_a_window_is_coded_from_its_own_frames_only(track):
     assert changed == [4, 5]
 
 
+@pytest.mark.slow
 def test_windows_are_placed_from_approximate_first_frames(track):
     cfg = player.PConfig(fps=50, window_frames=40, quality=50, model_version=0)
     enc = player.encode_track(track[:400], cfg)
@@ -103,6 +108,7 @@ def test_bad_tracks_are_refused():
         player.encode_track(np.zeros((10, player.N_PARAMS)), player.PConfig(quality=player.N_QUALITY))
 
 
+@pytest.mark.slow
 def test_damaged_payloads_raise_stream_errors_only(track):
     enc = player.encode_track(track[:120], player.PConfig(fps=50, window_frames=40, quality=50, model_version=0))
     rng = np.random.default_rng(5)
@@ -123,6 +129,7 @@ def test_damaged_payloads_raise_stream_errors_only(track):
         assert y.shape == (cfg.window_frames, player.N_PARAMS) and np.all(np.isfinite(y))
 
 
+@pytest.mark.slow
 def test_the_integer_dct_basis_is_the_same_on_every_machine():
     # every entry of 2^20 * basis is at least 1e-6 from a rounding tie, so any libm rounds alike
     for n in range(1, player.MAX_WINDOW_FRAMES + 1):
@@ -150,6 +157,7 @@ def test_the_integer_decoder_matches_the_exact_inverse():
     assert err_mm < 0.002, err_mm
 
 
+@pytest.mark.slow
 def test_noise_white_in_the_components_moves_the_markers_by_its_size(cuer):
     m, x, _ = cuer
     tf = player.transform(1)
@@ -191,6 +199,7 @@ def test_a_linear_model_trains_a_rotation_that_whitens_its_markers():
     assert mean_error(fwd_mae) < 0.995 * mean_error(fwd)
 
 
+@pytest.mark.slow
 def test_the_default_operating_point_meets_the_target_on_both_kinds_of_track(cuer):
     m, x, h = cuer
     dist = player.marker_error_fn(m)
@@ -201,6 +210,7 @@ def test_the_default_operating_point_meets_the_target_on_both_kinds_of_track(cue
     assert rate2 < rate and mm2 > mm
 
 
+@pytest.mark.slow
 def test_the_rate_distortion_search_saves_bits_for_little_error(cuer):
     m, x, _ = cuer
     dist = player.marker_error_fn(m)

@@ -1,3 +1,4 @@
+import pytest
 import random
 
 from codec.stream import klayer, packet, reassembly, scheduler
@@ -143,6 +144,7 @@ def test_a_p_window_placed_before_the_programme_is_a_named_rejection(french_scor
     assert len(r.score().keys) == len(french_score.keys)
 
 
+@pytest.mark.slow
 def test_p_packets_far_apart_cannot_make_a_track_longer_than_the_programme(french_score):
     import tracemalloc
     # the 60 P packets, each 327 s after the one before (the wrap's half): a 547 MB track
@@ -237,6 +239,7 @@ def _kp_stream(score, key):
                                player.PConfig(model_version=0), rate_bps=8000)
 
 
+@pytest.mark.slow
 def test_mac_refusals_are_counted_apart_from_losses_over_both_layers(french_score):
     key = b"0123456789abcdef-broadcaster"
     outs = _kp_stream(french_score, key)

@@ -179,6 +179,7 @@ def _squeezed(score, ms_per_phoneme: int = 2):
     return Score(timing=score.timing, duration_ms=f(score.duration_ms), phonemes=ph, keys=keys)
 
 
+@pytest.mark.slow
 def test_a_window_over_a_packet_is_split_until_every_part_fits_and_decodes_to_the_same_score(french_score):
     sc = _squeezed(french_score)
     wins = klayer.split_score(sc, 6000)

@@ -16,6 +16,7 @@ def test_help_names_both_forms(capsys):
     assert "--score" in out and "build" in out and "--png" in out
 
 
+@pytest.mark.slow
 def test_text_to_c3d_at_a_video_frame_rate(tmp_path, capsys):
     from codec.cuer import c3d_io
     out = tmp_path / "b.c3d"
@@ -26,6 +27,7 @@ def test_text_to_c3d_at_a_video_frame_rate(tmp_path, capsys):
     assert "keys" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_json_reports_the_recognized_keys_and_kinematics(tmp_path, capsys, monkeypatch):
     from lab.synth import evaluate
     monkeypatch.setattr(evaluate, "RECOGNIZER_SENTENCES", (0, 1, 2))

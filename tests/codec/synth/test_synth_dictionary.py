@@ -51,6 +51,7 @@ def test_a_missing_or_foreign_file_is_a_model_error_that_says_how_to_rebuild(tmp
         D.load(tmp_path / "bad.npz")
 
 
+@pytest.mark.slow
 def test_the_shipped_dictionary_covers_every_succession_of_shapes_and_placements():
     d = D.load()
     c = d.dikey_counts()

@@ -85,6 +85,7 @@ print(hashlib.sha256(tr.params.tobytes()).hexdigest(), hashlib.sha256(tr.markers
 """
 
 
+@pytest.mark.slow
 def test_two_processes_with_different_blas_threads_give_the_same_bytes(small_dictionary, tmp_path):
     # limits low enough for the kinematic limit to smooth (its decisions use the models' markers)
     d = D.Dictionary(small_dictionary.takes, dict(small_dictionary.meta, corpus_speed_p999_mm_s=400.0,
@@ -108,6 +109,7 @@ def _tv_score():
     return score_for_text("Il fait très froid ce matin dans le nord du pays. Mon père aime beaucoup la musique.")
 
 
+@pytest.mark.slow
 def test_at_tv_tempo_every_key_holds_its_shape_fully_formed_at_its_target():
     """The shape at each key's shape target is the recordings' typical shape of that key (their mean), held for
     at least one 25 fps picture; without the holds the corpus cuer's under-formed realizations and the
@@ -136,6 +138,7 @@ def test_at_tv_tempo_every_key_holds_its_shape_fully_formed_at_its_target():
     assert np.median(err) > 0.3
 
 
+@pytest.mark.slow
 def test_the_kinematic_limit_slows_the_hands_travel_never_its_shape_or_the_lips():
     from codec.cuer import models
     m = models.load()

@@ -18,6 +18,7 @@ def test_shipped_prompts_have_their_texts_and_a_plausible_reading_rate():
         assert 8 < len(u.text) / seconds < 25, u.name     # characters per second of read French
 
 
+@pytest.mark.slow
 def test_shipped_music_is_twenty_seconds_of_stereo():
     for name, path in recorded.shipped_music().items():
         x = recorded.load(path)

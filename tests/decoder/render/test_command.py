@@ -8,6 +8,7 @@ import pytest
 from cuecast.cli import main
 
 
+@pytest.mark.slow
 def test_render_text_to_frames_with_json(tmp_path, capsys, renderer):
     out = str(tmp_path / "frames") + "/"
     rc = main(["render", "--score", "Bonjour", "-o", out, "--size", "64x64", "--fps", "10", "--json"])
@@ -17,6 +18,7 @@ def test_render_text_to_frames_with_json(tmp_path, capsys, renderer):
     assert res["frames"] == len(os.listdir(out)) > 5
 
 
+@pytest.mark.slow
 def test_render_a_score_file(tmp_path, capsys, renderer):
     from codec.score import KeyGesture, PhonemeTime, Score
     s = Score(duration_ms=800, phonemes=[PhonemeTime("m", 300, 380), PhonemeTime("a", 380, 560)],

@@ -1,3 +1,4 @@
+import pytest
 import numpy as np
 
 from codec import chart
@@ -33,6 +34,7 @@ def _score(end_ms: int = 1500):
     return Score(duration_ms=end_ms, phonemes=ph, keys=[k])
 
 
+@pytest.mark.slow
 def test_render_review_and_decode_draw_one_cuer_for_one_score(renderer):
     """`cuecast render --score` and the review page (ScoreDriver) and `cuecast decode` (pipeline._overlay on the
     K layer's resynthesis) show the same pictures, blinks included (t = 2520 ms is mid-blink)."""

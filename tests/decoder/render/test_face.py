@@ -1,3 +1,4 @@
+import pytest
 import numpy as np
 
 from codec.cuer import faceskel
@@ -15,6 +16,7 @@ def test_frames_convert_both_ways():
     assert np.allclose(face.from_render(face.to_render(p)), p)
 
 
+@pytest.mark.slow
 def test_every_face_marker_lies_on_the_skin_template(rig):
     from decoder.render.meshes import uv_sphere
     d, _, _ = uv_sphere(240, 200, front_bias=0.45)

@@ -1,3 +1,4 @@
+import pytest
 import numpy as np
 
 from codec.cuer import handskel
@@ -32,6 +33,7 @@ def test_the_elbow_hangs_below_the_hand_and_keeps_the_arm_lengths():
         assert abs(np.linalg.norm(e - hand.SHOULDER) - hand.UPPER_ARM_MM) < 80
 
 
+@pytest.mark.slow
 def test_the_joint_centres_are_recovered_from_the_50_markers():
     from codec.cuer import shapes
     rng = np.random.default_rng(11)

@@ -82,6 +82,7 @@ def test_a_blink_closes_the_eyes(renderer):
     assert ys.max() - ys.min() < 30
 
 
+@pytest.mark.slow
 def test_a_renderer_made_on_another_thread_draws_the_same_picture(renderer):
     import gc
     from concurrent.futures import ThreadPoolExecutor
@@ -99,6 +100,7 @@ def test_a_renderer_made_on_another_thread_draws_the_same_picture(renderer):
     assert np.array_equal(renderer.render(None, drive.hand_points(1, 1)), want)
 
 
+@pytest.mark.slow
 def test_a_renderer_dropped_here_from_another_thread_leaves_this_ones_picture_alone(renderer):
     import gc
     import threading

@@ -1,3 +1,4 @@
+import pytest
 import numpy as np
 
 from codec.cuer import handskel, shapes
@@ -38,6 +39,7 @@ def test_a_thumb_pointing_at_the_camera_is_not_out():
         raise AssertionError("no turn of the hand pointed its thumb at the camera")
 
 
+@pytest.mark.slow
 def test_the_synthesizers_keys_are_seen_as_their_shapes_at_tv_tempo():
     from codec.cuer import models
     from codec.synth import Synthesizer

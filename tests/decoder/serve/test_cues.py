@@ -124,6 +124,7 @@ def _shifted(sc, d):
     return s
 
 
+@pytest.mark.slow
 def test_parameters_cover_the_decoded_windows_and_stop_after_them(stream):
     from codec.cuer import models
     from codec.synth import Synthesizer
@@ -198,6 +199,7 @@ def test_the_cuer_is_drawn_from_the_p_layer_and_from_k_where_p_was_lost(human):
     assert np.median(d_k) < 1.5
 
 
+@pytest.mark.slow
 def test_p_windows_kept_are_bounded(human):
     from decoder.serve.cues import KEEP_P_WINDOWS
     sc, base, drift, outs, synth, pcfg = human

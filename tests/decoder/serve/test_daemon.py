@@ -30,6 +30,8 @@ import pytest
 from codec.media import ffmpeg_exe
 from codec.score import Score
 
+pytestmark = pytest.mark.slow
+
 PY = sys.executable
 #: the latency budget of the daemons of tests 1-6: the default (delay 300 ms, budget 1000 ms) when this
 #: process gets the CPU a box would (CI: 2 cores running only make test), else a loosened one, on a

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import threading
 import time
 
@@ -99,6 +100,7 @@ def test_a_failing_detector_stays_in_its_epoch_and_the_thread_carries_on(monkeyp
         eng.stop.set()
 
 
+@pytest.mark.slow
 def test_the_watch_thread_gives_the_allocators_free_pages_back_periodically(monkeypatch):
     from decoder.serve import engine as E
     from decoder.serve import memory
@@ -119,6 +121,7 @@ def test_the_watch_thread_gives_the_allocators_free_pages_back_periodically(monk
         assert eng.m.heap_free._value.get() > 0
 
 
+@pytest.mark.slow
 def test_ready_only_once_the_input_listens_a_datagram_sent_then_is_received(monkeypatch):
     import socket
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -190,6 +193,7 @@ def test_a_5_1_frame_is_read_in_the_carriers_downmix_not_the_plain_mean_of_its_c
     assert z.shape == (1152, 2) and np.allclose(z, s / 32768.0)
 
 
+@pytest.mark.slow
 def test_a_high_bitrate_sessions_sound_is_probed_whole_so_that_the_output_can_be_opened(tmp_path):
     """At 8 Mbit/s (1080i25 broadcast) the first 64 KB held no MP2 frame: the demuxer's audio stream had
     no sample rate and the output's header was refused (no programme out). The session's options probe

@@ -3,6 +3,7 @@ arrival times for the latency, the quiet end that lets the last picture out."""
 
 from __future__ import annotations
 
+import pytest
 import socket
 import threading
 import time
@@ -50,6 +51,7 @@ def test_the_queue_counts_what_it_drops_and_gives_each_bytes_arrival(monkeypatch
         [12.0, 12.0, 13.0, 13.0, 13.0, 13.0, 14.0, 14.0]
 
 
+@pytest.mark.slow
 def test_a_pause_ends_the_demuxers_file_quietly_and_the_session_resumes_until_loss():
     q = I.ByteQueue()
     stop = threading.Event()
@@ -66,6 +68,7 @@ def test_a_pause_ends_the_demuxers_file_quietly_and_the_session_resumes_until_lo
     assert not s.resume() and s.ended_by_loss        # nothing more before loss_ms
 
 
+@pytest.mark.slow
 def test_a_udp_input_counts_datagrams_the_kernel_dropped():
     port = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     port.bind(("127.0.0.1", 0))

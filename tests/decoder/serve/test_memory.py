@@ -70,6 +70,7 @@ def _run(code, *args, env=None):
     return r
 
 
+@pytest.mark.slow
 def test_arenas_are_capped_which_threads_otherwise_multiply_and_the_units_setting_wins():
     env = {k: v for k, v in os.environ.items() if k != "MALLOC_ARENA_MAX"}
     n = {}
@@ -84,6 +85,7 @@ def test_arenas_are_capped_which_threads_otherwise_multiply_and_the_units_settin
     assert "Environment=MALLOC_ARENA_MAX=2" in unit
 
 
+@pytest.mark.slow
 def test_a_stalls_pictures_stay_resident_unless_trimmed_and_trimming_gives_them_back():
     import ast
     kept = ast.literal_eval(_run(_STALLS, "none").stdout.strip())

@@ -30,6 +30,7 @@ def test_the_overlay_reads_back_frame_for_frame_transparent_when_off(tmp_path):
     assert [int(x.max()) for x in a] == [0 if i % 4 == 0 else i for i in range(40)]
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(memory.in_use_bytes() is None, reason="needs glibc's mallinfo2 to count C allocations")
 def test_the_overlay_keeps_nothing_per_frame_for_a_daemon_that_runs_for_days(tmp_path):
     # the NUT muxer's seek index would keep an entry per frame (~140 bytes) for the daemon's life

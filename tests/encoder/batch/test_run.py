@@ -18,6 +18,8 @@ from cuecast.cli import main
 from encoder.batch import local_cluster, read, run_batch, write_summary
 from encoder.batch.record import sha256, sidecar_path
 
+pytestmark = pytest.mark.slow
+
 
 def derive(src, dst, audio_filter: str) -> None:
     """DST: SRC with its sound changed by an ffmpeg filter (picture copied) — another programme."""

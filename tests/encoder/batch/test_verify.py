@@ -12,6 +12,8 @@ from codec.media import ffmpeg_exe
 from codec.score import KeyGesture, Score
 from encoder.batch.verify import TIME_TOLERANCE_MS, compare_keys, self_check
 
+pytestmark = pytest.mark.slow
+
 
 def _key(t: int, shape: int = 1, placement: int = 2) -> KeyGesture:
     return KeyGesture(shape, placement, "CV", ["p", "a"], shape_onset_ms=t - 200, shape_target_ms=t,

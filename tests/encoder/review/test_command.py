@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import json
 import signal
 import subprocess
@@ -9,6 +10,8 @@ import sys
 import urllib.request
 
 from .conftest import FLAGGED
+
+pytestmark = pytest.mark.slow
 
 
 def cuecast(*args, timeout=120):

@@ -15,6 +15,8 @@ from encoder.review import HOST, ReviewServer
 
 from .conftest import FLAGGED
 
+pytestmark = pytest.mark.slow
+
 PNG = b"\x89PNG\r\n\x1a\n"
 
 

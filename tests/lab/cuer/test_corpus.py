@@ -1,3 +1,4 @@
+import pytest
 import numpy as np
 
 from codec import chart
@@ -39,6 +40,7 @@ def test_a_recording_has_noise_occlusion_gaps_and_swaps_with_the_truth_beside():
     assert len(r.keys) > 5 and len(r.phonemes) > 10
 
 
+@pytest.mark.slow
 def test_corpora_are_deterministic_from_the_key():
     a = corpus.corpus3_sentence(5, key=b"k1")
     b = corpus.corpus3_sentence(5, key=b"k1")

@@ -7,6 +7,8 @@ from codec.cuer import N_PARAMS, models
 from codec.errors import ModelError
 from lab.cuer import corpus, models as lab_models, onnx_export
 
+pytestmark = pytest.mark.slow
+
 KEY = b"test-models-key"
 
 

@@ -21,6 +21,7 @@ def test_extension_against_the_neighbouring_keys_ignores_a_class_passed_on_the_w
     assert lab_recognize._extension(p, 5, 30, 0, n, prev=2, nxt=1) == (15, 40)
 
 
+@pytest.mark.slow
 def test_recognizers_trained_on_some_sentences_recognize_others(tmp_path):
     M = models.load()
     rec = lab_recognize.train(corpus.corpus3(range(5), KEY), M)

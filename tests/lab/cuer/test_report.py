@@ -1,3 +1,4 @@
+import pytest
 import numpy as np
 
 from lab.cuer import recognize, report
@@ -37,6 +38,7 @@ def test_table_ii_shows_measured_given_paper_and_the_deviation():
     assert row.count("/") == 6 and row.count("+") == 3 and "-324" in row
 
 
+@pytest.mark.slow
 def test_instrument_comparison_writes_a_table_row_and_a_bar_group_per_instrument(tmp_path):
     rows = {"good": recognize.summary(_analysis(0.0, 3)), "late": recognize.summary(_analysis(30.0, 4))}
     files = report.write_instruments(rows, tmp_path)
@@ -46,6 +48,7 @@ def test_instrument_comparison_writes_a_table_row_and_a_bar_group_per_instrument
     assert all(f.stat().st_size > 0 for f in files)
 
 
+@pytest.mark.slow
 def test_report_without_an_example_sentence_lists_only_the_files_it_wrote(tmp_path):
     an = _analysis(0.0, 5)
     files = report.write(an, recognize.summary(an), tmp_path)

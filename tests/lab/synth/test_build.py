@@ -1,4 +1,5 @@
 """The unit dictionary's build from the reference cuer's recordings (``lab.synth.build``)."""
+import pytest
 import numpy as np
 
 from codec.cuer import models
@@ -21,6 +22,7 @@ def test_a_take_is_fitted_from_the_recorded_markers_as_a_lab_would():
     assert [k[:2] for k in tk.keys] == [(k.shape, k.placement) for k in rec.keys]
 
 
+@pytest.mark.slow
 def test_a_build_takes_its_join_yardstick_from_the_markers_as_recorded():
     recs = [corpus.corpus3_sentence(i) for i in (5, 9)]
     d = build.build(models.load(), recs)
