@@ -88,6 +88,18 @@ REPEAT_ABOVE_FPS = 30
 #: much at least; it is a target, not a fill: x264 spends on a slate only what the mark needs
 MIN_BITS_PER_PIXEL = 0.04
 
+#: the constants that are the format: a detector holding other values reads no packet of this one
+#: (VERSION is carried in each packet's first byte; a change of any other is a new VERSION)
+FORMAT = ("VERSION", "NOMINAL_WIDTH", "NOMINAL_HEIGHT", "N_ROWS", "ROW_LINES", "SYMBOLS_PER_ROW", "RUNIN_SYMBOLS",
+          "LEVEL_0", "LEVEL_1", "RS_NSYM", "HEADER_BYTES", "CRC_BYTES", "STREAM_RUNIN", "STREAM_WHITENING",
+          "STREAM_CRC_SALT")
+#: what follows from FORMAT
+DERIVED = ("DATA_SYMBOLS_PER_ROW", "CODEWORD_BYTES", "DATA_BYTES", "PAYLOAD_BYTES")
+#: the embedder's and the detector's own settings: other values make and read the same packets
+#: (how the band is aligned and encoded, how often a packet repeats, where and how strictly a row is read)
+TUNING = ("EMBED_ALIGN_LINES", "SAMPLE_FROM", "SAMPLE_TO", "MIN_CONTRAST", "MAX_RUNIN_ERRORS", "REPEAT_ABOVE_FPS",
+          "MIN_BITS_PER_PIXEL")
+
 assert CODEWORD_BYTES * 8 == N_ROWS * DATA_SYMBOLS_PER_ROW
 assert PAYLOAD_BYTES == 32
 
