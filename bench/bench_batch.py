@@ -26,7 +26,7 @@ from pathlib import Path
 
 def _warm() -> bool:
     import importlib
-    for m in ("codec.audiomark", "codec.probe", "encoder.pipeline", "encoder.frontend", "encoder.timing",
+    for m in ("codec.audiomark", "codec.probe", "codec.mediaread", "codec.mediawrite", "encoder.pipeline", "encoder.frontend", "encoder.timing",
               "encoder.mux", "encoder.batch.verify"):
         importlib.import_module(m)
     return True

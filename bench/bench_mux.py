@@ -37,7 +37,8 @@ import numpy as np
 
 from bench.tables import write_csv
 from codec.media import run_ffmpeg
-from codec.probe import audio_blocks, probe
+from codec.probe import probe
+from codec.mediaread import audio_blocks
 from cuecast.material.programmes import encode_programme
 from decoder.mux import VideoSettings, composite, placement
 from encoder.mux import write_programme

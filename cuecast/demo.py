@@ -59,7 +59,7 @@ def build_sample(name: str, folder: Path, size=(640, 360), progress=None):
 def contact_sheet(video: Path, out_png: Path, times_ms, cols: int = 3, width: int = 480) -> Path:
     """Frames of VIDEO at ``times_ms``, scaled to ``width``, in a grid with their times."""
     from PIL import Image, ImageDraw
-    from codec.probe import video_frames
+    from codec.mediaread import video_frames
     imgs = []
     for t in times_ms:
         for f in video_frames(video, pix_fmt="rgb24", start_ms=int(t), duration_ms=200):

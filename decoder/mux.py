@@ -38,9 +38,11 @@ import numpy as np
 
 from codec.errors import InputError, MediaError
 from codec.media import ffmpeg_exe
-from codec.probe import (Audio, Feeder, MediaInfo, StreamInfo, VideoSettings, as_blocks, atomic_output, audio_blocks,
-                         copy_args, disposition_flags, ffmpeg_failure, has_faststart, is_mp4_chapter_track,
-                         output_format, probe, read_audio, same_file, video_args, video_frames, wait_feeders)
+from codec.probe import MediaInfo, StreamInfo, probe
+from codec.mediaread import Audio, audio_blocks, read_audio, video_frames
+from codec.mediawrite import (Feeder, VideoSettings, as_blocks, atomic_output, copy_args, disposition_flags,
+                              ffmpeg_failure, has_faststart, is_mp4_chapter_track, output_format, same_file,
+                              video_args, wait_feeders)
 
 __all__ = ["Audio", "read_audio", "audio_blocks", "video_frames", "probe", "CORNERS", "Placement",
            "placement", "parse_size", "composite", "CompositeReport", "VideoSettings"]

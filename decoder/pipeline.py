@@ -113,7 +113,8 @@ def read_audio_carrier(src, info, opts: DecodeOptions, progress=None) -> Receive
     r = Received("audio")
     seen = [0]
 
-    from codec.probe import carrier_mix_of, carrier_tracks, track_blocks
+    from codec.probe import carrier_mix_of, carrier_tracks
+    from codec.mediaread import track_blocks
     # 5.1, 7.1 (or one mono track per channel): the carrier is in the mix a stereo downmix makes
     tracks, names = carrier_tracks(info, opts.audio_stream)
     mix = carrier_mix_of(info, tracks, names)

@@ -42,12 +42,12 @@ import numpy as np
 
 from codec.errors import MediaError
 from codec.media import ffmpeg_exe
-from codec.probe import (AUDIO_ENCODERS, BITMAP_SUBTITLE_CODECS, NO_BITRATE, PIX_FMTS, VIDEO_ENCODERS, Audio, AudioSettings, Feeder,
-                         MediaInfo,
-                         StreamInfo, VideoSettings, as_blocks, atomic_output, audio_args, audio_blocks,
-                         copy_args, disposition_flags, encoder_for, ffmpeg_failure, frame_params, has_faststart,
-                         is_mp4_chapter_track, output_format, part_path, place_filter, probe, read_audio,
-                         same_file, video_args, video_frames, wait_feeders)
+from codec.probe import BITMAP_SUBTITLE_CODECS, MediaInfo, StreamInfo, probe
+from codec.mediaread import PIX_FMTS, Audio, audio_blocks, read_audio, video_frames
+from codec.mediawrite import (AUDIO_ENCODERS, NO_BITRATE, VIDEO_ENCODERS, AudioSettings, Feeder, VideoSettings,
+                              as_blocks, atomic_output, audio_args, copy_args, disposition_flags, encoder_for,
+                              ffmpeg_failure, frame_params, has_faststart, is_mp4_chapter_track, output_format,
+                              part_path, place_filter, same_file, video_args, wait_feeders)
 
 __all__ = ["Audio", "AudioSettings", "VideoSettings", "MuxReport", "write_programme", "read_audio",
            "audio_blocks", "video_frames", "extract_subtitles", "part_path", "atomic_output",
@@ -263,7 +263,7 @@ def write_programme(src: str | os.PathLike, out: str | os.PathLike, *,
 
     ``audio``: float32 (n, channels) samples, an ``Audio``, or an iterable of such blocks, at the
     track's own sample rate and channel count. ``video``: an iterable of uint8 frames in
-    ``video_pix_fmt`` (see ``codec.probe.PIX_FMTS``) at the track's size and frame rate.
+    ``video_pix_fmt`` (see ``codec.mediaread.PIX_FMTS``) at the track's size and frame rate.
     ``progress(kind, n)`` is called with "audio" samples or "video" frames as they go.
     ``video_min_bit_rate``: the marked picture is never encoded below it (a carrier's floor,
     ``codec.videomark.params.min_bit_rate``), whatever the input's rate.

@@ -684,7 +684,8 @@ class AudioCarrier:
 def audio_carrier(src: Path, prog: Programme, score: Score, subs_name: str | None, cfg: StreamConfig,
                   say) -> AudioCarrier:
     from codec.audiomark import AudioModem
-    from codec.probe import carrier_mix_of, carrier_tracks, track_blocks
+    from codec.probe import carrier_mix_of, carrier_tracks
+    from codec.mediaread import track_blocks
     options, a_info, info = prog.options, prog.audio, prog.info
     sr = a_info.sample_rate
     modem = AudioModem(sr, options.key)
@@ -780,7 +781,7 @@ def _marked_pictures(src: Path, prog: Programme, video: VideoCarrier) -> Iterato
 
 def write_marked(src: Path, out: Path, prog: Programme, audio: AudioCarrier, video: VideoCarrier | None, say):
     """Stage 6: the marked sound and pictures written into OUT (``encoder.mux.write_programme``)."""
-    from codec.probe import track_blocks
+    from codec.mediaread import track_blocks
     from encoder import mux
     options, info = prog.options, prog.info
     a_blocks = marked_audio(track_blocks(src, audio.tracks, info), audio.channels, audio.modem, audio.frames,

@@ -86,9 +86,9 @@ def subtitle_offset_ms(info, stream: int = 0) -> int:
 
 def load_audio(path: str, stream: int = 0):
     """The programme's audio track at the aligner's rate, mono (via ffmpeg)."""
-    from codec import probe
+    from codec.mediaread import read_audio
     from .align import RATE
-    a = probe.read_audio(path, stream, sample_rate=RATE, channels=1)
+    a = read_audio(path, stream, sample_rate=RATE, channels=1)
     return a.samples.reshape(-1), a.sample_rate
 
 

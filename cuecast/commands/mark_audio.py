@@ -54,7 +54,7 @@ def _embed(args) -> int:
     from codec.audiomark import AudioModem
     import soundfile as sf
     from pathlib import Path
-    from codec.probe import same_file
+    from codec.mediawrite import same_file
     src, out = Path(args.input), Path(args.output)
     if same_file(src, out) or src.resolve() == out.resolve():
         raise InputError(f"{out}: is the input itself; the marked sound goes to another file")
@@ -88,7 +88,7 @@ def _embed(args) -> int:
                              f"not {len(data)}; give less payload (see `cuecast mark capacity`)")
         y = m.embed_frames(x, placed if args.no_beacons else m.with_beacons(cap, placed))
         starts, frames = [s for s, _ in placed], [f for _, f in placed]
-    from codec.probe import atomic_output
+    from codec.mediawrite import atomic_output
     try:
         with atomic_output(out) as part:      # OUT appears only when complete
             sf.write(str(part), y, sr, subtype=subtype if subtype in ("PCM_16", "PCM_24", "FLOAT") else "PCM_16",

@@ -655,7 +655,8 @@ def click_times(x: np.ndarray, sample_rate: int, start_ms: int = 0) -> list[floa
 
 def sync_offsets(path: str | os.PathLike) -> np.ndarray:
     """Click time minus flash time (ms) at each event of a ``sync_programme``, in programme time."""
-    from codec.probe import probe, read_audio, video_frames
+    from codec.probe import probe
+    from codec.mediaread import read_audio, video_frames
     info = probe(path)
     base = info.start_ms or 0
     v, a = info.video_stream(0), info.audio_stream(0)

@@ -214,7 +214,7 @@ def music(source: str) -> list[Path]:
 def load(path: str | os.PathLike, sample_rate: int = 48000, channels: int | None = None,
          start_ms: int = 0, duration_ms: int | None = None) -> np.ndarray:
     """Samples of a recorded file as float32 (n, channels) at ``sample_rate``, decoded by ffmpeg."""
-    from codec.probe import read_audio
+    from codec.mediaread import read_audio
     return read_audio(path, sample_rate=sample_rate, channels=channels,
                       start_ms=start_ms, duration_ms=duration_ms).samples
 

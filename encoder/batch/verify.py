@@ -51,7 +51,7 @@ class Check:
 
 def _audio_payloads(path, info, key: bytes, audio_stream: int) -> list[bytes]:
     from codec.audiomark import AudioModem
-    from codec.probe import audio_blocks
+    from codec.mediaread import audio_blocks
     a = info.audio_stream(audio_stream)
     modem = AudioModem(a.sample_rate, key)
     return [f.payload for f in modem.detect_blocks(audio_blocks(path, 1 << 16, audio_stream, info=info))]

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from codec import probe
+from codec import mediaread, probe
 from codec.errors import MediaError
 
 from ..align import RATE
@@ -35,7 +35,7 @@ class Programme:
         info = probe.probe(path)
         if not info.audio:
             raise MediaError(f"{path}: the programme has no audio track to review against")
-        a = probe.read_audio(path, stream, sample_rate=RATE, channels=1, info=info)
+        a = mediaread.read_audio(path, stream, sample_rate=RATE, channels=1, info=info)
         return cls(np.ascontiguousarray(a.samples.reshape(-1), np.float32), a.sample_rate)
 
     @property

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from codec.errors import CuecastError, MediaError
-from codec.probe import audio_blocks, probe, read_audio, video_frames
+from codec.probe import probe
+from codec.mediaread import audio_blocks, read_audio, video_frames
 from cuecast.material.programmes import click_times, flash_times, sync_programme
 
 
@@ -156,7 +157,7 @@ def test_video_frames_at_a_constant_rate_fill_a_gap_in_a_variable_rate_picture(t
 
 
 def test_atomic_output_onto_a_folder_is_refused_and_leaves_nothing(tmp_path):
-    from codec.probe import atomic_output
+    from codec.mediawrite import atomic_output
     (tmp_path / "out.mp4").mkdir()
     with pytest.raises(MediaError, match="is a folder"):
         with atomic_output(tmp_path / "out.mp4") as part:
@@ -177,7 +178,7 @@ def test_damaged_packets_ffmpeg_goes_past_are_logged_once_not_silent(tmp_path, c
         i = r.randrange(len(b) // 4, 3 * len(b) // 4)
         b[i:i + 188] = bytes(r.randrange(256) for _ in range(188))
     p.write_bytes(bytes(b))
-    with caplog.at_level("WARNING", logger="codec.probe"):
+    with caplog.at_level("WARNING", logger="codec.mediaread"):
         n = sum(len(x) for x in audio_blocks(p))
         n2 = sum(len(x) for x in audio_blocks(p))
     assert n > 3 * 48000 and n2 == n                     # the sound is still read whole
@@ -187,7 +188,7 @@ def test_damaged_packets_ffmpeg_goes_past_are_logged_once_not_silent(tmp_path, c
 
 def test_ffmpeg_failures_are_quoted_by_their_cause_with_what_to_do():
     from pathlib import Path
-    from codec.probe import ffmpeg_failure
+    from codec.mediawrite import ffmpeg_failure
     err = ("[aac_adtstoasc @ 0x1] Error parsing ADTS frame header!\n"
            "[mp4 @ 0x2] Error applying bitstream filters to an output packet for stream #1: Invalid data\n"
            "[aost#0:1/copy @ 0x3] Task finished with error code: -1094995529 (Invalid data)\n"

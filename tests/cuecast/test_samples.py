@@ -6,7 +6,8 @@ import numpy as np
 import pysrt
 import pytest
 
-from codec.probe import probe, read_audio
+from codec.probe import probe
+from codec.mediaread import read_audio
 from cuecast.cli import main
 from cuecast.material.programmes import PROGRAMMES, mix
 

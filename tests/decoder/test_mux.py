@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from codec.errors import InputError, MediaError
-from codec.probe import probe, video_frames
+from codec.probe import probe
+from codec.mediaread import video_frames
 from cuecast.material.programmes import sync_offsets, sync_programme
 from decoder.mux import composite, parse_size, placement
 

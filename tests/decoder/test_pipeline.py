@@ -131,7 +131,8 @@ def test_decode_reads_a_stream_marked_by_the_codec_alone_and_draws_the_cuer(stre
     assert rep.layers_seen == ["K"] and rep.cuer_from.startswith("resynthesized")
     assert rep.K.lost == 0
     assert Score.load(tmp_path / "s.json").keys == got.keys
-    from codec.probe import probe, video_frames
+    from codec.probe import probe
+    from codec.mediaread import video_frames
     info = probe(out)
     assert info.audio and info.video
     # the cuer is drawn bottom right: that corner differs from the programme's, the top left does not

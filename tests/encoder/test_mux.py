@@ -9,7 +9,8 @@ import pytest
 
 from codec.errors import MediaError
 from codec.media import ffmpeg_exe
-from codec.probe import probe, read_audio, video_frames
+from codec.probe import probe
+from codec.mediaread import read_audio, video_frames
 from cuecast.material.programmes import sync_offsets, sync_programme
 from encoder.mux import AudioSettings, extract_subtitles, write_programme
 
@@ -187,7 +188,7 @@ def test_a_subtitle_track_inside_a_programme_is_extracted_to_srt(tmp_path):
 def test_both_carriers_at_once_stream_through_without_deadlock(tmp_path):
     src = tmp_path / "prog.ts"
     sync_programme(src, duration_ms=4000, subtitles_track=False)
-    from codec.probe import audio_blocks
+    from codec.mediaread import audio_blocks
 
     def frames():
         for f in video_frames(src, pix_fmt="yuv420p"):
