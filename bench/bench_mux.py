@@ -40,7 +40,8 @@ from codec.media import run_ffmpeg
 from codec.probe import probe
 from codec.mediaread import audio_blocks
 from cuecast.material.programmes import encode_programme
-from decoder.mux import VideoSettings, composite, placement
+from codec.mediawrite import VideoSettings
+from decoder.mux import composite, placement
 from encoder.mux import write_programme
 
 SR = 48000

@@ -39,13 +39,11 @@ import numpy as np
 from codec.errors import InputError, MediaError
 from codec.media import ffmpeg_exe
 from codec.probe import MediaInfo, StreamInfo, probe
-from codec.mediaread import Audio, audio_blocks, read_audio, video_frames
 from codec.mediawrite import (Feeder, VideoSettings, as_blocks, atomic_output, copy_args, disposition_flags,
                               ffmpeg_failure, has_faststart, is_mp4_chapter_track, output_format, same_file,
                               video_args, wait_feeders)
 
-__all__ = ["Audio", "read_audio", "audio_blocks", "video_frames", "probe", "CORNERS", "Placement",
-           "placement", "parse_size", "composite", "CompositeReport", "VideoSettings"]
+__all__ = ["CORNERS", "Placement", "placement", "parse_size", "composite", "CompositeReport"]
 
 CORNERS = ("bottom-right", "bottom-left", "top-right", "top-left")
 #: the margin between the overlay and the picture's edges, as a share of the picture height

@@ -43,15 +43,13 @@ import numpy as np
 from codec.errors import MediaError
 from codec.media import ffmpeg_exe
 from codec.probe import BITMAP_SUBTITLE_CODECS, MediaInfo, StreamInfo, probe
-from codec.mediaread import PIX_FMTS, Audio, audio_blocks, read_audio, video_frames
-from codec.mediawrite import (AUDIO_ENCODERS, NO_BITRATE, VIDEO_ENCODERS, AudioSettings, Feeder, VideoSettings,
+from codec.mediaread import PIX_FMTS
+from codec.mediawrite import (NO_BITRATE, VIDEO_ENCODERS, AudioSettings, Feeder, VideoSettings,
                               as_blocks, atomic_output, audio_args, copy_args, disposition_flags, encoder_for,
                               ffmpeg_failure, frame_params, has_faststart, is_mp4_chapter_track, output_format,
-                              part_path, place_filter, same_file, video_args, wait_feeders)
+                              place_filter, same_file, video_args, wait_feeders)
 
-__all__ = ["Audio", "AudioSettings", "VideoSettings", "MuxReport", "write_programme", "read_audio",
-           "audio_blocks", "video_frames", "extract_subtitles", "part_path", "atomic_output",
-           "output_format", "AUDIO_ENCODERS", "VIDEO_ENCODERS"]
+__all__ = ["MuxReport", "write_programme", "extract_subtitles", "extract_captions"]
 
 
 @dataclass

@@ -95,8 +95,8 @@ class EncodeOptions:
     capture: str | None = None          # a C3D capture of the interpreter: the cuer's motion and the keys
     capture_names: str | None = None    # its marker-name map (TSV), if its labels are not cuecast's
     capture_start_ms: int = 0           # the programme time of the capture's first frame
-    audio_settings: object = None       # encoder.mux.AudioSettings
-    video_settings: object = None       # encoder.mux.VideoSettings (e.g. preset="veryfast")
+    audio_settings: object = None       # codec.mediawrite.AudioSettings
+    video_settings: object = None       # codec.mediawrite.VideoSettings (e.g. preset="veryfast")
     adapt: bool = True                  # longer K windows / less parity when the audio cannot carry K
 
     def check(self) -> None:
@@ -542,7 +542,7 @@ class Programme:
 def probe_programme(src: Path, out: Path, subs, options: EncodeOptions) -> Programme:
     """The programme probed and checked for the carriers asked, before any work."""
     from codec.probe import cued_audio_track
-    from encoder.mux import probe
+    from codec.probe import probe
     info = probe(src, scan=True)
     audio_choice = "given (--audio-track)"
     if options.audio_stream is None:
@@ -766,11 +766,11 @@ def video_carrier(prog: Programme, k_outs: list, p_outs: list | None) -> VideoCa
 
 def _marked_pictures(src: Path, prog: Programme, video: VideoCarrier) -> Iterator[np.ndarray]:
     """The programme's frames with the video carrier's packets embedded."""
-    from encoder import mux
+    from codec.mediaread import video_frames
     h = prog.video.height
     # one frame every 1/fps: the marked picture goes back through a raw pipe at that rate, so a
     # variable-rate picture (a gap, dropped frames) would otherwise run ahead of its sound
-    for i, f in enumerate(mux.video_frames(src, prog.options.video_stream, "yuv420p", info=prog.info,
+    for i, f in enumerate(video_frames(src, prog.options.video_stream, "yuv420p", info=prog.info,
                                            constant_rate=True)):
         k = i // video.repeat
         payload = video.payloads[k] if k < len(video.payloads) else b""

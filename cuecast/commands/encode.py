@@ -102,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
     from codec import rng
     from codec.errors import InputError
     from codec.stream.scheduler import StreamConfig
-    from encoder.mux import VideoSettings
+    from codec.mediawrite import VideoSettings
     from encoder.pipeline import EncodeOptions, encode, parse_carriers
 
     carriers = parse_carriers(args.carriers or ("audio,band" if args.capture else "audio"))

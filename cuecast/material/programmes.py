@@ -456,7 +456,7 @@ def encode_programme(out: Path, frames: Iterator[np.ndarray], size: tuple[int, i
                      audio_codec: str | None = None, audio_bitrate: str | None = None,
                      progress: Callable[[int], None] | None = None) -> None:
     """Encode rgb24 frames and float audio tracks into OUT (atomic: a part file renamed at the end)."""
-    from encoder.mux import atomic_output
+    from codec.mediawrite import atomic_output
     w, h = size
     with tempfile.TemporaryDirectory(prefix="cuecast-sample-") as td, atomic_output(out) as part:
         td = Path(td)

@@ -37,7 +37,7 @@ from .manifest import Entry
 
 def _options(entry: Entry, key: bytes):
     from codec.stream.scheduler import StreamConfig
-    from encoder.mux import VideoSettings
+    from codec.mediawrite import VideoSettings
     from encoder.pipeline import EncodeOptions
     o = entry.options
     return EncodeOptions(carriers=tuple(o["carriers"].split(",")), timing=o["timing"], key=key,

@@ -12,7 +12,8 @@ from codec.media import ffmpeg_exe
 from codec.probe import probe
 from codec.mediaread import read_audio, video_frames
 from cuecast.material.programmes import sync_offsets, sync_programme
-from encoder.mux import AudioSettings, extract_subtitles, write_programme
+from codec.mediawrite import AudioSettings
+from encoder.mux import extract_subtitles, write_programme
 
 pytestmark = pytest.mark.slow
 

@@ -316,7 +316,7 @@ def test_a_picture_with_a_gap_is_marked_at_a_constant_rate_and_stays_in_sync(tmp
     subs = tmp_path / "s.srt"
     subs.write_text(SRT, encoding="utf-8")
     out = tmp_path / "out.mkv"
-    from encoder.mux import VideoSettings
+    from codec.mediawrite import VideoSettings
     pipeline.encode(src, out, subs, EncodeOptions(carriers=("audio", "video"), vad="energy",
                                                   video_settings=VideoSettings(preset="ultrafast")))
 
@@ -385,7 +385,7 @@ def test_a_flat_slate_keeps_its_video_carrier_whatever_its_own_bit_rate(tmp_path
     subs = tmp_path / "s.srt"
     subs.write_text(SRT, encoding="utf-8")
     out = tmp_path / "out.mp4"
-    from encoder.mux import VideoSettings
+    from codec.mediawrite import VideoSettings
     report, _ = pipeline.encode(src, out, subs, EncodeOptions(carriers=("audio", "video"), vad="energy",
                                                               video_settings=VideoSettings(preset="ultrafast")))
     assert report.mux.to_json()["video_bit_rate"] == min_bit_rate(640, 360, 25)
