@@ -31,7 +31,8 @@ def _args(p):
     p.add_argument("--key", metavar="FILE", help="random key of the reference corpora (default: the public test key)")
     p.add_argument("--covariance", choices=("pooled", "per-class"), default="pooled",
                    help="class Gaussians: one covariance pooled over the classes (default) or one per class")
-    p.add_argument("--competition", choices=("neighbours", "all"), default="neighbours",
+    from codec.cuer.recognize import COMPETITION, COMPETITIONS
+    p.add_argument("--competition", choices=COMPETITIONS, default=COMPETITION,
                    help="a gesture extends while its key dominates the neighbouring keys (default) or every class")
     add_json(p)
 
