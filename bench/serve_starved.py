@@ -232,7 +232,7 @@ def run_one(name: str, ts: Path, work: Path, busy: int, core: int, cores: float 
             time.sleep(0.5)
         if group is not None:              # its start (models, the renderer's shaders) is not the soak's subject
             group.enter(proc.pid)
-            time.sleep(1.0)
+            time.sleep(2.0)                # the daemon reads its quota every second
         spy = _profiler(proc.pid, work / f"profile_{ts.stem}.txt")
         cpu0, w0, m0 = _cpu_s(proc.pid), time.monotonic(), _metrics(http)
         ends, firsts, timeline = [], [], []

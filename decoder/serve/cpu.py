@@ -35,6 +35,37 @@ MARGIN = 0.9
 COSTS_KEPT = 50
 
 
+def write_cost_per_pixel(size=(640, 360), frames: int = 4) -> float:
+    """CPU (s, this thread's) per pixel of writing a cued picture: an RGB picture with a cuer composited
+    on it, encoded as the output does (libx264 ultrafast, zerolatency, one thread); the least of
+    ``frames`` after the encoder's first."""
+    import av
+    import numpy as np
+    from .outputs import TB
+    from .picture import _composite
+    w, h = size
+    cc = av.CodecContext.create("libx264", "w")
+    cc.width, cc.height, cc.pix_fmt, cc.time_base = w, h, "yuv420p", TB
+    cc.options = {"preset": "ultrafast", "tune": "zerolatency", "threads": "1"}
+    g = np.random.default_rng(0)
+    rgb = g.integers(0, 256, (h, w, 3), dtype=np.uint8)
+    cuer = g.integers(0, 256, (h // 3, h // 3, 4), dtype=np.uint8)
+
+    class _Place:
+        x, y, width, height = w - h // 3, h - h // 3, h // 3, h // 3
+    best = None
+    for k in range(frames + 1):
+        c = time.thread_time()
+        f = av.VideoFrame.from_ndarray(_composite(rgb.copy(), cuer, _Place), format="rgb24")
+        f.pts, f.time_base = k * 3600, TB
+        cc.encode(f)
+        d = time.thread_time() - c
+        if k:
+            best = d if best is None else min(best, d)
+    cc.encode(None)                          # drained: nothing of the encoder left behind
+    return best / (w * h)
+
+
 def cgroup_quota(proc_cgroup: str = "/proc/self/cgroup", root: Path = Path("/sys/fs/cgroup")) -> float | None:
     """The tightest CPU quota (cores) on this process's cgroup path, v2 or v1; None when unlimited or
     unknown."""
@@ -97,6 +128,8 @@ class CpuBudget:
         self._costs = {p: collections.deque(maxlen=COSTS_KEPT) for p in PARTS}    # CPU s each
         self._pass: collections.deque = collections.deque()     # (t, own cpu s) at passed-through pictures
         self.fps = 25.0
+        self.pixels: int | None = None       # the session's picture size (w * h)
+        self.write_per_px: float | None = None   # a picture's writing (composited, encoded) per pixel, at start
         self.quota: float | None = None
         self._lock = threading.Lock()
         self._quota_at = -1e9
@@ -107,7 +140,7 @@ class CpuBudget:
             self._s.append((now, self._cpu(), self._idle()))
             while len(self._s) > 2 and self._s[1][0] < now - WINDOW_S:
                 self._s.popleft()
-            if now - self._quota_at > 5:                # a quota may change (a reload of the unit, a move)
+            if now - self._quota_at > 1:                # a quota may change (a reload of the unit, a move)
                 self.quota, self._quota_at = self._quota_fn(), now
 
     def cost(self, part: str, cpu_s: float) -> None:
@@ -148,6 +181,8 @@ class CpuBudget:
             if len(self._pass) >= 2 and self._pass[-1][0] - self._pass[0][0] >= 1.0:
                 (t0, c0), (t1, c1) = self._pass[0], self._pass[-1]
                 base = (c1 - c0) / (t1 - t0)
+        if med["write"] is None and self.write_per_px is not None and self.pixels:
+            med["write"] = self.write_per_px * self.pixels      # none written yet: the start's measure
         if med["decode"] is None and med["write"] is None:
             return None
         per = (med["decode"] or 0.0) + (med["write"] or 0.0) + (med["draw"] or 0.0) / max(1, draw_every)

@@ -127,6 +127,7 @@ class Engine(PicturePath):
         self.reloads = 0                    # SIGHUPs that loaded a configuration
         self.clock_check_ms = None          # the audio-alone clock minus the video clock, last K window
         self.lanes = Lanes()
+        self.lanes.judge = self._give_up_gop
         self.ladder = Ladder(cfg.max_latency_ms - cfg.delay_ms)
         self.latency = LatencyWindow()
         self.cpu = CpuBudget()              # what the box allows, what cueing costs (the ladder's retries)
@@ -336,6 +337,7 @@ class Engine(PicturePath):
                 c.close()
             except Exception:
                 pass
+            self._gop_demuxed()
             self._video_end(clear=False)          # the pictures still in the decoder, out
 
     def _start_session(self, c, v, a, first: bool = True) -> None:
@@ -350,6 +352,7 @@ class Engine(PicturePath):
             spec = VideoSpec(cc.name, cc.width, cc.height, Fraction(rate))
         self.video_spec = spec
         self.cpu.fps = float(spec.rate) if spec is not None else 25.0
+        self.cpu.pixels = spec.width * spec.height if spec is not None and spec.width else None
         self.ladder.can_pass = spec is not None and spec.codec == "h264"
         self.ladder.set_slack(self.cfg.max_latency_ms - self.cfg.delay_ms)
         self.reorder = 0
@@ -426,22 +429,48 @@ class Engine(PicturePath):
         self.out_max = out if self.out_max is None else max(self.out_max, out)
         self.latest_local = (e.n, pts * 1000 // TICKS)
         gop = self._gop_for(pkt, due)
-        copy = None
-        if gop is None and self.ladder.can_pass:    # passed through: the packet as it came
-            copy = av.Packet(bytes(pkt))
+        if self.ladder.can_pass:                    # passed through: the packet as it came (a cued GOP
+            copy = av.Packet(bytes(pkt))            # keeps it, should it be given up before it starts)
             copy.is_keyframe = pkt.is_keyframe
-            self.lanes.video(("copy", copy, out, e.out(dts) if dts is not None else out, arrival,
-                              pts * 1000 // TICKS, self.reorder), due)
+            item = ("copy", copy, out, e.out(dts) if dts is not None else out, arrival, pts * 1000 // TICKS,
+                    self.reorder)
+            if gop is None:
+                self.lanes.video(item, due)
+            else:
+                gop.copy(item, due)
         self._video_put(pkt, pts, arrival, e, gop)
 
     def _gop_for(self, pkt, due: float):
         """At a key frame, the Ladder's choice for the GOP it starts: a CuedGop, or None (passed through)."""
         if pkt.is_keyframe:
+            self._gop_demuxed()
             short = self.cpu.short(draw_every=2) if self.ladder.passthrough else None
             mode = self.ladder.gop_mode(self._caught_up(), short)
             self.gop = self.lanes.cued_gop(due) if mode == "cued" or not self.ladder.can_pass else None
             self._take_ladder_changes()
         return self.gop
+
+    def _gop_demuxed(self) -> None:
+        if self.gop is not None:
+            self.gop.demuxed()
+
+    def _give_up_gop(self, gop) -> bool:
+        """A cued GOP at its first due time, nothing of it written yet (the output's thread, under the
+        lanes' lock): given up, its packets written as they came, when passthrough is already decided,
+        or when the daemon has a CPU quota (a cgroup's) and cueing needs more than it
+        (``CpuBudget.short``: the pictures' measured costs, else the cost of writing one measured at
+        start, scaled to the picture's size). Once its first picture is encoded the rest must be too:
+        at 1080i25 on a quarter of a core that held the programme back 10 s. Without a quota the
+        estimate of what the box gives errs low (other jobs would give way), so the ladder decides."""
+        if self.ladder.giving_up:
+            why = "passthrough decided"
+        elif self.cpu.quota is not None and (short := self.cpu.short(draw_every=2)) is not None:
+            why = short
+        else:
+            return False
+        self.m.gops_given_up.inc()
+        self.ladder.give_up(f"a cued GOP given up before its first picture ({why})")
+        return True
 
     def _take_ladder_changes(self) -> None:
         for _, to in self.ladder.take_changes():

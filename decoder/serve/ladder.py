@@ -120,6 +120,18 @@ class Ladder:
                 self.reason = None if self.interval == 1 else self.reason
                 self.changes.append((now, "cuer_rate" if self.interval > 1 else "full"))
 
+    def give_up(self, why: str) -> None:
+        """A cued GOP was given up before it started (``Engine._give_up_gop``): passthrough from the next
+        key frame, in the stated order (the cuer's rate first)."""
+        now = self.clock()
+        with self._lock:
+            if self.passthrough or self.pending_pass or not self.can_pass:
+                return
+            if self.interval < MAX_INTERVAL:
+                self.interval = MAX_INTERVAL
+                self.changes.append((now, "cuer_rate"))
+            self._to_pass(now, why)
+
     def _to_pass(self, now: float, why: str) -> None:
         if not self.can_pass:              # no passthrough for this input: the cuer is all it can give up
             self.interval = MAX_INTERVAL

@@ -39,16 +39,38 @@ class Marker:
 
 
 class CuedGop:
-    """A GOP whose pictures the video worker decodes: filled with (due, item), then closed."""
+    """A GOP whose pictures the video worker decodes: filled with (due, item), then closed. Beside
+    them, where the input can be passed through, its packets as they came (``copy``, until
+    ``demuxed``): when the GOP is given up before its first picture is written (``Lanes.judge``:
+    the box cannot cue it in time), those are written instead, and the worker stops decoding it."""
 
     def __init__(self, lanes: "Lanes", n: int):
         self.lanes, self.n = lanes, n
         self.items: collections.deque = collections.deque()
         self.closed = False
+        self.copies: collections.deque = collections.deque()    # (due, ("copy", ...)) as demuxed
+        self.arrived = 0                # packets demuxed into it
+        self.demuxed_all = False        # the demuxer is past it (the next key frame, the session's end)
+        self.started = False            # a picture of it has been written
+        self.given_up = False           # written as its copies (passed through) instead
 
     def add(self, item, due: float) -> None:
         with self.lanes.cv:
+            if self.given_up:
+                return
             self.items.append((due, item))
+            self.lanes.cv.notify_all()
+
+    def copy(self, item, due: float) -> None:
+        """One of the GOP's packets as it came (a passed-through picture, should the GOP be given up)."""
+        with self.lanes.cv:
+            self.copies.append((due, item))
+            self.arrived += 1
+            self.lanes.cv.notify_all()
+
+    def demuxed(self) -> None:
+        with self.lanes.cv:
+            self.demuxed_all = True
             self.lanes.cv.notify_all()
 
     def close(self) -> None:
@@ -64,6 +86,9 @@ class Lanes:
         self._a: collections.deque = collections.deque()      # (due, item | Marker)
         self._v: collections.deque = collections.deque()      # (due, item | Marker | CuedGop)
         self._gops = itertools.count(1)
+        #: called (under the lanes' lock) once per cued GOP, when its first due time has come and nothing
+        #: of it has been written: True gives it up (its copies are written instead)
+        self.judge = None
 
     def audio(self, item, due: float) -> None:
         with self.cv:
@@ -93,7 +118,11 @@ class Lanes:
         with self.cv:
             n = len(self._a)
             for _, x in self._v:
-                n += len(x.items) + (0 if x.closed else 1) if isinstance(x, CuedGop) else 1
+                if isinstance(x, CuedGop):
+                    n += len(x.copies) + (0 if x.demuxed_all else 1) if x.given_up else \
+                        len(x.items) + (0 if x.closed else 1)
+                else:
+                    n += 1
             return n
 
     def overdue(self) -> float:
@@ -104,7 +133,8 @@ class Lanes:
             dues = [self._a[0][0]] if self._a and not isinstance(self._a[0][1], Marker) else []
             if self._v and not isinstance(self._v[0][1], Marker):
                 due, x = self._v[0]
-                dues.append(x.items[0][0] if isinstance(x, CuedGop) and x.items else due)
+                head = (x.copies if x.given_up else x.items) if isinstance(x, CuedGop) else None
+                dues.append(head[0][0] if head else due)
         return max(0.0, now - min(dues)) if dues else 0.0
 
     def _video_head(self):
@@ -113,6 +143,13 @@ class Lanes:
             due, x = self._v[0]
             if not isinstance(x, CuedGop):
                 return due, x
+            if x.given_up:
+                if x.copies:
+                    return x.copies[0]
+                if not x.demuxed_all:
+                    return "wait"
+                self._v.popleft()
+                continue
             if x.items:
                 return x.items[0]
             if not x.closed:
@@ -125,6 +162,7 @@ class Lanes:
         end = self.clock() + timeout
         with self.cv:
             while not stop.is_set():
+                self._judge_head()
                 a = self._a[0] if self._a else None
                 v = self._video_head()
                 if isinstance(a, tuple) and isinstance(a[1], Marker) and isinstance(v, tuple) \
@@ -150,11 +188,26 @@ class Lanes:
                 self.cv.wait(max(0.0, wake - now))
         return None
 
+    def _judge_head(self) -> None:
+        """A cued GOP at the video lane's head, due, nothing of it written: cue it, or give it up?"""
+        if self.judge is None or not self._v:
+            return
+        due, x = self._v[0]
+        if isinstance(x, CuedGop) and not x.started and not x.given_up and x.copies \
+                and min(due, x.items[0][0] if x.items else due) <= self.clock():
+            x.started = not self.judge(x)        # judged once: cued from here on, or given up
+            if not x.started:
+                x.given_up = True
+                x.items.clear()
+
     def _pop(self, lane: str):
         if lane == "a":
             return self._a.popleft()[1]
         due, x = self._v[0]
         if isinstance(x, CuedGop):
+            if x.given_up:
+                return x.copies.popleft()[1]
+            x.started = True
             return x.items.popleft()[1]
         self._v.popleft()
         return x

@@ -180,6 +180,13 @@ class PicturePath:
         t = time.perf_counter()
         r.render_markers(self._models.generate(cuer_track(Score(), 25, 1))[0])
         log.info("renderer %s ready (first frame %.2f s)", type(r).__name__, time.perf_counter() - t)
+        try:                                    # what writing a cued picture costs here (the first GOP's judge)
+            from .cpu import write_cost_per_pixel
+            self.cpu.write_per_px = write_cost_per_pixel()
+            log.info("a cued picture written: %.1f ms of CPU at 1080 (measured at 640x360)",
+                     self.cpu.write_per_px * 1920 * 1080 * 1000)
+        except Exception as e:                  # the ladder decides alone
+            log.warning("writing cost not measured: %s", e)
         self.renderer_name = type(r).__name__
         return r
 
@@ -410,6 +417,8 @@ class _Worker:
                 gop.close()
             return
         mode = None
+        if gop is not None and gop.given_up:       # passed through instead: its pictures not decoded
+            gop = None
         if gop is None:
             mode = self._carrier_only(pkt, arrival, e)
             if mode is None:

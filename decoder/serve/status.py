@@ -76,6 +76,9 @@ class Metrics:
                                  "2 cuer rate lowered, 3 passthrough", registry=r)
         self.degradation_changes = Counter("cuecast_degradation_changes", "steps taken on the ladder, by the "
                                            "step taken (cuer_rate, passthrough, retry, full)", ["to"], registry=r)
+        self.gops_given_up = Counter("cuecast_cued_gops_given_up", "cued GOPs passed through instead before "
+                                     "their first picture was written (the worker could not keep pace)",
+                                     registry=r)
         self.carrier_skipped = Counter("cuecast_carrier_pictures_skipped", "passed-through pictures not read for "
                                        "the video carrier (in passthrough only its key frames are, for the "
                                        "clock; none when the box is behind)", registry=r)

@@ -194,6 +194,7 @@ def test_a_5_1_frame_is_read_in_the_carriers_downmix_not_the_plain_mean_of_its_c
 
 
 @pytest.mark.slow
+@pytest.mark.slow
 def test_a_high_bitrate_sessions_sound_is_probed_whole_so_that_the_output_can_be_opened(tmp_path):
     """At 8 Mbit/s (1080i25 broadcast) the first 64 KB held no MP2 frame: the demuxer's audio stream had
     no sample rate and the output's header was refused (no programme out). The session's options probe

@@ -115,3 +115,38 @@ def test_the_latency_window_gives_nearest_rank_quantiles_and_the_alarm():
     assert w.over(1.0) is None                      # the alarm holds 5 s
     c.t += 30
     assert w.quantiles() is None                    # 30 s of history
+
+
+def test_a_cued_gop_given_up_before_it_starts_is_written_as_its_packets_and_the_ladder_passes_through():
+    """Lanes.judge at a cued GOP's first due time, nothing of it written: True writes its packets as
+    they came (the programme on time, uncued) and drops its pictures; the ladder steps down in order."""
+    import threading
+    from decoder.serve.lanes import Lanes
+    t = [0.0]
+    lanes = Lanes(clock=lambda: t[0])
+    asked = []
+    lanes.judge = lambda g: asked.append(g.n) or True
+    g = lanes.cued_gop(0.3)
+    for k in range(3):
+        g.copy(("copy", k), 0.3 + 0.04 * k)
+    g.add(("pic", 0), 0.3)
+    g.demuxed()
+    lanes.video(("copy", "next"), 0.5)
+    stop = threading.Event()
+    t[0] = 1.0
+    got = [lanes.take(stop, 0.0) for _ in range(4)]
+    assert got == [("v", ("copy", 0)), ("v", ("copy", 1)), ("v", ("copy", 2)), ("v", ("copy", "next"))]
+    assert asked == [g.n] and g.given_up
+    g.add(("pic", 1), 0.34)                      # the worker's pictures of it, later: not kept
+    assert not g.items and lanes.pending() == 0
+    h = lanes.cued_gop(2.0)                      # judged False: cued, judged once
+    lanes.judge = lambda g: asked.append(g.n) or False
+    h.copy(("copy", 9), 2.0)
+    h.add(("pic", 9), 2.0)
+    h.close()
+    t[0] = 2.5
+    assert lanes.take(stop, 0.0) == ("v", ("pic", 9)) and asked == [g.n, h.n]
+    lad = Ladder()
+    lad.give_up("a cued GOP given up")
+    assert lad.gop_mode() == "pass" and lad.passthrough         # from the next key frame
+    assert [s for _, s in lad.take_changes()] == ["cuer_rate", "passthrough"]
