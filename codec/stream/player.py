@@ -73,7 +73,7 @@ CTX_PER_BAND = MAG + N_MAG_CTX
 EMPTY_BAND = N_BANDS        #: the (component, N_BANDS) row holds the component's empty flag (slot 0)
 DEFAULT_QUALITY = 44
 DEFAULT_DEADZONE = 0.34     #: the encoder's rounding offset (0.5 = plain rounding); not part of the format
-DEFAULT_LAMBDA = 0.3        #: the encoder's rate-distortion search (``rdo_quantize``); not part of the format
+DEFAULT_LAMBDA = 0.34       #: the encoder's rate-distortion search (``rdo_quantize``); not part of the format
 
 
 @dataclass(frozen=True)

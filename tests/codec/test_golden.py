@@ -86,7 +86,9 @@ def _synth_track(m):
 
 def _stream(track=None) -> bytes:
     from codec.stream import player, scheduler
-    pcfg = None if track is None else player.PConfig(fps=120)
+    # the encoder's own choices (quality, rounding, search) pinned: they are not the format, and a
+    # better encoder must not move these digests
+    pcfg = None if track is None else player.PConfig(fps=120, quality=44, deadzone=0.34, rdo_lambda=0.3)
     return scheduler.to_bytes(scheduler.build_all(golden_score(), track, scheduler.StreamConfig(), pcfg,
                                                   400.0 if track is None else 4000.0))
 
