@@ -124,7 +124,11 @@ class Synthesizer:
         self.hold = bool(hold)
         self.last_limit: Report | None = None
 
-    def synthesize(self, score: Score, fps: int = 120, smooth: bool = True, end_ms: int | None = None) -> Tracks:
+    def synthesize(self, score: Score, fps: int = 120, smooth: bool = True, end_ms: int | None = None,
+                   picture_fps: int | None = None) -> Tracks:
+        """The cuer's tracks at ``fps``; the shapes and lips held over the picture a viewer sees at each
+        target (``targets.on_picture``) when the track is drawn at ``picture_fps`` (default: ``fps``
+        when it is below the analysis rate, i.e. a picture rate; the tracks then depend on it)."""
         if not isinstance(fps, (int, np.integer)) or fps <= 0 or fps > 1000:
             raise InputError(f"frame rate {fps!r}: give a whole number of frames per second (25, 30, 50, 60, 120)")
         keys = key_sequence(score)
@@ -138,7 +142,7 @@ class Synthesizer:
         if (limits is not None or (smooth and self.hold)) and fps != RATE_HZ:
             # the kinematic limit and the held targets are made at the analysis rate; other rates read
             # that motion (so every frame rate shows the same)
-            ref = self.synthesize(score, RATE_HZ, smooth, end_ms)
+            ref = self.synthesize(score, RATE_HZ, smooth, end_ms, picture_fps=picture_fps or (int(fps) if fps < RATE_HZ else None))
             params = resample_grid(ref.params, t, 1000.0 / RATE_HZ)
             return Tracks(int(fps), params, ref.keys, ref.dikeys, ref.diphones, ref.dikey_spans)
         params = np.zeros((n, N_PARAMS))
@@ -168,7 +172,7 @@ class Synthesizer:
                     targets.append(None if r is None else resample_grid(self.d.takes[r[0]].params[:, cols], np.array([r[1]]))[0])
                 params[:, cols] = self._concatenate(segs, cols, t, smooth, targets, spread=self.spread)
             if smooth and self.hold:
-                params[:, SHAPE_COLS] = self._hold_shapes(params[:, SHAPE_COLS], t, keys)
+                params[:, SHAPE_COLS] = self._hold_shapes(params[:, SHAPE_COLS], t, keys, picture_fps)
         else:                       # no keys: the hand and head hold the rest position
             params[:, np.r_[0:22]] = self.d.placement_rest_row()[np.r_[0:22]]
         # face: diphones between phoneme middles
@@ -186,7 +190,7 @@ class Synthesizer:
                              c.used[1] == c.wanted[1]))
             params[:, FACE_COLS] = self._concatenate(segs, FACE_COLS, t, smooth)
             if smooth and self.hold:
-                params[:, FACE_COLS] = self._hold_lips(params[:, FACE_COLS], t, ph)
+                params[:, FACE_COLS] = self._hold_lips(params[:, FACE_COLS], t, ph, picture_fps)
             dp_log = [(f"{c.wanted[0]}{c.wanted[1]}", f"{c.used[0]}{c.used[1]}") for c in choices]
         else:
             params[:, FACE_COLS] = self.d.neutral_face()
@@ -202,14 +206,15 @@ class Synthesizer:
             self.last_limit = rep
         return Tracks(int(fps), params, keys, dk_log, dp_log, spans)
 
-    def _hold_shapes(self, x: np.ndarray, t: np.ndarray, keys) -> np.ndarray:
-        """Every key's shape fully formed (the recordings' mean) and held at its shape target."""
+    def _hold_shapes(self, x: np.ndarray, t: np.ndarray, keys, picture_fps: int | None = None) -> np.ndarray:
+        """Every key's shape fully formed (the recordings' mean) and held at its shape target (and on
+        the picture shown at it, with ``picture_fps``)."""
         st = self.d.shape_targets()
         ks = [k for k in keys if k.shape in st]
-        c = [float(k.shape_target_ms) for k in ks]
-        return T.hold(x, t, c, T.half_widths(c, T.SHAPE_HOLD_MS), [st[k.shape] for k in ks])
+        c, w = T.on_picture([float(k.shape_target_ms) for k in ks], T.SHAPE_HOLD_MS, picture_fps)
+        return T.hold(x, t, c, T.half_widths(c, w), [st[k.shape] for k in ks])
 
-    def _hold_lips(self, x: np.ndarray, t: np.ndarray, ph) -> np.ndarray:
+    def _hold_lips(self, x: np.ndarray, t: np.ndarray, ph, picture_fps: int | None = None) -> np.ndarray:
         """The lips shut on [p b m] over the middle of the consonant, rounded at the middle of [u o y]
         (the recordings' mean face at those phonemes' middles)."""
         pt = self.d.phone_targets()
@@ -226,6 +231,7 @@ class Synthesizer:
             tg.append(pt[sym])
         if not c:
             return x
+        c, want = T.on_picture(c, want, picture_fps)
         return T.hold(x, t, c, T.half_widths(c, want), tg)
 
     def _limits(self) -> tuple[float, float] | None:

@@ -49,6 +49,28 @@ ROUND_SHARE = 0.3
 EDGE_MS = 150.0
 
 
+#: the held interval reaches this far (ms) past the picture shown at a target, so that a picture
+#: read off the analysis rate (120 Hz, 8.3 ms apart) by interpolation still holds the target
+PICTURE_MARGIN_MS = 9.0
+
+
+def on_picture(centres, wanted, picture_fps: int | None):
+    """(centres, half-widths wanted) of holds that cover the picture on screen at each target.
+
+    A viewer at a target's time sees the picture that began at or before it (frame
+    ``floor(c * fps / 1000)``): the hold must hold there, not only around c. With
+    ``picture_fps`` each hold spans [that picture's time - PICTURE_MARGIN_MS, c + PICTURE_MARGIN_MS]
+    at least (and ``wanted`` either side of its new centre when that is wider); without it
+    the holds are centred on the targets."""
+    c = np.asarray(centres, float)
+    w = np.broadcast_to(np.asarray(wanted, float), c.shape).astype(float)
+    if not picture_fps or len(c) == 0:
+        return c, w
+    f = np.floor(c * picture_fps / 1000.0 + 1e-9) * 1000.0 / picture_fps
+    mid = (f + c) / 2.0
+    return mid, np.maximum(w, (c - f) / 2.0 + PICTURE_MARGIN_MS)
+
+
 def half_widths(centres, wanted) -> np.ndarray:
     """Each hold's half-width: as wanted, at most HOLD_SHARE of the time to either neighbour, and at
     least MIN_HALF_MS where the neighbours leave room for it (never more than half the gap)."""

@@ -10,6 +10,7 @@ from codec.errors import InputError
 from codec.keys import keys_for_phonemes
 from codec.score import PhonemeTime, Score
 from codec.synth import Synthesizer, dictionary as D
+from codec.synth.synthesizer import SHAPE_COLS
 from codec.synth.synthesizer import key_sequence
 
 
@@ -56,14 +57,28 @@ def test_smoothing_removes_the_jump_a_replacement_leaves_and_raw_concatenation_k
 def test_video_frame_rates_sample_the_same_motion(small_dictionary):
     sc = bonjour_score()
     syn = Synthesizer(None, small_dictionary)
-    ref = syn.synthesize(sc, fps=1000)
     for fps in (25, 30, 50, 60, 120):
+        # the holds cover the picture shown at each target: the motion of a picture rate is its own
+        ref = syn.synthesize(sc, fps=1000, picture_fps=fps if fps < 120 else None)
         tr = syn.synthesize(sc, fps=fps)
         assert tr.fps == fps and abs(tr.n_frames / fps - ref.n_frames / 1000) < 2.0 / fps
         for f in range(0, tr.n_frames, fps // 5 if fps % 5 == 0 else fps):
             ms = f * 1000 // fps
             if f * 1000 % fps == 0:
                 np.testing.assert_allclose(tr.params[f], ref.params[ms], atol=1e-9)
+
+
+def test_the_picture_on_screen_at_each_shape_target_holds_the_shape(small_dictionary):
+    sc = bonjour_score()
+    syn = Synthesizer(None, small_dictionary)
+    st = small_dictionary.shape_targets()
+    for fps in (25, 30):
+        tr = syn.synthesize(sc, fps=fps)
+        for k in sc.keys:
+            if k.kind == "rest" or k.shape not in st:
+                continue
+            f = k.shape_target_ms * fps // 1000          # the picture a viewer sees at the target
+            np.testing.assert_allclose(tr.params[f, SHAPE_COLS], st[k.shape], atol=1e-6)
 
 
 def test_a_frame_rate_that_is_not_a_whole_number_is_refused(small_dictionary):
@@ -75,6 +90,7 @@ _CHILD = r"""
 import hashlib, sys
 from codec.cuer import models
 from codec.synth import Synthesizer, dictionary as D
+from codec.synth.synthesizer import SHAPE_COLS
 from codec.score import Score
 d = D.load(sys.argv[1])
 sc = Score.load(sys.argv[2])
