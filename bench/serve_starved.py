@@ -310,6 +310,8 @@ def run_one(name: str, ts: Path, work: Path, busy: int, core: int, cores: float 
                                        + g('cuecast_input_dropped_datagrams_total{where="queue"}')),
         "input_continuity_errors": int(g("cuecast_input_continuity_errors_total")),
         "key_windows": len(win),
+        "audio_blocks_dropped": int(g("cuecast_carrier_audio_blocks_dropped_total")),
+        "cued_gops_given_up": int(g("cuecast_cued_gops_given_up_total")),
         "cut_recovery_s": round(first2 - firsts[1], 2) if first2 and firsts[1] else None,
         "health_said": sorted({(r or "").split(":")[0] for r in said if r})[:6],
         "thread_cpu_s": _thread_cpu(m0, m),

@@ -178,6 +178,10 @@ class CueTrack:
         self._synth = synthesizer
         self._params: tuple[int, np.ndarray] | None = None   # (programme ms of row 0, rows at SYNTH_FPS)
         self._stale = False                      # K windows arrived since the last resynthesis
+        #: is the cuer wanted now? If not (the programme passed through), a K window does not resynthesize
+        #: in the feeding thread (the audio carrier's: half its CPU on an eighth of a core, its blocks
+        #: then dropped); ``cuer_at`` brings the cuer up to date when one is drawn
+        self.eager = lambda: True
         self._synth_lock = threading.Lock()
         self.p_windows: dict[int, PWindow] = {}   # by start ms
         self._p_starts: list[int] = []           # sorted keys of p_windows
@@ -285,7 +289,7 @@ class CueTrack:
             self.last_window_ms = max(self.last_window_ms or w.t_ms, w.t_ms)
         self._new.append(w)
         self._stale = True
-        if not self.p_windows:                   # no P layer (yet): resynthesize now, in the feeding thread
+        if not self.p_windows and self.eager():  # no P layer (yet): resynthesize now, in the feeding thread
             self._refresh()
 
     def _passed(self, w: klayer.KWindow, local_ms: int) -> bool:

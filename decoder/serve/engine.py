@@ -484,6 +484,7 @@ class Engine(PicturePath):
         self._end_epoch()
         self._epochs += 1
         e = Epoch(self._epochs, CueTrack(self.key, self._synth), sample_rate=sample_rate)
+        e.track.eager = lambda: not self.ladder.giving_up
         if keep_clock is not None:                  # the programme's time jumped, not the input's
             e.l0, e.base, e.last_v, e.last_a = keep_clock.l0, keep_clock.base, keep_clock.last_v, keep_clock.last_a
         else:

@@ -312,3 +312,18 @@ def test_a_key_window_placed_10_s_late_is_dropped_counted_and_never_shown(clock,
     assert eng.m.registry.get_sample_value("cuecast_key_windows_stale_total") == 1
     assert 5950 not in shown and shown == [p.out.window_ms for p in data if p is not late[0]]
     assert all(5950 not in h for h in held)         # never among the windows the cuer is drawn from
+
+
+def test_while_the_cuer_is_not_wanted_k_windows_do_not_resynthesize_in_the_feeding_thread(stream):
+    """Passed through (``eager`` False): the audio carrier's thread only decodes; the cuer is brought up
+    to date when it is asked for (half that thread's CPU on an eighth of a core went to resynthesis)."""
+    from codec.cuer import models
+    from codec.synth import Synthesizer
+    sc, outs = stream
+    tr = CueTrack(synthesizer=Synthesizer(models.load()))
+    tr.eager = lambda: False
+    for t, b in _frames(outs):
+        tr.audio_payload(t, b)
+    assert tr.windows and tr.resyntheses == 0
+    k = next(k for k in sc.keys if k.kind != "rest" and k.placement_target_ms > min(tr.windows[u].t_ms for u in tr.windows) + 1000)
+    assert tr.cuer_at(k.placement_target_ms)[0] is not None and tr.resyntheses == 1
