@@ -372,14 +372,24 @@ def fit_k_to_audio(score: Score, cfg: StreamConfig, slots: Sequence[Slot]):
     return best[1:]
 
 
+#: the P layer of the synthesized cuer: quality 37 (a 0.77 mm step, the capture's), 1.98 kbit/s at 25 fps
+#: over half-second windows. Quality 44 (1.41 mm, 1.42 kbit/s) lost what the viewer reads in few markers:
+#: the thumb of shape 6 and the V of 8 at the picture shown at a target (held-out programme heldout-301
+#: of bench/legibility_tv.py, ``decoder.render.seen`` at the picture on screen: 204 of 217 keys after the
+#: P layer at 44, 214 at 37, 216 from the synthesizer itself)
+SYNTH_P_QUALITY = 37
+
+
 def build_streams(score: Score | None, track: np.ndarray | None, cfg: StreamConfig, p_fps: int, pcfg=None):
     """(K outs or None without a score, P outs or None): data, parity and MAC packets in
-    transmission order. ``pcfg``: the P layer's settings (default: windows of half a second)."""
+    transmission order. ``pcfg``: the P layer's settings (default: windows of half a second at
+    ``SYNTH_P_QUALITY``)."""
     from codec.stream.player import PConfig
     k = protect(packet.T_K, k_packets(klayer.split_score(score, cfg.window_ms)), cfg) if score is not None else None
     p = None
     if track is not None:
-        p = protect(packet.T_P, p_packets(track, pcfg or PConfig(fps=p_fps, window_frames=p_fps // 2 or 1)), cfg)
+        p = protect(packet.T_P, p_packets(track, pcfg or PConfig(fps=p_fps, window_frames=p_fps // 2 or 1,
+                                                                  quality=SYNTH_P_QUALITY)), cfg)
     return k, p
 
 
