@@ -400,7 +400,7 @@ def run(results: pathlib.Path, s: Set = HELDOUT, bitrates=BITRATES, window: bool
     if runs_dir.exists() and not reuse:          # encoded and decoded by this code, not an earlier one
         import shutil
         shutil.rmtree(runs_dir)
-    runs_dir.mkdir()
+    runs_dir.mkdir(exist_ok=True)
     t0 = time.monotonic()
     mats = []
     for seed in s.seeds:
