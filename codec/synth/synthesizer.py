@@ -175,25 +175,7 @@ class Synthesizer:
                 params[:, SHAPE_COLS] = self._hold_shapes(params[:, SHAPE_COLS], t, keys, picture_fps)
         else:                       # no keys: the hand and head hold the rest position
             params[:, np.r_[0:22]] = self.d.placement_rest_row()[np.r_[0:22]]
-        # face: diphones between phoneme middles
-        dp_log: list[tuple[str, str]] = []
-        ph = [(chart.normalize(p.symbol), p.start_ms, p.end_ms, p.group) for p in score.phonemes]
-        if ph:
-            cs = D.phone_centres(ph, float(end_ms))
-            wanted = [(a[0], b[0]) for a, b in zip(cs, cs[1:])]
-            durs = [max(1.0, b[2] - a[2]) for a, b in zip(cs, cs[1:])]
-            choices = self.sel.diphones(wanted, durs)
-            segs = []
-            for (a, b), c in zip(zip(cs, cs[1:]), choices):
-                u = self.d.diphones[c.unit]
-                segs.append((u.take, u.times_ms, (a[2], (a[3] + b[1]) / 2, b[2]), c.used[0] == c.wanted[0],
-                             c.used[1] == c.wanted[1]))
-            params[:, FACE_COLS] = self._concatenate(segs, FACE_COLS, t, smooth)
-            if smooth and self.hold:
-                params[:, FACE_COLS] = self._hold_lips(params[:, FACE_COLS], t, ph, picture_fps)
-            dp_log = [(f"{c.wanted[0]}{c.wanted[1]}", f"{c.used[0]}{c.used[1]}") for c in choices]
-        else:
-            params[:, FACE_COLS] = self.d.neutral_face()
+        params[:, FACE_COLS], dp_log = self._face(score, t, float(end_ms), smooth, picture_fps)
         if limits is not None:
             from ..cuer.fitting import single_thread
             rep = Report()
@@ -205,6 +187,26 @@ class Synthesizer:
                                          cols=cols, watch=watch)
             self.last_limit = rep
         return Tracks(int(fps), params, keys, dk_log, dp_log, spans)
+
+    def _face(self, score: Score, t: np.ndarray, end_ms: float, smooth: bool, picture_fps: int | None):
+        """The face's columns at times ``t``: diphones between phoneme middles (the lips held with
+        ``hold``), and the diphones wanted and used."""
+        ph = [(chart.normalize(p.symbol), p.start_ms, p.end_ms, p.group) for p in score.phonemes]
+        if not ph:
+            return self.d.neutral_face(), []
+        cs = D.phone_centres(ph, end_ms)
+        wanted = [(a[0], b[0]) for a, b in zip(cs, cs[1:])]
+        durs = [max(1.0, b[2] - a[2]) for a, b in zip(cs, cs[1:])]
+        choices = self.sel.diphones(wanted, durs)
+        segs = []
+        for (a, b), c in zip(zip(cs, cs[1:]), choices):
+            u = self.d.diphones[c.unit]
+            segs.append((u.take, u.times_ms, (a[2], (a[3] + b[1]) / 2, b[2]), c.used[0] == c.wanted[0],
+                         c.used[1] == c.wanted[1]))
+        face = self._concatenate(segs, FACE_COLS, t, smooth)
+        if smooth and self.hold:
+            face = self._hold_lips(face, t, ph, picture_fps)
+        return face, [(f"{c.wanted[0]}{c.wanted[1]}", f"{c.used[0]}{c.used[1]}") for c in choices]
 
     def _hold_shapes(self, x: np.ndarray, t: np.ndarray, keys, picture_fps: int | None = None) -> np.ndarray:
         """Every key's shape fully formed (the recordings' mean) and held at its shape target (and on
