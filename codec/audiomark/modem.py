@@ -706,16 +706,25 @@ class AudioModem:
         R = scipy.fft.irfft(scipy.fft.rfft(A, L, axis=1) * np.conj(scipy.fft.rfft(self.sync_sign, L)), L, axis=1)
         return R[:, :J] / F
 
+    def _shift_rotations(self):
+        """For the shifts d = 0..G-1 between two analysis passes G samples apart: the sync bins'
+        centres kk, the weight of the later pass (d / G), and the phase turns that carry each pass to
+        shift d (from the pass before, and back from the pass after)."""
+        p = self.params
+        N, G = p.hop, p.coarse_step
+        kk = self.sync_bins + 0.5
+        d = np.arange(G)
+        al = (d / G).astype(np.float32)[:, None, None]
+        rot0 = np.exp(1j * np.pi * d[:, None] * kk[None, :] / N).astype(np.complex64)[:, None, :]
+        rot1 = np.exp(1j * np.pi * (d[:, None] - G) * kk[None, :] / N).astype(np.complex64)[:, None, :]
+        return kk, al, rot0, rot1
+
     def _sync_soft_linear(self, x48: np.ndarray, H: int, A: np.ndarray) -> None:
         """A[shift, hop] = soft sync bit (format 1): passes every G samples, the shifts between them from
         both neighbours phase-rotated and weighted by distance (errors cancel to first order)."""
         p = self.params
         N, G, sb = p.hop, p.coarse_step, self.sync_bins
-        kk = sb + 0.5
-        d = np.arange(G)
-        al = (d / G).astype(np.float32)[:, None, None]
-        rot0 = np.exp(1j * np.pi * d[:, None] * kk[None, :] / N).astype(np.complex64)[:, None, :]
-        rot1 = np.exp(1j * np.pi * (d[:, None] - G) * kk[None, :] / N).astype(np.complex64)[:, None, :]
+        kk, al, rot0, rot1 = self._shift_rotations()
         passes = []
         for s0 in range(0, N, G):
             X, S, _ = self._analyse_at(x48, s0, H + 1, single=True)
@@ -740,11 +749,7 @@ class AudioModem:
         """
         p = self.params
         N, G, sb = p.hop, p.coarse_step, self.sync_bins
-        kk = sb + 0.5
-        d = np.arange(G)
-        al = (d / G).astype(np.float32)[:, None, None]
-        rot0 = np.exp(1j * np.pi * d[:, None] * kk[None, :] / N).astype(np.complex64)[:, None, :]
-        rot1 = np.exp(1j * np.pi * (d[:, None] - G) * kk[None, :] / N).astype(np.complex64)[:, None, :]
+        kk, al, rot0, rot1 = self._shift_rotations()
         turn = np.exp(1j * np.pi * G * kk / N).astype(np.complex64)
         u2 = (self.sync_u ** 2).astype(np.float32)
         passes, alive = [], []
